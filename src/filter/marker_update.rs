@@ -1,0 +1,214 @@
+//! Marker update (eqs. 9–12) in information form on the position block.
+//!
+//! With `H = [H_θ 0 0]`, `R = σ²I` and `B = P[:,θ]`:
+//! `A = H_θᵀR⁻¹H_θ`, `b = H_θᵀR⁻¹y`, `P_θθ = L·Lᵀ`, `M = I + LᵀAL`,
+//! `Γ = (I + A·P_θθ)⁻¹·A = A − (AL)·M⁻¹·(AL)ᵀ` (Woodbury), `ν = B·(I + A·P_θθ)⁻¹·b`,
+//! `P⁺ = J_r(ν)·(P − B·Γ·Bᵀ)·J_r(ν)ᵀ`. Only `p×p` systems are factored, never a measurement-sized one.
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::linalg::{cholesky_in_place, solve_lower_in_place, symmetrize};
+use super::{Filter, FilterError, MarkerStatus, MarkerUpdate};
+use crate::kinematics::{forward_kinematics, marker_jacobians, marker_positions};
+use crate::lie::product::rjac;
+
+impl Filter {
+    /// Updates with one frame of marker positions, `3·markers` world coordinates in model marker
+    /// order. A marker with any NaN coordinate is occluded and skipped; an infinite value is an
+    /// error. Returns the number of markers used.
+    pub fn update_markers(&mut self, z: &[f64]) -> Result<usize, FilterError> {
+        let m = self.model.markers.len();
+        if z.len() != 3 * m {
+            return Err(FilterError::SizeMismatch { what: "marker positions", expected: 3 * m, got: z.len() });
+        }
+        if z.iter().any(|v| v.is_infinite()) {
+            return Err(FilterError::NonFinite { what: "marker positions" });
+        }
+        match self.config.marker_update {
+            MarkerUpdate::Ekf => self.update_markers_ekf(z),
+            MarkerUpdate::Ukf => self.update_markers_ukf(z),
+        }
+    }
+
+    /// Classifies markers (occluded / gated) from the prediction and Jacobian in `self.data`;
+    /// fills `stats` and `ws.y`. Returns the number used.
+    pub(super) fn gate_markers(&mut self, z: &[f64], innovation_cov: impl Fn(&Filter, usize) -> Matrix3<f64>) -> usize {
+        let m = self.model.markers.len();
+        let (mut visible, mut rejected) = (0, 0);
+        for i in 0..m {
+            let zi = &z[3 * i..3 * i + 3];
+            if zi.iter().any(|v| v.is_nan()) {
+                self.stats.status[i] = MarkerStatus::Occluded;
+                self.stats.nis[i] = f64::NAN;
+                continue;
+            }
+            visible += 1;
+            let h = self.data.marker_world[i];
+            let y = Vector3::new(zi[0] - h.x, zi[1] - h.y, zi[2] - h.z);
+            self.ws.y.fixed_rows_mut::<3>(3 * i).copy_from(&y);
+            let s = innovation_cov(self, i);
+            let nis = s.try_inverse().map_or(f64::INFINITY, |si| y.dot(&(si * y)));
+            self.stats.nis[i] = nis;
+            if nis > self.config.gate_chi2 {
+                self.stats.status[i] = MarkerStatus::Rejected;
+                rejected += 1;
+            } else {
+                self.stats.status[i] = MarkerStatus::Used;
+            }
+        }
+        // A gate that rejects half the markers or more says the filter is lost, not that the markers are
+        // wrong: suspend it for this frame so the filter can recover.
+        self.stats.gate_suspended = visible > 0 && 2 * rejected >= visible;
+        if self.stats.gate_suspended {
+            for s in self.stats.status.iter_mut() {
+                if *s == MarkerStatus::Rejected {
+                    *s = MarkerStatus::Used;
+                }
+            }
+            rejected = 0;
+        }
+        visible - rejected
+    }
+
+    /// Innovation covariance of marker `i`: `H_i·P_θθ·H_iᵀ + σ²I` over its path columns only.
+    fn marker_innovation_cov(&self, i: usize) -> Matrix3<f64> {
+        let sigma2 = self.config.marker_std.powi(2);
+        let H = &self.data.marker_jac;
+        let cols = &self.ws.marker_cols[i];
+        let mut s = Matrix3::identity() * sigma2;
+        for &a in cols {
+            let ha = Vector3::new(H[(3 * i, a)], H[(3 * i + 1, a)], H[(3 * i + 2, a)]);
+            for &b in cols {
+                let hb = Vector3::new(H[(3 * i, b)], H[(3 * i + 1, b)], H[(3 * i + 2, b)]);
+                s += ha * hb.transpose() * self.P[(a, b)];
+            }
+        }
+        s
+    }
+
+    fn update_markers_ekf(&mut self, z: &[f64]) -> Result<usize, FilterError> {
+        let model = self.model.clone();
+        let p = model.dof;
+        let n = 3 * p;
+        forward_kinematics(&model, &mut self.data, &self.q);
+        marker_positions(&model, &mut self.data);
+        marker_jacobians(&model, &mut self.data);
+        let used = self.gate_markers(z, Filter::marker_innovation_cov);
+        if used == 0 {
+            return Ok(0);
+        }
+        // A = Σ H_iᵀH_i/σ², b = Σ H_iᵀy_i/σ² over used markers, path columns only.
+        let inv_s2 = 1.0 / self.config.marker_std.powi(2);
+        let ws = &mut self.ws;
+        ws.A.fill(0.0);
+        ws.b.fill(0.0);
+        let H = &self.data.marker_jac;
+        for i in 0..model.markers.len() {
+            if self.stats.status[i] != MarkerStatus::Used {
+                continue;
+            }
+            let cols = &ws.marker_cols[i];
+            for &a in cols {
+                let ha = H.fixed_view::<3, 1>(3 * i, a);
+                ws.b[a] += inv_s2 * ha.dot(&ws.y.fixed_rows::<3>(3 * i));
+                for &c in cols {
+                    if c <= a {
+                        let v = inv_s2 * ha.dot(&H.fixed_view::<3, 1>(3 * i, c));
+                        ws.A[(a, c)] += v;
+                    }
+                }
+            }
+        }
+        for a in 0..p {
+            for c in 0..a {
+                ws.A[(c, a)] = ws.A[(a, c)];
+            }
+        }
+        // L = chol(P_θθ); AL = A·L; M = I + Lᵀ·AL = LmLmᵀ.
+        ws.L.copy_from(&self.P.view((0, 0), (p, p)));
+        if !cholesky_in_place(&mut ws.L, p) {
+            return Err(FilterError::NotPositiveDefinite);
+        }
+        ws.AL.gemm(1.0, &ws.A, &ws.L, 0.0);
+        ws.M.gemm_tr(1.0, &ws.L, &ws.AL, 0.0);
+        for i in 0..p {
+            ws.M[(i, i)] += 1.0;
+        }
+        if !cholesky_in_place(&mut ws.M, p) {
+            return Err(FilterError::NotPositiveDefinite);
+        }
+        // u = Lm⁻¹·Lᵀ·b; X = Lm⁻¹·(AL)ᵀ (into G's storage); Γ = A − XᵀX; b ← b − Xᵀu.
+        ws.u.gemv_tr(1.0, &ws.L, &ws.b, 0.0);
+        {
+            let u = &mut ws.u;
+            for i in 0..p {
+                let mut s = u[i];
+                for k in 0..i {
+                    s -= ws.M[(i, k)] * u[k];
+                }
+                u[i] = s / ws.M[(i, i)];
+            }
+        }
+        ws.AL.transpose_to(&mut ws.G);
+        solve_lower_in_place(&ws.M, &mut ws.G, p, p);
+        ws.b.gemv_tr(-1.0, &ws.G, &ws.u, 1.0);
+        // Γ into AL's storage: A − XᵀX.
+        ws.AL.copy_from(&ws.A);
+        ws.AL.gemm_tr(-1.0, &ws.G, &ws.G, 1.0);
+        // ν = P[:,θ]·b; P ← P − (P[:,θ]·Γ)·P[:,θ]ᵀ.
+        let B = self.P.columns(0, p);
+        ws.nu.gemv(1.0, &B, &ws.b, 0.0);
+        ws.BG.gemm(1.0, &B, &ws.AL, 0.0);
+        ws.nn.copy_from(&self.P);
+        ws.nn.gemm(-1.0, &ws.BG, &self.P.rows(0, p), 1.0);
+        std::mem::swap(&mut self.P, &mut ws.nn);
+        symmetrize(&mut self.P, n);
+        self.apply_correction();
+        Ok(used)
+    }
+
+    /// Applies `ws.nu` to the mean (`μ⁺ = μ⁻·Exp(ν)`) and resets the covariance to the new tangent
+    /// space, `P ← J_r(ν)·P·J_r(ν)ᵀ` on the position blocks (eq. 12).
+    pub(super) fn apply_correction(&mut self) {
+        let model = self.model.clone();
+        let p = model.dof;
+        let n = 3 * p;
+        for (j, joint) in model.joints.iter().enumerate() {
+            let Some(kind) = joint.kind.factor() else { continue };
+            let (o, d) = (joint.offset, joint.dof());
+            let nu = &self.ws.nu.as_slice()[o..o + d];
+            self.ws.jr[j] = rjac(kind, nu);
+            self.q[j].rplus_mut(nu);
+        }
+        for i in 0..p {
+            self.omega[i] += self.ws.nu[p + i];
+            self.alpha[i] += self.ws.nu[2 * p + i];
+        }
+        // Rows then columns of each position block.
+        let mut tmp = [0.0f64; 6];
+        for (j, joint) in model.joints.iter().enumerate() {
+            let (o, d) = (joint.offset, joint.dof());
+            if d <= 1 {
+                continue; // J_r = 1 for SO(2) and R.
+            }
+            let jr = self.ws.jr[j];
+            for c in 0..n {
+                for r in 0..d {
+                    tmp[r] = (0..d).map(|k| jr[(r, k)] * self.P[(o + k, c)]).sum();
+                }
+                for r in 0..d {
+                    self.P[(o + r, c)] = tmp[r];
+                }
+            }
+            for rr in 0..n {
+                for r in 0..d {
+                    tmp[r] = (0..d).map(|k| self.P[(rr, o + k)] * jr[(r, k)]).sum();
+                }
+                for r in 0..d {
+                    self.P[(rr, o + r)] = tmp[r];
+                }
+            }
+        }
+        symmetrize(&mut self.P, n);
+    }
+}

@@ -1,0 +1,247 @@
+//! The LG-EKF on `X = (θ, ω, α)` with a constant-acceleration model (eqs. 5–12), and its
+//! baselines: the Euler-angle EKF is this same filter over [`Model::euler`](crate::model::Model)
+//! (only SO(2)/R factors), and the UKF baseline is [`MarkerUpdate::Ukf`].
+//!
+//! Symbols keep their names from the paper: `P` state covariance (`n×n`, `n = 3p`, order
+//! `[θ; ω; α]`), `F` state transition, `Q` process noise, `H` measurement Jacobian, `R` measurement
+//! noise, `K` gain, `ν` tangent correction, `Ω` the motion increment of eq. (6).
+//!
+//! Structure exploited (no dense `n×n` product with `F` and no measurement-sized inverse for
+//! markers): `F` is block diagonal per joint after grouping `(θⱼ, ωⱼ, αⱼ)`; marker `H` has only
+//! position columns, so the marker update works in information form on the `p×p` position block
+//! (Woodbury). One filter is used by one thread at a time; the model is shared read-only.
+#![allow(non_snake_case)]
+
+mod config;
+mod imu_update;
+mod init;
+pub(crate) mod linalg;
+mod marker_update;
+mod predict;
+mod state;
+mod ukf;
+
+pub use config::{FilterConfig, MarkerUpdate};
+pub use init::InitReport;
+pub use state::MarkerStatus;
+
+use std::sync::Arc;
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::kinematics::Data;
+use crate::lie::{Element, Mat6};
+use crate::model::{JointKind, Model};
+
+/// Why a filter call failed. The filter is unchanged after any error.
+#[derive(Clone, Debug, PartialEq)]
+pub enum FilterError {
+    /// An input slice has the wrong length.
+    SizeMismatch { what: &'static str, expected: usize, got: usize },
+    /// An input holds an infinite number (or NaN where NaN does not mean "missing").
+    NonFinite { what: &'static str },
+    /// The time step is not finite and positive.
+    InvalidDt(f64),
+    /// A configuration value is invalid.
+    InvalidConfig(String),
+    /// The covariance lost positive definiteness (numerical breakdown).
+    NotPositiveDefinite,
+    /// Not enough visible markers to initialise.
+    NotEnoughMarkers { visible: usize },
+}
+
+impl std::fmt::Display for FilterError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            FilterError::SizeMismatch { what, expected, got } => {
+                write!(f, "{what}: expected {expected} values, got {got}")
+            }
+            FilterError::NonFinite { what } => write!(f, "{what}: contains a non-finite number"),
+            FilterError::InvalidDt(dt) => write!(f, "dt must be finite and > 0, got {dt}"),
+            FilterError::InvalidConfig(m) => write!(f, "invalid filter configuration: {m}"),
+            FilterError::NotPositiveDefinite => {
+                write!(f, "covariance is not positive definite (numerical breakdown)")
+            }
+            FilterError::NotEnoughMarkers { visible } => {
+                write!(f, "not enough visible markers to initialise ({visible})")
+            }
+        }
+    }
+}
+
+impl std::error::Error for FilterError {}
+
+/// Preallocated buffers of the filter; sized once from the model.
+#[derive(Clone, Debug)]
+struct Workspace {
+    /// `n×n` scratch for `F·P` and covariance updates.
+    nn: DMatrix<f64>,
+    /// Per joint: `Ad(Exp(−Ω))` (eq. 8).
+    ad: Vec<Mat6>,
+    /// Per joint: `J_r(Ω)` (eq. 8) or `J_r(ν)` (covariance reset).
+    jr: Vec<Mat6>,
+    /// Motion increment `Ω_θ` (length p) or correction `ν` scratch.
+    step: DVector<f64>,
+    /// `p×p` information matrix `A = HᵀR⁻¹H`.
+    A: DMatrix<f64>,
+    /// `p×p` Cholesky factor of `P_θθ`.
+    L: DMatrix<f64>,
+    /// `p×p` scratch (`A·L`, then `X`).
+    AL: DMatrix<f64>,
+    /// `p×p` scratch for `M = I + LᵀAL` and its factor.
+    M: DMatrix<f64>,
+    /// `p×p` Γ = `(I + A·P_θθ)⁻¹·A`.
+    G: DMatrix<f64>,
+    /// `n×p` scratch `P[:,θ]·Γ`.
+    BG: DMatrix<f64>,
+    /// Length-p information vector `b = HᵀR⁻¹y`, then `(I + A P_θθ)⁻¹ b`.
+    b: DVector<f64>,
+    /// Length-p scratch.
+    u: DVector<f64>,
+    /// Length-n correction ν.
+    nu: DVector<f64>,
+    /// Marker residuals `z − h` (3m).
+    y: DVector<f64>,
+    /// General (IMU) update: transposed Jacobian of the active rows (n × rows).
+    HgT: DMatrix<f64>,
+    /// General update: `Cov(z, x)` (rows × n), then `Ls⁻¹·Cov(z, x)`.
+    W: DMatrix<f64>,
+    /// UKF: centred sigma-point predictions of the used marker rows (rows × 2n).
+    Zs: DMatrix<f64>,
+    /// General update: innovation covariance (rows × rows).
+    S: DMatrix<f64>,
+    /// General update: residual and measurement variances.
+    yg: DVector<f64>,
+    rg: DVector<f64>,
+    /// Per marker: state columns (θ offsets) of the joints on its path.
+    marker_cols: Vec<Vec<usize>>,
+}
+
+/// One LG-EKF (or Euler EKF / UKF) over a shared model.
+#[derive(Clone, Debug)]
+pub struct Filter {
+    model: Arc<Model>,
+    config: FilterConfig,
+    /// Position part θ, one element per joint.
+    q: Vec<Element>,
+    /// Body-frame joint velocities ω (length p).
+    omega: DVector<f64>,
+    /// Body-frame joint accelerations α (length p).
+    alpha: DVector<f64>,
+    /// Tangent covariance at the mean (n×n, order `[θ; ω; α]`).
+    P: DMatrix<f64>,
+    /// White-jerk intensity per dof (length p).
+    jerk: Vec<f64>,
+    /// Kinematics workspace.
+    data: Data,
+    ws: Workspace,
+    /// Per-frame marker statistics.
+    stats: state::MarkerStats,
+    /// Normalised innovation squared of the last IMU update.
+    imu_nis: f64,
+}
+
+impl Filter {
+    /// A filter at the zero pose with the configured initial covariance.
+    pub fn new(model: Arc<Model>, config: FilterConfig) -> Result<Filter, FilterError> {
+        config.validate().map_err(FilterError::InvalidConfig)?;
+        let p = model.dof;
+        let n = 3 * p;
+        let mut jerk = vec![0.0; p];
+        for joint in &model.joints {
+            let lie_name = model.lie_joint_names.get(joint.lie_joint.0).map(String::as_str);
+            let over = config
+                .joint_jerk
+                .iter()
+                .find(|(name, _)| name == &joint.name || Some(name.as_str()) == lie_name)
+                .map(|(_, v)| *v);
+            for k in 0..joint.dof() {
+                let translational = match joint.kind {
+                    JointKind::Prismatic { .. } => true,
+                    JointKind::Floating => k < 3,
+                    _ => false,
+                };
+                let default = if translational { config.jerk_translation } else { config.jerk_rotation };
+                jerk[joint.offset + k] = over.unwrap_or(default);
+            }
+        }
+        for (name, _) in &config.joint_jerk {
+            let known = model.joints.iter().any(|j| &j.name == name) || model.lie_joint_names.iter().any(|j| j == name);
+            if !known {
+                return Err(FilterError::InvalidConfig(format!("joint_jerk names an unknown joint '{name}'")));
+            }
+        }
+        let m = model.markers.len();
+        let rows = (3 * m).max(6 * model.imus.len());
+        let marker_cols = model
+            .markers
+            .iter()
+            .map(|mk| {
+                model.link_path[mk.link]
+                    .iter()
+                    .flat_map(|&j| {
+                        let jt = &model.joints[j];
+                        jt.offset..jt.offset + jt.dof()
+                    })
+                    .collect()
+            })
+            .collect();
+        let ws = Workspace {
+            nn: DMatrix::zeros(n, n),
+            ad: vec![Mat6::identity(); model.joints.len()],
+            jr: vec![Mat6::identity(); model.joints.len()],
+            step: DVector::zeros(p),
+            A: DMatrix::zeros(p, p),
+            L: DMatrix::zeros(p, p),
+            AL: DMatrix::zeros(p, p),
+            M: DMatrix::zeros(p, p),
+            G: DMatrix::zeros(p, p),
+            BG: DMatrix::zeros(n, p),
+            b: DVector::zeros(p),
+            u: DVector::zeros(p),
+            nu: DVector::zeros(n),
+            y: DVector::zeros(3 * m),
+            HgT: DMatrix::zeros(n, rows),
+            W: DMatrix::zeros(rows, n),
+            Zs: if config.marker_update == MarkerUpdate::Ukf { DMatrix::zeros(3 * m, 2 * n) } else { DMatrix::zeros(0, 0) },
+            S: DMatrix::zeros(rows, rows),
+            yg: DVector::zeros(rows),
+            rg: DVector::zeros(rows),
+            marker_cols,
+        };
+        let mut P = DMatrix::zeros(n, n);
+        for i in 0..p {
+            P[(i, i)] = config.initial_position_std.powi(2);
+            P[(p + i, p + i)] = config.initial_velocity_std.powi(2);
+            P[(2 * p + i, 2 * p + i)] = config.initial_acceleration_std.powi(2);
+        }
+        Ok(Filter {
+            q: model.zero_configuration(),
+            omega: DVector::zeros(p),
+            alpha: DVector::zeros(p),
+            P,
+            jerk,
+            data: Data::new(&model),
+            ws,
+            stats: state::MarkerStats::new(m),
+            imu_nis: 0.0,
+            config,
+            model,
+        })
+    }
+
+    /// The shared model.
+    pub fn model(&self) -> &Arc<Model> {
+        &self.model
+    }
+
+    /// The configuration in use.
+    pub fn config(&self) -> &FilterConfig {
+        &self.config
+    }
+
+    /// State dimension `n = 3p`.
+    pub fn state_dim(&self) -> usize {
+        3 * self.model.dof
+    }
+}

@@ -1,0 +1,95 @@
+//! The UKF marker update (the paper's third filter): sigma points `μ ⊕ ±√n·Lₖ` through forward
+//! kinematics (spherical cubature set: λ = 0, equal weights `1/2n`), with the same gate, the same
+//! tail as the EKF and the same covariance reset.
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::linalg::cholesky_in_place;
+use super::{Filter, FilterError, MarkerStatus};
+use crate::kinematics::{forward_kinematics, marker_positions};
+use crate::lie::Element;
+
+impl Filter {
+    pub(super) fn update_markers_ukf(&mut self, z: &[f64]) -> Result<usize, FilterError> {
+        let model = self.model.clone();
+        let (p, m) = (model.dof, model.markers.len());
+        let n = 3 * p;
+        let scale = (n as f64).sqrt();
+        let w = 1.0 / (2 * n) as f64;
+        // Sigma points from L = chol(P) (in nn).
+        self.ws.nn.copy_from(&self.P);
+        if !cholesky_in_place(&mut self.ws.nn, n) {
+            return Err(FilterError::NotPositiveDefinite);
+        }
+        let mut qs: Vec<Element> = self.q.clone();
+        let mut mean = vec![Vector3::zeros(); m];
+        for s in 0..2 * n {
+            let (k, sign) = (s / 2, if s % 2 == 0 { 1.0 } else { -1.0 });
+            qs.copy_from_slice(&self.q);
+            for (j, joint) in model.joints.iter().enumerate() {
+                let (o, d) = (joint.offset, joint.dof());
+                if d == 0 {
+                    continue;
+                }
+                let mut tau = [0.0; 6];
+                for e in 0..d {
+                    tau[e] = sign * scale * self.ws.nn[(o + e, k)];
+                }
+                qs[j].rplus_mut(&tau[..d]);
+            }
+            forward_kinematics(&model, &mut self.data, &qs);
+            marker_positions(&model, &mut self.data);
+            for i in 0..m {
+                let pm = self.data.marker_world[i];
+                self.ws.Zs.fixed_view_mut::<3, 1>(3 * i, s).copy_from(&pm);
+                mean[i] += pm * w;
+            }
+        }
+        for s in 0..2 * n {
+            for i in 0..m {
+                let c = self.ws.Zs.fixed_view::<3, 1>(3 * i, s) - mean[i];
+                self.ws.Zs.fixed_view_mut::<3, 1>(3 * i, s).copy_from(&c);
+            }
+        }
+        for (i, mi) in mean.iter().enumerate() {
+            self.data.marker_world[i] = *mi;
+        }
+        let used = self.gate_markers(z, |f, i| {
+            let mut s = Matrix3::identity() * f.config.marker_std.powi(2);
+            for c in 0..2 * n {
+                let d = f.ws.Zs.fixed_view::<3, 1>(3 * i, c);
+                s += d * d.transpose() * w;
+            }
+            s
+        });
+        if used == 0 {
+            return Ok(0);
+        }
+        // Used rows: S = Σw·ZZᵀ + R, W = Cov(z, x) = Σw·Z·δᵀ with δ = ±√n·Lₖ, residual z − z̄.
+        let rows: Vec<usize> = (0..m)
+            .filter(|&i| self.stats.status[i] == MarkerStatus::Used)
+            .flat_map(|i| 3 * i..3 * i + 3)
+            .collect();
+        let r = rows.len();
+        let ws = &mut self.ws;
+        for (a, &ra) in rows.iter().enumerate() {
+            ws.yg[a] = ws.y[ra];
+            for (b, &rb) in rows.iter().enumerate() {
+                let mut acc = 0.0;
+                for c in 0..2 * n {
+                    acc += ws.Zs[(ra, c)] * ws.Zs[(rb, c)];
+                }
+                ws.S[(a, b)] = acc * w + if a == b { self.config.marker_std.powi(2) } else { 0.0 };
+            }
+            for x in 0..n {
+                let mut acc = 0.0;
+                for k in 0..n {
+                    acc += (ws.Zs[(ra, 2 * k)] - ws.Zs[(ra, 2 * k + 1)]) * scale * ws.nn[(x, k)];
+                }
+                ws.W[(a, x)] = acc * w;
+            }
+        }
+        self.finish_update(r)?;
+        Ok(used)
+    }
+}

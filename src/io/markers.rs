@@ -1,0 +1,223 @@
+//! Marker trajectories in memory: labelled 3-D points sampled at a fixed rate.
+
+use super::IoError;
+
+/// Labelled marker positions sampled at a fixed rate.
+///
+/// `xyz` holds `frames × labels.len() × 3` values, frame-major: the position of marker `i` at
+/// frame `k` is `xyz[3 * (k * labels.len() + i) ..][..3]`. Positions are in metres in the frame
+/// of the recording (no axis change is made by the readers). An occluded sample is `NaN` in all
+/// three coordinates. Frame `k` is at time `k / rate` seconds from the first frame.
+///
+/// The fields are public; the methods assume they are consistent
+/// (`xyz.len() == 3 * frames * labels.len()`, `rate` finite and positive), which every reader
+/// guarantees and [`MarkerTrajectory::new`] / [`MarkerTrajectory::check`] verify.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MarkerTrajectory {
+    /// Marker names, one per column.
+    pub labels: Vec<String>,
+    /// Sampling rate in Hz.
+    pub rate: f64,
+    /// Number of frames.
+    pub frames: usize,
+    /// Positions in metres, `frames × labels × 3`, `NaN` = occluded.
+    pub xyz: Vec<f64>,
+}
+
+impl MarkerTrajectory {
+    /// Builds a trajectory after checking that the parts fit together (see [`Self::check`]).
+    pub fn new(labels: Vec<String>, rate: f64, frames: usize, xyz: Vec<f64>) -> Result<Self, IoError> {
+        let t = MarkerTrajectory { labels, rate, frames, xyz };
+        t.check()?;
+        Ok(t)
+    }
+
+    /// Checks the invariants the methods rely on: `xyz.len() == 3 · frames · labels.len()`
+    /// and a finite, positive `rate`.
+    pub fn check(&self) -> Result<(), IoError> {
+        if !(self.rate.is_finite() && self.rate > 0.0) {
+            return Err(IoError::new(format!("marker trajectory rate {} Hz is not a positive number", self.rate)));
+        }
+        let want = self.frames.checked_mul(self.labels.len()).and_then(|n| n.checked_mul(3));
+        if want != Some(self.xyz.len()) {
+            return Err(IoError::new(format!(
+                "marker trajectory holds {} values but {} frames × {} markers × 3 were declared",
+                self.xyz.len(),
+                self.frames,
+                self.labels.len()
+            )));
+        }
+        Ok(())
+    }
+
+    /// Number of markers (columns).
+    pub fn markers(&self) -> usize {
+        self.labels.len()
+    }
+
+    /// Time of frame `k` in seconds from the first frame (`k / rate`).
+    pub fn time(&self, k: usize) -> f64 {
+        k as f64 / self.rate
+    }
+
+    /// Duration from the first to the last frame in seconds (0 for fewer than two frames).
+    pub fn duration(&self) -> f64 {
+        self.frames.saturating_sub(1) as f64 / self.rate
+    }
+
+    /// The `3 · labels.len()` coordinates of frame `k`: `[x0, y0, z0, x1, y1, z1, …]`.
+    ///
+    /// # Panics
+    /// If `k >= frames` (like slice indexing); [`Self::get_frame`] does not panic.
+    pub fn frame(&self, k: usize) -> &[f64] {
+        match self.get_frame(k) {
+            Some(f) => f,
+            None => panic!("frame index {k} out of range for a trajectory of {} frames", self.frames),
+        }
+    }
+
+    /// The coordinates of frame `k`, or `None` when `k` is out of range.
+    pub fn get_frame(&self, k: usize) -> Option<&[f64]> {
+        if k >= self.frames {
+            return None;
+        }
+        let n = 3 * self.labels.len();
+        self.xyz.get(k * n..(k + 1) * n)
+    }
+
+    /// Position of marker `i` at frame `k` (`NaN`s when occluded), or `None` when either index is
+    /// out of range.
+    pub fn point(&self, k: usize, i: usize) -> Option<[f64; 3]> {
+        if i >= self.labels.len() {
+            return None;
+        }
+        let f = self.get_frame(k)?;
+        Some([f[3 * i], f[3 * i + 1], f[3 * i + 2]])
+    }
+
+    /// Whether marker `i` is seen (all three coordinates finite) at frame `k`; `false` when out of
+    /// range.
+    pub fn is_visible(&self, k: usize, i: usize) -> bool {
+        self.point(k, i).is_some_and(|p| p.iter().all(|v| v.is_finite()))
+    }
+
+    /// Column of the marker named exactly `name` (first match), if present.
+    pub fn label_index(&self, name: &str) -> Option<usize> {
+        self.labels.iter().position(|l| l == name)
+    }
+
+    /// Fraction of marker samples (frame × marker) that are occluded, i.e. have any non-finite
+    /// coordinate. 0 for an empty trajectory.
+    pub fn occluded_fraction(&self) -> f64 {
+        let samples = self.xyz.len() / 3;
+        if samples == 0 {
+            return 0.0;
+        }
+        let occluded = self.xyz.chunks_exact(3).filter(|p| p.iter().any(|v| !v.is_finite())).count();
+        occluded as f64 / samples as f64
+    }
+
+    /// Marks samples whose three coordinates are exactly 0 as occluded (sets them to `NaN`) and
+    /// returns how many there were. Some writers store a missing marker as `(0, 0, 0)` instead of
+    /// leaving it empty (e.g. `L.Bicep` in the Hamner running TRC); the readers do not guess this.
+    pub fn occlude_exact_zeros(&mut self) -> usize {
+        let mut n = 0;
+        for p in self.xyz.chunks_exact_mut(3) {
+            if p.iter().all(|&v| v == 0.0) {
+                p.fill(f64::NAN);
+                n += 1;
+            }
+        }
+        n
+    }
+
+    /// The trajectory sampled at `rate` Hz, starting at the same first frame (time 0).
+    ///
+    /// - When `self.rate / rate` is a whole number `n` (within 1e-9 relative), this takes every
+    ///   `n`-th frame exactly: frames `0, n, 2n, …`, i.e. `ceil(frames / n)` frames, values copied
+    ///   bit for bit (`n = 1` returns a copy).
+    /// - Otherwise (a non-integer ratio, or upsampling) it interpolates linearly between the two
+    ///   neighbouring source frames at the times `j / rate` that do not pass the last source frame,
+    ///   so the result has `floor((frames − 1) · rate / self.rate) + 1` frames. A sample whose
+    ///   neighbour is occluded (`NaN`) is `NaN`: occlusion spreads to every output instant that
+    ///   touches it and is never bridged. An output instant that falls on a source frame (within
+    ///   1e-9 frame) copies that frame.
+    ///
+    /// # Panics
+    /// If `rate` or `self.rate` is not finite and positive (a programming error, not bad input).
+    pub fn resample(&self, rate: f64) -> MarkerTrajectory {
+        assert!(rate.is_finite() && rate > 0.0, "resample: target rate {rate} Hz must be finite and positive");
+        assert!(
+            self.rate.is_finite() && self.rate > 0.0,
+            "resample: source rate {} Hz must be finite and positive",
+            self.rate
+        );
+        let n = 3 * self.labels.len();
+        let ratio = self.rate / rate;
+        let step = ratio.round();
+        if step >= 1.0 && (ratio - step).abs() <= 1e-9 * ratio {
+            let step = step as usize;
+            let frames = self.frames.div_ceil(step);
+            let mut xyz = Vec::with_capacity(frames * n);
+            for k in (0..self.frames).step_by(step) {
+                xyz.extend_from_slice(&self.xyz[k * n..(k + 1) * n]);
+            }
+            return MarkerTrajectory { labels: self.labels.clone(), rate, frames, xyz };
+        }
+        if self.frames == 0 {
+            return MarkerTrajectory { labels: self.labels.clone(), rate, frames: 0, xyz: Vec::new() };
+        }
+        let last = (self.frames - 1) as f64;
+        // Number of output instants j with j·ratio ≤ last (tolerant to rounding).
+        let frames = ((last / ratio) + 1e-9).floor() as usize + 1;
+        let mut xyz = Vec::with_capacity(frames * n);
+        for j in 0..frames {
+            let s = (j as f64 * ratio).min(last);
+            let mut k0 = s.floor();
+            let mut w = s - k0;
+            if w > 1.0 - 1e-9 {
+                k0 += 1.0;
+                w = 0.0;
+            }
+            let k0 = (k0 as usize).min(self.frames - 1);
+            let a = &self.xyz[k0 * n..(k0 + 1) * n];
+            if w <= 1e-9 || k0 + 1 >= self.frames {
+                xyz.extend_from_slice(a);
+            } else {
+                let b = &self.xyz[(k0 + 1) * n..(k0 + 2) * n];
+                xyz.extend(a.iter().zip(b).map(|(&a, &b)| a + w * (b - a)));
+            }
+        }
+        MarkerTrajectory { labels: self.labels.clone(), rate, frames, xyz }
+    }
+
+    /// The trajectory with its columns reordered to `labels`: column `j` of the result is the
+    /// marker named `labels[j]` (first match), or all-`NaN` (never seen) when this trajectory has
+    /// no such marker. A name may be asked for more than once. Rate and frames are unchanged.
+    pub fn select(&self, labels: &[&str]) -> MarkerTrajectory {
+        let n = 3 * self.labels.len();
+        let src: Vec<Option<usize>> = labels.iter().map(|l| self.label_index(l)).collect();
+        let mut xyz = Vec::with_capacity(self.frames * 3 * labels.len());
+        for k in 0..self.frames {
+            let f = &self.xyz[k * n..(k + 1) * n];
+            for s in &src {
+                match s {
+                    Some(i) => xyz.extend_from_slice(&f[3 * i..3 * i + 3]),
+                    None => xyz.extend_from_slice(&[f64::NAN; 3]),
+                }
+            }
+        }
+        MarkerTrajectory {
+            labels: labels.iter().map(|l| l.to_string()).collect(),
+            rate: self.rate,
+            frames: self.frames,
+            xyz,
+        }
+    }
+
+    /// Names in `labels` that this trajectory does not have (what [`Self::select`] fills with
+    /// `NaN`).
+    pub fn missing_labels(&self, labels: &[&str]) -> Vec<String> {
+        labels.iter().filter(|l| self.label_index(l).is_none()).map(|l| l.to_string()).collect()
+    }
+}

@@ -1,0 +1,157 @@
+//! Readers and writers of recordings and models.
+//!
+//! Every reader returns data in SI units (metres, seconds; joint angles as stored, with
+//! [`JointAngleTable::to_radians`] to convert) and never panics on bad input: a malformed, truncated
+//! or unsupported file gives an [`IoError`] that names the file, the line, frame or byte where
+//! the problem was found, and the problem.
+//!
+//! | module | format | result |
+//! |---|---|---|
+//! | [`c3d`] | C3D motion capture (points only; analog channels are skipped) | [`MarkerTrajectory`] |
+//! | [`trc`] | OpenSim TRC marker trajectories (read and write) | [`MarkerTrajectory`] |
+//! | [`mot`] | OpenSim `.mot` / `.sto` tables (e.g. inverse-kinematics results) | [`JointAngleTable`] |
+//! | [`markers`] | the in-memory marker trajectory, resampling and label selection | |
+//!
+//! Occluded marker samples are stored as `NaN` in all three coordinates.
+
+pub mod c3d;
+pub mod markers;
+pub mod mot;
+pub mod trc;
+
+pub use c3d::{read_c3d, read_c3d_bytes};
+pub use markers::MarkerTrajectory;
+pub use mot::{read_mot, read_mot_str, JointAngleTable};
+pub use trc::{read_trc, read_trc_str, write_trc, write_trc_string};
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// Where in the input a problem was found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Location {
+    /// A text line, 1-based as an editor shows it.
+    Line(usize),
+    /// A frame (sample instant), 0-based index into the recording.
+    Frame(usize),
+    /// A byte offset from the start of the file, 0-based.
+    Byte(usize),
+}
+
+impl fmt::Display for Location {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Location::Line(n) => write!(f, "line {n}"),
+            Location::Frame(k) => write!(f, "frame {k} (0-based)"),
+            Location::Byte(b) => write!(f, "byte {b}"),
+        }
+    }
+}
+
+/// Error from a reader or writer in [`crate::io`].
+///
+/// Displays as `FILE: LOCATION: PROBLEM`, e.g.
+/// `../shared/data/x.trc: line 7: expected 125 values, found 98`; `FILE` is `<input>` for
+/// in-memory input and the location is left out when it does not apply.
+#[derive(Debug)]
+pub struct IoError {
+    file: Option<PathBuf>,
+    location: Option<Location>,
+    problem: String,
+    source: Option<std::io::Error>,
+}
+
+impl IoError {
+    /// A new error with a problem description and neither file nor location.
+    pub fn new(problem: impl Into<String>) -> Self {
+        IoError { file: None, location: None, problem: problem.into(), source: None }
+    }
+
+    /// The same error, located at `location` (keeps an earlier location).
+    pub fn at(mut self, location: Location) -> Self {
+        if self.location.is_none() {
+            self.location = Some(location);
+        }
+        self
+    }
+
+    /// The same error, attributed to `path` (keeps an earlier file).
+    pub fn in_file(mut self, path: &Path) -> Self {
+        if self.file.is_none() {
+            self.file = Some(path.to_path_buf());
+        }
+        self
+    }
+
+    /// An operating-system error while opening, reading or writing `path`.
+    pub fn from_io(path: &Path, what: &str, err: std::io::Error) -> Self {
+        IoError {
+            file: Some(path.to_path_buf()),
+            location: None,
+            problem: format!("cannot {what}: {err}"),
+            source: Some(err),
+        }
+    }
+
+    /// The file the error is about, if the input came from a file.
+    pub fn file(&self) -> Option<&Path> {
+        self.file.as_deref()
+    }
+
+    /// Where in the input the problem was found, when that is known.
+    pub fn location(&self) -> Option<Location> {
+        self.location
+    }
+
+    /// The problem, without file and location.
+    pub fn problem(&self) -> &str {
+        &self.problem
+    }
+}
+
+impl fmt::Display for IoError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match &self.file {
+            Some(p) => write!(f, "{}", p.display())?,
+            None => write!(f, "<input>")?,
+        }
+        if let Some(loc) = &self.location {
+            write!(f, ": {loc}")?;
+        }
+        write!(f, ": {}", self.problem)
+    }
+}
+
+impl std::error::Error for IoError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        self.source.as_ref().map(|e| e as &(dyn std::error::Error + 'static))
+    }
+}
+
+/// Reads a whole file as bytes, mapping failure to [`IoError`].
+pub(crate) fn read_file_bytes(path: &Path) -> Result<Vec<u8>, IoError> {
+    std::fs::read(path).map_err(|e| IoError::from_io(path, "read the file", e))
+}
+
+/// Reads a whole file as text. Bytes that are not UTF-8 (e.g. a Windows-1252 path in a TRC
+/// header) become U+FFFD rather than an error: the formats read here are ASCII where it matters.
+pub(crate) fn read_file_text(path: &Path) -> Result<String, IoError> {
+    let bytes = read_file_bytes(path)?;
+    Ok(match String::from_utf8(bytes) {
+        Ok(s) => s,
+        Err(e) => String::from_utf8_lossy(e.as_bytes()).into_owned(),
+    })
+}
+
+/// Length unit name (as in C3D `POINT:UNITS` or TRC `Units`) to its size in metres.
+pub(crate) fn unit_to_metres(unit: &str) -> Option<f64> {
+    match unit.trim().to_ascii_lowercase().as_str() {
+        "mm" | "millimeter" | "millimeters" | "millimetre" | "millimetres" => Some(1e-3),
+        "cm" | "centimeter" | "centimeters" | "centimetre" | "centimetres" => Some(1e-2),
+        "dm" => Some(0.1),
+        "m" | "meter" | "meters" | "metre" | "metres" => Some(1.0),
+        "in" | "inch" | "inches" => Some(0.0254),
+        _ => None,
+    }
+}

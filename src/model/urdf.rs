@@ -1,0 +1,810 @@
+//! URDF loading: joints and links through `urdf-rs`, `<sensor>` elements (and a strict check of
+//! every number `urdf-rs` reads for us) through `quick-xml`, then revolute-triple → SO(3) fusion.
+//!
+//! Decisions worth knowing:
+//! - Joint types: `fixed`; `revolute` and `continuous` → [`JointKind::Revolute`] (limits kept
+//!   for `revolute` when a `<limit>` element gives them); `prismatic` (limits kept);
+//!   `floating`; `spherical`; `planar` is an error.
+//! - Axes are normalised; a zero axis on a revolute/prismatic joint is an error. A missing
+//!   `<axis>` means `1 0 0` (URDF default).
+//! - `urdf-rs` silently drops unparsable numbers and accepts `NaN`; every `xyz`/`rpy`/axis/limit
+//!   attribute is therefore re-read here and must hold exactly the expected count of finite
+//!   numbers.
+//! - Sensors: top-level `<sensor name type>` with `<parent link>` and `<origin xyz rpy>`; only
+//!   the types `gyroscope` and `accelerometer` are read, others (cameras, …) are ignored, as are
+//!   `<sensor>` elements inside `<gazebo>`. A gyroscope and an accelerometer on the same link
+//!   with the same origin become one [`Imu`] named by their common name with the `_gyro` /
+//!   `_accelerometer` suffix stripped (`Pelvis_gyro` + `Pelvis_accelerometer` → `Pelvis`). An
+//!   unpaired sensor still becomes an IMU, under its full name. `link_T_sensor` is the origin.
+//! - Fusion ([`UrdfOptions::fuse`]): three revolute joints in a row whose intermediate links
+//!   have one child joint and no sensor, with zero translation in the 2nd and 3rd origins and
+//!   mutually orthogonal axes (after folding the intermediate origin rotations into the axes)
+//!   become one spherical joint named by the common prefix of the three names
+//!   (`jRightShoulder_rotx/roty/rotz` → `jRightShoulder`, else the first name), with the first
+//!   origin, `post = O₂·O₃` and an [`EulerSpec`] holding the folded axes, the three names and
+//!   limits. Chains are matched greedily from the root down, so four revolute joints in a row
+//!   fuse the first three. Three prismatic then three revolute joints hanging from the root
+//!   become one floating joint. Pairs stay revolute pairs. The removed links are listed in
+//!   [`Model::fused_links`].
+
+use std::collections::{HashMap, HashSet};
+use std::path::Path;
+
+use quick_xml::events::{BytesStart, Event};
+use quick_xml::Reader;
+
+use super::build::{
+    build, check_vec, common_prefix_name, fold_chain, orthogonal, unique_name, Parts,
+    ZERO_TRANSLATION,
+};
+use super::{
+    EulerSpec, FusedLink, Imu, Joint, JointKind, Limits, Link, Marker, Model, ModelError,
+    Representation,
+};
+use crate::lie::{Mat3, Vec3, SE3, SO3};
+
+/// How to read a URDF.
+#[derive(Clone, Debug)]
+pub struct UrdfOptions {
+    /// Put a virtual root link `world` and a floating joint `world_to_<root>` above the URDF
+    /// root (human URDFs start at a fixed pelvis). Default `false`.
+    pub floating_base: bool,
+    /// Fuse revolute triples into spherical joints (and a 3-prismatic + 3-revolute root chain
+    /// into a floating joint). Default `true`.
+    pub fuse: bool,
+}
+
+impl Default for UrdfOptions {
+    fn default() -> Self {
+        UrdfOptions {
+            floating_base: false,
+            fuse: true,
+        }
+    }
+}
+
+impl Model {
+    /// Loads a URDF document (see the [module docs](self) for what is read and how).
+    pub fn from_urdf_str(text: &str, opts: &UrdfOptions) -> Result<Model, ModelError> {
+        let scan = scan_xml(text)?;
+        let robot = urdf_rs::read_from_string(text).map_err(|e| ModelError::Xml {
+            message: e.to_string(),
+        })?;
+
+        let links: Vec<Link> = robot
+            .links
+            .iter()
+            .map(|l| Link {
+                name: l.name.clone(),
+                parent_joint: None,
+            })
+            .collect();
+        let mut link_of: HashMap<&str, usize> = HashMap::new();
+        for (i, l) in robot.links.iter().enumerate() {
+            link_of.entry(l.name.as_str()).or_insert(i);
+        }
+
+        let same_count = scan.joints.len() == robot.joints.len();
+        let mut joints = Vec::with_capacity(robot.joints.len());
+        for (i, uj) in robot.joints.iter().enumerate() {
+            let has_limit = if same_count {
+                scan.joints[i].has_limit
+            } else {
+                uj.limit.lower != 0.0 || uj.limit.upper != 0.0
+            };
+            joints.push(convert_joint(uj, i, has_limit, &link_of)?);
+        }
+
+        let imus = pair_sensors(&scan.sensors, &link_of)?;
+        let mut model = build(Parts {
+            name: robot.name.clone(),
+            links,
+            joints,
+            markers: Vec::new(),
+            imus,
+            representation: Representation::Lie,
+            lie_names: None,
+            fused_links: Vec::new(),
+        })?;
+        if opts.floating_base {
+            model = add_floating_base(model)?;
+        }
+        if opts.fuse {
+            model = fuse_urdf(model)?;
+        }
+        Ok(model)
+    }
+
+    /// Reads and loads a URDF file; see [`Model::from_urdf_str`].
+    pub fn from_urdf_file(path: impl AsRef<Path>, opts: &UrdfOptions) -> Result<Model, ModelError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|e| ModelError::Io {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        Model::from_urdf_str(&text, opts)
+    }
+}
+
+fn convert_joint(
+    uj: &urdf_rs::Joint,
+    index: usize,
+    has_limit: bool,
+    link_of: &HashMap<&str, usize>,
+) -> Result<Joint, ModelError> {
+    let name = &uj.name;
+    let parent =
+        *link_of
+            .get(uj.parent.link.as_str())
+            .ok_or_else(|| ModelError::MissingParentLink {
+                joint: name.clone(),
+                link: uj.parent.link.clone(),
+            })?;
+    let child =
+        *link_of
+            .get(uj.child.link.as_str())
+            .ok_or_else(|| ModelError::MissingChildLink {
+                joint: name.clone(),
+                link: uj.child.link.clone(),
+            })?;
+    let xyz = uj.origin.xyz.0;
+    let rpy = uj.origin.rpy.0;
+    check_vec("joint", name, "origin xyz", &Vec3::from(xyz))?;
+    check_vec("joint", name, "origin rpy", &Vec3::from(rpy))?;
+    let axis = || -> Result<Vec3, ModelError> {
+        let a = Vec3::from(uj.axis.xyz.0);
+        check_vec("joint", name, "axis xyz", &a)?;
+        let n = a.norm();
+        if n == 0.0 {
+            return Err(ModelError::ZeroAxis {
+                joint: name.clone(),
+            });
+        }
+        Ok(a / n)
+    };
+    let limits = || -> Result<Option<Limits>, ModelError> {
+        if !has_limit {
+            return Ok(None);
+        }
+        let (lower, upper) = (uj.limit.lower, uj.limit.upper);
+        super::build::check_num("joint", name, "limit lower", lower)?;
+        super::build::check_num("joint", name, "limit upper", upper)?;
+        Ok(Some(Limits { lower, upper }))
+    };
+    use urdf_rs::JointType as T;
+    let (kind, limits) = match uj.joint_type {
+        T::Fixed => (JointKind::Fixed, None),
+        T::Revolute => (JointKind::Revolute { axis: axis()? }, limits()?),
+        T::Continuous => (JointKind::Revolute { axis: axis()? }, None),
+        T::Prismatic => (JointKind::Prismatic { axis: axis()? }, limits()?),
+        T::Floating => (JointKind::Floating, None),
+        T::Spherical => (JointKind::Spherical, None),
+        T::Planar => {
+            return Err(ModelError::UnsupportedJoint {
+                joint: name.clone(),
+                joint_type: "planar".into(),
+            })
+        }
+    };
+    Ok(Joint {
+        name: name.clone(),
+        kind,
+        parent,
+        child,
+        origin: SE3::from_xyz_rpy(&xyz, &rpy),
+        post: Mat3::identity(),
+        limits,
+        euler: None,
+        offset: 0,
+        lie_joint: (index, 0),
+    })
+}
+
+/// What the strict XML pass found.
+struct Scan {
+    /// Top-level `<joint>` elements, in document order.
+    joints: Vec<JointScan>,
+    /// Top-level gyroscope and accelerometer `<sensor>` elements, in document order.
+    sensors: Vec<SensorScan>,
+}
+
+struct JointScan {
+    name: String,
+    has_limit: bool,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum SensorType {
+    Gyroscope,
+    Accelerometer,
+}
+
+struct SensorScan {
+    name: String,
+    kind: SensorType,
+    link: Option<String>,
+    xyz: [f64; 3],
+    rpy: [f64; 3],
+    quat_xyzw: Option<[f64; 4]>,
+}
+
+/// Where in the document the scanner is.
+enum Context {
+    Joint,
+    Sensor,
+    /// A sensor of a type that is not read.
+    IgnoredSensor,
+    Other,
+}
+
+/// One pass over the document with quick-xml: reads the sensors and checks every number of
+/// joint and sensor elements.
+fn scan_xml(text: &str) -> Result<Scan, ModelError> {
+    let mut reader = Reader::from_str(text);
+    let mut depth = 0usize;
+    let mut context = Context::Other;
+    let mut scan = Scan {
+        joints: Vec::new(),
+        sensors: Vec::new(),
+    };
+    loop {
+        let event = reader.read_event().map_err(|e| ModelError::Xml {
+            message: format!("at byte {}: {e}", reader.error_position()),
+        })?;
+        match event {
+            Event::Eof => break,
+            Event::Start(e) => {
+                visit(&e, depth, &mut context, &mut scan)?;
+                depth += 1;
+            }
+            Event::Empty(e) => {
+                visit(&e, depth, &mut context, &mut scan)?;
+                if depth == 1 {
+                    context = Context::Other;
+                }
+            }
+            Event::End(_) => {
+                depth = depth.saturating_sub(1);
+                if depth <= 1 {
+                    context = Context::Other;
+                }
+            }
+            _ => {}
+        }
+    }
+    if depth != 0 {
+        return Err(ModelError::Xml {
+            message: "unexpected end of document (unclosed element)".into(),
+        });
+    }
+    Ok(scan)
+}
+
+/// Handles one element at `depth` (0 = `<robot>`).
+fn visit(
+    e: &BytesStart<'_>,
+    depth: usize,
+    context: &mut Context,
+    scan: &mut Scan,
+) -> Result<(), ModelError> {
+    let tag = e.local_name();
+    let tag = tag.as_ref();
+    if depth == 1 {
+        *context = match tag {
+            b"joint" => {
+                let name = attr(e, "name")?.unwrap_or_default();
+                scan.joints.push(JointScan {
+                    name,
+                    has_limit: false,
+                });
+                Context::Joint
+            }
+            b"sensor" => {
+                let name = attr(e, "name")?;
+                let kind = attr(e, "type")?.unwrap_or_default().to_ascii_lowercase();
+                let kind = match kind.as_str() {
+                    "gyroscope" | "gyro" => SensorType::Gyroscope,
+                    "accelerometer" | "accel" => SensorType::Accelerometer,
+                    _ => {
+                        *context = Context::IgnoredSensor;
+                        return Ok(());
+                    }
+                };
+                let name = name.ok_or_else(|| ModelError::InvalidSensor {
+                    sensor: format!("#{}", scan.sensors.len()),
+                    message: "the <sensor> element has no name".into(),
+                })?;
+                scan.sensors.push(SensorScan {
+                    name,
+                    kind,
+                    link: None,
+                    xyz: [0.0; 3],
+                    rpy: [0.0; 3],
+                    quat_xyzw: None,
+                });
+                Context::Sensor
+            }
+            _ => Context::Other,
+        };
+        return Ok(());
+    }
+    if depth != 2 {
+        return Ok(());
+    }
+    match context {
+        Context::Joint => {
+            let Some(j) = scan.joints.last_mut() else {
+                return Ok(());
+            };
+            let name = j.name.clone();
+            match tag {
+                b"origin" => {
+                    numbers::<3>(e, "xyz", "joint", &name, "origin xyz")?;
+                    numbers::<3>(e, "rpy", "joint", &name, "origin rpy")?;
+                    numbers::<4>(e, "quat_xyzw", "joint", &name, "origin quat_xyzw")?;
+                }
+                b"axis" => {
+                    numbers::<3>(e, "xyz", "joint", &name, "axis xyz")?;
+                }
+                b"limit" => {
+                    let lower = numbers::<1>(e, "lower", "joint", &name, "limit lower")?;
+                    let upper = numbers::<1>(e, "upper", "joint", &name, "limit upper")?;
+                    j.has_limit = lower.is_some() || upper.is_some();
+                }
+                _ => {}
+            }
+        }
+        Context::Sensor => {
+            let Some(s) = scan.sensors.last_mut() else {
+                return Ok(());
+            };
+            let name = s.name.clone();
+            match tag {
+                b"parent" => s.link = attr(e, "link")?,
+                b"origin" => {
+                    if let Some(v) = numbers::<3>(e, "xyz", "sensor", &name, "origin xyz")? {
+                        s.xyz = v;
+                    }
+                    if let Some(v) = numbers::<3>(e, "rpy", "sensor", &name, "origin rpy")? {
+                        s.rpy = v;
+                    }
+                    s.quat_xyzw =
+                        numbers::<4>(e, "quat_xyzw", "sensor", &name, "origin quat_xyzw")?;
+                }
+                _ => {}
+            }
+        }
+        Context::IgnoredSensor | Context::Other => {}
+    }
+    Ok(())
+}
+
+/// The unescaped value of attribute `key`, if present.
+fn attr(e: &BytesStart<'_>, key: &str) -> Result<Option<String>, ModelError> {
+    match e.try_get_attribute(key) {
+        Ok(Some(a)) => a
+            .unescape_value()
+            .map(|v| Some(v.into_owned()))
+            .map_err(|err| ModelError::Xml {
+                message: format!("attribute '{key}': {err}"),
+            }),
+        Ok(None) => Ok(None),
+        Err(err) => Err(ModelError::Xml {
+            message: format!("attribute '{key}': {err}"),
+        }),
+    }
+}
+
+/// Attribute `key` read as exactly `N` finite numbers separated by whitespace.
+fn numbers<const N: usize>(
+    e: &BytesStart<'_>,
+    key: &str,
+    what: &'static str,
+    name: &str,
+    field: &str,
+) -> Result<Option<[f64; N]>, ModelError> {
+    let Some(text) = attr(e, key)? else {
+        return Ok(None);
+    };
+    let bad = || ModelError::BadNumber {
+        what,
+        name: name.to_string(),
+        field: field.to_string(),
+        value: text.clone(),
+    };
+    let mut out = [0.0; N];
+    let mut count = 0;
+    for token in text.split_whitespace() {
+        let x: f64 = token.parse().map_err(|_| bad())?;
+        if count < N {
+            out[count] = x;
+        }
+        count += 1;
+    }
+    if count != N {
+        return Err(bad());
+    }
+    if out.iter().any(|x| !x.is_finite()) {
+        return Err(ModelError::NonFinite {
+            what,
+            name: name.to_string(),
+            field: field.to_string(),
+        });
+    }
+    Ok(Some(out))
+}
+
+/// The sensor name without its `_gyro` / `_accelerometer` suffix.
+fn strip_sensor_suffix(name: &str) -> &str {
+    for suffix in ["_gyroscope", "_gyro", "_accelerometer", "_accel", "_acc"] {
+        if let Some(p) = name.strip_suffix(suffix) {
+            if !p.is_empty() {
+                return p;
+            }
+        }
+    }
+    name
+}
+
+/// Pairs gyroscopes with accelerometers (same link, same origin) into IMUs.
+fn pair_sensors(
+    sensors: &[SensorScan],
+    link_of: &HashMap<&str, usize>,
+) -> Result<Vec<Imu>, ModelError> {
+    let mut links = Vec::with_capacity(sensors.len());
+    for s in sensors {
+        let link_name = s.link.as_deref().ok_or_else(|| ModelError::InvalidSensor {
+            sensor: s.name.clone(),
+            message: "no <parent link=\"...\"/>".into(),
+        })?;
+        let link = *link_of
+            .get(link_name)
+            .ok_or_else(|| ModelError::UnknownSensorLink {
+                what: "sensor",
+                sensor: s.name.clone(),
+                link: link_name.to_string(),
+            })?;
+        if s.quat_xyzw.is_some() && s.rpy != [0.0; 3] {
+            return Err(ModelError::InvalidSensor {
+                sensor: s.name.clone(),
+                message: "origin has both rpy and quat_xyzw".into(),
+            });
+        }
+        links.push(link);
+    }
+    let same_place = |a: &SensorScan, b: &SensorScan| {
+        let close = |x: &[f64], y: &[f64]| x.iter().zip(y).all(|(p, q)| (p - q).abs() <= 1e-12);
+        close(&a.xyz, &b.xyz)
+            && close(&a.rpy, &b.rpy)
+            && match (a.quat_xyzw, b.quat_xyzw) {
+                (None, None) => true,
+                (Some(p), Some(q)) => close(&p, &q),
+                _ => false,
+            }
+    };
+    let mut used = vec![false; sensors.len()];
+    let mut imus = Vec::new();
+    for i in 0..sensors.len() {
+        if used[i] {
+            continue;
+        }
+        used[i] = true;
+        let s = &sensors[i];
+        let stem = strip_sensor_suffix(&s.name);
+        let candidates: Vec<usize> = (i + 1..sensors.len())
+            .filter(|&k| {
+                !used[k]
+                    && sensors[k].kind != s.kind
+                    && links[k] == links[i]
+                    && same_place(s, &sensors[k])
+            })
+            .collect();
+        let partner = candidates
+            .iter()
+            .copied()
+            .find(|&k| strip_sensor_suffix(&sensors[k].name) == stem)
+            .or(candidates.first().copied());
+        let name = match partner {
+            Some(k) => {
+                used[k] = true;
+                let other = strip_sensor_suffix(&sensors[k].name);
+                if other == stem {
+                    stem.to_string()
+                } else {
+                    common_prefix_name(&[&s.name, &sensors[k].name])
+                        .unwrap_or_else(|| s.name.clone())
+                }
+            }
+            None => s.name.clone(),
+        };
+        let rot = match s.quat_xyzw {
+            Some([x, y, z, w]) => {
+                let n = (x * x + y * y + z * z + w * w).sqrt();
+                if n == 0.0 {
+                    return Err(ModelError::InvalidSensor {
+                        sensor: s.name.clone(),
+                        message: "zero quaternion".into(),
+                    });
+                }
+                SO3::from_quaternion_wxyz(&[w / n, x / n, y / n, z / n])
+            }
+            None => SO3::from_rpy(s.rpy[0], s.rpy[1], s.rpy[2]),
+        };
+        imus.push(Imu {
+            name,
+            link: links[i],
+            link_T_sensor: SE3::new(rot, Vec3::from(s.xyz)),
+        });
+    }
+    Ok(imus)
+}
+
+/// Adds the virtual root `world` and the floating joint `world_to_<root>`.
+fn add_floating_base(m: Model) -> Result<Model, ModelError> {
+    let root = m.links[0].name.clone();
+    let world = m.links.len();
+    let mut links = m.links;
+    links.push(Link {
+        name: "world".into(),
+        parent_joint: None,
+    });
+    let mut joints = Vec::with_capacity(m.joints.len() + 1);
+    joints.push(Joint {
+        name: format!("world_to_{root}"),
+        kind: JointKind::Floating,
+        parent: world,
+        child: 0,
+        origin: SE3::identity(),
+        post: Mat3::identity(),
+        limits: None,
+        euler: None,
+        offset: 0,
+        lie_joint: (0, 0),
+    });
+    joints.extend(m.joints);
+    build(Parts {
+        name: m.name,
+        links,
+        joints,
+        markers: m.markers,
+        imus: m.imus,
+        representation: Representation::Lie,
+        lie_names: None,
+        fused_links: m.fused_links,
+    })
+}
+
+/// A chain of joints to replace by one spherical (3) or floating (6) joint.
+pub(crate) struct FuseGroup {
+    /// Joint indices, parent first; each joint's child is the next joint's parent.
+    pub joints: Vec<usize>,
+    pub name: String,
+    pub spec: Option<EulerSpec>,
+}
+
+/// Finds the revolute triples (and a 3P3R chain at the root) and fuses them.
+fn fuse_urdf(m: Model) -> Result<Model, ModelError> {
+    let nl = m.links.len();
+    let mut n_children = vec![0usize; nl];
+    let mut only_child = vec![usize::MAX; nl];
+    for (i, j) in m.joints.iter().enumerate() {
+        n_children[j.parent] += 1;
+        only_child[j.parent] = i;
+    }
+    let mut has_sensor = vec![false; nl];
+    for l in m
+        .markers
+        .iter()
+        .map(|s| s.link)
+        .chain(m.imus.iter().map(|s| s.link))
+    {
+        has_sensor[l] = true;
+    }
+    // The chain of `len` joints starting at `start`, if every intermediate link has exactly one
+    // child joint and no sensor.
+    let chain = |start: usize, len: usize| -> Option<Vec<usize>> {
+        let mut c = vec![start];
+        while c.len() < len {
+            let link = m.joints[*c.last()?].child;
+            if n_children[link] != 1 || has_sensor[link] {
+                return None;
+            }
+            c.push(only_child[link]);
+        }
+        Some(c)
+    };
+    let is_rev = |j: usize| matches!(m.joints[j].kind, JointKind::Revolute { .. });
+    let is_pri = |j: usize| matches!(m.joints[j].kind, JointKind::Prismatic { .. });
+    let fusable = |c: &[usize]| -> Option<Vec<Vec3>> {
+        if c[1..]
+            .iter()
+            .any(|&j| m.joints[j].origin.t.norm() > ZERO_TRANSLATION)
+        {
+            return None;
+        }
+        let parts: Vec<&Joint> = c.iter().map(|&j| &m.joints[j]).collect();
+        let (axes, _) = fold_chain(&parts);
+        let n = axes.len();
+        let ok = orthogonal(&axes[n - 3..]) && (n == 3 || orthogonal(&axes[..3]));
+        ok.then_some(axes)
+    };
+
+    let mut used = vec![false; m.joints.len()];
+    let mut found: Vec<(Vec<usize>, Vec<Vec3>)> = Vec::new();
+    for start in 0..m.joints.len() {
+        if m.joints[start].parent != 0 {
+            continue;
+        }
+        let Some(c) = chain(start, 6) else { continue };
+        let kinds = c[..3].iter().all(|&j| is_pri(j)) && c[3..].iter().all(|&j| is_rev(j));
+        if !kinds {
+            continue;
+        }
+        if let Some(axes) = fusable(&c) {
+            c.iter().for_each(|&j| used[j] = true);
+            found.push((c, axes));
+            break;
+        }
+    }
+    for start in 0..m.joints.len() {
+        if used[start] || !is_rev(start) {
+            continue;
+        }
+        let Some(c) = chain(start, 3) else { continue };
+        if c.iter().any(|&j| used[j] || !is_rev(j)) {
+            continue;
+        }
+        if let Some(axes) = fusable(&c) {
+            c.iter().for_each(|&j| used[j] = true);
+            found.push((c, axes));
+        }
+    }
+    if found.is_empty() {
+        return Ok(m);
+    }
+
+    let mut taken: HashSet<String> = m
+        .joints
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| !used[*i])
+        .map(|(_, j)| j.name.clone())
+        .collect();
+    let mut groups = Vec::with_capacity(found.len());
+    let mut fused_links = m.fused_links.clone();
+    for (c, axes) in found {
+        let names: Vec<&str> = c.iter().map(|&j| m.joints[j].name.as_str()).collect();
+        let base = common_prefix_name(&names)
+            .filter(|n| !taken.contains(n))
+            .unwrap_or_else(|| names[0].to_string());
+        let name = unique_name(&base, &taken);
+        taken.insert(name.clone());
+        for &j in &c[..c.len() - 1] {
+            fused_links.push(FusedLink {
+                link: m.links[m.joints[j].child].name.clone(),
+                joint: name.clone(),
+            });
+        }
+        let spec = EulerSpec {
+            axes,
+            names: names.iter().map(|n| n.to_string()).collect(),
+            limits: c.iter().map(|&j| m.joints[j].limits).collect(),
+        };
+        groups.push(FuseGroup {
+            joints: c,
+            name,
+            spec: Some(spec),
+        });
+    }
+    fuse_groups(&m, &groups, fused_links)
+}
+
+/// Replaces each group's chain by one spherical or floating joint (origin of the first,
+/// folded `post`), dropping the intermediate links, and builds the Lie model.
+pub(crate) fn fuse_groups(
+    m: &Model,
+    groups: &[FuseGroup],
+    fused_links: Vec<FusedLink>,
+) -> Result<Model, ModelError> {
+    let nl = m.links.len();
+    let nj = m.joints.len();
+    let mut removed = vec![false; nl];
+    let mut group_of_first = vec![None; nj];
+    let mut inner = vec![false; nj];
+    for (g, grp) in groups.iter().enumerate() {
+        let Some(&first) = grp.joints.first() else {
+            continue;
+        };
+        group_of_first[first] = Some(g);
+        for &j in &grp.joints[1..] {
+            inner[j] = true;
+        }
+        for &j in &grp.joints[..grp.joints.len() - 1] {
+            removed[m.joints[j].child] = true;
+        }
+    }
+    let mut new_link = vec![usize::MAX; nl];
+    let mut links = Vec::with_capacity(nl);
+    for (i, l) in m.links.iter().enumerate() {
+        if !removed[i] {
+            new_link[i] = links.len();
+            links.push(Link {
+                name: l.name.clone(),
+                parent_joint: None,
+            });
+        }
+    }
+    let mut joints = Vec::with_capacity(nj);
+    for (i, j) in m.joints.iter().enumerate() {
+        if inner[i] {
+            continue;
+        }
+        let Some(g) = group_of_first[i] else {
+            let mut j = j.clone();
+            j.parent = new_link[j.parent];
+            j.child = new_link[j.child];
+            joints.push(j);
+            continue;
+        };
+        let grp = &groups[g];
+        let parts: Vec<&Joint> = grp.joints.iter().map(|&k| &m.joints[k]).collect();
+        let (_, post) = fold_chain(&parts);
+        let last = parts[parts.len() - 1];
+        joints.push(Joint {
+            name: grp.name.clone(),
+            kind: if parts.len() == 6 {
+                JointKind::Floating
+            } else {
+                JointKind::Spherical
+            },
+            parent: new_link[j.parent],
+            child: new_link[last.child],
+            origin: j.origin,
+            post,
+            limits: None,
+            euler: grp.spec.clone(),
+            offset: 0,
+            lie_joint: (0, 0),
+        });
+    }
+    let sensor_link = |what: &'static str, name: &str, l: usize| -> Result<usize, ModelError> {
+        if removed[l] {
+            let joint = groups
+                .iter()
+                .find(|g| g.joints.iter().any(|&k| m.joints[k].child == l))
+                .map(|g| g.name.clone())
+                .unwrap_or_default();
+            return Err(ModelError::SensorOnRemovedLink {
+                what,
+                sensor: name.to_string(),
+                link: m.links[l].name.clone(),
+                joint,
+            });
+        }
+        Ok(new_link[l])
+    };
+    let mut markers = Vec::with_capacity(m.markers.len());
+    for s in &m.markers {
+        markers.push(Marker {
+            link: sensor_link("marker", &s.name, s.link)?,
+            ..s.clone()
+        });
+    }
+    let mut imus = Vec::with_capacity(m.imus.len());
+    for s in &m.imus {
+        imus.push(Imu {
+            link: sensor_link("IMU", &s.name, s.link)?,
+            ..s.clone()
+        });
+    }
+    build(Parts {
+        name: m.name.clone(),
+        links,
+        joints,
+        markers,
+        imus,
+        representation: Representation::Lie,
+        lie_names: None,
+        fused_links,
+    })
+}

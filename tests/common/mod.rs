@@ -1,0 +1,102 @@
+//! Shared helpers of the integration tests: small models, noise, rotations.
+#![allow(dead_code)]
+
+use std::sync::Arc;
+
+use lgekf::filter::{Filter, FilterConfig};
+use lgekf::lie::{Element, Mat3, Vec3, SO3};
+use lgekf::model::{Model, SensorLayout, UrdfOptions};
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+
+/// Path of a file in ../shared/data.
+pub fn data_path(rel: &str) -> String {
+    format!("{}/../shared/data/{rel}", env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A model from URDF text and a JSON sensor layout, with fusion on.
+pub fn model_from(urdf: &str, layout_json: &str) -> Model {
+    let model = Model::from_urdf_str(urdf, &UrdfOptions::default()).expect("urdf");
+    let layout = SensorLayout::from_json_str(layout_json).expect("layout");
+    model.with_layout(&layout).expect("layout applies")
+}
+
+/// One spherical joint with two markers (the gimbal-lock scenario of DESIGN §5.1).
+pub fn gimbal_model() -> Model {
+    let urdf = r#"<robot name="gimbal">
+      <link name="base"/><link name="body"/>
+      <joint name="ball" type="spherical"><origin xyz="0 0 0" rpy="0 0 0"/>
+        <parent link="base"/><child link="body"/></joint>
+    </robot>"#;
+    let layout = r#"{"markers": [
+        {"name": "m1", "link": "body", "position": [0.3, 0.0, 0.1]},
+        {"name": "m2", "link": "body", "position": [0.0, 0.2, 0.25]}]}"#;
+    model_from(urdf, layout)
+}
+
+/// Three SO(3) joints stacked upright, links 0.5 m (the observability scenario, DESIGN §5.2).
+/// `second_on_axis` moves the link-2 marker onto the joint 2–3 axis.
+pub fn chain3_model(second_on_axis: bool) -> Model {
+    let urdf = r#"<robot name="chain3">
+      <link name="base"/><link name="l1"/><link name="l2"/><link name="l3"/>
+      <joint name="j1" type="spherical"><origin xyz="0 0 0"/><parent link="base"/><child link="l1"/></joint>
+      <joint name="j2" type="spherical"><origin xyz="0 0 0.5"/><parent link="l1"/><child link="l2"/></joint>
+      <joint name="j3" type="spherical"><origin xyz="0 0 0.5"/><parent link="l2"/><child link="l3"/></joint>
+    </robot>"#;
+    let m2 = if second_on_axis { "[0.0, 0.0, 0.25]" } else { "[0.1, 0.0, 0.25]" };
+    let layout = format!(
+        r#"{{"markers": [
+        {{"name": "m1", "link": "l1", "position": [0.1, 0.0, 0.3]}},
+        {{"name": "m2", "link": "l2", "position": {m2}}},
+        {{"name": "m3", "link": "l3", "position": [0.1, 0.0, 0.2]}},
+        {{"name": "m4", "link": "l3", "position": [-0.1, 0.0, 0.2]}}]}}"#
+    );
+    model_from(urdf, &layout)
+}
+
+/// Seeded random generator.
+pub fn rng(seed: u64) -> StdRng {
+    StdRng::seed_from_u64(seed)
+}
+
+/// Adds N(0, σ²) to every finite value.
+pub fn add_noise(values: &mut [f64], sigma: f64, rng: &mut StdRng) {
+    if sigma > 0.0 {
+        let normal = Normal::new(0.0, sigma).unwrap();
+        for v in values.iter_mut().filter(|v| v.is_finite()) {
+            *v += normal.sample(rng);
+        }
+    }
+}
+
+/// Rotation about a world axis.
+pub fn rot(axis: [f64; 3], angle: f64) -> Mat3 {
+    *SO3::from_axis_angle(&Vec3::from(axis), angle).matrix()
+}
+
+/// Quintic 0 → 1 over τ ∈ [0, 1] with zero end velocity and acceleration.
+pub fn quintic(tau: f64) -> f64 {
+    let t = tau.clamp(0.0, 1.0);
+    t * t * t * (10.0 - 15.0 * t + 6.0 * t * t)
+}
+
+/// Marker world positions of `model` at configuration `q`.
+pub fn markers_at(model: &Model, q: &[Element]) -> Vec<f64> {
+    let mut data = lgekf::kinematics::Data::new(model);
+    lgekf::kinematics::forward_kinematics(model, &mut data, q);
+    lgekf::kinematics::marker_positions(model, &mut data);
+    data.marker_world.iter().flat_map(|p| [p.x, p.y, p.z]).collect()
+}
+
+/// A filter over a shared model.
+pub fn filter(model: &Arc<Model>, config: FilterConfig) -> Filter {
+    Filter::new(model.clone(), config).expect("filter")
+}
+
+/// Joint rotations of the Lie form from a filter.
+pub fn rotations(f: &Filter) -> Vec<Mat3> {
+    let mut out = vec![Mat3::identity(); f.model().lie_joint_names.len()];
+    f.joint_rotations(&mut out).unwrap();
+    out
+}
