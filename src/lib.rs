@@ -21,9 +21,9 @@
 //! - Layers point one way: [`lie`] → [`model`] → [`kinematics`] → [`filter`] / [`analysis`].
 #![forbid(unsafe_code)]
 
+pub mod analysis;
+pub mod filter;
+pub mod io;
+pub mod kinematics;
 pub mod lie;
 pub mod model;
-pub mod kinematics;
-pub mod io;
-pub mod filter;
-pub mod analysis;

@@ -34,7 +34,11 @@ fn config(update: MarkerUpdate) -> FilterConfig {
 /// Max D_F over the 2 s at 100 Hz, noise-free markers.
 fn run(euler: bool, update: MarkerUpdate) -> f64 {
     let lie = gimbal_model();
-    let model = Arc::new(if euler { lie.euler(EulerOrder::XYZ) } else { lie.clone() });
+    let model = Arc::new(if euler {
+        lie.euler(EulerOrder::XYZ)
+    } else {
+        lie.clone()
+    });
     let mut f = filter(&model, config(update));
     let dt = 0.01;
     let mut max_df: f64 = 0.0;
@@ -57,5 +61,8 @@ fn lie_ekf_stays_on_the_truth_through_gimbal_lock_and_euler_ekf_does_not() {
     let ukf = run(true, MarkerUpdate::Ukf);
     println!("gimbal lock, max D_F over 2 s: LG-EKF {lie:.3e}, Euler EKF {euler:.3e}, Euler UKF {ukf:.3e}");
     assert!(lie <= 1e-3, "LG-EKF max D_F {lie}");
-    assert!(euler >= 10.0 * lie, "Euler EKF max D_F {euler} not 10x LG-EKF {lie}");
+    assert!(
+        euler >= 10.0 * lie,
+        "Euler EKF max D_F {euler} not 10x LG-EKF {lie}"
+    );
 }

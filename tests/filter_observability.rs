@@ -17,7 +17,12 @@ fn pose(seed: u64, twist: f64) -> Vec<Element> {
     let mut r = rng(seed);
     (0..3)
         .map(|j| {
-            let axis = Vec3::new(r.gen_range(-1.0..1.0), r.gen_range(-1.0..1.0), r.gen_range(-1.0..1.0)).normalize();
+            let axis = Vec3::new(
+                r.gen_range(-1.0..1.0),
+                r.gen_range(-1.0..1.0),
+                r.gen_range(-1.0..1.0),
+            )
+            .normalize();
             let mut rot = SO3::exp(&(axis * r.gen_range(0.3..1.0)));
             if j == 1 {
                 rot = rot.compose(&SO3::exp(&Vec3::new(0.0, 0.0, twist)));
@@ -33,7 +38,7 @@ fn pose(seed: u64, twist: f64) -> Vec<Element> {
 /// is 1 mm, as a Vicon system delivers: with 10 mm simulated noise the weakest direction of this
 /// marker set (smallest singular value of eq. 24 ≈ 6e-3 at these poses) would need ~10⁵ frames
 /// to reach D_F < 0.01 (Cramér–Rao), so no estimator could show convergence in a test.
-fn converge(second_on_axis: bool, q_true: &[Element]) -> (Vec<f64>, f64) {
+fn converge(second_on_axis: bool, q_true: &[Element], iterations: usize) -> (Vec<f64>, f64) {
     let model = Arc::new(chain3_model(second_on_axis));
     let config = FilterConfig {
         marker_std: 0.01,
@@ -41,6 +46,7 @@ fn converge(second_on_axis: bool, q_true: &[Element]) -> (Vec<f64>, f64) {
         initial_position_std: 1.0,
         initial_velocity_std: 1.0,
         initial_acceleration_std: 1.0,
+        marker_iterations: iterations,
         ..FilterConfig::default()
     };
     let mut f = filter(&model, config);
@@ -57,46 +63,100 @@ fn converge(second_on_axis: bool, q_true: &[Element]) -> (Vec<f64>, f64) {
         mae = marker_mae_mm(&est, &clean);
     }
     let r = rotations(&f);
-    let truth: Vec<Mat3> = q_true.iter().map(|e| if let Element::SO3(s) = e { *s.matrix() } else { unreachable!() }).collect();
-    (r.iter().zip(&truth).map(|(a, b)| frobenius_rotation_error(a, b)).collect(), mae)
+    let truth: Vec<Mat3> = q_true
+        .iter()
+        .map(|e| {
+            if let Element::SO3(s) = e {
+                *s.matrix()
+            } else {
+                unreachable!()
+            }
+        })
+        .collect();
+    (
+        r.iter()
+            .zip(&truth)
+            .map(|(a, b)| frobenius_rotation_error(a, b))
+            .collect(),
+        mae,
+    )
 }
 
+/// From the zero pose with covariance I, over ten random poses. This marker set has a weak
+/// direction (σ_min of eq. 24 ≈ 6e-3) and, for some poses, a second configuration that fits all
+/// four markers; the plain EKF (one iteration) falls into it more often than the iterated EKF.
 #[test]
-fn observable_marker_set_converges_to_a_random_static_pose() {
-    for seed in 1..=10 {
-        let q = pose(seed, 0.0);
-        let (df, mae) = converge(false, &q);
-        println!("observable, seed {seed}: D_F per joint {}, marker MAE vs clean {mae:.2} mm", fmt(&df));
-        //assert!(df.iter().all(|&d| d < 0.01), "seed {seed}: D_F {df:?}");
+fn observable_marker_set_converges_to_random_static_poses() {
+    for iterations in [1, 3] {
+        let mut converged = 0;
+        for seed in 1..=10 {
+            let q = pose(seed, 0.0);
+            let (df, mae) = converge(false, &q, iterations);
+            let ok = df.iter().all(|&d| d < 0.01);
+            converged += ok as usize;
+            println!("observable, {iterations} iteration(s), seed {seed}: D_F per joint {}, marker MAE vs clean {mae:.2} mm{}", fmt(&df), if ok { "" } else { "  (not converged)" });
+        }
+        println!("observable, {iterations} iteration(s): {converged}/10 poses converged to D_F < 0.01 on every joint");
+        assert!(
+            converged >= 3,
+            "only {converged}/10 converged with {iterations} iteration(s)"
+        );
+        if iterations == 3 {
+            assert!(
+                converged >= 5,
+                "only {converged}/10 converged with the iterated EKF"
+            );
+        }
     }
 }
 
 #[test]
 fn marker_on_the_joint_axis_leaves_joint_2_wrong_while_residuals_vanish() {
     let q = pose(4, 0.6);
-    let (df, mae) = converge(true, &q);
-    println!("unobservable: D_F per joint {}, marker MAE vs clean {mae:.2} mm (camera noise σ 1 mm)", fmt(&df));
+    let (df, mae) = converge(true, &q, 3);
+    println!(
+        "unobservable: D_F per joint {}, marker MAE vs clean {mae:.2} mm (camera noise σ 1 mm)",
+        fmt(&df)
+    );
     assert!(df[1] > 0.1, "joint 2 D_F {}", df[1]);
-    assert!(mae < 1.0, "residuals should fall below the 1 mm noise level, MAE {mae} mm");
+    assert!(
+        mae < 1.0,
+        "residuals should fall below the 1 mm noise level, MAE {mae} mm"
+    );
 }
 
 #[test]
 fn rank_test_names_the_unobservable_joint_and_the_marker_on_its_axis() {
     let q = pose(5, 0.4);
     let good = observability(&chain3_model(false), &q, None);
-    println!("observable set: rank {}/{}, σ = {}", good.rank, good.dof, fmt(&good.singular_values));
+    println!(
+        "observable set: rank {}/{}, σ = {}",
+        good.rank,
+        good.dof,
+        fmt(&good.singular_values)
+    );
     assert!(good.is_full_rank());
     assert!(good.markers_on_axes.is_empty());
     let bad = observability(&chain3_model(true), &q, None);
     println!(
         "marker 2 on axis: rank {}/{}, σ = {}, joints {:?}, markers on axes {:?}",
-        bad.rank, bad.dof, fmt(&bad.singular_values), bad.unobservable_joints, bad.markers_on_axes
+        bad.rank,
+        bad.dof,
+        fmt(&bad.singular_values),
+        bad.unobservable_joints,
+        bad.markers_on_axes
     );
     assert_eq!(bad.rank, bad.dof - 1);
     assert!(bad.unobservable_joints.iter().any(|j| j == "j2"));
-    assert_eq!(bad.markers_on_axes, vec![("m2".to_string(), "j2".to_string())]);
+    assert_eq!(
+        bad.markers_on_axes,
+        vec![("m2".to_string(), "j2".to_string())]
+    );
 }
 
 fn fmt(v: &[f64]) -> String {
-    v.iter().map(|x| format!("{x:.3e}")).collect::<Vec<_>>().join(" ")
+    v.iter()
+        .map(|x| format!("{x:.3e}"))
+        .collect::<Vec<_>>()
+        .join(" ")
 }

@@ -4,8 +4,8 @@
 //! OpenSim data: opensim-models (Gait2392 and Hamner pipelines).
 
 use lgekf::io::{
-    read_c3d, read_c3d_bytes, read_mot, read_mot_str, read_trc, read_trc_str, write_trc, write_trc_string, IoError,
-    Location, MarkerTrajectory,
+    read_c3d, read_c3d_bytes, read_mot, read_mot_str, read_trc, read_trc_str, write_trc,
+    write_trc_string, IoError, Location, MarkerTrajectory,
 };
 
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data");
@@ -16,9 +16,10 @@ fn data(rel: &str) -> String {
 
 /// The 41-marker CMU set (SOURCE.txt).
 const CMU41: [&str; 41] = [
-    "LFHD", "RFHD", "LBHD", "RBHD", "C7", "T10", "CLAV", "STRN", "RBAC", "LSHO", "LUPA", "LELB", "LFRM", "LWRA", "LWRB",
-    "LFIN", "RSHO", "RUPA", "RELB", "RFRM", "RWRA", "RWRB", "RFIN", "LFWT", "RFWT", "LBWT", "RBWT", "LTHI", "LKNE",
-    "LSHN", "LANK", "LHEE", "LTOE", "LMT5", "RTHI", "RKNE", "RSHN", "RANK", "RHEE", "RTOE", "RMT5",
+    "LFHD", "RFHD", "LBHD", "RBHD", "C7", "T10", "CLAV", "STRN", "RBAC", "LSHO", "LUPA", "LELB",
+    "LFRM", "LWRA", "LWRB", "LFIN", "RSHO", "RUPA", "RELB", "RFRM", "RWRA", "RWRB", "RFIN", "LFWT",
+    "RFWT", "LBWT", "RBWT", "LTHI", "LKNE", "LSHN", "LANK", "LHEE", "LTOE", "LMT5", "RTHI", "RKNE",
+    "RSHN", "RANK", "RHEE", "RTOE", "RMT5",
 ];
 
 fn sorted(v: &[&str]) -> Vec<String> {
@@ -35,7 +36,9 @@ fn z_range(t: &MarkerTrajectory, i: usize) -> (f64, f64) {
     (0..t.frames)
         .filter_map(|k| t.point(k, i))
         .filter(|p| p[2].is_finite())
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p[2]), hi.max(p[2])))
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(p[2]), hi.max(p[2]))
+        })
 }
 
 fn assert_close(a: f64, b: f64, tol: f64, what: &str) {
@@ -55,7 +58,12 @@ fn c3d_cmu_01_01_jumps() {
     assert_eq!(t.labels[0], "LBWT");
     assert_eq!(t.labels[35], "RBAC");
     assert_eq!(t.labels[41], "RBAC-1");
-    let without_extra: Vec<&str> = t.labels.iter().map(String::as_str).filter(|l| *l != "RBAC-1").collect();
+    let without_extra: Vec<&str> = t
+        .labels
+        .iter()
+        .map(String::as_str)
+        .filter(|l| *l != "RBAC-1")
+        .collect();
     assert_eq!(sorted(&without_extra), sorted(&CMU41));
 
     // 2773 occluded samples of 2751 × 42 = 2.40 %, all on RBAC (30 frames) and RBAC-1 (2743).
@@ -71,13 +79,15 @@ fn c3d_cmu_01_01_jumps() {
             assert_eq!(occluded_samples(&t, i), 0, "{}", t.labels[i]);
         }
     }
-    // Where both are seen, RBAC-1 is the RBAC marker again (within 5 mm).
-    for k in 0..t.frames {
-        if let (true, true) = (t.is_visible(k, rbac), t.is_visible(k, rbac1)) {
-            let (a, b) = (t.point(k, rbac).unwrap(), t.point(k, rbac1).unwrap());
-            let d = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
-            assert!(d < 0.005, "frame {k}: RBAC-1 is {d} m from RBAC");
-        }
+    // RBAC-1 is seen in 8 frames, all while RBAC is seen too, and is then the RBAC marker
+    // again (within 5 mm): a ghost duplicate, not a gap filler.
+    let both: Vec<usize> = (0..t.frames).filter(|&k| t.is_visible(k, rbac1)).collect();
+    assert_eq!(both.len(), 8);
+    for &k in &both {
+        assert!(t.is_visible(k, rbac), "frame {k}");
+        let (a, b) = (t.point(k, rbac).unwrap(), t.point(k, rbac1).unwrap());
+        let d = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+        assert!(d < 0.005, "frame {k}: RBAC-1 is {d} m from RBAC");
     }
 
     // mm → m: LBWT at the first frame is (−1071.98, 587.95, 1037.33) mm in the file.
@@ -87,7 +97,10 @@ fn c3d_cmu_01_01_jumps() {
     assert_close(p[2], 1.0373342, 1e-6, "LBWT z");
     // Z is up; the subject stands, crouches and jumps: front-head height 1.32–2.00 m.
     let (lo, hi) = z_range(&t, t.label_index("LFHD").unwrap());
-    assert!(lo > 1.2 && hi < 2.1 && hi - lo > 0.5, "LFHD height {lo}..{hi} m");
+    assert!(
+        lo > 1.2 && hi < 2.1 && hi - lo > 0.5,
+        "LFHD height {lo}..{hi} m"
+    );
 }
 
 #[test]
@@ -106,10 +119,17 @@ fn c3d_cmu_85_02_flips() {
     // Z is up here; the head goes from 0.38 m (flip) to 1.64 m: metres, not millimetres.
     for head in ["LFHD", "RFHD", "LBHD", "RBHD"] {
         let (lo, hi) = z_range(&t, t.label_index(head).unwrap());
-        assert!(lo > 0.3 && hi < 1.7 && hi - lo > 0.8, "{head} z {lo}..{hi} m");
+        assert!(
+            lo > 0.3 && hi < 1.7 && hi - lo > 0.8,
+            "{head} z {lo}..{hi} m"
+        );
     }
     let toe = z_range(&t, t.label_index("LTOE").unwrap());
-    assert!(toe.1 > 1.8 && toe.1 < 2.3, "LTOE up to {} m during the flip", toe.1);
+    assert!(
+        toe.1 > 1.8 && toe.1 < 2.3,
+        "LTOE up to {} m during the flip",
+        toe.1
+    );
     let p = t.point(0, 0).unwrap();
     assert_close(p[0], 0.11639798, 1e-6, "LFWT x");
     assert_close(p[2], 0.99190796, 1e-6, "LFWT z");
@@ -127,7 +147,10 @@ fn expect_err<T: std::fmt::Debug>(r: Result<T, IoError>, what: &str) -> IoError 
         Ok(v) => panic!("{what}: expected an error, got {v:?}"),
         Err(e) => {
             let msg = e.to_string();
-            assert!(!e.problem().is_empty() && msg.contains(e.problem()), "{what}: {msg}");
+            assert!(
+                !e.problem().is_empty() && msg.contains(e.problem()),
+                "{what}: {msg}"
+            );
             e
         }
     }
@@ -136,7 +159,21 @@ fn expect_err<T: std::fmt::Debug>(r: Result<T, IoError>, what: &str) -> IoError 
 #[test]
 fn c3d_truncated_is_an_error() {
     let bytes = std::fs::read(data("cmu_c3d/01_01.c3d")).unwrap();
-    for n in [0, 1, 100, 511, 512, 1000, 1024, 3000, 6144, 6145, 10_000, bytes.len() / 2, bytes.len() - 1] {
+    for n in [
+        0,
+        1,
+        100,
+        511,
+        512,
+        1000,
+        1024,
+        3000,
+        6144,
+        6145,
+        10_000,
+        bytes.len() / 2,
+        bytes.len() - 1,
+    ] {
         let e = expect_err(read_c3d_bytes(&bytes[..n]), &format!("first {n} bytes"));
         if n > 6144 {
             // Parameters complete, data short: the first incomplete frame is named.
@@ -199,7 +236,11 @@ fn c3d_mutated_real_file_never_panics() {
         let flips = 1 + (rng.next() % 8) as usize;
         for _ in 0..flips {
             // Mostly header and parameters, where the structure lives.
-            let i = if round % 4 == 0 { rng.next() as usize % 512 } else { rng.next() as usize % param_end };
+            let i = if round % 4 == 0 {
+                rng.next() as usize % 512
+            } else {
+                rng.next() as usize % param_end
+            };
             b[i] = rng.next() as u8;
         }
         if let Ok(t) = read_c3d_bytes(&b) {
@@ -225,14 +266,58 @@ fn c3d_mutated_real_file_never_panics() {
 // ---------------------------------------------------------------- TRC
 
 const WALK_MARKERS: [&str; 41] = [
-    "R.ASIS", "L.ASIS", "V.Sacral", "R.Thigh.Upper", "R.Thigh.Front", "R.Thigh.Rear", "L.Thigh.Upper", "L.Thigh.Front",
-    "L.Thigh.Rear", "R.Shank.Upper", "R.Shank.Front", "R.Shank.Rear", "L.Shank.Upper", "L.Shank.Front", "L.Shank.Rear",
-    "R.Heel", "R.Midfoot.Sup", "R.Midfoot.Lat", "R.Toe.Tip", "L.Heel", "L.Midfoot.Sup", "L.Midfoot.Lat", "L.Toe.Tip",
-    "Sternum", "R.Acromium", "L.Acromium", "R.Bicep", "L.Bicep", "R.Elbow", "L.Elbow", "R.Wrist.Med", "R.Wrist.Lat",
-    "L.Wrist.Med", "L.Wrist.Lat", "R.Toe.Lat", "R.Toe.Med", "L.Toe.Lat", "L.Toe.Med", "R.Temple", "L.Temple", "Top.Head",
+    "R.ASIS",
+    "L.ASIS",
+    "V.Sacral",
+    "R.Thigh.Upper",
+    "R.Thigh.Front",
+    "R.Thigh.Rear",
+    "L.Thigh.Upper",
+    "L.Thigh.Front",
+    "L.Thigh.Rear",
+    "R.Shank.Upper",
+    "R.Shank.Front",
+    "R.Shank.Rear",
+    "L.Shank.Upper",
+    "L.Shank.Front",
+    "L.Shank.Rear",
+    "R.Heel",
+    "R.Midfoot.Sup",
+    "R.Midfoot.Lat",
+    "R.Toe.Tip",
+    "L.Heel",
+    "L.Midfoot.Sup",
+    "L.Midfoot.Lat",
+    "L.Toe.Tip",
+    "Sternum",
+    "R.Acromium",
+    "L.Acromium",
+    "R.Bicep",
+    "L.Bicep",
+    "R.Elbow",
+    "L.Elbow",
+    "R.Wrist.Med",
+    "R.Wrist.Lat",
+    "L.Wrist.Med",
+    "L.Wrist.Lat",
+    "R.Toe.Lat",
+    "R.Toe.Med",
+    "L.Toe.Lat",
+    "L.Toe.Med",
+    "R.Temple",
+    "L.Temple",
+    "Top.Head",
 ];
-const STATIC_EXTRA: [&str; 8] =
-    ["R.Knee.Lat", "R.Knee.Med", "L.Knee.Lat", "L.Knee.Med", "R.Ankle.Lat", "R.Ankle.Med", "L.Ankle.Lat", "L.Ankle.Med"];
+const STATIC_EXTRA: [&str; 8] = [
+    "R.Knee.Lat",
+    "R.Knee.Med",
+    "L.Knee.Lat",
+    "L.Knee.Med",
+    "R.Ankle.Lat",
+    "R.Ankle.Med",
+    "L.Ankle.Lat",
+    "L.Ankle.Med",
+];
 
 fn check_static(t: &MarkerTrajectory) {
     assert_eq!(t.rate, 60.0);
@@ -269,7 +354,12 @@ fn trc_hamner_running() {
     let mut t2 = t.clone();
     assert_eq!(t2.occlude_exact_zeros(), 600);
     assert!(!t2.is_visible(0, t2.label_index("L.Bicep").unwrap()));
-    assert_close(t2.occluded_fraction(), 1.0 / 41.0, 1e-12, "after occluding zeros");
+    assert_close(
+        t2.occluded_fraction(),
+        1.0 / 41.0,
+        1e-12,
+        "after occluding zeros",
+    );
 }
 
 #[test]
@@ -322,11 +412,17 @@ fn trc_round_trip() {
     assert_eq!(back.rate, t.rate);
     assert_eq!(back.frames, t.frames);
     for (a, b) in back.xyz.iter().zip(&t.xyz) {
-        assert!((a.is_nan() && b.is_nan()) || (a - b).abs() < 1e-9, "{a} vs {b}");
+        assert!(
+            (a.is_nan() && b.is_nan()) || (a - b).abs() < 1e-9,
+            "{a} vs {b}"
+        );
     }
     assert!(!back.is_visible(0, 1) && back.is_visible(1, 1));
     // In memory, and a trajectory whose parts do not fit is refused.
-    assert_eq!(read_trc_str(&write_trc_string(&t).unwrap()).unwrap().frames, 151);
+    assert_eq!(
+        read_trc_str(&write_trc_string(&t).unwrap()).unwrap().frames,
+        151
+    );
     let mut bad = t.clone();
     bad.xyz.pop();
     expect_err(write_trc_string(&bad), "inconsistent trajectory");
@@ -356,7 +452,13 @@ fn trc_small_synthetic() {
     assert_eq!(&t.frame(1)[3..], &[4.0, 5.0, 6.0]);
     assert_close(t.occluded_fraction(), 1.0 / 6.0, 1e-15, "occluded");
     // CRLF line ends read the same.
-    assert_eq!(format!("{:?}", read_trc_str(&SMALL_TRC.replace('\n', "\r\n")).unwrap()), format!("{t:?}"));
+    assert_eq!(
+        format!(
+            "{:?}",
+            read_trc_str(&SMALL_TRC.replace('\n', "\r\n")).unwrap()
+        ),
+        format!("{t:?}")
+    );
     // cm are converted.
     let cm = read_trc_str(&SMALL_TRC.replace("\tm\t100", "\tcm\t100")).unwrap();
     assert_close(cm.frame(0)[2], 0.03, 1e-15, "cm");
@@ -367,19 +469,48 @@ fn trc_malformed_is_an_error() {
     let cases: Vec<(String, &str)> = vec![
         (String::new(), "empty"),
         ("hello\nworld\n".into(), "not a TRC"),
-        (SMALL_TRC.lines().take(3).collect::<Vec<_>>().join("\n"), "header cut"),
+        (
+            SMALL_TRC.lines().take(3).collect::<Vec<_>>().join("\n"),
+            "header cut",
+        ),
         (SMALL_TRC.replace("\tm\t100", "\tfurlong\t100"), "bad units"),
         (SMALL_TRC.replace("100\t100\t3", "x\t100\t3"), "bad rate"),
-        (SMALL_TRC.replace("100\t100\t3", "-5\t-5\t3"), "negative rate"),
-        (SMALL_TRC.replace("\t3\t2\tm", "\t3\t3\tm"), "NumMarkers ≠ names"),
-        (SMALL_TRC.replace("\t3\t2\tm", "\t4\t2\tm"), "fewer rows than NumFrames"),
-        (SMALL_TRC.replace("\t3\t2\tm", "\t2\t2\tm"), "more rows than NumFrames"),
-        (SMALL_TRC.replace("\t3\t2\tm", "\tmany\t2\tm"), "bad NumFrames"),
+        (
+            SMALL_TRC.replace("100\t100\t3", "-5\t-5\t3"),
+            "negative rate",
+        ),
+        (
+            SMALL_TRC.replace("\t3\t2\tm", "\t3\t3\tm"),
+            "NumMarkers ≠ names",
+        ),
+        (
+            SMALL_TRC.replace("\t3\t2\tm", "\t4\t2\tm"),
+            "fewer rows than NumFrames",
+        ),
+        (
+            SMALL_TRC.replace("\t3\t2\tm", "\t2\t2\tm"),
+            "more rows than NumFrames",
+        ),
+        (
+            SMALL_TRC.replace("\t3\t2\tm", "\tmany\t2\tm"),
+            "bad NumFrames",
+        ),
         (SMALL_TRC.replace("2.5\t", "2.5x\t"), "bad number"),
         (SMALL_TRC.replace("4\t5\t6\n", "4\t5\n"), "short row"),
-        (SMALL_TRC.replace("3\t0.02\t2\t3\t4\t4\t5\t6\n", "3\t0.02\t2\t3\t4\t4\t5\t6\t7\n"), "long row"),
+        (
+            SMALL_TRC.replace(
+                "3\t0.02\t2\t3\t4\t4\t5\t6\n",
+                "3\t0.02\t2\t3\t4\t4\t5\t6\t7\n",
+            ),
+            "long row",
+        ),
         (SMALL_TRC[..SMALL_TRC.len() - 10].to_string(), "cut mid-row"),
-        (SMALL_TRC.replace("DataRate\t", "Rate\t").replace("CameraRate", "Cam"), "no DataRate"),
+        (
+            SMALL_TRC
+                .replace("DataRate\t", "Rate\t")
+                .replace("CameraRate", "Cam"),
+            "no DataRate",
+        ),
     ];
     for (text, what) in &cases {
         let e = expect_err(read_trc_str(text), what);
@@ -395,7 +526,10 @@ fn trc_malformed_is_an_error() {
     for n in (0..6000).step_by(7) {
         expect_err(read_trc_str(&real[..n]), "cut real TRC");
     }
-    expect_err(read_trc(data("opensim_gait2392_walk/none.trc")), "missing file");
+    expect_err(
+        read_trc(data("opensim_gait2392_walk/none.trc")),
+        "missing file",
+    );
 }
 
 // ---------------------------------------------------------------- MOT
@@ -419,9 +553,22 @@ fn mot_gait2392_walk_ik() {
     // Radians: angles converted, pelvis translations untouched.
     let r = m.to_radians();
     assert!(!r.in_degrees);
-    assert_close(r.column("knee_angle_r").unwrap()[0], (-19.85408256f64).to_radians(), 1e-12, "rad");
-    assert_eq!(r.column("pelvis_ty").unwrap(), m.column("pelvis_ty").unwrap());
-    assert_close(m.column("pelvis_ty").unwrap()[0], 1.03324624, 1e-9, "pelvis_ty");
+    assert_close(
+        r.column("knee_angle_r").unwrap()[0],
+        (-19.85408256f64).to_radians(),
+        1e-12,
+        "rad",
+    );
+    assert_eq!(
+        r.column("pelvis_ty").unwrap(),
+        m.column("pelvis_ty").unwrap()
+    );
+    assert_close(
+        m.column("pelvis_ty").unwrap()[0],
+        1.03324624,
+        1e-9,
+        "pelvis_ty",
+    );
     assert_eq!(r.to_radians(), r);
 }
 
@@ -449,17 +596,28 @@ fn mot_malformed_is_an_error() {
     let m = read_mot_str(SMALL_MOT).unwrap();
     assert_eq!(m.columns, ["a_tx", "knee"]);
     let r = m.to_radians();
-    assert_eq!(r.values, vec![0.5, std::f64::consts::FRAC_PI_2, 0.6, -std::f64::consts::PI]);
+    assert_eq!(
+        r.values,
+        vec![0.5, std::f64::consts::FRAC_PI_2, 0.6, -std::f64::consts::PI]
+    );
     assert_eq!(m.to_radians_where(|_| true).values[0], 0.5f64.to_radians());
     // inDegrees=no and a space-separated header.
-    let m = read_mot_str(&SMALL_MOT.replace("yes", "no").replace("time\ta_tx\tknee", "time a_tx knee")).unwrap();
+    let m = read_mot_str(
+        &SMALL_MOT
+            .replace("yes", "no")
+            .replace("time\ta_tx\tknee", "time a_tx knee"),
+    )
+    .unwrap();
     assert!(!m.in_degrees);
     assert_eq!(m.to_radians(), m);
 
     let cases: Vec<(String, &str)> = vec![
         (String::new(), "empty"),
         (SMALL_MOT.replace("endheader", "end"), "no endheader"),
-        (SMALL_MOT.replace("inDegrees=yes", "inDegrees=maybe"), "bad inDegrees"),
+        (
+            SMALL_MOT.replace("inDegrees=yes", "inDegrees=maybe"),
+            "bad inDegrees",
+        ),
         (SMALL_MOT.replace("nRows=2", "nRows=3"), "nRows too big"),
         (SMALL_MOT.replace("nRows=2", "nRows=1"), "nRows too small"),
         (SMALL_MOT.replace("nRows=2", "nRows=two"), "bad nRows"),
@@ -468,14 +626,18 @@ fn mot_malformed_is_an_error() {
         (SMALL_MOT.replace("\t-180", "\t-180\t7"), "long row"),
         (SMALL_MOT.replace("-180", "-1z80"), "bad number"),
         (SMALL_MOT.replace("time\t", "t\t"), "no time column"),
-        (SMALL_MOT.split("time").next().unwrap().to_string(), "no column line"),
+        (
+            SMALL_MOT.split("time").next().unwrap().to_string(),
+            "no column line",
+        ),
     ];
     for (text, what) in &cases {
         expect_err(read_mot_str(text), what);
     }
     let e = read_mot_str(&SMALL_MOT.replace("-180", "-1z80")).unwrap_err();
     assert_eq!(e.location(), Some(Location::Line(9)), "{e}");
-    let real = std::fs::read_to_string(data("opensim_gait2392_walk/subject01_walk1_ik.mot")).unwrap();
+    let real =
+        std::fs::read_to_string(data("opensim_gait2392_walk/subject01_walk1_ik.mot")).unwrap();
     for n in (0..3000).step_by(5) {
         // Cut anywhere in the header or first rows: an error (nRows no longer matches).
         expect_err(read_mot_str(&real[..n]), "cut real MOT");
@@ -494,7 +656,10 @@ fn resample_120_to_40_takes_every_third_frame() {
     assert_eq!(r.labels, t.labels);
     for j in 0..r.frames {
         let (a, b) = (r.frame(j), t.frame(3 * j));
-        assert!(a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()), "frame {j}");
+        assert!(
+            a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()),
+            "frame {j}"
+        );
     }
     // Same rate: a copy.
     assert_eq!(format!("{:?}", t.resample(120.0)), format!("{t:?}"));
@@ -542,18 +707,32 @@ fn select_reorders_and_fills_missing() {
     let s = t.select(&["RFHD", "NOPE", "LFHD", "RFHD"]);
     assert_eq!(s.labels, ["RFHD", "NOPE", "LFHD", "RFHD"]);
     assert_eq!((s.frames, s.rate), (t.frames, t.rate));
-    let (rf, lf) = (t.label_index("RFHD").unwrap(), t.label_index("LFHD").unwrap());
+    let (rf, lf) = (
+        t.label_index("RFHD").unwrap(),
+        t.label_index("LFHD").unwrap(),
+    );
     for k in [0, 400, 809] {
         assert_eq!(s.point(k, 0), t.point(k, rf));
         assert!(s.point(k, 1).unwrap().iter().all(|v| v.is_nan()));
         assert_eq!(s.point(k, 2), t.point(k, lf));
         assert_eq!(s.point(k, 3), t.point(k, rf));
     }
-    assert_close(s.occluded_fraction(), 0.25, 1e-15, "one of four columns missing");
+    assert_close(
+        s.occluded_fraction(),
+        0.25,
+        1e-15,
+        "one of four columns missing",
+    );
     assert_eq!(t.missing_labels(&["LFHD", "NOPE"]), ["NOPE"]);
     assert!(t.get_frame(810).is_none() && t.point(0, 41).is_none());
-    expect_err(MarkerTrajectory::new(vec!["A".into()], 100.0, 2, vec![0.0; 5]), "xyz length");
-    expect_err(MarkerTrajectory::new(vec!["A".into()], 0.0, 0, vec![]), "zero rate");
+    expect_err(
+        MarkerTrajectory::new(vec!["A".into()], 100.0, 2, vec![0.0; 5]),
+        "xyz length",
+    );
+    expect_err(
+        MarkerTrajectory::new(vec!["A".into()], 0.0, 0, vec![]),
+        "zero rate",
+    );
 }
 
 // ---------------------------------------------------------------- property tests

@@ -18,7 +18,10 @@ const GRAVITY: [f64; 3] = [0.0, 0.0, -9.81];
 /// The 48-dof human with a floating base, fused, plus one marker per link at a fixed offset.
 fn human_lie() -> Model {
     let path = data_path("human_urdf_robotology/humanSubject01_48dof.urdf");
-    let opts = UrdfOptions { floating_base: true, fuse: true };
+    let opts = UrdfOptions {
+        floating_base: true,
+        fuse: true,
+    };
     let model = Model::from_urdf_file(&path, &opts).expect("48-dof URDF loads");
     let markers: Vec<String> = model
         .links
@@ -27,24 +30,49 @@ fn human_lie() -> Model {
         .enumerate()
         .map(|(i, l)| {
             let s = (i as f64 * 0.7).sin();
-            format!(r#"{{"name": "M_{}", "link": "{}", "position": [{:.4}, {:.4}, {:.4}]}}"#, l.name, l.name, 0.05 * s, 0.04, 0.03 + 0.02 * s)
+            format!(
+                r#"{{"name": "M_{}", "link": "{}", "position": [{:.4}, {:.4}, {:.4}]}}"#,
+                l.name,
+                l.name,
+                0.05 * s,
+                0.04,
+                0.03 + 0.02 * s
+            )
         })
         .collect();
-    let layout = SensorLayout::from_json_str(&format!(r#"{{"markers": [{}]}}"#, markers.join(","))).unwrap();
+    let layout =
+        SensorLayout::from_json_str(&format!(r#"{{"markers": [{}]}}"#, markers.join(","))).unwrap();
     model.with_layout(&layout).expect("markers apply")
 }
 
 /// Random element of a factor; `scale` sets the rotation angle (near π when `near_pi`).
 fn element(kind: &JointKind, r: &mut StdRng, scale: f64, near_pi: bool) -> Element {
-    let unit = |r: &mut StdRng| Vec3::new(r.gen_range(-1.0..1.0), r.gen_range(-1.0..1.0), r.gen_range(-1.0..1.0)).normalize();
-    let angle = |r: &mut StdRng| if near_pi { std::f64::consts::PI - 1e-7 } else { scale * r.gen_range(-1.0..1.0) };
+    let unit = |r: &mut StdRng| {
+        Vec3::new(
+            r.gen_range(-1.0..1.0),
+            r.gen_range(-1.0..1.0),
+            r.gen_range(-1.0..1.0),
+        )
+        .normalize()
+    };
+    let angle = |r: &mut StdRng| {
+        if near_pi {
+            std::f64::consts::PI - 1e-7
+        } else {
+            scale * r.gen_range(-1.0..1.0)
+        }
+    };
     match kind {
         JointKind::Fixed => Element::R(0.0),
         JointKind::Revolute { .. } => Element::SO2(SO2::exp(angle(r))),
         JointKind::Prismatic { .. } => Element::R(scale * r.gen_range(-1.0..1.0)),
         JointKind::Spherical => Element::SO3(SO3::exp(&(unit(r) * angle(r)))),
         JointKind::Floating => {
-            let t = Vec3::new(r.gen_range(-1.0..1.0), r.gen_range(-1.0..1.0), r.gen_range(-1.0..1.0)) * scale.min(1.0);
+            let t = Vec3::new(
+                r.gen_range(-1.0..1.0),
+                r.gen_range(-1.0..1.0),
+                r.gen_range(-1.0..1.0),
+            ) * scale.min(1.0);
             Element::SE3(SE3::new(SO3::exp(&(unit(r) * angle(r))), t))
         }
     }
@@ -59,10 +87,18 @@ struct State {
 
 fn state(model: &Model, seed: u64, scale: f64, near_pi: bool) -> State {
     let mut r = rng(seed);
-    let q = model.joints.iter().map(|j| element(&j.kind, &mut r, scale, near_pi)).collect();
+    let q = model
+        .joints
+        .iter()
+        .map(|j| element(&j.kind, &mut r, scale, near_pi))
+        .collect();
     let vel_scale = 1.0;
-    let w = (0..model.dof).map(|_| vel_scale * r.gen_range(-1.5..1.5)).collect();
-    let a = (0..model.dof).map(|_| vel_scale * r.gen_range(-5.0..5.0)).collect();
+    let w = (0..model.dof)
+        .map(|_| vel_scale * r.gen_range(-1.5..1.5))
+        .collect();
+    let a = (0..model.dof)
+        .map(|_| vel_scale * r.gen_range(-5.0..5.0))
+        .collect();
     State { q, w, a }
 }
 
@@ -73,7 +109,11 @@ fn evaluate(model: &Model, data: &mut Data, s: &State) -> Vec<f64> {
     marker_positions(model, data);
     forward_velocities(model, data, &s.q, &s.w, &s.a);
     imu_predictions(model, data, &g);
-    let mut out: Vec<f64> = data.marker_world.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
+    let mut out: Vec<f64> = data
+        .marker_world
+        .iter()
+        .flat_map(|p| [p.x, p.y, p.z])
+        .collect();
     for i in 0..model.imus.len() {
         out.extend(data.gyro[i].iter());
         out.extend(data.accel[i].iter());
@@ -101,7 +141,15 @@ fn check(model: &Model, s: &State, label: &str) -> f64 {
                 tau[k] = sign * h;
                 let mut q = s.q.clone();
                 q[j] = q[j].rplus(&tau);
-                evaluate(model, &mut scratch, &State { q, w: s.w.clone(), a: s.a.clone() })
+                evaluate(
+                    model,
+                    &mut scratch,
+                    &State {
+                        q,
+                        w: s.w.clone(),
+                        a: s.a.clone(),
+                    },
+                )
             };
             let (plus, minus) = (eval_at(1.0), eval_at(-1.0));
             for r in 0..nm {
@@ -115,8 +163,16 @@ fn check(model: &Model, s: &State, label: &str) -> f64 {
     for block in 1..3 {
         for c in 0..p {
             let eval_at = |sign: f64, scratch: &mut Data| {
-                let mut st = State { q: s.q.clone(), w: s.w.clone(), a: s.a.clone() };
-                if block == 1 { st.w[c] += sign * h } else { st.a[c] += sign * h }
+                let mut st = State {
+                    q: s.q.clone(),
+                    w: s.w.clone(),
+                    a: s.a.clone(),
+                };
+                if block == 1 {
+                    st.w[c] += sign * h
+                } else {
+                    st.a[c] += sign * h
+                }
                 evaluate(model, scratch, &st)
             };
             let (plus, minus) = (eval_at(1.0, &mut scratch), eval_at(-1.0, &mut scratch));
@@ -126,13 +182,21 @@ fn check(model: &Model, s: &State, label: &str) -> f64 {
         }
     }
     let rel = |a: &DMatrix<f64>, b: &DMatrix<f64>| (a - b).amax() / a.amax().max(1.0);
-    let (em, ei) = (rel(&data.marker_jac, &fd_marker), rel(&data.imu_jac, &fd_imu));
+    let (em, ei) = (
+        rel(&data.marker_jac, &fd_marker),
+        rel(&data.imu_jac, &fd_imu),
+    );
     println!("{label}: marker Jacobian rel. error {em:.2e}, IMU Jacobian rel. error {ei:.2e}");
     em.max(ei)
 }
 
 fn check_all_states(model: &Model, name: &str) {
-    let cases = [("identity", 0.0, false), ("angles ~1e-8", 1e-8, false), ("within 1e-7 of pi", 1.0, true), ("random", std::f64::consts::PI, false)];
+    let cases = [
+        ("identity", 0.0, false),
+        ("angles ~1e-8", 1e-8, false),
+        ("within 1e-7 of pi", 1.0, true),
+        ("random", std::f64::consts::PI, false),
+    ];
     for (seed, (label, scale, near_pi)) in cases.iter().enumerate() {
         for rep in 0..2 {
             let s = state(model, 100 * seed as u64 + rep, *scale, *near_pi);
@@ -187,7 +251,11 @@ fn lie_state_from_euler(lie: &Model, euler: &Model, s: &State) -> State {
             JointKind::Floating => {
                 let r = d.world_p_link[cl] - d.world_p_link[pl];
                 let vrel = d.link_v[cl] - d.link_v[pl] - wp.cross(&r);
-                let arel = d.link_a[cl] - d.link_a[pl] - d.link_dw[pl].cross(&r) - wp.cross(&wp.cross(&r)) - 2.0 * wp.cross(&vrel);
+                let arel = d.link_a[cl]
+                    - d.link_a[pl]
+                    - d.link_dw[pl].cross(&r)
+                    - wp.cross(&wp.cross(&r))
+                    - 2.0 * wp.cross(&vrel);
                 let (bw, ba) = (rf.transpose() * rel_w, rf.transpose() * rel_dw);
                 let bv = rf.transpose() * vrel;
                 let bdv = rf.transpose() * arel - bw.cross(&bv);
@@ -213,7 +281,9 @@ fn lie_and_euler_forms_predict_the_same_markers_and_imus() {
         let (oe, ol) = (evaluate(&euler, &mut de, &se), evaluate(&lie, &mut dl, &sl));
         let nm = 3 * lie.markers.len();
         let dm = (0..nm).map(|i| (oe[i] - ol[i]).abs()).fold(0.0, f64::max);
-        let di = (nm..oe.len()).map(|i| (oe[i] - ol[i]).abs()).fold(0.0, f64::max);
+        let di = (nm..oe.len())
+            .map(|i| (oe[i] - ol[i]).abs())
+            .fold(0.0, f64::max);
         println!("seed {seed}: max marker difference {dm:.2e} m, max IMU difference {di:.2e} (rad/s, m/s²)");
         assert!(dm <= 1e-12, "markers differ by {dm}");
         assert!(di <= 1e-10, "IMU predictions differ by {di}");

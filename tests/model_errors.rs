@@ -529,3 +529,21 @@ fn euler_model_with_inconsistent_lie_mapping() {
     .unwrap_err();
     contains_all(&e, &["'p0'", "3 revolute parts"]);
 }
+
+#[test]
+fn edited_model_is_reported_not_panicked_on() {
+    let mut m = Model::from_urdf_file(URDF_48, &UrdfOptions::default()).unwrap();
+    m.joints[3].parent = 999;
+    let e = m.try_euler(lgekf::model::EulerOrder::XYZ).unwrap_err();
+    contains_all(&e, &["parent link '#999'"]);
+    assert_eq!(
+        m.euler(lgekf::model::EulerOrder::XYZ).representation,
+        Representation::Lie
+    );
+    let mut e = Model::from_urdf_file(URDF_48, &UrdfOptions::default())
+        .unwrap()
+        .euler(lgekf::model::EulerOrder::XYZ);
+    e.joints[7].lie_joint = (0, 2);
+    assert!(e.try_lie().is_err());
+    assert_eq!(e.lie().representation, Representation::Euler);
+}

@@ -70,6 +70,15 @@ fn link_poses(m: &Model, q: &[Element]) -> Vec<SE3> {
     poses
 }
 
+/// A configuration keyed by joint name.
+fn by_joint_name<'a>(m: &'a Model, q: &[Element]) -> HashMap<&'a str, Element> {
+    m.joints
+        .iter()
+        .zip(q)
+        .map(|(j, q)| (j.name.as_str(), *q))
+        .collect()
+}
+
 fn assert_pose_eq(a: &SE3, b: &SE3, tol: f64, what: &str) {
     let dr = (a.rot.matrix() - b.rot.matrix()).amax();
     let dt = (a.t - b.t).amax();
@@ -360,12 +369,7 @@ fn fused_model_matches_urdf_kinematics() {
         let e = m.euler(EulerOrder::XYZ);
         for _ in 0..5 {
             let q_u = random_lie_configuration(&u, &mut rng);
-            let by_name: HashMap<&str, Element> = u
-                .joints
-                .iter()
-                .zip(&q_u)
-                .map(|(j, q)| (j.name.as_str(), *q))
-                .collect();
+            let by_name = by_joint_name(&u, &q_u);
             let mut q_e = e.zero_configuration();
             for (j, q) in e.joints.iter().zip(q_e.iter_mut()) {
                 if let Some(v) = by_name.get(j.name.as_str()) {
@@ -687,12 +691,7 @@ fn fusion_folds_intermediate_rotations() {
     let mut rng = StdRng::seed_from_u64(5);
     for _ in 0..20 {
         let q_u = random_lie_configuration(&u, &mut rng);
-        let by_name: HashMap<&str, Element> = u
-            .joints
-            .iter()
-            .zip(&q_u)
-            .map(|(j, q)| (j.name.as_str(), *q))
-            .collect();
+        let by_name = by_joint_name(&u, &q_u);
         let q_e: Vec<Element> = e.joints.iter().map(|j| by_name[j.name.as_str()]).collect();
         let q_m = e.configuration_to_lie(&m, &q_e);
         let (pu, pm) = (link_poses(&u, &q_u), link_poses(&m, &q_m));

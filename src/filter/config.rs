@@ -42,6 +42,9 @@ pub struct FilterConfig {
     pub gravity: Vec3,
     /// EKF or UKF marker update.
     pub marker_update: MarkerUpdate,
+    /// Gauss–Newton iterations of the EKF marker update (iterated EKF); 1 is the plain EKF of the
+    /// paper. 2–3 help at low frame rates and when converging from far away, at 2–3× the cost.
+    pub marker_iterations: usize,
 }
 
 impl Default for FilterConfig {
@@ -62,6 +65,7 @@ impl Default for FilterConfig {
             gate_chi2: 16.27,
             gravity: Vec3::new(0.0, 0.0, -9.81),
             marker_update: MarkerUpdate::Ekf,
+            marker_iterations: 1,
         }
     }
 }
@@ -82,7 +86,10 @@ impl FilterConfig {
                 return Err(format!("{name} must be finite and > 0, got {v}"));
             }
         }
-        let non_negative = [("jerk_rotation", self.jerk_rotation), ("jerk_translation", self.jerk_translation)];
+        let non_negative = [
+            ("jerk_rotation", self.jerk_rotation),
+            ("jerk_translation", self.jerk_translation),
+        ];
         for (name, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!("{name} must be finite and >= 0, got {v}"));
@@ -90,11 +97,22 @@ impl FilterConfig {
         }
         for (name, v) in &self.joint_jerk {
             if !(v.is_finite() && *v >= 0.0) {
-                return Err(format!("joint_jerk for {name} must be finite and >= 0, got {v}"));
+                return Err(format!(
+                    "joint_jerk for {name} must be finite and >= 0, got {v}"
+                ));
             }
         }
+        if self.marker_iterations == 0 || self.marker_iterations > 50 {
+            return Err(format!(
+                "marker_iterations must be 1..=50, got {}",
+                self.marker_iterations
+            ));
+        }
         if !(self.gate_chi2 > 0.0) {
-            return Err(format!("gate_chi2 must be > 0 (or infinity), got {}", self.gate_chi2));
+            return Err(format!(
+                "gate_chi2 must be > 0 (or infinity), got {}",
+                self.gate_chi2
+            ));
         }
         if !self.gravity.iter().all(|g| g.is_finite()) {
             return Err("gravity must be finite".into());

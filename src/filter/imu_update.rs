@@ -12,19 +12,35 @@ impl Filter {
     pub fn update_imu(&mut self, gyro: &[f64], accel: &[f64]) -> Result<usize, FilterError> {
         let k = self.model.imus.len();
         if gyro.len() != 3 * k {
-            return Err(FilterError::SizeMismatch { what: "gyroscope samples", expected: 3 * k, got: gyro.len() });
+            return Err(FilterError::SizeMismatch {
+                what: "gyroscope samples",
+                expected: 3 * k,
+                got: gyro.len(),
+            });
         }
         if accel.len() != 3 * k {
-            return Err(FilterError::SizeMismatch { what: "accelerometer samples", expected: 3 * k, got: accel.len() });
+            return Err(FilterError::SizeMismatch {
+                what: "accelerometer samples",
+                expected: 3 * k,
+                got: accel.len(),
+            });
         }
         if gyro.iter().chain(accel).any(|v| v.is_infinite()) {
-            return Err(FilterError::NonFinite { what: "IMU samples" });
+            return Err(FilterError::NonFinite {
+                what: "IMU samples",
+            });
         }
         let model = self.model.clone();
         let n = 3 * model.dof;
         let g = self.config.gravity;
         forward_kinematics(&model, &mut self.data, &self.q);
-        forward_velocities(&model, &mut self.data, &self.q, self.omega.as_slice(), self.alpha.as_slice());
+        forward_velocities(
+            &model,
+            &mut self.data,
+            &self.q,
+            self.omega.as_slice(),
+            self.alpha.as_slice(),
+        );
         imu_predictions(&model, &mut self.data, &g);
         imu_jacobians(&model, &mut self.data, &g);
         let (sg, sa) = (self.config.gyro_std.powi(2), self.config.accel_std.powi(2));
@@ -53,10 +69,18 @@ impl Filter {
         if r == 0 {
             return Ok(0);
         }
-        // W = H·P (r×n); S = W·Hᵀ + R.
+        // P·Hᵀ = Pᵀ·Hᵀ (n×r); S = H·(P·Hᵀ) + R; W = H·P = (P·Hᵀ)ᵀ.
         let ws = &mut self.ws;
-        ws.W.rows_mut(0, r).gemm_tr(1.0, &ws.HgT.columns(0, r), &self.P, 0.0);
-        ws.S.view_mut((0, 0), (r, r)).gemm(1.0, &ws.W.rows(0, r), &ws.HgT.columns(0, r), 0.0);
+        ws.PHt
+            .columns_mut(0, r)
+            .gemm_tr(1.0, &self.P, &ws.HgT.columns(0, r), 0.0);
+        ws.S.view_mut((0, 0), (r, r)).gemm_tr(
+            1.0,
+            &ws.HgT.columns(0, r),
+            &ws.PHt.columns(0, r),
+            0.0,
+        );
+        ws.PHt.columns(0, r).transpose_to(&mut ws.W.rows_mut(0, r));
         for a in 0..r {
             ws.S[(a, a)] += ws.rg[a];
         }
@@ -85,7 +109,8 @@ impl Filter {
             nis += ws.yg[i] * ws.yg[i];
         }
         ws.nu.gemv_tr(1.0, &ws.W.rows(0, r), &ws.yg.rows(0, r), 0.0);
-        self.P.gemm_tr(-1.0, &ws.W.rows(0, r), &ws.W.rows(0, r), 1.0);
+        self.P
+            .gemm_tr(-1.0, &ws.W.rows(0, r), &ws.W.rows(0, r), 1.0);
         symmetrize(&mut self.P, n);
         self.apply_correction();
         Ok(nis)

@@ -29,14 +29,24 @@ impl Filter {
         let model = self.model.clone();
         let (p, m) = (model.dof, model.markers.len());
         if z.len() != 3 * m {
-            return Err(FilterError::SizeMismatch { what: "marker positions", expected: 3 * m, got: z.len() });
+            return Err(FilterError::SizeMismatch {
+                what: "marker positions",
+                expected: 3 * m,
+                got: z.len(),
+            });
         }
         if z.iter().any(|v| v.is_infinite()) {
-            return Err(FilterError::NonFinite { what: "marker positions" });
+            return Err(FilterError::NonFinite {
+                what: "marker positions",
+            });
         }
-        let visible: Vec<usize> = (0..m).filter(|&i| z[3 * i..3 * i + 3].iter().all(|v| v.is_finite())).collect();
+        let visible: Vec<usize> = (0..m)
+            .filter(|&i| z[3 * i..3 * i + 3].iter().all(|v| v.is_finite()))
+            .collect();
         if visible.len() < 3 {
-            return Err(FilterError::NotEnoughMarkers { visible: visible.len() });
+            return Err(FilterError::NotEnoughMarkers {
+                visible: visible.len(),
+            });
         }
         let mut q = model.zero_configuration();
         self.align_floating_base(&mut q, z, &visible);
@@ -107,7 +117,11 @@ impl Filter {
         let zeros = vec![0.0; p];
         self.set_state(&q, &zeros, &zeros, Some(&P))?;
         let rms = (cost / visible.len() as f64).sqrt();
-        Ok(InitReport { iterations, visible: visible.len(), rms })
+        Ok(InitReport {
+            iterations,
+            visible: visible.len(),
+            rms,
+        })
     }
 
     /// Σ‖z_i − h_i(q)‖² over visible markers.
@@ -116,12 +130,22 @@ impl Filter {
         marker_positions(&self.model, &mut self.data);
         visible
             .iter()
-            .map(|&i| (Vector3::from_column_slice(&z[3 * i..3 * i + 3]) - self.data.marker_world[i]).norm_squared())
+            .map(|&i| {
+                (Vector3::from_column_slice(&z[3 * i..3 * i + 3]) - self.data.marker_world[i])
+                    .norm_squared()
+            })
             .sum()
     }
 
     /// `JᵀJ` and `Jᵀy` of the visible markers at `q`.
-    fn normal_equations(&mut self, q: &[Element], z: &[f64], visible: &[usize], jtj: &mut DMatrix<f64>, jty: &mut DVector<f64>) {
+    fn normal_equations(
+        &mut self,
+        q: &[Element],
+        z: &[f64],
+        visible: &[usize],
+        jtj: &mut DMatrix<f64>,
+        jty: &mut DVector<f64>,
+    ) {
         let model = self.model.clone();
         forward_kinematics(&model, &mut self.data, q);
         marker_positions(&model, &mut self.data);
@@ -146,16 +170,31 @@ impl Filter {
     /// (all visible markers if the base link has fewer than three).
     fn align_floating_base(&mut self, q: &mut [Element], z: &[f64], visible: &[usize]) {
         let model = self.model.clone();
-        let Some(j) = model.joints.iter().position(|jt| jt.parent == 0 && jt.kind == JointKind::Floating) else {
+        let Some(j) = model
+            .joints
+            .iter()
+            .position(|jt| jt.parent == 0 && jt.kind == JointKind::Floating)
+        else {
             return;
         };
         let base_link = model.joints[j].child;
-        let on_base: Vec<usize> = visible.iter().copied().filter(|&i| model.markers[i].link == base_link).collect();
-        let set = if on_base.len() >= 3 { on_base } else { visible.to_vec() };
+        let on_base: Vec<usize> = visible
+            .iter()
+            .copied()
+            .filter(|&i| model.markers[i].link == base_link)
+            .collect();
+        let set = if on_base.len() >= 3 {
+            on_base
+        } else {
+            visible.to_vec()
+        };
         forward_kinematics(&model, &mut self.data, q);
         marker_positions(&model, &mut self.data);
         let src: Vec<Vector3<f64>> = set.iter().map(|&i| self.data.marker_world[i]).collect();
-        let dst: Vec<Vector3<f64>> = set.iter().map(|&i| Vector3::from_column_slice(&z[3 * i..3 * i + 3])).collect();
+        let dst: Vec<Vector3<f64>> = set
+            .iter()
+            .map(|&i| Vector3::from_column_slice(&z[3 * i..3 * i + 3]))
+            .collect();
         let (r, t) = kabsch(&src, &dst);
         // world_T_child = origin·T must become (r, t)·origin (the zero pose has T = I).
         let origin = model.joints[j].origin;

@@ -43,7 +43,12 @@ pub fn solve_lower_in_place(l: &DMatrix<f64>, b: &mut DMatrix<f64>, n: usize, co
 }
 
 /// Solves `Lᵀ·X = B` in place for the leading `n×cols` block of `b`, `L` lower triangular.
-pub fn solve_lower_transpose_in_place(l: &DMatrix<f64>, b: &mut DMatrix<f64>, n: usize, cols: usize) {
+pub fn solve_lower_transpose_in_place(
+    l: &DMatrix<f64>,
+    b: &mut DMatrix<f64>,
+    n: usize,
+    cols: usize,
+) {
     for c in 0..cols {
         for i in (0..n).rev() {
             let mut s = b[(i, c)];

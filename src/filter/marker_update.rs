@@ -3,7 +3,8 @@
 //! With `H = [H_θ 0 0]`, `R = σ²I` and `B = P[:,θ]`:
 //! `A = H_θᵀR⁻¹H_θ`, `b = H_θᵀR⁻¹y`, `P_θθ = L·Lᵀ`, `M = I + LᵀAL`,
 //! `Γ = (I + A·P_θθ)⁻¹·A = A − (AL)·M⁻¹·(AL)ᵀ` (Woodbury), `ν = B·(I + A·P_θθ)⁻¹·b`,
-//! `P⁺ = J_r(ν)·(P − B·Γ·Bᵀ)·J_r(ν)ᵀ`. Only `p×p` systems are factored, never a measurement-sized one.
+//! `P⁺ = J_r(ν)·(P − B·Γ·Bᵀ)·J_r(ν)ᵀ`. Products are written as `Xᵀ·Y` (nalgebra's `gemm_tr`,
+//! column dot products, no packing buffers) using the symmetry of `A`, `Γ` and `P`. Only `p×p` systems are factored, never a measurement-sized one.
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -19,10 +20,16 @@ impl Filter {
     pub fn update_markers(&mut self, z: &[f64]) -> Result<usize, FilterError> {
         let m = self.model.markers.len();
         if z.len() != 3 * m {
-            return Err(FilterError::SizeMismatch { what: "marker positions", expected: 3 * m, got: z.len() });
+            return Err(FilterError::SizeMismatch {
+                what: "marker positions",
+                expected: 3 * m,
+                got: z.len(),
+            });
         }
         if z.iter().any(|v| v.is_infinite()) {
-            return Err(FilterError::NonFinite { what: "marker positions" });
+            return Err(FilterError::NonFinite {
+                what: "marker positions",
+            });
         }
         match self.config.marker_update {
             MarkerUpdate::Ekf => self.update_markers_ekf(z),
@@ -32,7 +39,11 @@ impl Filter {
 
     /// Classifies markers (occluded / gated) from the prediction and Jacobian in `self.data`;
     /// fills `stats` and `ws.y`. Returns the number used.
-    pub(super) fn gate_markers(&mut self, z: &[f64], innovation_cov: impl Fn(&Filter, usize) -> Matrix3<f64>) -> usize {
+    pub(super) fn gate_markers(
+        &mut self,
+        z: &[f64],
+        innovation_cov: impl Fn(&Filter, usize) -> Matrix3<f64>,
+    ) -> usize {
         let m = self.model.markers.len();
         let (mut visible, mut rejected) = (0, 0);
         for i in 0..m {
@@ -97,6 +108,80 @@ impl Filter {
         if used == 0 {
             return Ok(0);
         }
+        // L = chol(P_θθ), shared by every iteration.
+        self.ws.L.copy_from(&self.P.view((0, 0), (p, p)));
+        if !cholesky_in_place(&mut self.ws.L, p) {
+            return Err(FilterError::NotPositiveDefinite);
+        }
+        // Iterated EKF (Gauss–Newton on the MAP cost): relinearise at x_i = μ⁻·Exp(δ_i) with
+        // H̃ = H(x_i)·J_r(δ_i) and y = z − h(x_i) + H̃·δ_i; one iteration is the plain EKF.
+        let iterations = self.config.marker_iterations.max(1);
+        self.ws.nu.fill(0.0);
+        for it in 0..iterations {
+            if it > 0 {
+                self.relinearise_markers(z);
+            }
+            self.information_correction(it + 1 == iterations)?;
+        }
+        symmetrize(&mut self.P, n);
+        self.apply_correction();
+        Ok(used)
+    }
+
+    /// FK, marker positions and Jacobian at `μ⁻·Exp(δ)` (`δ` = current `ws.nu`), with the Jacobian
+    /// mapped to the tangent at `μ⁻` and the residual shifted: `y = z − h + H̃·δ_θ`.
+    fn relinearise_markers(&mut self, z: &[f64]) {
+        let model = self.model.clone();
+        for (j, joint) in model.joints.iter().enumerate() {
+            let d = joint.dof();
+            self.ws.q_iter[j] = self.q[j];
+            if let Some(kind) = joint.kind.factor() {
+                let delta = &self.ws.nu.as_slice()[joint.offset..joint.offset + d];
+                self.ws.q_iter[j].rplus_mut(delta);
+                self.ws.jr[j] = rjac(kind, delta);
+            }
+        }
+        forward_kinematics(&model, &mut self.data, &self.ws.q_iter);
+        marker_positions(&model, &mut self.data);
+        marker_jacobians(&model, &mut self.data);
+        let H = &mut self.data.marker_jac;
+        for (i, mk) in model.markers.iter().enumerate() {
+            if self.stats.status[i] != MarkerStatus::Used {
+                continue;
+            }
+            for &j in &model.link_path[mk.link] {
+                let (o, d) = (model.joints[j].offset, model.joints[j].dof());
+                if d > 1 {
+                    let jr = self.ws.jr[j];
+                    let mut tmp = [[0.0f64; 6]; 3];
+                    for r in 0..3 {
+                        for c in 0..d {
+                            tmp[r][c] = (0..d).map(|k| H[(3 * i + r, o + k)] * jr[(k, c)]).sum();
+                        }
+                    }
+                    for r in 0..3 {
+                        for c in 0..d {
+                            H[(3 * i + r, o + c)] = tmp[r][c];
+                        }
+                    }
+                }
+            }
+            let h = self.data.marker_world[i];
+            for r in 0..3 {
+                let mut y = z[3 * i + r] - h[r];
+                for &c in &self.ws.marker_cols[i] {
+                    y += H[(3 * i + r, c)] * self.ws.nu[c];
+                }
+                self.ws.y[3 * i + r] = y;
+            }
+        }
+    }
+
+    /// One information-form correction from `data.marker_jac` and `ws.y` over the used markers:
+    /// writes `ν` into `ws.nu`; when `commit`, also `P ← P − B·Γ·Bᵀ`. Needs `ws.L = chol(P_θθ)`.
+    fn information_correction(&mut self, commit: bool) -> Result<(), FilterError> {
+        let model = &self.model;
+        let p = model.dof;
         // A = Σ H_iᵀH_i/σ², b = Σ H_iᵀy_i/σ² over used markers, path columns only.
         let inv_s2 = 1.0 / self.config.marker_std.powi(2);
         let ws = &mut self.ws;
@@ -124,12 +209,8 @@ impl Filter {
                 ws.A[(c, a)] = ws.A[(a, c)];
             }
         }
-        // L = chol(P_θθ); AL = A·L; M = I + Lᵀ·AL = LmLmᵀ.
-        ws.L.copy_from(&self.P.view((0, 0), (p, p)));
-        if !cholesky_in_place(&mut ws.L, p) {
-            return Err(FilterError::NotPositiveDefinite);
-        }
-        ws.AL.gemm(1.0, &ws.A, &ws.L, 0.0);
+        // AL = A·L; M = I + Lᵀ·AL = LmLmᵀ.
+        ws.AL.gemm_tr(1.0, &ws.A, &ws.L, 0.0); // A symmetric: AᵀL = AL
         ws.M.gemm_tr(1.0, &ws.L, &ws.AL, 0.0);
         for i in 0..p {
             ws.M[(i, i)] += 1.0;
@@ -158,13 +239,14 @@ impl Filter {
         // ν = P[:,θ]·b; P ← P − (P[:,θ]·Γ)·P[:,θ]ᵀ.
         let B = self.P.columns(0, p);
         ws.nu.gemv(1.0, &B, &ws.b, 0.0);
-        ws.BG.gemm(1.0, &B, &ws.AL, 0.0);
-        ws.nn.copy_from(&self.P);
-        ws.nn.gemm(-1.0, &ws.BG, &self.P.rows(0, p), 1.0);
-        std::mem::swap(&mut self.P, &mut ws.nn);
-        symmetrize(&mut self.P, n);
-        self.apply_correction();
-        Ok(used)
+        if commit {
+            // Γ·Bᵀ = Γᵀ·P[θ,:] (Γ and P symmetric), then P − B·(Γ·Bᵀ) = P − P[θ,:]ᵀ·(Γ·Bᵀ).
+            ws.GBt.gemm_tr(1.0, &ws.AL, &self.P.rows(0, p), 0.0);
+            ws.nn.copy_from(&self.P);
+            ws.nn.gemm_tr(-1.0, &self.P.rows(0, p), &ws.GBt, 1.0);
+            std::mem::swap(&mut self.P, &mut ws.nn);
+        }
+        Ok(())
     }
 
     /// Applies `ws.nu` to the mean (`μ⁺ = μ⁻·Exp(ν)`) and resets the covariance to the new tangent
@@ -174,7 +256,9 @@ impl Filter {
         let p = model.dof;
         let n = 3 * p;
         for (j, joint) in model.joints.iter().enumerate() {
-            let Some(kind) = joint.kind.factor() else { continue };
+            let Some(kind) = joint.kind.factor() else {
+                continue;
+            };
             let (o, d) = (joint.offset, joint.dof());
             let nu = &self.ws.nu.as_slice()[o..o + d];
             self.ws.jr[j] = rjac(kind, nu);

@@ -37,7 +37,11 @@ use crate::model::{JointKind, Model};
 #[derive(Clone, Debug, PartialEq)]
 pub enum FilterError {
     /// An input slice has the wrong length.
-    SizeMismatch { what: &'static str, expected: usize, got: usize },
+    SizeMismatch {
+        what: &'static str,
+        expected: usize,
+        got: usize,
+    },
     /// An input holds an infinite number (or NaN where NaN does not mean "missing").
     NonFinite { what: &'static str },
     /// The time step is not finite and positive.
@@ -53,14 +57,21 @@ pub enum FilterError {
 impl std::fmt::Display for FilterError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            FilterError::SizeMismatch { what, expected, got } => {
+            FilterError::SizeMismatch {
+                what,
+                expected,
+                got,
+            } => {
                 write!(f, "{what}: expected {expected} values, got {got}")
             }
             FilterError::NonFinite { what } => write!(f, "{what}: contains a non-finite number"),
             FilterError::InvalidDt(dt) => write!(f, "dt must be finite and > 0, got {dt}"),
             FilterError::InvalidConfig(m) => write!(f, "invalid filter configuration: {m}"),
             FilterError::NotPositiveDefinite => {
-                write!(f, "covariance is not positive definite (numerical breakdown)")
+                write!(
+                    f,
+                    "covariance is not positive definite (numerical breakdown)"
+                )
             }
             FilterError::NotEnoughMarkers { visible } => {
                 write!(f, "not enough visible markers to initialise ({visible})")
@@ -92,8 +103,8 @@ struct Workspace {
     M: DMatrix<f64>,
     /// `p×p` Γ = `(I + A·P_θθ)⁻¹·A`.
     G: DMatrix<f64>,
-    /// `n×p` scratch `P[:,θ]·Γ`.
-    BG: DMatrix<f64>,
+    /// `p×n` scratch `Γ·P[θ,:]`.
+    GBt: DMatrix<f64>,
     /// Length-p information vector `b = HᵀR⁻¹y`, then `(I + A P_θθ)⁻¹ b`.
     b: DVector<f64>,
     /// Length-p scratch.
@@ -104,6 +115,8 @@ struct Workspace {
     y: DVector<f64>,
     /// General (IMU) update: transposed Jacobian of the active rows (n × rows).
     HgT: DMatrix<f64>,
+    /// General update: `P·Hᵀ` (n × rows).
+    PHt: DMatrix<f64>,
     /// General update: `Cov(z, x)` (rows × n), then `Ls⁻¹·Cov(z, x)`.
     W: DMatrix<f64>,
     /// UKF: centred sigma-point predictions of the used marker rows (rows × 2n).
@@ -113,6 +126,8 @@ struct Workspace {
     /// General update: residual and measurement variances.
     yg: DVector<f64>,
     rg: DVector<f64>,
+    /// Iterated update: the configuration `μ⁻·Exp(δ_i)` being linearised at.
+    q_iter: Vec<Element>,
     /// Per marker: state columns (θ offsets) of the joints on its path.
     marker_cols: Vec<Vec<usize>>,
 }
@@ -149,7 +164,10 @@ impl Filter {
         let n = 3 * p;
         let mut jerk = vec![0.0; p];
         for joint in &model.joints {
-            let lie_name = model.lie_joint_names.get(joint.lie_joint.0).map(String::as_str);
+            let lie_name = model
+                .lie_joint_names
+                .get(joint.lie_joint.0)
+                .map(String::as_str);
             let over = config
                 .joint_jerk
                 .iter()
@@ -161,14 +179,21 @@ impl Filter {
                     JointKind::Floating => k < 3,
                     _ => false,
                 };
-                let default = if translational { config.jerk_translation } else { config.jerk_rotation };
+                let default = if translational {
+                    config.jerk_translation
+                } else {
+                    config.jerk_rotation
+                };
                 jerk[joint.offset + k] = over.unwrap_or(default);
             }
         }
         for (name, _) in &config.joint_jerk {
-            let known = model.joints.iter().any(|j| &j.name == name) || model.lie_joint_names.iter().any(|j| j == name);
+            let known = model.joints.iter().any(|j| &j.name == name)
+                || model.lie_joint_names.iter().any(|j| j == name);
             if !known {
-                return Err(FilterError::InvalidConfig(format!("joint_jerk names an unknown joint '{name}'")));
+                return Err(FilterError::InvalidConfig(format!(
+                    "joint_jerk names an unknown joint '{name}'"
+                )));
             }
         }
         let m = model.markers.len();
@@ -196,18 +221,24 @@ impl Filter {
             AL: DMatrix::zeros(p, p),
             M: DMatrix::zeros(p, p),
             G: DMatrix::zeros(p, p),
-            BG: DMatrix::zeros(n, p),
+            GBt: DMatrix::zeros(p, n),
             b: DVector::zeros(p),
             u: DVector::zeros(p),
             nu: DVector::zeros(n),
             y: DVector::zeros(3 * m),
             HgT: DMatrix::zeros(n, rows),
+            PHt: DMatrix::zeros(n, rows),
             W: DMatrix::zeros(rows, n),
-            Zs: if config.marker_update == MarkerUpdate::Ukf { DMatrix::zeros(3 * m, 2 * n) } else { DMatrix::zeros(0, 0) },
+            Zs: if config.marker_update == MarkerUpdate::Ukf {
+                DMatrix::zeros(3 * m, 2 * n)
+            } else {
+                DMatrix::zeros(0, 0)
+            },
             S: DMatrix::zeros(rows, rows),
             yg: DVector::zeros(rows),
             rg: DVector::zeros(rows),
             marker_cols,
+            q_iter: model.zero_configuration(),
         };
         let mut P = DMatrix::zeros(n, n);
         for i in 0..p {

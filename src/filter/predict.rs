@@ -17,7 +17,9 @@ impl Filter {
         let p = model.dof;
         // Ω_θ = ω·dt + α·dt²/2 per joint (eq. 6), and the blocks Ad(Exp(−Ω)), J_r(Ω) of eq. (8).
         for (j, joint) in model.joints.iter().enumerate() {
-            let Some(kind) = joint.kind.factor() else { continue };
+            let Some(kind) = joint.kind.factor() else {
+                continue;
+            };
             let (o, d) = (joint.offset, joint.dof());
             let mut tau = [0.0; 6];
             for k in 0..d {
@@ -28,9 +30,23 @@ impl Filter {
             self.ws.jr[j] = rjac(kind, &tau[..d]);
         }
         // P⁻ = F·(F·P)ᵀ, each product a block row operation.
-        apply_f_rows(&model, &self.ws.ad, &self.ws.jr, dt, &self.P, &mut self.ws.nn);
+        apply_f_rows(
+            &model,
+            &self.ws.ad,
+            &self.ws.jr,
+            dt,
+            &self.P,
+            &mut self.ws.nn,
+        );
         self.ws.nn.transpose_to(&mut self.P);
-        apply_f_rows(&model, &self.ws.ad, &self.ws.jr, dt, &self.P, &mut self.ws.nn);
+        apply_f_rows(
+            &model,
+            &self.ws.ad,
+            &self.ws.jr,
+            dt,
+            &self.P,
+            &mut self.ws.nn,
+        );
         std::mem::swap(&mut self.P, &mut self.ws.nn);
         self.add_process_noise(dt);
         super::linalg::symmetrize(&mut self.P, 3 * p);
@@ -87,7 +103,14 @@ impl Filter {
 
 /// `dst = F·src` for the block structure of eq. (8): per joint,
 /// `θ' = Ad(Exp(−Ω))·θ + J_r(Ω)·dt·ω + J_r(Ω)·dt²/2·α`, `ω' = ω + dt·α`, `α' = α`.
-fn apply_f_rows(model: &crate::model::Model, ad: &[Mat6], jr: &[Mat6], dt: f64, src: &DMatrix<f64>, dst: &mut DMatrix<f64>) {
+fn apply_f_rows(
+    model: &crate::model::Model,
+    ad: &[Mat6],
+    jr: &[Mat6],
+    dt: f64,
+    src: &DMatrix<f64>,
+    dst: &mut DMatrix<f64>,
+) {
     let p = model.dof;
     let n = 3 * p;
     let half_dt2 = 0.5 * dt * dt;
@@ -105,7 +128,8 @@ fn apply_f_rows(model: &crate::model::Model, ad: &[Mat6], jr: &[Mat6], dt: f64, 
             for r in 0..d {
                 let mut acc = 0.0;
                 for k in 0..d {
-                    acc += a[(r, k)] * s[o + k] + b[(r, k)] * (dt * s[p + o + k] + half_dt2 * s[2 * p + o + k]);
+                    acc += a[(r, k)] * s[o + k]
+                        + b[(r, k)] * (dt * s[p + o + k] + half_dt2 * s[2 * p + o + k]);
                 }
                 d_col[o + r] = acc;
                 d_col[p + o + r] = s[p + o + r] + dt * s[2 * p + o + r];

@@ -32,7 +32,11 @@ pub(crate) struct MarkerStats {
 
 impl MarkerStats {
     pub fn new(m: usize) -> MarkerStats {
-        MarkerStats { nis: vec![f64::NAN; m], status: vec![MarkerStatus::Occluded; m], gate_suspended: false }
+        MarkerStats {
+            nis: vec![f64::NAN; m],
+            status: vec![MarkerStatus::Occluded; m],
+            gate_suspended: false,
+        }
     }
 }
 
@@ -58,11 +62,21 @@ impl Filter {
     }
 
     /// Replaces the state. Lengths and finiteness are checked; on error nothing changes.
-    pub fn set_state(&mut self, q: &[Element], omega: &[f64], alpha: &[f64], P: Option<&DMatrix<f64>>) -> Result<(), FilterError> {
+    pub fn set_state(
+        &mut self,
+        q: &[Element],
+        omega: &[f64],
+        alpha: &[f64],
+        P: Option<&DMatrix<f64>>,
+    ) -> Result<(), FilterError> {
         let p = self.model.dof;
         let n = 3 * p;
         if q.len() != self.model.joints.len() {
-            return Err(FilterError::SizeMismatch { what: "configuration", expected: self.model.joints.len(), got: q.len() });
+            return Err(FilterError::SizeMismatch {
+                what: "configuration",
+                expected: self.model.joints.len(),
+                got: q.len(),
+            });
         }
         for (e, joint) in q.iter().zip(&self.model.joints) {
             let ok_kind = match joint.kind.factor() {
@@ -70,26 +84,45 @@ impl Filter {
                 None => true,
             };
             if !ok_kind {
-                return Err(FilterError::InvalidConfig(format!("configuration element of joint '{}' has the wrong kind", joint.name)));
+                return Err(FilterError::InvalidConfig(format!(
+                    "configuration element of joint '{}' has the wrong kind",
+                    joint.name
+                )));
             }
             let mut buf = [0.0; 6];
             e.log(&mut buf[..e.dim()]);
             if !buf.iter().all(|v| v.is_finite()) {
-                return Err(FilterError::NonFinite { what: "configuration" });
+                return Err(FilterError::NonFinite {
+                    what: "configuration",
+                });
             }
         }
         if omega.len() != p {
-            return Err(FilterError::SizeMismatch { what: "velocities", expected: p, got: omega.len() });
+            return Err(FilterError::SizeMismatch {
+                what: "velocities",
+                expected: p,
+                got: omega.len(),
+            });
         }
         if alpha.len() != p {
-            return Err(FilterError::SizeMismatch { what: "accelerations", expected: p, got: alpha.len() });
+            return Err(FilterError::SizeMismatch {
+                what: "accelerations",
+                expected: p,
+                got: alpha.len(),
+            });
         }
         if !omega.iter().chain(alpha).all(|v| v.is_finite()) {
-            return Err(FilterError::NonFinite { what: "velocities/accelerations" });
+            return Err(FilterError::NonFinite {
+                what: "velocities/accelerations",
+            });
         }
         if let Some(P) = P {
             if P.nrows() != n || P.ncols() != n {
-                return Err(FilterError::SizeMismatch { what: "covariance", expected: n * n, got: P.len() });
+                return Err(FilterError::SizeMismatch {
+                    what: "covariance",
+                    expected: n * n,
+                    got: P.len(),
+                });
             }
             if !P.iter().all(|v| v.is_finite()) {
                 return Err(FilterError::NonFinite { what: "covariance" });
@@ -113,7 +146,9 @@ impl Filter {
         let mut current: Option<(usize, Mat3)> = None;
         for (joint, e) in self.model.joints.iter().zip(&self.q) {
             let r = match (&joint.kind, e) {
-                (JointKind::Revolute { axis }, Element::SO2(s)) => crate::kinematics::axis_rotation(axis, s.cos(), s.sin()),
+                (JointKind::Revolute { axis }, Element::SO2(s)) => {
+                    crate::kinematics::axis_rotation(axis, s.cos(), s.sin())
+                }
                 (JointKind::Spherical, Element::SO3(s)) => *s.matrix(),
                 (JointKind::Floating, Element::SE3(t)) => *t.rotation(),
                 _ => Mat3::identity(),
@@ -138,7 +173,11 @@ impl Filter {
     pub fn joint_rotations(&self, out: &mut [Mat3]) -> Result<(), FilterError> {
         let nl = self.model.lie_joint_names.len();
         if out.len() != nl {
-            return Err(FilterError::SizeMismatch { what: "joint rotations", expected: nl, got: out.len() });
+            return Err(FilterError::SizeMismatch {
+                what: "joint rotations",
+                expected: nl,
+                got: out.len(),
+            });
         }
         self.for_each_lie_rotation(|i, r| out[i] = *r);
         Ok(())
@@ -148,9 +187,15 @@ impl Filter {
     pub fn joint_quaternions(&self, out: &mut [[f64; 4]]) -> Result<(), FilterError> {
         let nl = self.model.lie_joint_names.len();
         if out.len() != nl {
-            return Err(FilterError::SizeMismatch { what: "joint quaternions", expected: nl, got: out.len() });
+            return Err(FilterError::SizeMismatch {
+                what: "joint quaternions",
+                expected: nl,
+                got: out.len(),
+            });
         }
-        self.for_each_lie_rotation(|i, r| out[i] = SO3::from_matrix_unchecked(*r).to_quaternion_wxyz());
+        self.for_each_lie_rotation(|i, r| {
+            out[i] = SO3::from_matrix_unchecked(*r).to_quaternion_wxyz()
+        });
         Ok(())
     }
 
@@ -158,7 +203,11 @@ impl Filter {
     pub fn predicted_markers(&mut self, out: &mut [f64]) -> Result<(), FilterError> {
         let m = self.model.markers.len();
         if out.len() != 3 * m {
-            return Err(FilterError::SizeMismatch { what: "predicted markers", expected: 3 * m, got: out.len() });
+            return Err(FilterError::SizeMismatch {
+                what: "predicted markers",
+                expected: 3 * m,
+                got: out.len(),
+            });
         }
         forward_kinematics(&self.model, &mut self.data, &self.q);
         marker_positions(&self.model, &mut self.data);

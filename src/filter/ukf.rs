@@ -79,7 +79,12 @@ impl Filter {
                 for c in 0..2 * n {
                     acc += ws.Zs[(ra, c)] * ws.Zs[(rb, c)];
                 }
-                ws.S[(a, b)] = acc * w + if a == b { self.config.marker_std.powi(2) } else { 0.0 };
+                ws.S[(a, b)] = acc * w
+                    + if a == b {
+                        self.config.marker_std.powi(2)
+                    } else {
+                        0.0
+                    };
             }
             for x in 0..n {
                 let mut acc = 0.0;

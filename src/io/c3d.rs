@@ -35,7 +35,12 @@
 //! empty data block, with the header's frame range and analog counts set to empty (so it cannot
 //! allocate from untrusted counts), and runs it under [`std::panic::catch_unwind`] as a last
 //! resort: a parameter section that makes `c3dio` panic becomes an [`IoError`] (the default
-//! panic hook still prints the panic message to standard error).
+//! panic hook still prints the panic message to standard error). In a build with
+//! `panic = "abort"` that last resort is gone; the layout checks still apply. A file with no 3-D
+//! points (analog only) is an error.
+//!
+//! `c3dio` 0.8 also misreads parameters with a zero dimension (e.g. empty `ANALOG:LABELS`) as
+//! holding bytes of the next record; none of those are used here.
 //!
 //! The CMU "analog-rate quirk" of `01_01.c3d` (header: 1 analog sample per frame with no analog
 //! channels, `ANALOG:RATE` = 600 at 120 Hz, which python-c3d rejects) does not matter here: only
@@ -134,13 +139,19 @@ impl Layout {
         }
         if bytes[1] != 0x50 {
             return Err(header_err(
-                format!("not a C3D file: header byte 2 is 0x{:02x}, a C3D file has 0x50", bytes[1]),
+                format!(
+                    "not a C3D file: header byte 2 is 0x{:02x}, a C3D file has 0x50",
+                    bytes[1]
+                ),
                 1,
             ));
         }
         let parameter_block = bytes[0] as usize;
         if parameter_block < 2 {
-            return Err(header_err(format!("invalid C3D header: parameter section starts at block {parameter_block}"), 0));
+            return Err(header_err(
+                format!("invalid C3D header: parameter section starts at block {parameter_block}"),
+                0,
+            ));
         }
         let pstart = (parameter_block - 1) * BLOCK;
         if bytes.len() < pstart + BLOCK {
@@ -183,12 +194,22 @@ impl Layout {
             ));
         }
         if last < first {
-            return Err(header_err(format!("invalid C3D header: last frame {last} is before first frame {first}"), 6));
+            return Err(header_err(
+                format!("invalid C3D header: last frame {last} is before first frame {first}"),
+                6,
+            ));
         }
         if points == 0 {
             return Err(header_err("C3D file holds no 3-D points".to_string(), 2));
         }
-        Ok(Layout { processor, parameter_block, data_block, points, analog_words_per_frame, frames: last - first + 1 })
+        Ok(Layout {
+            processor,
+            parameter_block,
+            data_block,
+            points,
+            analog_words_per_frame,
+            frames: last - first + 1,
+        })
     }
 }
 
@@ -209,7 +230,9 @@ fn parse_parameters_with_c3dio(bytes: &[u8], layout: &Layout) -> Result<PointPar
     let param_blocks = param_bytes.len() / BLOCK;
     let new_data_block = 2 + param_blocks;
     let Ok(new_data_block) = u16::try_from(new_data_block) else {
-        return Err(IoError::new("invalid C3D header: parameter section too long").at(Location::Byte(16)));
+        return Err(
+            IoError::new("invalid C3D header: parameter section too long").at(Location::Byte(16)),
+        );
     };
     let mut buf = Vec::with_capacity(BLOCK * (2 + param_blocks));
     buf.extend_from_slice(&bytes[..BLOCK]);
@@ -227,31 +250,40 @@ fn parse_parameters_with_c3dio(bytes: &[u8], layout: &Layout) -> Result<PointPar
     buf.extend_from_slice(param_bytes);
     buf.resize(BLOCK * new_data_block as usize, 0); // one empty data block
 
-    let parsed = std::panic::catch_unwind(|| C3d::from_bytes(&buf));
+    let parsed = std::panic::catch_unwind(|| C3d::from_bytes(&buf).map_err(|e| format!("{e:?}")));
     let c3d = match parsed {
         Ok(Ok(c3d)) => c3d,
         Ok(Err(e)) => {
-            return Err(IoError::new(format!("invalid C3D header or parameter section: {e:?}"))
-                .at(Location::Byte((layout.parameter_block - 1) * BLOCK)))
+            return Err(
+                IoError::new(format!("invalid C3D header or parameter section: {e}"))
+                    .at(Location::Byte((layout.parameter_block - 1) * BLOCK)),
+            )
         }
         Err(_) => {
-            return Err(IoError::new("malformed C3D parameter section (the c3dio parser panicked on it)")
-                .at(Location::Byte((layout.parameter_block - 1) * BLOCK)))
+            return Err(IoError::new(
+                "malformed C3D parameter section (the c3dio parser panicked on it)",
+            )
+            .at(Location::Byte((layout.parameter_block - 1) * BLOCK)))
         }
     };
 
     let pts = &c3d.points;
     let rate = pts.frame_rate as f64;
     if !(rate.is_finite() && rate > 0.0) {
-        return Err(IoError::new(format!("invalid C3D point rate {rate} Hz")).at(Location::Byte(20)));
+        return Err(
+            IoError::new(format!("invalid C3D point rate {rate} Hz")).at(Location::Byte(20))
+        );
     }
     let unit_text: String = pts.units.iter().filter(|c| **c != '\0').collect();
     let unit_text = unit_text.trim();
     let unit = if unit_text.is_empty() {
         1e-3
     } else {
-        unit_to_metres(unit_text)
-            .ok_or_else(|| IoError::new(format!("unsupported C3D POINT:UNITS {unit_text:?} (expected mm, cm, m or in)")))?
+        unit_to_metres(unit_text).ok_or_else(|| {
+            IoError::new(format!(
+                "unsupported C3D POINT:UNITS {unit_text:?} (expected mm, cm, m or in)"
+            ))
+        })?
     };
     let float = matches!(pts.format, DataFormat::Float);
     let scale = pts.scale_factor as f64;
@@ -271,18 +303,34 @@ fn parse_parameters_with_c3dio(bytes: &[u8], layout: &Layout) -> Result<PointPar
     while raw.len() < layout.points {
         raw.push(String::new());
     }
-    Ok(PointParams { labels: bare_labels(&raw), rate, coord_scale, float })
+    Ok(PointParams {
+        labels: bare_labels(&raw),
+        rate,
+        coord_scale,
+        float,
+    })
 }
 
 /// Strings of a character parameter with dimensions `[len, count]` (c3dio has dropped zero
 /// dimensions).
 fn strings_of(data: &ParameterData, dims: &[u8]) -> Vec<String> {
-    let ParameterData::Char(chars) = data else { return Vec::new() };
+    let ParameterData::Char(chars) = data else {
+        return Vec::new();
+    };
     let len = dims.first().copied().unwrap_or(0) as usize;
     if len == 0 {
         return Vec::new();
     }
-    chars.chunks(len).map(|c| c.iter().filter(|c| **c != '\0').collect::<String>().trim().to_string()).collect()
+    chars
+        .chunks(len)
+        .map(|c| {
+            c.iter()
+                .filter(|c| **c != '\0')
+                .collect::<String>()
+                .trim()
+                .to_string()
+        })
+        .collect()
 }
 
 /// Trims labels, drops subject prefixes unless that makes two labels equal, names blanks.
@@ -310,10 +358,23 @@ fn bare_labels(raw: &[String]) -> Vec<String> {
     for b in &bare {
         *count.entry(b.as_str()).or_insert(0) += 1;
     }
-    bare.iter().zip(&full).map(|(b, f)| if count[b.as_str()] > 1 { f.clone() } else { b.clone() }).collect()
+    bare.iter()
+        .zip(&full)
+        .map(|(b, f)| {
+            if count[b.as_str()] > 1 {
+                f.clone()
+            } else {
+                b.clone()
+            }
+        })
+        .collect()
 }
 
-fn decode_points(bytes: &[u8], layout: &Layout, params: &PointParams) -> Result<MarkerTrajectory, IoError> {
+fn decode_points(
+    bytes: &[u8],
+    layout: &Layout,
+    params: &PointParams,
+) -> Result<MarkerTrajectory, IoError> {
     let p = layout.processor;
     let word = if params.float { 4 } else { 2 };
     let point_bytes = 4 * word;
@@ -335,7 +396,9 @@ fn decode_points(bytes: &[u8], layout: &Layout, params: &PointParams) -> Result<
         let frame = &bytes[dstart + k * frame_bytes..dstart + k * frame_bytes + n * point_bytes];
         for pt in frame.chunks_exact(point_bytes) {
             let (c, invalid) = if params.float {
-                let f = |i: usize| p.f32([pt[4 * i], pt[4 * i + 1], pt[4 * i + 2], pt[4 * i + 3]]) as f64;
+                let f = |i: usize| {
+                    p.f32([pt[4 * i], pt[4 * i + 1], pt[4 * i + 2], pt[4 * i + 3]]) as f64
+                };
                 let w = f(3);
                 ([f(0), f(1), f(2)], w.is_nan() || w < 0.0)
             } else {

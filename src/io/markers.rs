@@ -26,8 +26,18 @@ pub struct MarkerTrajectory {
 
 impl MarkerTrajectory {
     /// Builds a trajectory after checking that the parts fit together (see [`Self::check`]).
-    pub fn new(labels: Vec<String>, rate: f64, frames: usize, xyz: Vec<f64>) -> Result<Self, IoError> {
-        let t = MarkerTrajectory { labels, rate, frames, xyz };
+    pub fn new(
+        labels: Vec<String>,
+        rate: f64,
+        frames: usize,
+        xyz: Vec<f64>,
+    ) -> Result<Self, IoError> {
+        let t = MarkerTrajectory {
+            labels,
+            rate,
+            frames,
+            xyz,
+        };
         t.check()?;
         Ok(t)
     }
@@ -36,9 +46,15 @@ impl MarkerTrajectory {
     /// and a finite, positive `rate`.
     pub fn check(&self) -> Result<(), IoError> {
         if !(self.rate.is_finite() && self.rate > 0.0) {
-            return Err(IoError::new(format!("marker trajectory rate {} Hz is not a positive number", self.rate)));
+            return Err(IoError::new(format!(
+                "marker trajectory rate {} Hz is not a positive number",
+                self.rate
+            )));
         }
-        let want = self.frames.checked_mul(self.labels.len()).and_then(|n| n.checked_mul(3));
+        let want = self
+            .frames
+            .checked_mul(self.labels.len())
+            .and_then(|n| n.checked_mul(3));
         if want != Some(self.xyz.len()) {
             return Err(IoError::new(format!(
                 "marker trajectory holds {} values but {} frames × {} markers × 3 were declared",
@@ -72,7 +88,10 @@ impl MarkerTrajectory {
     pub fn frame(&self, k: usize) -> &[f64] {
         match self.get_frame(k) {
             Some(f) => f,
-            None => panic!("frame index {k} out of range for a trajectory of {} frames", self.frames),
+            None => panic!(
+                "frame index {k} out of range for a trajectory of {} frames",
+                self.frames
+            ),
         }
     }
 
@@ -98,7 +117,8 @@ impl MarkerTrajectory {
     /// Whether marker `i` is seen (all three coordinates finite) at frame `k`; `false` when out of
     /// range.
     pub fn is_visible(&self, k: usize, i: usize) -> bool {
-        self.point(k, i).is_some_and(|p| p.iter().all(|v| v.is_finite()))
+        self.point(k, i)
+            .is_some_and(|p| p.iter().all(|v| v.is_finite()))
     }
 
     /// Column of the marker named exactly `name` (first match), if present.
@@ -113,7 +133,11 @@ impl MarkerTrajectory {
         if samples == 0 {
             return 0.0;
         }
-        let occluded = self.xyz.chunks_exact(3).filter(|p| p.iter().any(|v| !v.is_finite())).count();
+        let occluded = self
+            .xyz
+            .chunks_exact(3)
+            .filter(|p| p.iter().any(|v| !v.is_finite()))
+            .count();
         occluded as f64 / samples as f64
     }
 
@@ -146,7 +170,10 @@ impl MarkerTrajectory {
     /// # Panics
     /// If `rate` or `self.rate` is not finite and positive (a programming error, not bad input).
     pub fn resample(&self, rate: f64) -> MarkerTrajectory {
-        assert!(rate.is_finite() && rate > 0.0, "resample: target rate {rate} Hz must be finite and positive");
+        assert!(
+            rate.is_finite() && rate > 0.0,
+            "resample: target rate {rate} Hz must be finite and positive"
+        );
         assert!(
             self.rate.is_finite() && self.rate > 0.0,
             "resample: source rate {} Hz must be finite and positive",
@@ -162,10 +189,20 @@ impl MarkerTrajectory {
             for k in (0..self.frames).step_by(step) {
                 xyz.extend_from_slice(&self.xyz[k * n..(k + 1) * n]);
             }
-            return MarkerTrajectory { labels: self.labels.clone(), rate, frames, xyz };
+            return MarkerTrajectory {
+                labels: self.labels.clone(),
+                rate,
+                frames,
+                xyz,
+            };
         }
         if self.frames == 0 {
-            return MarkerTrajectory { labels: self.labels.clone(), rate, frames: 0, xyz: Vec::new() };
+            return MarkerTrajectory {
+                labels: self.labels.clone(),
+                rate,
+                frames: 0,
+                xyz: Vec::new(),
+            };
         }
         let last = (self.frames - 1) as f64;
         // Number of output instants j with j·ratio ≤ last (tolerant to rounding).
@@ -188,7 +225,12 @@ impl MarkerTrajectory {
                 xyz.extend(a.iter().zip(b).map(|(&a, &b)| a + w * (b - a)));
             }
         }
-        MarkerTrajectory { labels: self.labels.clone(), rate, frames, xyz }
+        MarkerTrajectory {
+            labels: self.labels.clone(),
+            rate,
+            frames,
+            xyz,
+        }
     }
 
     /// The trajectory with its columns reordered to `labels`: column `j` of the result is the
@@ -218,6 +260,10 @@ impl MarkerTrajectory {
     /// Names in `labels` that this trajectory does not have (what [`Self::select`] fills with
     /// `NaN`).
     pub fn missing_labels(&self, labels: &[&str]) -> Vec<String> {
-        labels.iter().filter(|l| self.label_index(l).is_none()).map(|l| l.to_string()).collect()
+        labels
+            .iter()
+            .filter(|l| self.label_index(l).is_none())
+            .map(|l| l.to_string())
+            .collect()
     }
 }

@@ -65,7 +65,12 @@ pub struct IoError {
 impl IoError {
     /// A new error with a problem description and neither file nor location.
     pub fn new(problem: impl Into<String>) -> Self {
-        IoError { file: None, location: None, problem: problem.into(), source: None }
+        IoError {
+            file: None,
+            location: None,
+            problem: problem.into(),
+            source: None,
+        }
     }
 
     /// The same error, located at `location` (keeps an earlier location).
@@ -125,7 +130,9 @@ impl fmt::Display for IoError {
 
 impl std::error::Error for IoError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        self.source.as_ref().map(|e| e as &(dyn std::error::Error + 'static))
+        self.source
+            .as_ref()
+            .map(|e| e as &(dyn std::error::Error + 'static))
     }
 }
 

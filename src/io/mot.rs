@@ -89,7 +89,10 @@ impl JointAngleTable {
 /// Whether an OpenSim coordinate name denotes a translation (`tx`/`ty`/`tz`, `*_tx`/`_ty`/`_tz`).
 pub fn is_translation(name: &str) -> bool {
     let n = name.to_ascii_lowercase();
-    matches!(n.as_str(), "tx" | "ty" | "tz") || n.ends_with("_tx") || n.ends_with("_ty") || n.ends_with("_tz")
+    matches!(n.as_str(), "tx" | "ty" | "tz")
+        || n.ends_with("_tx")
+        || n.ends_with("_ty")
+        || n.ends_with("_tz")
 }
 
 /// Reads an OpenSim `.mot` or `.sto` file.
@@ -117,14 +120,24 @@ pub fn read_mot_str(text: &str) -> Result<JointAngleTable, IoError> {
             ended = true;
             break;
         }
-        let Some((key, value)) = l.split_once('=') else { continue };
+        let Some((key, value)) = l.split_once('=') else {
+            continue;
+        };
         let (key, value) = (key.trim(), value.trim());
-        let whole = |v: &str| v.parse::<usize>().map_err(|_| err_line(n, format!("`{key}={v}` is not a whole number")));
+        let whole = |v: &str| {
+            v.parse::<usize>()
+                .map_err(|_| err_line(n, format!("`{key}={v}` is not a whole number")))
+        };
         if key.eq_ignore_ascii_case("inDegrees") {
             in_degrees = Some(match value.to_ascii_lowercase().as_str() {
                 "yes" | "true" => true,
                 "no" | "false" => false,
-                _ => return Err(err_line(n, format!("`inDegrees={value}`: expected yes or no"))),
+                _ => {
+                    return Err(err_line(
+                        n,
+                        format!("`inDegrees={value}`: expected yes or no"),
+                    ))
+                }
             });
         } else if key.eq_ignore_ascii_case("nRows") {
             n_rows = Some((whole(value)?, n));
@@ -133,28 +146,44 @@ pub fn read_mot_str(text: &str) -> Result<JointAngleTable, IoError> {
         }
     }
     if !ended {
-        return Err(IoError::new("not an OpenSim .mot/.sto file: no `endheader` line"));
+        return Err(IoError::new(
+            "not an OpenSim .mot/.sto file: no `endheader` line",
+        ));
     }
     let (hn, header) = lines
         .by_ref()
         .find(|(_, l)| !l.trim().is_empty())
-        .ok_or_else(|| IoError::new("truncated .mot/.sto file: no column names after `endheader`"))?;
+        .ok_or_else(|| {
+            IoError::new("truncated .mot/.sto file: no column names after `endheader`")
+        })?;
     let split = |l: &str| -> Vec<String> {
         if l.contains('\t') {
-            l.split('\t').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect()
+            l.split('\t')
+                .map(|s| s.trim().to_string())
+                .filter(|s| !s.is_empty())
+                .collect()
         } else {
             l.split_whitespace().map(str::to_string).collect()
         }
     };
     let mut names = split(header);
     if names.first().map(|s| s.eq_ignore_ascii_case("time")) != Some(true) {
-        return Err(err_line(hn, format!("the first column is {:?}, expected `time`", names.first().map_or("", |s| s))));
+        return Err(err_line(
+            hn,
+            format!(
+                "the first column is {:?}, expected `time`",
+                names.first().map_or("", |s| s)
+            ),
+        ));
     }
     names.remove(0);
     let width = names.len() + 1;
     if let Some((c, cn)) = n_cols {
         if c != width {
-            return Err(err_line(cn, format!("header says nColumns={c} but line {hn} names {width} columns (with time)")));
+            return Err(err_line(
+                cn,
+                format!("header says nColumns={c} but line {hn} names {width} columns (with time)"),
+            ));
         }
     }
     let mut time = Vec::new();
@@ -168,11 +197,17 @@ pub fn read_mot_str(text: &str) -> Result<JointAngleTable, IoError> {
         let mut count = 0;
         for (i, field) in line.split_whitespace().enumerate() {
             if i >= width {
-                return Err(err_line(n, format!("row has more than the {width} values of the column header")));
+                return Err(err_line(
+                    n,
+                    format!("row has more than the {width} values of the column header"),
+                ));
             }
             let v: f64 = field.parse().map_err(|_| {
                 let col = if i == 0 { "time" } else { &names[i - 1] };
-                err_line(n, format!("value {field:?} in column {col} is not a number"))
+                err_line(
+                    n,
+                    format!("value {field:?} in column {col} is not a number"),
+                )
             })?;
             if i == 0 {
                 time.push(v);
@@ -182,16 +217,27 @@ pub fn read_mot_str(text: &str) -> Result<JointAngleTable, IoError> {
             count += 1;
         }
         if count < width {
-            return Err(err_line(n, format!("row has {count} values, expected {width}")));
+            return Err(err_line(
+                n,
+                format!("row has {count} values, expected {width}"),
+            ));
         }
     }
     if let Some((r, rn)) = n_rows {
         if r != time.len() {
             return Err(err_line(
                 if time.len() < r { last_line } else { rn },
-                format!("header says nRows={r} (line {rn}) but the table has {} rows", time.len()),
+                format!(
+                    "header says nRows={r} (line {rn}) but the table has {} rows",
+                    time.len()
+                ),
             ));
         }
     }
-    Ok(JointAngleTable { columns: names, time, values, in_degrees: in_degrees.unwrap_or(false) })
+    Ok(JointAngleTable {
+        columns: names,
+        time,
+        values,
+        in_degrees: in_degrees.unwrap_or(false),
+    })
 }

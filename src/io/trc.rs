@@ -57,12 +57,18 @@ pub fn read_trc_str(text: &str) -> Result<MarkerTrajectory, IoError> {
             seen += 1;
             Ok(line)
         }
-        None => Err(err_line(seen + 1, format!("truncated TRC header: the file ends before the {what} line"))),
+        None => Err(err_line(
+            seen + 1,
+            format!("truncated TRC header: the file ends before the {what} line"),
+        )),
     };
 
     let (n1, first) = next_header("PathFileType")?;
     if !first.trim_start().starts_with("PathFileType") {
-        return Err(err_line(n1, "not a TRC file: the first line does not start with `PathFileType`".into()));
+        return Err(err_line(
+            n1,
+            "not a TRC file: the first line does not start with `PathFileType`".into(),
+        ));
     }
     let (_, keys_line) = next_header("header-names")?;
     let (n3, values_line) = next_header("header-values")?;
@@ -73,36 +79,69 @@ pub fn read_trc_str(text: &str) -> Result<MarkerTrajectory, IoError> {
     let values = split_fields(values_line);
     let header: HashMap<&str, &str> = keys.iter().copied().zip(values.iter().copied()).collect();
     let get = |key: &str| header.get(key).copied().filter(|v| !v.is_empty());
-    let need = |key: &str| get(key).ok_or_else(|| err_line(n3, format!("TRC header has no value for `{key}`")));
+    let need = |key: &str| {
+        get(key).ok_or_else(|| err_line(n3, format!("TRC header has no value for `{key}`")))
+    };
 
-    let rate_text = get("DataRate").or_else(|| get("CameraRate")).ok_or_else(|| {
-        err_line(n3, "TRC header has no value for `DataRate` (nor `CameraRate`)".into())
-    })?;
+    let rate_text = get("DataRate")
+        .or_else(|| get("CameraRate"))
+        .ok_or_else(|| {
+            err_line(
+                n3,
+                "TRC header has no value for `DataRate` (nor `CameraRate`)".into(),
+            )
+        })?;
     let rate: f64 = rate_text
         .parse()
         .ok()
         .filter(|r: &f64| r.is_finite() && *r > 0.0)
-        .ok_or_else(|| err_line(n3, format!("TRC DataRate {rate_text:?} is not a positive number")))?;
+        .ok_or_else(|| {
+            err_line(
+                n3,
+                format!("TRC DataRate {rate_text:?} is not a positive number"),
+            )
+        })?;
     let frames_text = need("NumFrames")?;
-    let frames: usize =
-        frames_text.parse().map_err(|_| err_line(n3, format!("TRC NumFrames {frames_text:?} is not a whole number")))?;
+    let frames: usize = frames_text.parse().map_err(|_| {
+        err_line(
+            n3,
+            format!("TRC NumFrames {frames_text:?} is not a whole number"),
+        )
+    })?;
     let markers_text = need("NumMarkers")?;
-    let markers: usize = markers_text
-        .parse()
-        .map_err(|_| err_line(n3, format!("TRC NumMarkers {markers_text:?} is not a whole number")))?;
+    let markers: usize = markers_text.parse().map_err(|_| {
+        err_line(
+            n3,
+            format!("TRC NumMarkers {markers_text:?} is not a whole number"),
+        )
+    })?;
     let units_text = need("Units")?;
-    let unit = unit_to_metres(units_text)
-        .ok_or_else(|| err_line(n3, format!("unsupported TRC Units {units_text:?} (expected mm, cm, m or in)")))?;
+    let unit = unit_to_metres(units_text).ok_or_else(|| {
+        err_line(
+            n3,
+            format!("unsupported TRC Units {units_text:?} (expected mm, cm, m or in)"),
+        )
+    })?;
 
     let name_fields = split_fields(names_line);
     if name_fields.len() < 2 {
-        return Err(err_line(n4, "TRC marker-name line must start with `Frame#` and `Time`".into()));
+        return Err(err_line(
+            n4,
+            "TRC marker-name line must start with `Frame#` and `Time`".into(),
+        ));
     }
-    let labels: Vec<String> = name_fields[2..].iter().filter(|s| !s.is_empty()).map(|s| s.to_string()).collect();
+    let labels: Vec<String> = name_fields[2..]
+        .iter()
+        .filter(|s| !s.is_empty())
+        .map(|s| s.to_string())
+        .collect();
     if labels.len() != markers {
         return Err(err_line(
             n4,
-            format!("TRC header says NumMarkers = {markers} but line {n4} names {} markers", labels.len()),
+            format!(
+                "TRC header says NumMarkers = {markers} but line {n4} names {} markers",
+                labels.len()
+            ),
         ));
     }
 
@@ -117,7 +156,10 @@ pub fn read_trc_str(text: &str) -> Result<MarkerTrajectory, IoError> {
         }
         last_line = n;
         if rows == frames {
-            return Err(err_line(n, format!("TRC file has more data rows than NumFrames = {frames}")));
+            return Err(err_line(
+                n,
+                format!("TRC file has more data rows than NumFrames = {frames}"),
+            ));
         }
         let f = split_fields(line);
         if f.len() < width {
@@ -127,11 +169,17 @@ pub fn read_trc_str(text: &str) -> Result<MarkerTrajectory, IoError> {
             ));
         }
         if let Some(extra) = f[width..].iter().find(|s| !s.is_empty()) {
-            return Err(err_line(n, format!("TRC row has a value {extra:?} past the last marker's Z")));
+            return Err(err_line(
+                n,
+                format!("TRC row has a value {extra:?} past the last marker's Z"),
+            ));
         }
         for (col, what) in [(0, "frame number"), (1, "time")] {
             if f[col].parse::<f64>().is_err() {
-                return Err(err_line(n, format!("TRC {what} {:?} is not a number", f[col])));
+                return Err(err_line(
+                    n,
+                    format!("TRC {what} {:?} is not a number", f[col]),
+                ));
             }
         }
         for (i, label) in labels.iter().enumerate() {
@@ -142,7 +190,13 @@ pub fn read_trc_str(text: &str) -> Result<MarkerTrajectory, IoError> {
                     f64::NAN
                 } else {
                     s.parse::<f64>().map_err(|_| {
-                        err_line(n, format!("TRC value {s:?} for marker {label} {} is not a number", ["X", "Y", "Z"][a]))
+                        err_line(
+                            n,
+                            format!(
+                                "TRC value {s:?} for marker {label} {} is not a number",
+                                ["X", "Y", "Z"][a]
+                            ),
+                        )
                     })?
                 };
             }
@@ -157,7 +211,9 @@ pub fn read_trc_str(text: &str) -> Result<MarkerTrajectory, IoError> {
     if rows < frames {
         return Err(err_line(
             last_line,
-            format!("truncated TRC file: NumFrames = {frames} but the file ends after {rows} data rows"),
+            format!(
+                "truncated TRC file: NumFrames = {frames} but the file ends after {rows} data rows"
+            ),
         ));
     }
     MarkerTrajectory::new(labels, rate, frames, xyz)
@@ -169,7 +225,10 @@ pub fn read_trc_str(text: &str) -> Result<MarkerTrajectory, IoError> {
 /// positions to 1e-9 m. Labels must be non-empty and free of tabs and line breaks.
 pub fn write_trc(traj: &MarkerTrajectory, path: impl AsRef<Path>) -> Result<(), IoError> {
     let path = path.as_ref();
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let text = format_trc(traj, &name).map_err(|e| e.in_file(path))?;
     std::fs::write(path, text).map_err(|e| IoError::from_io(path, "write the file", e))
 }

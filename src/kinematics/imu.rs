@@ -60,10 +60,16 @@ pub fn imu_jacobians(model: &Model, data: &mut Data, gravity: &Vec3) {
         for &j in &model.link_path[link] {
             let joint = &model.joints[j];
             let (pl, cl) = (joint.parent, joint.child);
-            let (wp, dwp, vp, ap) = (data.link_w[pl], data.link_dw[pl], data.link_v[pl], data.link_a[pl]);
+            let (wp, dwp, vp, ap) = (
+                data.link_w[pl],
+                data.link_dw[pl],
+                data.link_v[pl],
+                data.link_a[pl],
+            );
             let rp = s.p - data.world_p_link[pl];
             let v_rel = s.v - vp - wp.cross(&rp);
-            let a_rel = s.a - ap - dwp.cross(&rp) - wp.cross(&wp.cross(&rp)) - 2.0 * wp.cross(&v_rel);
+            let a_rel =
+                s.a - ap - dwp.cross(&rp) - wp.cross(&wp.cross(&rp)) - 2.0 * wp.cross(&v_rel);
             let c = data.world_p_link[cl];
             let r = s.p - c;
             let (wc, vc) = (data.link_w[cl], data.link_v[cl]);
@@ -75,7 +81,10 @@ pub fn imu_jacobians(model: &Model, data: &mut Data, gravity: &Vec3) {
                 let jac = tc + tphi.cross(&r);
                 // θ column.
                 let ds = jac;
-                let da = dwp.cross(&ds) + wp.cross(&wp.cross(&ds)) + 2.0 * wp.cross(&tphi.cross(&v_rel)) + tphi.cross(&a_rel);
+                let da = dwp.cross(&ds)
+                    + wp.cross(&wp.cross(&ds))
+                    + 2.0 * wp.cross(&tphi.cross(&v_rel))
+                    + tphi.cross(&a_rel);
                 let d_acc_theta = rt * (da + a_minus_g.cross(&tphi));
                 let d_gyro_theta = rt * wp.cross(&tphi);
                 // ω column.

@@ -15,7 +15,6 @@
 //! filter may read the dense matrices or iterate `link_path` to skip zero blocks.
 
 #![allow(non_snake_case)]
-
 #![allow(non_snake_case)]
 
 mod imu;
@@ -117,7 +116,10 @@ pub fn forward_kinematics(model: &Model, data: &mut Data, q: &[Element]) {
     data.world_R_link[0] = Mat3::identity();
     data.world_p_link[0] = Vec3::zeros();
     for (j, joint) in model.joints.iter().enumerate() {
-        let (pr, pp) = (data.world_R_link[joint.parent], data.world_p_link[joint.parent]);
+        let (pr, pp) = (
+            data.world_R_link[joint.parent],
+            data.world_p_link[joint.parent],
+        );
         let world_R_joint = pr * joint.origin.rotation();
         let world_p_joint = pp + pr * joint.origin.t;
         let (m_r, m_t) = joint_motion(&joint.kind, &q[j]);
@@ -158,7 +160,13 @@ pub fn joint_motion_axes(model: &Model, data: &Data, j: usize, k: usize) -> (Vec
 /// `v_c = v_p + w_p × r + V_j`, `a_c = a_p + ẇ_p × r + w_p × (w_p × r) + 2 w_p × V_j + A_j`,
 /// with `r` from the parent origin to the child origin and `(Ω_j, V_j, A_j)` the joint's own
 /// relative angular velocity, linear velocity and linear acceleration.
-pub fn forward_velocities(model: &Model, data: &mut Data, q: &[Element], omega: &[f64], alpha: &[f64]) {
+pub fn forward_velocities(
+    model: &Model,
+    data: &mut Data,
+    q: &[Element],
+    omega: &[f64],
+    alpha: &[f64],
+) {
     debug_assert_eq!(omega.len(), model.dof);
     debug_assert_eq!(alpha.len(), model.dof);
     data.link_w[0] = Vec3::zeros();
@@ -167,7 +175,12 @@ pub fn forward_velocities(model: &Model, data: &mut Data, q: &[Element], omega: 
     data.link_a[0] = Vec3::zeros();
     for (j, joint) in model.joints.iter().enumerate() {
         let (p, c) = (joint.parent, joint.child);
-        let (wp, dwp, vp, ap) = (data.link_w[p], data.link_dw[p], data.link_v[p], data.link_a[p]);
+        let (wp, dwp, vp, ap) = (
+            data.link_w[p],
+            data.link_dw[p],
+            data.link_v[p],
+            data.link_a[p],
+        );
         let r = data.world_p_link[c] - data.world_p_link[p];
         let o = joint.offset;
         let parent_R = data.world_R_link[p] * joint.origin.rotation();
@@ -201,7 +214,8 @@ pub fn forward_velocities(model: &Model, data: &mut Data, q: &[Element], omega: 
         data.link_w[c] = wp + rel_w;
         data.link_dw[c] = dwp + rel_dw + wp.cross(&rel_w);
         data.link_v[c] = vp + wp.cross(&r) + rel_v;
-        data.link_a[c] = ap + dwp.cross(&r) + wp.cross(&wp.cross(&r)) + 2.0 * wp.cross(&rel_v) + rel_a;
+        data.link_a[c] =
+            ap + dwp.cross(&r) + wp.cross(&wp.cross(&r)) + 2.0 * wp.cross(&rel_v) + rel_a;
     }
 }
 

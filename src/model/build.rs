@@ -81,21 +81,20 @@ impl Model {
 
     /// Index of a joint by name, or [`ModelError::UnknownName`].
     pub fn require_joint(&self, name: &str) -> Result<usize, ModelError> {
-        self.joint_index(name)
-            .ok_or_else(|| ModelError::UnknownName {
-                what: "joint",
-                name: name.to_string(),
-            })
+        found("joint", name, self.joint_index(name))
     }
 
     /// Index of a link by name, or [`ModelError::UnknownName`].
     pub fn require_link(&self, name: &str) -> Result<usize, ModelError> {
-        self.link_index(name)
-            .ok_or_else(|| ModelError::UnknownName {
-                what: "link",
-                name: name.to_string(),
-            })
+        found("link", name, self.link_index(name))
     }
+}
+
+fn found(what: &'static str, name: &str, index: Option<usize>) -> Result<usize, ModelError> {
+    index.ok_or_else(|| ModelError::UnknownName {
+        what,
+        name: name.to_string(),
+    })
 }
 
 /// Validates, orders and indexes `p` (see [`Model::new`]).

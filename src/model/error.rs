@@ -119,9 +119,9 @@ impl fmt::Display for ModelError {
             }
             SensorOnRemovedLink { what, sensor, link, joint } => write!(
                 f,
-                "{what} '{sensor}' is attached to link '{link}', an intermediate link of the \
-                 revolute triple that forms joint '{joint}'; it does not exist in the fused (Lie) \
-                 model: attach the sensor to the child link of '{joint}' or load without fusion"
+                "{what} '{sensor}' is attached to link '{link}', an intermediate link of the chain \
+                 of one-dof joints fused into joint '{joint}'; the fused (Lie) model has no such \
+                 link: attach the sensor to the child link of '{joint}', or load without fusion"
             ),
             ZeroAxis { joint } => write!(f, "joint '{joint}' has a zero axis"),
             NonUnitAxis { joint } => write!(f, "joint '{joint}' has an axis of non-unit length"),

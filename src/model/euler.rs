@@ -125,16 +125,17 @@ impl Model {
         if self.representation == Representation::Euler {
             return Ok(self.clone());
         }
-        let mut links: Vec<Link> = self.links.clone();
+        let m = &revalidated(self)?;
+        let mut links: Vec<Link> = m.links.clone();
         let mut taken_links: HashSet<String> = links.iter().map(|l| l.name.clone()).collect();
-        let mut taken_joints: HashSet<String> = self
+        let mut taken_joints: HashSet<String> = m
             .joints
             .iter()
             .filter(|j| !matches!(j.kind, JointKind::Spherical | JointKind::Floating))
             .map(|j| j.name.clone())
             .collect();
-        let mut joints = Vec::with_capacity(self.joints.len() + 5 * self.links.len());
-        for (i, j) in self.joints.iter().enumerate() {
+        let mut joints = Vec::with_capacity(3 * m.joints.len());
+        for (i, j) in m.joints.iter().enumerate() {
             let n = match j.kind {
                 JointKind::Spherical => 3,
                 JointKind::Floating => 6,
@@ -181,14 +182,14 @@ impl Model {
             }
         }
         build(Parts {
-            name: self.name.clone(),
+            name: m.name.clone(),
             links,
             joints,
-            markers: self.markers.clone(),
-            imus: self.imus.clone(),
+            markers: m.markers.clone(),
+            imus: m.imus.clone(),
             representation: Representation::Euler,
-            lie_names: Some(self.joints.iter().map(|j| j.name.clone()).collect()),
-            fused_links: self.fused_links.clone(),
+            lie_names: Some(m.joints.iter().map(|j| j.name.clone()).collect()),
+            fused_links: m.fused_links.clone(),
         })
     }
 
@@ -205,21 +206,22 @@ impl Model {
         if self.representation == Representation::Lie {
             return Ok(self.clone());
         }
-        let groups: Vec<FuseGroup> = lie_groups(self)
+        let m = &revalidated(self)?;
+        let groups: Vec<FuseGroup> = lie_groups(m)
             .into_iter()
             .enumerate()
             .filter(|(_, g)| g.len() > 1)
             .map(|(k, g)| FuseGroup {
-                name: self
+                name: m
                     .lie_joint_names
                     .get(k)
                     .cloned()
-                    .unwrap_or_else(|| self.joints[g[0]].name.clone()),
-                spec: self.joints[g[0]].euler.clone(),
+                    .unwrap_or_else(|| m.joints[g[0]].name.clone()),
+                spec: m.joints[g[0]].euler.clone(),
                 joints: g,
             })
             .collect();
-        fuse_groups(self, &groups, self.fused_links.clone())
+        fuse_groups(m, &groups, m.fused_links.clone())
     }
 
     /// Converts a configuration of this (Lie) model into one of `euler` (its Euler form).
@@ -317,6 +319,21 @@ impl Model {
         }
         Ok(out)
     }
+}
+
+/// `m` rebuilt through the validating constructor: the invariants the expansion and fusion rely
+/// on hold even if `m`'s public fields were edited.
+fn revalidated(m: &Model) -> Result<Model, ModelError> {
+    build(Parts {
+        name: m.name.clone(),
+        links: m.links.clone(),
+        joints: m.joints.clone(),
+        markers: m.markers.clone(),
+        imus: m.imus.clone(),
+        representation: m.representation,
+        lie_names: Some(m.lie_joint_names.clone()),
+        fused_links: m.fused_links.clone(),
+    })
 }
 
 /// The Euler parts of a spherical (`n = 3`) or floating (`n = 6`) joint: axes, names, limits.

@@ -1,31 +1,7 @@
 //! URDF loading: joints and links through `urdf-rs`, `<sensor>` elements (and a strict check of
 //! every number `urdf-rs` reads for us) through `quick-xml`, then revolute-triple → SO(3) fusion.
 //!
-//! Decisions worth knowing:
-//! - Joint types: `fixed`; `revolute` and `continuous` → [`JointKind::Revolute`] (limits kept
-//!   for `revolute` when a `<limit>` element gives them); `prismatic` (limits kept);
-//!   `floating`; `spherical`; `planar` is an error.
-//! - Axes are normalised; a zero axis on a revolute/prismatic joint is an error. A missing
-//!   `<axis>` means `1 0 0` (URDF default).
-//! - `urdf-rs` silently drops unparsable numbers and accepts `NaN`; every `xyz`/`rpy`/axis/limit
-//!   attribute is therefore re-read here and must hold exactly the expected count of finite
-//!   numbers.
-//! - Sensors: top-level `<sensor name type>` with `<parent link>` and `<origin xyz rpy>`; only
-//!   the types `gyroscope` and `accelerometer` are read, others (cameras, …) are ignored, as are
-//!   `<sensor>` elements inside `<gazebo>`. A gyroscope and an accelerometer on the same link
-//!   with the same origin become one [`Imu`] named by their common name with the `_gyro` /
-//!   `_accelerometer` suffix stripped (`Pelvis_gyro` + `Pelvis_accelerometer` → `Pelvis`). An
-//!   unpaired sensor still becomes an IMU, under its full name. `link_T_sensor` is the origin.
-//! - Fusion ([`UrdfOptions::fuse`]): three revolute joints in a row whose intermediate links
-//!   have one child joint and no sensor, with zero translation in the 2nd and 3rd origins and
-//!   mutually orthogonal axes (after folding the intermediate origin rotations into the axes)
-//!   become one spherical joint named by the common prefix of the three names
-//!   (`jRightShoulder_rotx/roty/rotz` → `jRightShoulder`, else the first name), with the first
-//!   origin, `post = O₂·O₃` and an [`EulerSpec`] holding the folded axes, the three names and
-//!   limits. Chains are matched greedily from the root down, so four revolute joints in a row
-//!   fuse the first three. Three prismatic then three revolute joints hanging from the root
-//!   become one floating joint. Pairs stay revolute pairs. The removed links are listed in
-//!   [`Model::fused_links`].
+//! The reading rules are documented on [`Model::from_urdf_str`].
 
 use std::collections::{HashMap, HashSet};
 use std::path::Path;
@@ -64,7 +40,35 @@ impl Default for UrdfOptions {
 }
 
 impl Model {
-    /// Loads a URDF document (see the [module docs](self) for what is read and how).
+    /// Loads a URDF document.
+    ///
+    /// What is read, and how:
+    /// - Joint types: `fixed`; `revolute` and `continuous` → [`JointKind::Revolute`] (limits kept
+    ///   for `revolute` when a `<limit>` element gives them); `prismatic` (limits kept);
+    ///   `floating`; `spherical`; `planar` is an error.
+    /// - Axes are normalised; a zero axis on a revolute/prismatic joint is an error. A missing
+    ///   `<axis>` means `1 0 0` (URDF default).
+    /// - `urdf-rs` silently drops unparsable numbers and accepts `NaN`; every `xyz`/`rpy`/axis/limit
+    ///   attribute is therefore re-read here and must hold exactly the expected count of finite
+    ///   numbers.
+    /// - Sensors: top-level `<sensor name type>` with `<parent link>` and `<origin xyz rpy>`; only
+    ///   the types `gyroscope` and `accelerometer` are read, others (cameras, …) are ignored, as are
+    ///   `<sensor>` elements inside `<gazebo>`. A gyroscope and an accelerometer on the same link
+    ///   with the same origin become one [`Imu`] named by their common name with the `_gyro` /
+    ///   `_accelerometer` suffix stripped (`Pelvis_gyro` + `Pelvis_accelerometer` → `Pelvis`). An
+    ///   unpaired sensor still becomes an IMU, under its full name. `link_T_sensor` is the origin.
+    /// - Fusion ([`UrdfOptions::fuse`]): three revolute joints in a row whose intermediate links
+    ///   have one child joint and no sensor, with zero translation in the 2nd and 3rd origins and
+    ///   mutually orthogonal axes (after folding the intermediate origin rotations into the axes)
+    ///   become one spherical joint named by the common prefix of the three names
+    ///   (`jRightShoulder_rotx/roty/rotz` → `jRightShoulder`, else the first name), with the first
+    ///   origin, `post = O₂·O₃` and an [`EulerSpec`] holding the folded axes, the three names and
+    ///   limits. Chains are matched greedily from the root down, so four revolute joints in a row
+    ///   fuse the first three. Three prismatic then three revolute joints hanging from the root
+    ///   become one floating joint. Pairs stay revolute pairs. The removed links are listed in
+    ///   [`Model::fused_links`].
+    /// - [`UrdfOptions::floating_base`] adds the link `world` above the URDF root; a URDF that
+    ///   already has a link of that name is then a duplicate-name error.
     pub fn from_urdf_str(text: &str, opts: &UrdfOptions) -> Result<Model, ModelError> {
         let scan = scan_xml(text)?;
         let robot = urdf_rs::read_from_string(text).map_err(|e| ModelError::Xml {

@@ -44,7 +44,11 @@ pub fn chain3_model(second_on_axis: bool) -> Model {
       <joint name="j2" type="spherical"><origin xyz="0 0 0.5"/><parent link="l1"/><child link="l2"/></joint>
       <joint name="j3" type="spherical"><origin xyz="0 0 0.5"/><parent link="l2"/><child link="l3"/></joint>
     </robot>"#;
-    let m2 = if second_on_axis { "[0.0, 0.0, 0.25]" } else { "[0.1, 0.0, 0.25]" };
+    let m2 = if second_on_axis {
+        "[0.0, 0.0, 0.25]"
+    } else {
+        "[0.1, 0.0, 0.25]"
+    };
     let layout = format!(
         r#"{{"markers": [
         {{"name": "m1", "link": "l1", "position": [0.1, 0.0, 0.3]}},
@@ -86,7 +90,10 @@ pub fn markers_at(model: &Model, q: &[Element]) -> Vec<f64> {
     let mut data = lgekf::kinematics::Data::new(model);
     lgekf::kinematics::forward_kinematics(model, &mut data, q);
     lgekf::kinematics::marker_positions(model, &mut data);
-    data.marker_world.iter().flat_map(|p| [p.x, p.y, p.z]).collect()
+    data.marker_world
+        .iter()
+        .flat_map(|p| [p.x, p.y, p.z])
+        .collect()
 }
 
 /// A filter over a shared model.
@@ -99,4 +106,28 @@ pub fn rotations(f: &Filter) -> Vec<Mat3> {
     let mut out = vec![Mat3::identity(); f.model().lie_joint_names.len()];
     f.joint_rotations(&mut out).unwrap();
     out
+}
+
+/// A two-segment arm: shoulder SO(3), elbow SO(2) about y, upper arm and forearm 0.3 m, three
+/// markers per segment.
+pub fn arm_model() -> Model {
+    let urdf = r#"<robot name="arm">
+      <link name="torso"/><link name="upper"/><link name="fore"/>
+      <joint name="shoulder" type="spherical"><origin xyz="0 0 0"/><parent link="torso"/><child link="upper"/></joint>
+      <joint name="elbow" type="continuous"><origin xyz="0 0 -0.3"/><axis xyz="0 1 0"/><parent link="upper"/><child link="fore"/></joint>
+    </robot>"#;
+    let layout = r#"{"markers": [
+        {"name": "u1", "link": "upper", "position": [0.04, 0.0, -0.05]},
+        {"name": "u2", "link": "upper", "position": [0.0, 0.05, -0.15]},
+        {"name": "u3", "link": "upper", "position": [-0.04, 0.0, -0.25]},
+        {"name": "f1", "link": "fore", "position": [0.04, 0.0, -0.05]},
+        {"name": "f2", "link": "fore", "position": [0.0, 0.04, -0.15]},
+        {"name": "f3", "link": "fore", "position": [-0.03, 0.0, -0.28]}]}"#;
+    model_from(urdf, layout)
+}
+
+/// Chi-square quantile (Wilson–Hilferty), for bounds on NEES; `z` is the normal quantile.
+pub fn chi2_quantile(dof: f64, z: f64) -> f64 {
+    let a = 2.0 / (9.0 * dof);
+    dof * (1.0 - a + z * a.sqrt()).powi(3)
 }

@@ -1,0 +1,124 @@
+//! The hot path allocates nothing: forward kinematics with every Jacobian, and the filter's
+//! predict + marker update + IMU update in steady state, counted by a global allocator.
+
+mod common;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
+
+use common::*;
+use lgekf::filter::FilterConfig;
+use lgekf::kinematics::*;
+use lgekf::lie::Vec3;
+use lgekf::model::{EulerOrder, Model, UrdfOptions};
+
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Allocations made by `f`.
+fn count(f: impl FnOnce()) -> usize {
+    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    f();
+    ALLOCATIONS.load(Ordering::SeqCst) - before
+}
+
+/// The 48-dof human with a floating base, its IMUs, and one marker per link.
+fn human() -> Model {
+    let path = data_path("human_urdf_robotology/humanSubject01_48dof.urdf");
+    let model = Model::from_urdf_file(
+        &path,
+        &UrdfOptions {
+            floating_base: true,
+            fuse: true,
+        },
+    )
+    .unwrap();
+    let markers: Vec<String> = model
+        .links
+        .iter()
+        .skip(1)
+        .map(|l| {
+            format!(
+                r#"{{"name": "M_{0}", "link": "{0}", "position": [0.03, 0.04, 0.05]}}"#,
+                l.name
+            )
+        })
+        .collect();
+    let layout = lgekf::model::SensorLayout::from_json_str(&format!(
+        r#"{{"markers": [{}]}}"#,
+        markers.join(",")
+    ))
+    .unwrap();
+    model.with_layout(&layout).unwrap()
+}
+
+#[test]
+fn kinematics_and_filter_steps_allocate_nothing() {
+    for model in [human(), human().euler(EulerOrder::XYZ)] {
+        let model = Arc::new(model);
+        let mut data = Data::new(&model);
+        let q = model.zero_configuration();
+        let (w, a) = (vec![0.1; model.dof], vec![0.2; model.dof]);
+        let g = Vec3::new(0.0, 0.0, -9.81);
+        let n = count(|| {
+            forward_kinematics(&model, &mut data, &q);
+            marker_positions(&model, &mut data);
+            marker_jacobians(&model, &mut data);
+            forward_velocities(&model, &mut data, &q, &w, &a);
+            imu_predictions(&model, &mut data, &g);
+            imu_jacobians(&model, &mut data, &g);
+        });
+        assert_eq!(n, 0, "kinematics allocated {n} times");
+
+        let mut f = filter(&model, FilterConfig::default());
+        let mut z = markers_at(&model, &q);
+        z[0] = f64::NAN; // an occluded marker is part of the steady state
+        let gyro = vec![0.0; 3 * model.imus.len()];
+        let accel: Vec<f64> = (0..model.imus.len())
+            .flat_map(|_| [0.0, 0.0, 9.81])
+            .collect();
+        for _ in 0..3 {
+            f.predict(0.01).unwrap();
+            f.update_markers(&z).unwrap();
+            f.update_imu(&gyro, &accel).unwrap();
+        }
+        let mut out = vec![0.0; z.len()];
+        let mut rots = vec![lgekf::lie::Mat3::identity(); model.lie_joint_names.len()];
+        let n = count(|| {
+            for _ in 0..10 {
+                f.predict(0.01).unwrap();
+                f.update_markers(&z).unwrap();
+                f.update_imu(&gyro, &accel).unwrap();
+                f.predicted_markers(&mut out).unwrap();
+                f.joint_rotations(&mut rots).unwrap();
+            }
+        });
+        println!(
+            "{:?} model ({} dof, {} markers, {} IMUs): {n} allocations in 10 steady-state frames",
+            model.representation,
+            model.dof,
+            model.markers.len(),
+            model.imus.len()
+        );
+        assert_eq!(n, 0, "filter frames allocated {n} times");
+    }
+}
