@@ -11,4 +11,11 @@ if [ ! -d ../shared/data ]; then
 fi
 
 cargo build --all-targets --locked
-cargo test --locked --no-fail-fast
+log=$(mktemp)
+trap 'rm -f "$log"' EXIT
+status=0
+cargo test --locked --no-fail-fast 2>&1 | tee "$log" || status=$?
+# One closing line over every test binary (cargo prints one per binary, doc tests last).
+awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
+     END { printf "lgekf: %d passed, %d failed\n", p, f }' "$log"
+exit "$status"

@@ -19,6 +19,24 @@
 //!   `ω, α ∈ R^p`, `p = dim G_pos`; `ω` and `α` are body-frame (right-trivialised) velocity and
 //!   acceleration of each joint. The flat tangent is ordered `[θ; ω; α]`, joints in model order.
 //! - Layers point one way: [`lie`] → [`model`] → [`kinematics`] → [`filter`] / [`analysis`].
+//!
+//! ## Example
+//! ```
+//! use std::sync::Arc;
+//! use lgekf::filter::{Filter, FilterConfig};
+//! use lgekf::model::{Model, SensorLayout, UrdfOptions};
+//!
+//! let urdf = r#"<robot name="ball"><link name="base"/><link name="body"/>
+//!   <joint name="ball" type="spherical"><parent link="base"/><child link="body"/></joint></robot>"#;
+//! let layout = SensorLayout::from_json_str(r#"{"markers": [
+//!   {"name": "a", "link": "body", "position": [0.3, 0.0, 0.1]},
+//!   {"name": "b", "link": "body", "position": [0.0, 0.2, 0.25]}]}"#).unwrap();
+//! let model = Arc::new(Model::from_urdf_str(urdf, &UrdfOptions::default()).unwrap().with_layout(&layout).unwrap());
+//! let mut filter = Filter::new(model, FilterConfig::default()).unwrap();
+//! let frame = [0.3, 0.0, 0.1, 0.0, 0.2, 0.25]; // x, y, z per marker; NaN = occluded
+//! filter.predict(0.01).unwrap();
+//! assert_eq!(filter.update_markers(&frame).unwrap(), 2);
+//! ```
 #![forbid(unsafe_code)]
 
 pub mod analysis;

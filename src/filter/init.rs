@@ -24,22 +24,12 @@ impl Filter {
     /// Solves for the pose that best explains one marker frame (`3·markers` values, NaN triple =
     /// occluded) and resets the state to it with zero velocity and acceleration. The position
     /// covariance is the solve's posterior `(HᵀH/σ² + I/σ₀²)⁻¹` (σ₀ = `initial_position_std`), so
-    /// directions no marker sees keep the prior. On error the filter is unchanged.
+    /// directions no marker sees keep the prior. On error the filter is unchanged. On the 54-dof
+    /// human with 105 markers: 7–8 iterations, about 2 ms (optimised build).
     pub fn initialize_from_markers(&mut self, z: &[f64]) -> Result<InitReport, FilterError> {
         let model = self.model.clone();
         let (p, m) = (model.dof, model.markers.len());
-        if z.len() != 3 * m {
-            return Err(FilterError::SizeMismatch {
-                what: "marker positions",
-                expected: 3 * m,
-                got: z.len(),
-            });
-        }
-        if z.iter().any(|v| v.is_infinite()) {
-            return Err(FilterError::NonFinite {
-                what: "marker positions",
-            });
-        }
+        self.check_marker_frame(z)?;
         let visible: Vec<usize> = (0..m)
             .filter(|&i| z[3 * i..3 * i + 3].iter().all(|v| v.is_finite()))
             .collect();

@@ -18,6 +18,15 @@ impl Filter {
     /// order. A marker with any NaN coordinate is occluded and skipped; an infinite value is an
     /// error. Returns the number of markers used.
     pub fn update_markers(&mut self, z: &[f64]) -> Result<usize, FilterError> {
+        self.check_marker_frame(z)?;
+        match self.config.marker_update {
+            MarkerUpdate::Ekf => self.update_markers_ekf(z),
+            MarkerUpdate::Ukf => self.update_markers_ukf(z),
+        }
+    }
+
+    /// A marker frame must hold `3·markers` values, NaN allowed (occluded), infinities not.
+    pub(super) fn check_marker_frame(&self, z: &[f64]) -> Result<(), FilterError> {
         let m = self.model.markers.len();
         if z.len() != 3 * m {
             return Err(FilterError::SizeMismatch {
@@ -31,10 +40,7 @@ impl Filter {
                 what: "marker positions",
             });
         }
-        match self.config.marker_update {
-            MarkerUpdate::Ekf => self.update_markers_ekf(z),
-            MarkerUpdate::Ukf => self.update_markers_ukf(z),
-        }
+        Ok(())
     }
 
     /// Classifies markers (occluded / gated) from the prediction and Jacobian in `self.data`;
