@@ -11,7 +11,7 @@ use common::*;
 use lgekf::filter::FilterConfig;
 use lgekf::kinematics::*;
 use lgekf::lie::Vec3;
-use lgekf::model::{EulerOrder, Model, UrdfOptions};
+use lgekf::model::{EulerOrder, Model};
 
 struct Counting;
 
@@ -43,32 +43,7 @@ fn count(f: impl FnOnce()) -> usize {
 
 /// The 48-dof human with a floating base, its IMUs, and one marker per link.
 fn human() -> Model {
-    let path = data_path("human_urdf_robotology/humanSubject01_48dof.urdf");
-    let model = Model::from_urdf_file(
-        &path,
-        &UrdfOptions {
-            floating_base: true,
-            fuse: true,
-        },
-    )
-    .unwrap();
-    let markers: Vec<String> = model
-        .links
-        .iter()
-        .skip(1)
-        .map(|l| {
-            format!(
-                r#"{{"name": "M_{0}", "link": "{0}", "position": [0.03, 0.04, 0.05]}}"#,
-                l.name
-            )
-        })
-        .collect();
-    let layout = lgekf::model::SensorLayout::from_json_str(&format!(
-        r#"{{"markers": [{}]}}"#,
-        markers.join(",")
-    ))
-    .unwrap();
-    model.with_layout(&layout).unwrap()
+    human48_with_markers(&[[0.03, 0.04, 0.05]])
 }
 
 #[test]

@@ -9,34 +9,11 @@ use std::time::Instant;
 use common::*;
 use lgekf::filter::FilterConfig;
 use lgekf::lie::{Element, Vec3, SE3, SO2, SO3};
-use lgekf::model::{JointKind, Model, SensorLayout, UrdfOptions};
+use lgekf::model::{JointKind, Model};
 use rand::Rng;
 
 fn human_three_markers_per_link() -> Model {
-    let path = data_path("human_urdf_robotology/humanSubject01_48dof.urdf");
-    let model = Model::from_urdf_file(
-        &path,
-        &UrdfOptions {
-            floating_base: true,
-            fuse: true,
-        },
-    )
-    .unwrap();
-    let mut markers = Vec::new();
-    for l in model.links.iter().skip(1) {
-        for (k, p) in [[0.06, 0.0, 0.03], [0.0, 0.06, 0.08], [-0.05, -0.03, 0.05]]
-            .iter()
-            .enumerate()
-        {
-            markers.push(format!(
-                r#"{{"name": "{}_{k}", "link": "{}", "position": [{}, {}, {}]}}"#,
-                l.name, l.name, p[0], p[1], p[2]
-            ));
-        }
-    }
-    let layout =
-        SensorLayout::from_json_str(&format!(r#"{{"markers": [{}]}}"#, markers.join(","))).unwrap();
-    model.with_layout(&layout).unwrap()
+    human48_with_markers(&[[0.06, 0.0, 0.03], [0.0, 0.06, 0.08], [-0.05, -0.03, 0.05]])
 }
 
 #[test]

@@ -1,6 +1,7 @@
 //! The UKF marker update (the paper's third filter): sigma points `μ ⊕ ±√n·Lₖ` through forward
 //! kinematics (spherical cubature set: λ = 0, equal weights `1/2n`), with the same gate, the same
-//! tail as the EKF and the same covariance reset.
+//! tail as the EKF and the same covariance reset. It is a reference baseline, not a production
+//! path: it costs `2n` forward kinematics per frame and allocates a few small buffers per frame.
 
 use nalgebra::{Matrix3, Vector3};
 

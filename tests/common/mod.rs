@@ -131,3 +131,29 @@ pub fn chi2_quantile(dof: f64, z: f64) -> f64 {
     let a = 2.0 / (9.0 * dof);
     dof * (1.0 - a + z * a.sqrt()).powi(3)
 }
+
+/// The 48-dof robotology human, fused, with a floating base, its 17 IMUs, and one marker per
+/// link at each of `offsets` (link frame, m), named `<link>_<k>`.
+pub fn human48_with_markers(offsets: &[[f64; 3]]) -> Model {
+    let path = data_path("human_urdf_robotology/humanSubject01_48dof.urdf");
+    let model = Model::from_urdf_file(
+        &path,
+        &UrdfOptions {
+            floating_base: true,
+            fuse: true,
+        },
+    )
+    .unwrap();
+    let mut markers = Vec::new();
+    for l in model.links.iter().skip(1) {
+        for (k, p) in offsets.iter().enumerate() {
+            markers.push(format!(
+                r#"{{"name": "{}_{k}", "link": "{}", "position": [{}, {}, {}]}}"#,
+                l.name, l.name, p[0], p[1], p[2]
+            ));
+        }
+    }
+    let layout =
+        SensorLayout::from_json_str(&format!(r#"{{"markers": [{}]}}"#, markers.join(","))).unwrap();
+    model.with_layout(&layout).unwrap()
+}
