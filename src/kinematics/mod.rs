@@ -219,7 +219,7 @@ pub fn forward_velocities(
     }
 }
 
-/// Quaternion-free helper: world rotation of a link as an [`SO3`].
+/// World rotation of a link (`world_R_link`) as an [`SO3`]. Valid after [`forward_kinematics`].
 pub fn link_rotation(data: &Data, link: usize) -> SO3 {
     SO3::from_matrix_unchecked(data.world_R_link[link])
 }
