@@ -29,25 +29,18 @@ impl Filter {
             self.ws.ad[j] = adj_exp_neg(kind, &tau[..d]);
             self.ws.jr[j] = rjac(kind, &tau[..d]);
         }
-        // P⁻ = F·(F·P)ᵀ, each product a block row operation.
-        apply_f_rows(
-            &model,
-            &self.ws.ad,
-            &self.ws.jr,
-            dt,
-            &self.P,
-            &mut self.ws.nn,
-        );
-        self.ws.nn.transpose_to(&mut self.P);
-        apply_f_rows(
-            &model,
-            &self.ws.ad,
-            &self.ws.jr,
-            dt,
-            &self.P,
-            &mut self.ws.nn,
-        );
-        std::mem::swap(&mut self.P, &mut self.ws.nn);
+        // P⁻ = F·(F·P)ᵀ: two block row operations, each followed by a transpose.
+        for _ in 0..2 {
+            apply_f_rows(
+                &model,
+                &self.ws.ad,
+                &self.ws.jr,
+                dt,
+                &self.P,
+                &mut self.ws.nn,
+            );
+            self.ws.nn.transpose_to(&mut self.P);
+        }
         self.add_process_noise(dt);
         super::linalg::symmetrize(&mut self.P, 3 * p);
         // Mean: θ ← θ·Exp(Ω), ω ← ω + α·dt.
