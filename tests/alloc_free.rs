@@ -64,36 +64,44 @@ fn kinematics_and_filter_steps_allocate_nothing() {
         });
         assert_eq!(n, 0, "kinematics allocated {n} times");
 
-        let mut f = filter(&model, FilterConfig::default());
-        let mut z = markers_at(&model, &q);
-        z[0] = f64::NAN; // an occluded marker is part of the steady state
-        let gyro = vec![0.0; 3 * model.imus.len()];
-        let accel: Vec<f64> = (0..model.imus.len())
-            .flat_map(|_| [0.0, 0.0, 9.81])
-            .collect();
-        for _ in 0..3 {
-            f.predict(0.01).unwrap();
-            f.update_markers(&z).unwrap();
-            f.update_imu(&gyro, &accel).unwrap();
-        }
-        let mut out = vec![0.0; z.len()];
-        let mut rots = vec![lgekf::lie::Mat3::identity(); model.lie_joint_names.len()];
-        let n = count(|| {
-            for _ in 0..10 {
+        for iterations in [1, 3] {
+            let mut f = filter(
+                &model,
+                FilterConfig {
+                    marker_iterations: iterations,
+                    ..FilterConfig::default()
+                },
+            );
+            let mut z = markers_at(&model, &q);
+            z[0] = f64::NAN; // an occluded marker is part of the steady state
+            let gyro = vec![0.0; 3 * model.imus.len()];
+            let accel: Vec<f64> = (0..model.imus.len())
+                .flat_map(|_| [0.0, 0.0, 9.81])
+                .collect();
+            for _ in 0..3 {
                 f.predict(0.01).unwrap();
                 f.update_markers(&z).unwrap();
                 f.update_imu(&gyro, &accel).unwrap();
-                f.predicted_markers(&mut out).unwrap();
-                f.joint_rotations(&mut rots).unwrap();
             }
-        });
-        println!(
-            "{:?} model ({} dof, {} markers, {} IMUs): {n} allocations in 10 steady-state frames",
-            model.representation,
-            model.dof,
-            model.markers.len(),
-            model.imus.len()
-        );
-        assert_eq!(n, 0, "filter frames allocated {n} times");
+            let mut out = vec![0.0; z.len()];
+            let mut rots = vec![lgekf::lie::Mat3::identity(); model.lie_joint_names.len()];
+            let n = count(|| {
+                for _ in 0..10 {
+                    f.predict(0.01).unwrap();
+                    f.update_markers(&z).unwrap();
+                    f.update_imu(&gyro, &accel).unwrap();
+                    f.predicted_markers(&mut out).unwrap();
+                    f.joint_rotations(&mut rots).unwrap();
+                }
+            });
+            println!(
+                "{:?} model ({} dof, {} markers, {} IMUs), {iterations} marker iteration(s): {n} allocations in 10 steady-state frames",
+                model.representation,
+                model.dof,
+                model.markers.len(),
+                model.imus.len()
+            );
+            assert_eq!(n, 0, "filter frames allocated {n} times");
+        }
     }
 }

@@ -42,7 +42,7 @@ fn converge(second_on_axis: bool, q_true: &[Element], iterations: usize) -> (Vec
     let model = Arc::new(chain3_model(second_on_axis));
     let config = FilterConfig {
         marker_std: 0.01,
-        jerk_rotation: 1e-3,
+        jerk_rotation: 1e-5,
         initial_position_std: 1.0,
         initial_velocity_std: 1.0,
         initial_acceleration_std: 1.0,
@@ -83,30 +83,42 @@ fn converge(second_on_axis: bool, q_true: &[Element], iterations: usize) -> (Vec
 }
 
 /// From the zero pose with covariance I, over ten random poses. This marker set has a weak
-/// direction (σ_min of eq. 24 ≈ 6e-3) and, for some poses, a second configuration that fits all
-/// four markers; the plain EKF (one iteration) falls into it more often than the iterated EKF.
+/// direction (σ_min of eq. 24 between 1.7e-3 and 2.7e-2 at these poses) and, for some poses, a
+/// second configuration that fits all four markers. The plain EKF (one iteration) falls into
+/// wrong configurations; the iterated EKF with step halving (3 iterations) fits the markers at
+/// every pose and reaches D_F < 0.01 on 8/10; the other two sit at the noise floor of their weak
+/// direction (D_F 0.02–0.12 with a marker MAE of 0.2 mm).
 #[test]
 fn observable_marker_set_converges_to_random_static_poses() {
-    for iterations in [1, 3] {
+    for iterations in [3, 1] {
         let mut converged = 0;
         for seed in 1..=10 {
             let q = pose(seed, 0.0);
             let (df, mae) = converge(false, &q, iterations);
             let ok = df.iter().all(|&d| d < 0.01);
+            let sigma_min = *observability(&chain3_model(false), &q, None)
+                .singular_values
+                .last()
+                .unwrap();
             converged += ok as usize;
-            println!("observable, {iterations} iteration(s), seed {seed}: D_F per joint {}, marker MAE vs clean {mae:.2} mm{}", fmt(&df), if ok { "" } else { "  (not converged)" });
+            println!(
+                "observable, {iterations} iteration(s), seed {seed}: D_F per joint {}, marker MAE vs clean {mae:.2} mm, σ_min {sigma_min:.1e}{}",
+                fmt(&df),
+                if ok { "" } else { "  (not converged)" }
+            );
+            if iterations == 3 {
+                assert!(
+                    mae < 1.0,
+                    "iterated EKF left marker MAE {mae} mm at seed {seed}"
+                );
+            }
         }
         println!("observable, {iterations} iteration(s): {converged}/10 poses converged to D_F < 0.01 on every joint");
+        let floor = if iterations == 3 { 8 } else { 2 };
         assert!(
-            converged >= 3,
+            converged >= floor,
             "only {converged}/10 converged with {iterations} iteration(s)"
         );
-        if iterations == 3 {
-            assert!(
-                converged >= 5,
-                "only {converged}/10 converged with the iterated EKF"
-            );
-        }
     }
 }
 

@@ -119,19 +119,83 @@ impl Filter {
         if !cholesky_in_place(&mut self.ws.L, p) {
             return Err(FilterError::NotPositiveDefinite);
         }
-        // Iterated EKF (Gauss–Newton on the MAP cost): relinearise at x_i = μ⁻·Exp(δ_i) with
-        // H̃ = H(x_i)·J_r(δ_i) and y = z − h(x_i) + H̃·δ_i; one iteration is the plain EKF.
+        // Iterated EKF (Gauss–Newton on the MAP cost with step halving): relinearise at
+        // x_i = μ⁻·Exp(δ_i) with H̃ = H(x_i)·J_r(δ_i) and y = z − h(x_i) + H̃·δ_i; a step that
+        // raises the cost is halved. One iteration is the plain EKF. The covariance comes from the
+        // linearisation at the accepted δ.
         let iterations = self.config.marker_iterations.max(1);
         self.ws.nu.fill(0.0);
-        for it in 0..iterations {
-            if it > 0 {
-                self.relinearise_markers(z);
+        if iterations == 1 {
+            self.information_correction(true)?;
+        } else {
+            let mut cost = self.map_cost(z);
+            for it in 0..iterations {
+                if it > 0 {
+                    self.relinearise_markers(z);
+                }
+                self.ws.nu_prev.copy_from(&self.ws.nu);
+                self.information_correction(false)?;
+                let mut trial = self.map_cost(z);
+                let mut halvings = 0;
+                while trial > cost && halvings < 6 {
+                    // ν ← (ν_prev + ν)/2
+                    self.ws.nu += &self.ws.nu_prev;
+                    self.ws.nu *= 0.5;
+                    trial = self.map_cost(z);
+                    halvings += 1;
+                }
+                if trial > cost {
+                    self.ws.nu.copy_from(&self.ws.nu_prev);
+                    break;
+                }
+                let gain = cost - trial;
+                cost = trial;
+                if gain <= 1e-12 * (1.0 + cost) {
+                    break;
+                }
             }
-            self.information_correction(it + 1 == iterations)?;
+            self.relinearise_markers(z);
+            self.ws.nu_prev.copy_from(&self.ws.nu);
+            self.information_correction(true)?;
+            self.ws.nu.copy_from(&self.ws.nu_prev);
         }
         symmetrize(&mut self.P, n);
         self.apply_correction();
         Ok(used)
+    }
+
+    /// MAP cost of the correction `δ = ws.nu` over the used markers:
+    /// `Σ‖z_i − h_i(μ⁻·Exp(δ))‖²/σ² + δ_θᵀ·P_θθ⁻¹·δ_θ` (needs `ws.L = chol(P_θθ)`).
+    fn map_cost(&mut self, z: &[f64]) -> f64 {
+        let model = self.model.clone();
+        let p = model.dof;
+        for (j, joint) in model.joints.iter().enumerate() {
+            self.ws.q_iter[j] = self.q[j];
+            if joint.dof() > 0 {
+                self.ws.q_iter[j]
+                    .rplus_mut(&self.ws.nu.as_slice()[joint.offset..joint.offset + joint.dof()]);
+            }
+        }
+        forward_kinematics(&model, &mut self.data, &self.ws.q_iter);
+        marker_positions(&model, &mut self.data);
+        let inv_s2 = 1.0 / self.config.marker_std.powi(2);
+        let mut cost = 0.0;
+        for i in 0..model.markers.len() {
+            if self.stats.status[i] == MarkerStatus::Used {
+                let h = self.data.marker_world[i];
+                cost += inv_s2 * (0..3).map(|r| (z[3 * i + r] - h[r]).powi(2)).sum::<f64>();
+            }
+        }
+        // ‖L⁻¹·δ_θ‖² by forward substitution into ws.u.
+        for i in 0..p {
+            let mut v = self.ws.nu[i];
+            for k in 0..i {
+                v -= self.ws.L[(i, k)] * self.ws.u[k];
+            }
+            self.ws.u[i] = v / self.ws.L[(i, i)];
+            cost += self.ws.u[i] * self.ws.u[i];
+        }
+        cost
     }
 
     /// FK, marker positions and Jacobian at `μ⁻·Exp(δ)` (`δ` = current `ws.nu`), with the Jacobian

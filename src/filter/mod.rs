@@ -111,6 +111,8 @@ struct Workspace {
     u: DVector<f64>,
     /// Length-n correction ν.
     nu: DVector<f64>,
+    /// Iterated update: the previous iterate's correction.
+    nu_prev: DVector<f64>,
     /// Marker residuals `z − h` (3m).
     y: DVector<f64>,
     /// General (IMU) update: transposed Jacobian of the active rows (n × rows).
@@ -225,6 +227,7 @@ impl Filter {
             b: DVector::zeros(p),
             u: DVector::zeros(p),
             nu: DVector::zeros(n),
+            nu_prev: DVector::zeros(n),
             y: DVector::zeros(3 * m),
             HgT: DMatrix::zeros(n, rows),
             PHt: DMatrix::zeros(n, rows),
