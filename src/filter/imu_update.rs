@@ -1,7 +1,12 @@
 //! IMU update (gyroscope + accelerometer, eqs. 9–12) and the shared square-root tail of the
 //! general (non-position-only) update.
 
-use super::linalg::{cholesky_in_place, solve_lower_in_place, symmetrize};
+use nalgebra::{Matrix6, Vector6};
+
+use super::linalg::{
+    axpy, axpy_columns, cholesky_in_place, col, col_mut, mirror_lower, solve_lower_in_place,
+    symmetrize,
+};
 use super::{Filter, FilterError};
 use crate::kinematics::{forward_kinematics, forward_velocities, imu_jacobians, imu_predictions};
 
@@ -44,7 +49,12 @@ impl Filter {
         imu_predictions(&model, &mut self.data, &g);
         imu_jacobians(&model, &mut self.data, &g);
         let (sg, sa) = (self.config.gyro_std.powi(2), self.config.accel_std.powi(2));
-        let mut r = 0;
+        // Sequential processing, one IMU (6 rows) at a time at the same linearisation point: exact
+        // for independent noises, and each step is a rank-6 update of P that touches only the
+        // IMU's path columns when forming P·Hᵀ.
+        self.ws.nn.copy_from(&self.P); // restored if a step fails
+        self.ws.nu.fill(0.0);
+        let mut nis = 0.0;
         let mut used = 0;
         for i in 0..k {
             let (gi, ai) = (&gyro[3 * i..3 * i + 3], &accel[3 * i..3 * i + 3]);
@@ -52,40 +62,96 @@ impl Filter {
                 continue;
             }
             used += 1;
-            for e in 0..6 {
-                let (meas, pred, var) = if e < 3 {
-                    (gi[e], self.data.gyro[i][e], sg)
-                } else {
-                    (ai[e - 3], self.data.accel[i][e - 3], sa)
-                };
-                self.ws.yg[r] = meas - pred;
-                self.ws.rg[r] = var;
-                for c in 0..n {
-                    self.ws.HgT[(c, r)] = self.data.imu_jac[(6 * i + e, c)];
+            match self.imu_step(i, gi, ai, sg, sa) {
+                Ok(v) => nis += v,
+                Err(e) => {
+                    std::mem::swap(&mut self.P, &mut self.ws.nn);
+                    return Err(e);
                 }
-                r += 1;
             }
         }
-        if r == 0 {
+        if used == 0 {
             return Ok(0);
         }
-        // P·Hᵀ = Pᵀ·Hᵀ (n×r); S = H·(P·Hᵀ) + R; W = H·P = (P·Hᵀ)ᵀ.
-        let ws = &mut self.ws;
-        ws.PHt
-            .columns_mut(0, r)
-            .gemm_tr(1.0, &self.P, &ws.HgT.columns(0, r), 0.0);
-        ws.S.view_mut((0, 0), (r, r)).gemm_tr(
-            1.0,
-            &ws.HgT.columns(0, r),
-            &ws.PHt.columns(0, r),
-            0.0,
-        );
-        ws.PHt.columns(0, r).transpose_to(&mut ws.W.rows_mut(0, r));
-        for a in 0..r {
-            ws.S[(a, a)] += ws.rg[a];
-        }
-        self.imu_nis = self.finish_update(r)?;
+        mirror_lower(&mut self.P, n);
+        self.apply_correction();
+        self.imu_nis = nis;
         Ok(used)
+    }
+
+    /// One IMU's rank-6 update: `PHᵀ` over its path columns, `S = H·PHᵀ + R = Ls·Lsᵀ`,
+    /// `U = PHᵀ·Ls⁻ᵀ`, `w = Ls⁻¹·(y − H·ν)`, `ν += U·w`, `P −= U·Uᵀ` on the lower triangle
+    /// (the upper one is stale until the caller mirrors it). Returns `‖w‖²`.
+    fn imu_step(
+        &mut self,
+        i: usize,
+        gi: &[f64],
+        ai: &[f64],
+        sg: f64,
+        sa: f64,
+    ) -> Result<f64, FilterError> {
+        let n = 3 * self.model.dof;
+        let ws = &mut self.ws;
+        let H = &self.data.imu_jac;
+        let cols = &ws.imu_cols[i];
+        // P·Hᵀ from the lower triangle of P: column c is row c left of the diagonal, then column c.
+        ws.U.fill(0.0);
+        for &c in cols {
+            let pc = &mut ws.pcol.as_mut_slice()[..n];
+            for r in 0..c {
+                pc[r] = self.P[(c, r)];
+            }
+            pc[c..].copy_from_slice(&col(&self.P, c)[c..]);
+            for e in 0..6 {
+                axpy(col_mut(&mut ws.U, e), H[(6 * i + e, c)], pc);
+            }
+        }
+        let mut S = Matrix6::<f64>::zeros();
+        let mut y = Vector6::<f64>::zeros();
+        for e in 0..6 {
+            for f in 0..6 {
+                S[(e, f)] = cols
+                    .iter()
+                    .map(|&c| H[(6 * i + e, c)] * ws.U[(c, f)])
+                    .sum::<f64>();
+            }
+            let (meas, pred, var) = if e < 3 {
+                (gi[e], self.data.gyro[i][e], sg)
+            } else {
+                (ai[e - 3], self.data.accel[i][e - 3], sa)
+            };
+            S[(e, e)] += var;
+            y[e] = meas
+                - pred
+                - cols
+                    .iter()
+                    .map(|&c| H[(6 * i + e, c)] * ws.nu[c])
+                    .sum::<f64>();
+        }
+        let Some(chol) = S.cholesky() else {
+            return Err(FilterError::NotPositiveDefinite);
+        };
+        let ls = chol.l();
+        let w = ls.solve_lower_triangular(&y).unwrap_or_else(Vector6::zeros);
+        // U = PHᵀ·Ls⁻ᵀ column by column.
+        for e in 0..6 {
+            for f in 0..e {
+                let l = ls[(e, f)];
+                let (left, right) = ws.U.as_mut_slice().split_at_mut(e * n);
+                axpy(&mut right[..n], -l, &left[f * n..(f + 1) * n]);
+            }
+            let d = 1.0 / ls[(e, e)];
+            col_mut(&mut ws.U, e).iter_mut().for_each(|v| *v *= d);
+        }
+        for e in 0..6 {
+            axpy(ws.nu.as_mut_slice(), w[e], col(&ws.U, e));
+        }
+        // Lower triangle only; the caller mirrors once after the last IMU.
+        for j in 0..n {
+            let a: [f64; 6] = std::array::from_fn(|e| -ws.U[(j, e)]);
+            axpy_columns(&mut col_mut(&mut self.P, j)[j..n], &a, &ws.U, j..n);
+        }
+        Ok(w.norm_squared())
     }
 
     /// Tail of a general update: expects `S` (r×r innovation covariance), `W = Cov(z, x)` (rows

@@ -70,3 +70,84 @@ pub fn symmetrize(a: &mut DMatrix<f64>, n: usize) {
         }
     }
 }
+
+/// Column `j` of a column-major matrix.
+#[inline]
+pub fn col(m: &DMatrix<f64>, j: usize) -> &[f64] {
+    let r = m.nrows();
+    &m.as_slice()[j * r..(j + 1) * r]
+}
+
+/// Mutable column `j` of a column-major matrix.
+#[inline]
+pub fn col_mut(m: &mut DMatrix<f64>, j: usize) -> &mut [f64] {
+    let r = m.nrows();
+    &mut m.as_mut_slice()[j * r..(j + 1) * r]
+}
+
+/// `y += a·x` (vectorises).
+#[inline]
+pub fn axpy(y: &mut [f64], a: f64, x: &[f64]) {
+    for (yi, xi) in y.iter_mut().zip(x) {
+        *yi += a * xi;
+    }
+}
+
+/// `xᵀy` with four independent accumulators.
+#[inline]
+pub fn dot(x: &[f64], y: &[f64]) -> f64 {
+    let n = x.len().min(y.len());
+    let (xs, ys) = (&x[..n], &y[..n]);
+    let mut acc = [0.0; 4];
+    let chunks = n / 4;
+    for c in 0..chunks {
+        for l in 0..4 {
+            acc[l] += xs[4 * c + l] * ys[4 * c + l];
+        }
+    }
+    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for i in 4 * chunks..n {
+        s += xs[i] * ys[i];
+    }
+    s
+}
+
+/// Copies the strict lower triangle of the leading `n×n` block onto the upper one.
+pub fn mirror_lower(a: &mut DMatrix<f64>, n: usize) {
+    for j in 0..n {
+        for i in (j + 1)..n {
+            a[(j, i)] = a[(i, j)];
+        }
+    }
+}
+
+/// `y += Σ_k a[k]·x_k` over four vectors in one pass (one load/store of `y` per element).
+#[inline]
+pub fn axpy4(y: &mut [f64], a: [f64; 4], x: [&[f64]; 4]) {
+    let n = y.len();
+    let (x0, x1, x2, x3) = (&x[0][..n], &x[1][..n], &x[2][..n], &x[3][..n]);
+    for i in 0..n {
+        y[i] += a[0] * x0[i] + a[1] * x1[i] + a[2] * x2[i] + a[3] * x3[i];
+    }
+}
+
+/// `y += Σ_k a[k]·column(m, k)[rows]` over the columns `0..a.len()` of `m`, four at a time.
+#[inline]
+pub fn axpy_columns(y: &mut [f64], a: &[f64], m: &DMatrix<f64>, rows: std::ops::Range<usize>) {
+    let r = m.nrows();
+    let s = m.as_slice();
+    let c = |k: usize| &s[k * r + rows.start..k * r + rows.end];
+    let mut k = 0;
+    while k + 4 <= a.len() {
+        axpy4(
+            y,
+            [a[k], a[k + 1], a[k + 2], a[k + 3]],
+            [c(k), c(k + 1), c(k + 2), c(k + 3)],
+        );
+        k += 4;
+    }
+    while k < a.len() {
+        axpy(y, a[k], c(k));
+        k += 1;
+    }
+}

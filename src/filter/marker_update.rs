@@ -8,7 +8,9 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::linalg::{cholesky_in_place, solve_lower_in_place, symmetrize};
+use super::linalg::{
+    axpy, axpy_columns, cholesky_in_place, col, col_mut, dot, mirror_lower, symmetrize,
+};
 use super::{Filter, FilterError, MarkerStatus, MarkerUpdate};
 use crate::kinematics::{forward_kinematics, marker_jacobians, marker_positions};
 use crate::lie::product::rjac;
@@ -279,41 +281,76 @@ impl Filter {
                 ws.A[(c, a)] = ws.A[(a, c)];
             }
         }
-        // AL = A·L; M = I + Lᵀ·AL = LmLmᵀ.
-        ws.AL.gemm_tr(1.0, &ws.A, &ws.L, 0.0); // A symmetric: AᵀL = AL
-        ws.M.gemm_tr(1.0, &ws.L, &ws.AL, 0.0);
-        for i in 0..p {
-            ws.M[(i, i)] += 1.0;
+        // AL = A·L (L lower triangular).
+        for j in 0..p {
+            let out = col_mut(&mut ws.AL, j);
+            out[..p].fill(0.0);
+            for k in j..p {
+                axpy(&mut out[..p], ws.L[(k, j)], &col(&ws.A, k)[..p]);
+            }
         }
+        // M = I + Lᵀ·AL (symmetric; L's column i is zero above row i) = Lm·Lmᵀ.
+        for j in 0..p {
+            for i in j..p {
+                ws.M[(i, j)] = dot(&col(&ws.L, i)[i..p], &col(&ws.AL, j)[i..p])
+                    + if i == j { 1.0 } else { 0.0 };
+            }
+        }
+        mirror_lower(&mut ws.M, p);
         if !cholesky_in_place(&mut ws.M, p) {
             return Err(FilterError::NotPositiveDefinite);
         }
-        // u = Lm⁻¹·Lᵀ·b; X = Lm⁻¹·(AL)ᵀ (into G's storage); Γ = A − XᵀX; b ← b − Xᵀu.
-        ws.u.gemv_tr(1.0, &ws.L, &ws.b, 0.0);
-        {
-            let u = &mut ws.u;
-            for i in 0..p {
-                let mut s = u[i];
-                for k in 0..i {
-                    s -= ws.M[(i, k)] * u[k];
-                }
-                u[i] = s / ws.M[(i, i)];
+        // u = Lm⁻¹·Lᵀ·b.
+        for i in 0..p {
+            let mut s = dot(&col(&ws.L, i)[i..p], &ws.b.as_slice()[i..p]);
+            for k in 0..i {
+                s -= ws.M[(i, k)] * ws.u[k];
+            }
+            ws.u[i] = s / ws.M[(i, i)];
+        }
+        // Xt = AL·Lm⁻ᵀ (= Xᵀ with X = Lm⁻¹·(AL)ᵀ), column by column into G.
+        ws.G.copy_from(&ws.AL);
+        for e in 0..p {
+            for f in 0..e {
+                let l = ws.M[(e, f)];
+                let (left, right) = ws.G.as_mut_slice().split_at_mut(e * p);
+                axpy(&mut right[..p], -l, &left[f * p..(f + 1) * p]);
+            }
+            let d = 1.0 / ws.M[(e, e)];
+            col_mut(&mut ws.G, e).iter_mut().for_each(|v| *v *= d);
+        }
+        // (I + A·P_θθ)⁻¹·b = b − Xt·u; Γ = A − Xt·Xtᵀ (into AL).
+        for e in 0..p {
+            axpy(ws.b.as_mut_slice(), -ws.u[e], col(&ws.G, e));
+        }
+        for j in 0..p {
+            let out = col_mut(&mut ws.AL, j);
+            out.copy_from_slice(&ws.A.as_slice()[j * p..(j + 1) * p]);
+            for e in 0..p {
+                let xe = ws.G[(j, e)];
+                axpy(out, -xe, &ws.G.as_slice()[e * p..(e + 1) * p]);
             }
         }
-        ws.AL.transpose_to(&mut ws.G);
-        solve_lower_in_place(&ws.M, &mut ws.G, p, p);
-        ws.b.gemv_tr(-1.0, &ws.G, &ws.u, 1.0);
-        // Γ into AL's storage: A − XᵀX.
-        ws.AL.copy_from(&ws.A);
-        ws.AL.gemm_tr(-1.0, &ws.G, &ws.G, 1.0);
-        // ν = P[:,θ]·b; P ← P − (P[:,θ]·Γ)·P[:,θ]ᵀ.
-        let B = self.P.columns(0, p);
-        ws.nu.gemv(1.0, &B, &ws.b, 0.0);
+        // ν = P[:,θ]·b.
+        ws.nu.fill(0.0);
+        axpy_columns(ws.nu.as_mut_slice(), ws.b.as_slice(), &self.P, 0..3 * p);
         if commit {
-            // Γ·Bᵀ = Γᵀ·P[θ,:] (Γ and P symmetric), then P − B·(Γ·Bᵀ) = P − P[θ,:]ᵀ·(Γ·Bᵀ).
-            ws.GBt.gemm_tr(1.0, &ws.AL, &self.P.rows(0, p), 0.0);
-            ws.nn.copy_from(&self.P);
-            ws.nn.gemm_tr(-1.0, &self.P.rows(0, p), &ws.GBt, 1.0);
+            // GBt = Γ·P[θ,:] (p×n); P⁺ = P − P[:,θ]·GBt, lower triangle then mirrored.
+            let n = 3 * p;
+            for j in 0..n {
+                let out = col_mut(&mut ws.GBt, j);
+                out.fill(0.0);
+                axpy_columns(out, &col(&self.P, j)[..p], &ws.AL, 0..p);
+            }
+            for j in 0..n {
+                let out = &mut col_mut(&mut ws.nn, j)[j..n];
+                out.copy_from_slice(&col(&self.P, j)[j..n]);
+                for (k, g) in col(&ws.GBt, j).iter().enumerate() {
+                    ws.u2[k] = -g;
+                }
+                axpy_columns(out, &ws.u2.as_slice()[..p], &self.P, j..n);
+            }
+            mirror_lower(&mut ws.nn, n);
             std::mem::swap(&mut self.P, &mut ws.nn);
         }
         Ok(())

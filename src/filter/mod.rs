@@ -109,27 +109,30 @@ struct Workspace {
     b: DVector<f64>,
     /// Length-p scratch.
     u: DVector<f64>,
+    /// Length-p scratch (coefficients of a column combination).
+    u2: DVector<f64>,
+    /// Length-n scratch: one full column of P gathered from its lower triangle.
+    pcol: DVector<f64>,
     /// Length-n correction ν.
     nu: DVector<f64>,
     /// Iterated update: the previous iterate's correction.
     nu_prev: DVector<f64>,
     /// Marker residuals `z − h` (3m).
     y: DVector<f64>,
-    /// General (IMU) update: transposed Jacobian of the active rows (n × rows).
-    HgT: DMatrix<f64>,
-    /// General update: `P·Hᵀ` (n × rows).
-    PHt: DMatrix<f64>,
     /// General update: `Cov(z, x)` (rows × n), then `Ls⁻¹·Cov(z, x)`.
     W: DMatrix<f64>,
     /// UKF: centred sigma-point predictions of the used marker rows (rows × 2n).
     Zs: DMatrix<f64>,
     /// General update: innovation covariance (rows × rows).
     S: DMatrix<f64>,
-    /// General update: residual and measurement variances.
+    /// General update: residual.
     yg: DVector<f64>,
-    rg: DVector<f64>,
     /// Iterated update: the configuration `μ⁻·Exp(δ_i)` being linearised at.
     q_iter: Vec<Element>,
+    /// IMU update: `P·Hᵀ` then `U = P·Hᵀ·Ls⁻ᵀ` of one IMU (n × 6).
+    U: DMatrix<f64>,
+    /// Per IMU: state columns (θ, ω and α) of the joints on its path.
+    imu_cols: Vec<Vec<usize>>,
     /// Per marker: state columns (θ offsets) of the joints on its path.
     marker_cols: Vec<Vec<usize>>,
 }
@@ -226,11 +229,11 @@ impl Filter {
             GBt: DMatrix::zeros(p, n),
             b: DVector::zeros(p),
             u: DVector::zeros(p),
+            u2: DVector::zeros(p),
+            pcol: DVector::zeros(n),
             nu: DVector::zeros(n),
             nu_prev: DVector::zeros(n),
             y: DVector::zeros(3 * m),
-            HgT: DMatrix::zeros(n, rows),
-            PHt: DMatrix::zeros(n, rows),
             W: DMatrix::zeros(rows, n),
             Zs: if config.marker_update == MarkerUpdate::Ukf {
                 DMatrix::zeros(3 * m, 2 * n)
@@ -239,9 +242,24 @@ impl Filter {
             },
             S: DMatrix::zeros(rows, rows),
             yg: DVector::zeros(rows),
-            rg: DVector::zeros(rows),
             marker_cols,
             q_iter: model.zero_configuration(),
+            U: DMatrix::zeros(n, 6),
+            imu_cols: model
+                .imus
+                .iter()
+                .map(|imu| {
+                    let pos: Vec<usize> = model.link_path[imu.link]
+                        .iter()
+                        .flat_map(|&j| {
+                            model.joints[j].offset..model.joints[j].offset + model.joints[j].dof()
+                        })
+                        .collect();
+                    (0..3)
+                        .flat_map(|b| pos.iter().map(move |c| b * p + c))
+                        .collect()
+                })
+                .collect(),
         };
         let mut P = DMatrix::zeros(n, n);
         for i in 0..p {

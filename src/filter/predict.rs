@@ -2,6 +2,8 @@
 
 use nalgebra::DMatrix;
 
+use super::linalg::{axpy, col, col_mut};
+
 use super::{Filter, FilterError};
 use crate::lie::product::{adj_exp_neg, rjac};
 use crate::lie::Mat6;
@@ -29,18 +31,26 @@ impl Filter {
             self.ws.ad[j] = adj_exp_neg(kind, &tau[..d]);
             self.ws.jr[j] = rjac(kind, &tau[..d]);
         }
-        // P⁻ = F·(F·P)ᵀ: two block row operations, each followed by a transpose.
-        for _ in 0..2 {
-            apply_f_rows(
-                &model,
-                &self.ws.ad,
-                &self.ws.jr,
-                dt,
-                &self.P,
-                &mut self.ws.nn,
-            );
-            self.ws.nn.transpose_to(&mut self.P);
-        }
+        // P⁻ = F·P·Fᵀ: M = P·Fᵀ by block column operations, then (M·... ) again on Mᵀ = F·P,
+        // since F·P·Fᵀ = (F·P)·Fᵀ = Mᵀ·Fᵀ.
+        apply_f_columns(
+            &model,
+            &self.ws.ad,
+            &self.ws.jr,
+            dt,
+            &self.P,
+            &mut self.ws.nn,
+        );
+        self.ws.nn.transpose_to(&mut self.P);
+        apply_f_columns(
+            &model,
+            &self.ws.ad,
+            &self.ws.jr,
+            dt,
+            &self.P,
+            &mut self.ws.nn,
+        );
+        std::mem::swap(&mut self.P, &mut self.ws.nn);
         self.add_process_noise(dt);
         super::linalg::symmetrize(&mut self.P, 3 * p);
         // Mean: θ ← θ·Exp(Ω), ω ← ω + α·dt.
@@ -94,9 +104,10 @@ impl Filter {
     }
 }
 
-/// `dst = F·src` for the block structure of eq. (8): per joint,
-/// `θ' = Ad(Exp(−Ω))·θ + J_r(Ω)·dt·ω + J_r(Ω)·dt²/2·α`, `ω' = ω + dt·α`, `α' = α`.
-fn apply_f_rows(
+/// `dst = src·Fᵀ` for the block structure of eq. (8), as whole-column combinations: per joint,
+/// `dst[:,θ] = src[:,θ]·Ad(Exp(−Ω))ᵀ + (dt·src[:,ω] + dt²/2·src[:,α])·J_r(Ω)ᵀ`,
+/// `dst[:,ω] = src[:,ω] + dt·src[:,α]`, `dst[:,α] = src[:,α]`.
+fn apply_f_columns(
     model: &crate::model::Model,
     ad: &[Mat6],
     jr: &[Mat6],
@@ -105,29 +116,23 @@ fn apply_f_rows(
     dst: &mut DMatrix<f64>,
 ) {
     let p = model.dof;
-    let n = 3 * p;
     let half_dt2 = 0.5 * dt * dt;
-    let s_all = src.as_slice();
-    let d_all = dst.as_mut_slice();
-    for c in 0..n {
-        let s = &s_all[c * n..(c + 1) * n];
-        let d_col = &mut d_all[c * n..(c + 1) * n];
-        for (j, joint) in model.joints.iter().enumerate() {
-            let (o, d) = (joint.offset, joint.dof());
-            if d == 0 {
-                continue;
-            }
+    for (j, joint) in model.joints.iter().enumerate() {
+        let (o, d) = (joint.offset, joint.dof());
+        for r in 0..d {
             let (a, b) = (&ad[j], &jr[j]);
-            for r in 0..d {
-                let mut acc = 0.0;
-                for k in 0..d {
-                    acc += a[(r, k)] * s[o + k]
-                        + b[(r, k)] * (dt * s[p + o + k] + half_dt2 * s[2 * p + o + k]);
-                }
-                d_col[o + r] = acc;
-                d_col[p + o + r] = s[p + o + r] + dt * s[2 * p + o + r];
-                d_col[2 * p + o + r] = s[2 * p + o + r];
+            let out = col_mut(dst, o + r);
+            out.fill(0.0);
+            for k in 0..d {
+                let (sa, sb) = (a[(r, k)], b[(r, k)]);
+                axpy(out, sa, col(src, o + k));
+                axpy(out, sb * dt, col(src, p + o + k));
+                axpy(out, sb * half_dt2, col(src, 2 * p + o + k));
             }
+            let out = col_mut(dst, p + o + r);
+            out.copy_from_slice(col(src, p + o + r));
+            axpy(out, dt, col(src, 2 * p + o + r));
+            col_mut(dst, 2 * p + o + r).copy_from_slice(col(src, 2 * p + o + r));
         }
     }
 }
