@@ -1,5 +1,6 @@
 //! Runs N frames (predict + marker update + IMU update) of the 54-dof human for profiling, e.g.
-//! `valgrind --tool=callgrind target/release/examples/frame_loop 200`.
+//! `valgrind --tool=callgrind target/release/examples/frame_loop 200 [model.bioMod]` (default: the
+//! 54-dof robotology human with one marker per link and its 17 IMUs).
 
 use std::sync::Arc;
 
@@ -12,6 +13,13 @@ fn main() {
         .nth(1)
         .and_then(|a| a.parse().ok())
         .unwrap_or(200);
+    if let Some(biomod) = std::env::args().nth(2) {
+        let model = lgekf::io::read_biomod(&biomod)
+            .expect("bioMod")
+            .lie_model()
+            .expect("Lie model");
+        return run(Arc::new(model), frames);
+    }
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../shared/data/human_urdf_robotology/humanSubject01_48dof.urdf"
@@ -37,7 +45,10 @@ fn main() {
         .collect();
     let layout =
         SensorLayout::from_json_str(&format!(r#"{{"markers": [{}]}}"#, markers.join(","))).unwrap();
-    let model = Arc::new(model.with_layout(&layout).unwrap());
+    run(Arc::new(model.with_layout(&layout).unwrap()), frames);
+}
+
+fn run(model: Arc<Model>, frames: usize) {
     let mut data = Data::new(&model);
     forward_kinematics(&model, &mut data, &model.zero_configuration());
     marker_positions(&model, &mut data);
@@ -51,17 +62,27 @@ fn main() {
         .flat_map(|_| [0.0, 0.0, 9.81])
         .collect();
     let mut f = Filter::new(model.clone(), FilterConfig::default()).unwrap();
-    let start = std::time::Instant::now();
+    let mut t = [0.0f64; 3];
     for _ in 0..frames {
+        let t0 = std::time::Instant::now();
         f.predict(0.01).unwrap();
+        let t1 = std::time::Instant::now();
         f.update_markers(&z).unwrap();
+        let t2 = std::time::Instant::now();
         f.update_imu(&gyro, &accel).unwrap();
+        let t3 = std::time::Instant::now();
+        t[0] += (t1 - t0).as_secs_f64();
+        t[1] += (t2 - t1).as_secs_f64();
+        t[2] += (t3 - t2).as_secs_f64();
     }
+    let us = |x: f64| x * 1e6 / frames as f64;
     println!(
-        "{} dof, {} markers, {} IMUs: {:.1} µs per frame",
+        "{} dof, {} markers, {} IMUs: predict {:.1} µs, marker update {:.1} µs, IMU update {:.1} µs (mean of {frames} frames)",
         model.dof,
         model.markers.len(),
         model.imus.len(),
-        start.elapsed().as_secs_f64() * 1e6 / frames as f64
+        us(t[0]),
+        us(t[1]),
+        us(t[2])
     );
 }

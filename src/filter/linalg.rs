@@ -60,13 +60,21 @@ pub fn solve_lower_transpose_in_place(
     }
 }
 
-/// Makes the leading `n×n` block exactly symmetric by averaging it with its transpose.
+/// Makes the leading `n×n` block exactly symmetric by averaging it with its transpose
+/// (in 8×8 tiles, so both the rows and the columns stay in cache).
 pub fn symmetrize(a: &mut DMatrix<f64>, n: usize) {
-    for j in 0..n {
-        for i in (j + 1)..n {
-            let m = 0.5 * (a[(i, j)] + a[(j, i)]);
-            a[(i, j)] = m;
-            a[(j, i)] = m;
+    let r = a.nrows();
+    let s = a.as_mut_slice();
+    const T: usize = 8;
+    for jb in (0..n).step_by(T) {
+        for ib in (jb..n).step_by(T) {
+            for j in jb..(jb + T).min(n) {
+                for i in ib.max(j + 1)..(ib + T).min(n) {
+                    let m = 0.5 * (s[i + j * r] + s[j + i * r]);
+                    s[i + j * r] = m;
+                    s[j + i * r] = m;
+                }
+            }
         }
     }
 }
@@ -112,11 +120,18 @@ pub fn dot(x: &[f64], y: &[f64]) -> f64 {
     s
 }
 
-/// Copies the strict lower triangle of the leading `n×n` block onto the upper one.
+/// Copies the strict lower triangle of the leading `n×n` block onto the upper one (in tiles).
 pub fn mirror_lower(a: &mut DMatrix<f64>, n: usize) {
-    for j in 0..n {
-        for i in (j + 1)..n {
-            a[(j, i)] = a[(i, j)];
+    let r = a.nrows();
+    let s = a.as_mut_slice();
+    const T: usize = 8;
+    for jb in (0..n).step_by(T) {
+        for ib in (jb..n).step_by(T) {
+            for j in jb..(jb + T).min(n) {
+                for i in ib.max(j + 1)..(ib + T).min(n) {
+                    s[j + i * r] = s[i + j * r];
+                }
+            }
         }
     }
 }

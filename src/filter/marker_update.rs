@@ -94,12 +94,21 @@ impl Filter {
         let sigma2 = self.config.marker_std.powi(2);
         let H = &self.data.marker_jac;
         let cols = &self.ws.marker_cols[i];
+        // T = H_i·P[cols, cols] (3×k), then S = T·H_iᵀ + σ²I.
         let mut s = Matrix3::identity() * sigma2;
-        for &a in cols {
-            let ha = Vector3::new(H[(3 * i, a)], H[(3 * i + 1, a)], H[(3 * i + 2, a)]);
-            for &b in cols {
-                let hb = Vector3::new(H[(3 * i, b)], H[(3 * i + 1, b)], H[(3 * i + 2, b)]);
-                s += ha * hb.transpose() * self.P[(a, b)];
+        for &b in cols {
+            let pb = col(&self.P, b);
+            let mut t = [0.0; 3];
+            for &a in cols {
+                let pab = pb[a];
+                for (e, te) in t.iter_mut().enumerate() {
+                    *te += H[(3 * i + e, a)] * pab;
+                }
+            }
+            for e in 0..3 {
+                for f in 0..3 {
+                    s[(e, f)] += t[e] * H[(3 * i + f, b)];
+                }
             }
         }
         s
@@ -264,23 +273,27 @@ impl Filter {
             if self.stats.status[i] != MarkerStatus::Used {
                 continue;
             }
+            // Gather H_i (3×k) into rows of hm; A[cols, cols] += H_iᵀH_i/σ² (lower triangle).
             let cols = &ws.marker_cols[i];
-            for &a in cols {
-                let ha = H.fixed_view::<3, 1>(3 * i, a);
-                ws.b[a] += inv_s2 * ha.dot(&ws.y.fixed_rows::<3>(3 * i));
-                for &c in cols {
-                    if c <= a {
-                        let v = inv_s2 * ha.dot(&H.fixed_view::<3, 1>(3 * i, c));
-                        ws.A[(a, c)] += v;
-                    }
+            let k = cols.len();
+            for (t, &c) in cols.iter().enumerate() {
+                for e in 0..3 {
+                    ws.hm[e * p + t] = H[(3 * i + e, c)];
+                }
+            }
+            let (h0, rest) = ws.hm.split_at(p);
+            let (h1, h2) = rest.split_at(p);
+            let y = [ws.y[3 * i], ws.y[3 * i + 1], ws.y[3 * i + 2]];
+            for (t, &c) in cols.iter().enumerate() {
+                ws.b[c] += inv_s2 * (h0[t] * y[0] + h1[t] * y[1] + h2[t] * y[2]);
+                let (g0, g1, g2) = (inv_s2 * h0[t], inv_s2 * h1[t], inv_s2 * h2[t]);
+                let acol = col_mut(&mut ws.A, c);
+                for s in t..k {
+                    acol[cols[s]] += g0 * h0[s] + g1 * h1[s] + g2 * h2[s];
                 }
             }
         }
-        for a in 0..p {
-            for c in 0..a {
-                ws.A[(c, a)] = ws.A[(a, c)];
-            }
-        }
+        mirror_lower(&mut ws.A, p);
         // AL = A·L (L lower triangular).
         for j in 0..p {
             let out = col_mut(&mut ws.AL, j);
@@ -375,29 +388,35 @@ impl Filter {
             self.omega[i] += self.ws.nu[p + i];
             self.alpha[i] += self.ws.nu[2 * p + i];
         }
-        // Rows then columns of each position block.
-        let mut tmp = [0.0f64; 6];
+        // Columns then rows of each SO(3)/SE(3) position block (J_r = 1 for SO(2) and R).
         for (j, joint) in model.joints.iter().enumerate() {
             let (o, d) = (joint.offset, joint.dof());
             if d <= 1 {
-                continue; // J_r = 1 for SO(2) and R.
+                continue;
             }
             let jr = self.ws.jr[j];
-            for c in 0..n {
-                for r in 0..d {
-                    tmp[r] = (0..d).map(|k| jr[(r, k)] * self.P[(o + k, c)]).sum();
+            // P[:, θ_j] ← P[:, θ_j]·J_rᵀ: combinations of whole columns, via the scratch columns of U.
+            for r in 0..d {
+                let out = col_mut(&mut self.ws.U, r % 6);
+                out.fill(0.0);
+                for k in 0..d {
+                    axpy(out, jr[(r, k)], col(&self.P, o + k));
                 }
-                for r in 0..d {
-                    self.P[(o + r, c)] = tmp[r];
+                if r == d - 1 || r % 6 == 5 {
+                    for rr in (r - r % 6)..=r {
+                        col_mut(&mut self.P, o + rr).copy_from_slice(col(&self.ws.U, rr % 6));
+                    }
                 }
             }
-            for rr in 0..n {
-                for r in 0..d {
-                    tmp[r] = (0..d).map(|k| self.P[(rr, o + k)] * jr[(r, k)]).sum();
+            // P[θ_j, :] ← J_r·P[θ_j, :]: d strided rows.
+            let ps = self.P.as_mut_slice();
+            let mut tmp = [0.0f64; 6];
+            for c in 0..n {
+                let column = &mut ps[c * n + o..c * n + o + d];
+                for (r, t) in tmp.iter_mut().enumerate().take(d) {
+                    *t = (0..d).fold(0.0, |acc, k| acc + jr[(r, k)] * column[k]);
                 }
-                for r in 0..d {
-                    self.P[(rr, o + r)] = tmp[r];
-                }
+                column.copy_from_slice(&tmp[..d]);
             }
         }
         symmetrize(&mut self.P, n);

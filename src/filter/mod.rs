@@ -109,6 +109,8 @@ struct Workspace {
     b: DVector<f64>,
     /// Length-p scratch.
     u: DVector<f64>,
+    /// Marker update: one marker's Jacobian rows gathered over its path columns (3 × p).
+    hm: Vec<f64>,
     /// Length-p scratch (coefficients of a column combination).
     u2: DVector<f64>,
     /// Length-n scratch: one full column of P gathered from its lower triangle.
@@ -230,6 +232,7 @@ impl Filter {
             b: DVector::zeros(p),
             u: DVector::zeros(p),
             u2: DVector::zeros(p),
+            hm: vec![0.0; 3 * p],
             pcol: DVector::zeros(n),
             nu: DVector::zeros(n),
             nu_prev: DVector::zeros(n),
