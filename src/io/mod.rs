@@ -14,11 +14,17 @@
 //!
 //! Occluded marker samples are stored as `NaN` in all three coordinates.
 
+pub mod amc;
+pub mod asf;
+pub mod biomod;
 pub mod c3d;
 pub mod markers;
 pub mod mot;
 pub mod trc;
 
+pub use amc::{read_amc, read_amc_str, AmcMotion};
+pub use asf::{cmu_marker_layout, read_asf, read_asf_str, AsfSkeleton};
+pub use biomod::{read_biomod, read_biomod_str, BioMod};
 pub use c3d::{read_c3d, read_c3d_bytes};
 pub use markers::MarkerTrajectory;
 pub use mot::{read_mot, read_mot_str, JointAngleTable};
