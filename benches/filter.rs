@@ -141,7 +141,28 @@ fn chains(c: &mut Criterion) {
     }
 }
 
+/// biorbd's fullbody3d (34 dof, 52 markers, 13 IMUs), read from its .bioMod.
+fn fullbody3d() -> lgekf::io::BioMod {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../shared/peers/biorbd/models/fullbody3d.bioMod"
+    );
+    lgekf::io::read_biomod(path).expect("fullbody3d.bioMod")
+}
+
 fn full_body(c: &mut Criterion) {
+    bench_model(
+        c,
+        "fullbody",
+        "fullbody3d_lie",
+        fullbody3d().lie_model().unwrap(),
+    );
+    bench_model(
+        c,
+        "fullbody",
+        "fullbody3d_euler",
+        fullbody3d().euler_model().unwrap(),
+    );
     bench_model(c, "fullbody", "human48_lie", human48());
     bench_model(
         c,
