@@ -94,26 +94,34 @@ impl Filter {
         let ws = &mut self.ws;
         let H = &self.data.imu_jac;
         let cols = &ws.imu_cols[i];
+        // H_i's six rows gathered over its path columns (hi[e·n + t] = H[6i + e, cols[t]]).
+        let k = cols.len();
+        let (hs, hr) = (H.as_slice(), H.nrows());
+        for (t, &c) in cols.iter().enumerate() {
+            for e in 0..6 {
+                ws.hi[e * n + t] = hs[c * hr + 6 * i + e];
+            }
+        }
         // P·Hᵀ from the lower triangle of P: column c is row c left of the diagonal, then column c.
         ws.U.fill(0.0);
-        for &c in cols {
+        let ps = self.P.as_slice();
+        for (t, &c) in cols.iter().enumerate() {
             let pc = &mut ws.pcol.as_mut_slice()[..n];
-            for r in 0..c {
-                pc[r] = self.P[(c, r)];
+            for (r, v) in pc[..c].iter_mut().enumerate() {
+                *v = ps[c + r * n];
             }
-            pc[c..].copy_from_slice(&col(&self.P, c)[c..]);
+            pc[c..].copy_from_slice(&ps[c * n + c..(c + 1) * n]);
             for e in 0..6 {
-                axpy(col_mut(&mut ws.U, e), H[(6 * i + e, c)], pc);
+                axpy(col_mut(&mut ws.U, e), ws.hi[e * n + t], pc);
             }
         }
         let mut S = Matrix6::<f64>::zeros();
         let mut y = Vector6::<f64>::zeros();
         for e in 0..6 {
+            let he = &ws.hi[e * n..e * n + k];
             for f in 0..6 {
-                S[(e, f)] = cols
-                    .iter()
-                    .map(|&c| H[(6 * i + e, c)] * ws.U[(c, f)])
-                    .sum::<f64>();
+                let uf = col(&ws.U, f);
+                S[(e, f)] = he.iter().zip(cols).map(|(h, &c)| h * uf[c]).sum::<f64>();
             }
             let (meas, pred, var) = if e < 3 {
                 (gi[e], self.data.gyro[i][e], sg)
@@ -121,12 +129,7 @@ impl Filter {
                 (ai[e - 3], self.data.accel[i][e - 3], sa)
             };
             S[(e, e)] += var;
-            y[e] = meas
-                - pred
-                - cols
-                    .iter()
-                    .map(|&c| H[(6 * i + e, c)] * ws.nu[c])
-                    .sum::<f64>();
+            y[e] = meas - pred - he.iter().zip(cols).map(|(h, &c)| h * ws.nu[c]).sum::<f64>();
         }
         let Some(chol) = S.cholesky() else {
             return Err(FilterError::NotPositiveDefinite);

@@ -60,21 +60,17 @@ pub fn solve_lower_transpose_in_place(
     }
 }
 
-/// Makes the leading `n×n` block exactly symmetric by averaging it with its transpose
-/// (in 8×8 tiles, so both the rows and the columns stay in cache).
+/// Makes the leading `n×n` block exactly symmetric by averaging it with its transpose.
 pub fn symmetrize(a: &mut DMatrix<f64>, n: usize) {
     let r = a.nrows();
     let s = a.as_mut_slice();
-    const T: usize = 8;
-    for jb in (0..n).step_by(T) {
-        for ib in (jb..n).step_by(T) {
-            for j in jb..(jb + T).min(n) {
-                for i in ib.max(j + 1)..(ib + T).min(n) {
-                    let m = 0.5 * (s[i + j * r] + s[j + i * r]);
-                    s[i + j * r] = m;
-                    s[j + i * r] = m;
-                }
-            }
+    for i in 1..n {
+        // Column i above the diagonal pairs with row i left of the diagonal.
+        let (left, right) = s.split_at_mut(i * r);
+        for (upper, column) in right[..i].iter_mut().zip(left.chunks_exact_mut(r)) {
+            let m = 0.5 * (*upper + column[i]);
+            *upper = m;
+            column[i] = m;
         }
     }
 }
@@ -120,18 +116,14 @@ pub fn dot(x: &[f64], y: &[f64]) -> f64 {
     s
 }
 
-/// Copies the strict lower triangle of the leading `n×n` block onto the upper one (in tiles).
+/// Copies the strict lower triangle of the leading `n×n` block onto the upper one.
 pub fn mirror_lower(a: &mut DMatrix<f64>, n: usize) {
     let r = a.nrows();
     let s = a.as_mut_slice();
-    const T: usize = 8;
-    for jb in (0..n).step_by(T) {
-        for ib in (jb..n).step_by(T) {
-            for j in jb..(jb + T).min(n) {
-                for i in ib.max(j + 1)..(ib + T).min(n) {
-                    s[j + i * r] = s[i + j * r];
-                }
-            }
+    for i in 1..n {
+        let (left, right) = s.split_at_mut(i * r);
+        for (upper, column) in right[..i].iter_mut().zip(left.chunks_exact(r)) {
+            *upper = column[i];
         }
     }
 }

@@ -94,20 +94,24 @@ impl Filter {
         let sigma2 = self.config.marker_std.powi(2);
         let H = &self.data.marker_jac;
         let cols = &self.ws.marker_cols[i];
-        // T = H_i·P[cols, cols] (3×k), then S = T·H_iᵀ + σ²I.
+        // T = H_i·P[cols, cols] (3×k), then S = T·H_iᵀ + σ²I; marker i's rows of column c of H
+        // are contiguous.
+        let (hs, hr) = (H.as_slice(), H.nrows());
+        let h = |c: usize| &hs[c * hr + 3 * i..c * hr + 3 * i + 3];
         let mut s = Matrix3::identity() * sigma2;
         for &b in cols {
             let pb = col(&self.P, b);
             let mut t = [0.0; 3];
             for &a in cols {
-                let pab = pb[a];
-                for (e, te) in t.iter_mut().enumerate() {
-                    *te += H[(3 * i + e, a)] * pab;
-                }
+                let (ha, pab) = (h(a), pb[a]);
+                t[0] += ha[0] * pab;
+                t[1] += ha[1] * pab;
+                t[2] += ha[2] * pab;
             }
+            let hb = h(b);
             for e in 0..3 {
                 for f in 0..3 {
-                    s[(e, f)] += t[e] * H[(3 * i + f, b)];
+                    s[(e, f)] += t[e] * hb[f];
                 }
             }
         }

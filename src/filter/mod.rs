@@ -133,6 +133,8 @@ struct Workspace {
     q_iter: Vec<Element>,
     /// IMU update: `P·Hᵀ` then `U = P·Hᵀ·Ls⁻ᵀ` of one IMU (n × 6).
     U: DMatrix<f64>,
+    /// IMU update: one IMU's six Jacobian rows gathered over its path columns (6 × n).
+    hi: Vec<f64>,
     /// Per IMU: state columns (θ, ω and α) of the joints on its path.
     imu_cols: Vec<Vec<usize>>,
     /// Per marker: state columns (θ offsets) of the joints on its path.
@@ -248,6 +250,7 @@ impl Filter {
             marker_cols,
             q_iter: model.zero_configuration(),
             U: DMatrix::zeros(n, 6),
+            hi: vec![0.0; 6 * n],
             imu_cols: model
                 .imus
                 .iter()
