@@ -89,11 +89,22 @@ pub fn col_mut(m: &mut DMatrix<f64>, j: usize) -> &mut [f64] {
     &mut m.as_mut_slice()[j * r..(j + 1) * r]
 }
 
+/// `a·x + y`, fused where the target has FMA (x86-64-v3, see .cargo/config.toml), plain otherwise
+/// (a software fused multiply-add would be far slower).
+#[inline(always)]
+fn fmadd(a: f64, x: f64, y: f64) -> f64 {
+    if cfg!(target_feature = "fma") {
+        a.mul_add(x, y)
+    } else {
+        a * x + y
+    }
+}
+
 /// `y += a·x` (vectorises).
 #[inline]
 pub fn axpy(y: &mut [f64], a: f64, x: &[f64]) {
     for (yi, xi) in y.iter_mut().zip(x) {
-        *yi += a * xi;
+        *yi = fmadd(a, *xi, *yi);
     }
 }
 
@@ -134,16 +145,31 @@ pub fn axpy4(y: &mut [f64], a: [f64; 4], x: [&[f64]; 4]) {
     let n = y.len();
     let (x0, x1, x2, x3) = (&x[0][..n], &x[1][..n], &x[2][..n], &x[3][..n]);
     for i in 0..n {
-        y[i] += a[0] * x0[i] + a[1] * x1[i] + a[2] * x2[i] + a[3] * x3[i];
+        y[i] = fmadd(
+            a[3],
+            x3[i],
+            fmadd(a[2], x2[i], fmadd(a[1], x1[i], fmadd(a[0], x0[i], y[i]))),
+        );
     }
 }
 
 /// `y += Σ_k a[k]·column(m, k)[rows]` over the columns `0..a.len()` of `m`, four at a time.
 #[inline]
 pub fn axpy_columns(y: &mut [f64], a: &[f64], m: &DMatrix<f64>, rows: std::ops::Range<usize>) {
-    let r = m.nrows();
-    let s = m.as_slice();
-    let c = |k: usize| &s[k * r + rows.start..k * r + rows.end];
+    axpy_columns_of(y, a, m.as_slice(), m.nrows(), 0, rows);
+}
+
+/// `y += Σ_k a[k]·column(first + k)[rows]` for a column-major slice `s` with `r` rows.
+#[inline]
+pub fn axpy_columns_of(
+    y: &mut [f64],
+    a: &[f64],
+    s: &[f64],
+    r: usize,
+    first: usize,
+    rows: std::ops::Range<usize>,
+) {
+    let c = |k: usize| &s[(first + k) * r + rows.start..(first + k) * r + rows.end];
     let mut k = 0;
     while k + 4 <= a.len() {
         axpy4(

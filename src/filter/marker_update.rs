@@ -9,7 +9,8 @@
 use nalgebra::{Matrix3, Vector3};
 
 use super::linalg::{
-    axpy, axpy_columns, cholesky_in_place, col, col_mut, dot, mirror_lower, symmetrize,
+    axpy, axpy_columns, axpy_columns_of, cholesky_in_place, col, col_mut, dot, mirror_lower,
+    symmetrize,
 };
 use super::{Filter, FilterError, MarkerStatus, MarkerUpdate};
 use crate::kinematics::{forward_kinematics, marker_jacobians, marker_positions};
@@ -298,13 +299,11 @@ impl Filter {
             }
         }
         mirror_lower(&mut ws.A, p);
-        // AL = A·L (L lower triangular).
+        // AL = A·L (L lower triangular: column j combines columns j.. of A).
         for j in 0..p {
             let out = col_mut(&mut ws.AL, j);
-            out[..p].fill(0.0);
-            for k in j..p {
-                axpy(&mut out[..p], ws.L[(k, j)], &col(&ws.A, k)[..p]);
-            }
+            out.fill(0.0);
+            axpy_columns_of(out, &col(&ws.L, j)[j..p], ws.A.as_slice(), p, j, 0..p);
         }
         // M = I + Lᵀ·AL (symmetric; L's column i is zero above row i) = Lm·Lmᵀ.
         for j in 0..p {
@@ -329,24 +328,25 @@ impl Filter {
         ws.G.copy_from(&ws.AL);
         for e in 0..p {
             for f in 0..e {
-                let l = ws.M[(e, f)];
-                let (left, right) = ws.G.as_mut_slice().split_at_mut(e * p);
-                axpy(&mut right[..p], -l, &left[f * p..(f + 1) * p]);
+                ws.u2[f] = -ws.M[(e, f)];
             }
+            let (left, right) = ws.G.as_mut_slice().split_at_mut(e * p);
+            axpy_columns_of(&mut right[..p], &ws.u2.as_slice()[..e], left, p, 0, 0..p);
             let d = 1.0 / ws.M[(e, e)];
-            col_mut(&mut ws.G, e).iter_mut().for_each(|v| *v *= d);
+            right[..p].iter_mut().for_each(|v| *v *= d);
         }
         // (I + A·P_θθ)⁻¹·b = b − Xt·u; Γ = A − Xt·Xtᵀ (into AL).
         for e in 0..p {
-            axpy(ws.b.as_mut_slice(), -ws.u[e], col(&ws.G, e));
+            ws.u2[e] = -ws.u[e];
         }
+        axpy_columns(ws.b.as_mut_slice(), ws.u2.as_slice(), &ws.G, 0..p);
         for j in 0..p {
+            for e in 0..p {
+                ws.u2[e] = -ws.G[(j, e)];
+            }
             let out = col_mut(&mut ws.AL, j);
             out.copy_from_slice(&ws.A.as_slice()[j * p..(j + 1) * p]);
-            for e in 0..p {
-                let xe = ws.G[(j, e)];
-                axpy(out, -xe, &ws.G.as_slice()[e * p..(e + 1) * p]);
-            }
+            axpy_columns(out, ws.u2.as_slice(), &ws.G, 0..p);
         }
         // ν = P[:,θ]·b.
         ws.nu.fill(0.0);
