@@ -1,5 +1,6 @@
 //! Observability of a marker set (paper III.C–D, eq. 24) and error metrics (eq. 33).
 
+pub mod cmu;
 mod metrics;
 mod observability;
 
