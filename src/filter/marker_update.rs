@@ -87,6 +87,30 @@ impl Filter {
             }
             rejected = 0;
         }
+        // Likewise per branch: when every visible marker below a joint (two or more) is rejected,
+        // the filter has lost that limb; rejecting them all would lock it out for good.
+        for branch in &self.ws.branch_markers {
+            let mut seen = 0;
+            let mut all_rejected = true;
+            for &i in branch {
+                match self.stats.status[i] {
+                    MarkerStatus::Occluded => {}
+                    MarkerStatus::Rejected => seen += 1,
+                    MarkerStatus::Used => {
+                        all_rejected = false;
+                        break;
+                    }
+                }
+            }
+            if all_rejected && seen >= 2 {
+                for &i in branch {
+                    if self.stats.status[i] == MarkerStatus::Rejected {
+                        self.stats.status[i] = MarkerStatus::Used;
+                        rejected -= 1;
+                    }
+                }
+            }
+        }
         visible - rejected
     }
 

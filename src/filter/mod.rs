@@ -137,6 +137,8 @@ struct Workspace {
     hi: Vec<f64>,
     /// Per IMU: state columns (θ, ω and α) of the joints on its path.
     imu_cols: Vec<Vec<usize>>,
+    /// Per moving joint: the markers on links below it (the gate's branch-release rule).
+    branch_markers: Vec<Vec<usize>>,
     /// Per marker: state columns (θ offsets) of the joints on its path.
     marker_cols: Vec<Vec<usize>>,
 }
@@ -249,6 +251,14 @@ impl Filter {
             yg: DVector::zeros(rows),
             marker_cols,
             q_iter: model.zero_configuration(),
+            branch_markers: model
+                .moving_joints()
+                .map(|j| {
+                    (0..m)
+                        .filter(|&i| model.link_path[model.markers[i].link].contains(&j))
+                        .collect()
+                })
+                .collect(),
             U: DMatrix::zeros(n, 6),
             hi: vec![0.0; 6 * n],
             imu_cols: model

@@ -228,7 +228,9 @@ impl Filter {
     }
 
     /// Whether the last marker update suspended the gate because it would have rejected half of the
-    /// visible markers or more (the filter, not the markers, is then likely wrong).
+    /// visible markers or more (the filter, not the markers, is then likely wrong). The gate is also
+    /// lifted, without this flag, for a branch of the tree all of whose visible markers (two or
+    /// more) it would reject: that limb is lost, not its markers.
     pub fn gate_suspended(&self) -> bool {
         self.stats.gate_suspended
     }
