@@ -6,7 +6,7 @@ use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use super::linalg::{cholesky_in_place, solve_lower_in_place, solve_lower_transpose_in_place};
 use super::{Filter, FilterError};
 use crate::kinematics::{forward_kinematics, marker_jacobians, marker_positions};
-use crate::lie::{Element, SE3, SO3};
+use crate::lie::{Element, Vec3, SE3, SO2, SO3};
 use crate::model::JointKind;
 
 /// What [`Filter::initialize_from_markers`] did.
@@ -41,49 +41,50 @@ impl Filter {
         let mut q = model.zero_configuration();
         self.align_floating_base(&mut q, z, &visible);
         let sigma0_2 = self.config.initial_position_std.powi(2);
-        let mut jtj = DMatrix::zeros(p, p);
-        let mut jty = DVector::zeros(p);
-        let mut lambda = 1e-3;
-        let mut cost = self.marker_cost(&q, z, &visible);
-        let mut iterations = 0;
-        let mut trial = q.clone();
-        for _ in 0..100 {
-            iterations += 1;
-            self.normal_equations(&q, z, &visible, &mut jtj, &mut jty);
-            let mut a = jtj.clone();
-            for i in 0..p {
-                a[(i, i)] += lambda * (jtj[(i, i)] + 1e-6);
-            }
-            if !cholesky_in_place(&mut a, p) {
-                lambda *= 10.0;
-                continue;
-            }
-            let mut d = DMatrix::from_column_slice(p, 1, jty.as_slice());
-            solve_lower_in_place(&a, &mut d, p, 1);
-            solve_lower_transpose_in_place(&a, &mut d, p, 1);
-            trial.copy_from_slice(&q);
-            for (j, joint) in model.joints.iter().enumerate() {
-                let (o, dof) = (joint.offset, joint.dof());
-                if dof > 0 {
-                    trial[j].rplus_mut(&d.as_slice()[o..o + dof]);
+        let (mut cost, mut iterations) = self.levenberg_marquardt(&mut q, z, &visible, None, 100);
+        // A residual above the marker noise may mean a local minimum (a limb turned the wrong way):
+        // rebuild the pose joint by joint from the root, each joint from a few starting rotations
+        // fitted to the markers below it, then refine everything again and keep the better pose.
+        let tolerance = visible.len() as f64 * self.config.marker_std.powi(2);
+        if cost > tolerance {
+            let mut qh = model.zero_configuration();
+            self.align_floating_base(&mut qh, z, &visible);
+            for j in model.moving_joints() {
+                let joint = &model.joints[j];
+                if joint.kind == JointKind::Floating {
+                    continue;
+                }
+                let below: Vec<usize> = visible
+                    .iter()
+                    .copied()
+                    .filter(|&i| model.link_path[model.markers[i].link].contains(&j))
+                    .collect();
+                if below.is_empty() {
+                    continue;
+                }
+                let mut best: Option<(f64, Element)> = None;
+                for start in starting_rotations(&joint.kind) {
+                    let mut qs = qh.clone();
+                    qs[j] = start;
+                    let (c, it) = self.levenberg_marquardt(&mut qs, z, &below, Some(j), 15);
+                    iterations += it;
+                    if best.as_ref().map_or(true, |(bc, _)| c < *bc) {
+                        best = Some((c, qs[j]));
+                    }
+                }
+                if let Some((_, e)) = best {
+                    qh[j] = e;
                 }
             }
-            let new_cost = self.marker_cost(&trial, z, &visible);
-            if new_cost < cost {
-                let gain = cost - new_cost;
-                q.copy_from_slice(&trial);
-                cost = new_cost;
-                lambda = (lambda / 3.0).max(1e-9);
-                if gain < 1e-14 * (1.0 + cost) || d.norm() < 1e-10 {
-                    break;
-                }
-            } else {
-                lambda *= 4.0;
-                if lambda > 1e8 {
-                    break;
-                }
+            let (c2, it2) = self.levenberg_marquardt(&mut qh, z, &visible, None, 100);
+            iterations += it2;
+            if c2 < cost {
+                q = qh;
+                cost = c2;
             }
         }
+        let mut jtj = DMatrix::zeros(p, p);
+        let mut jty = DVector::zeros(p);
         // Posterior position covariance (HᵀH/σ² + I/σ₀²)⁻¹ at the solution.
         self.normal_equations(&q, z, &visible, &mut jtj, &mut jty);
         let inv_s2 = 1.0 / self.config.marker_std.powi(2);
@@ -112,6 +113,78 @@ impl Filter {
             visible: visible.len(),
             rms,
         })
+    }
+
+    /// Levenberg–Marquardt on the group over the markers `visible`, on every joint or `only` one;
+    /// updates `q`, returns (final cost, iterations).
+    fn levenberg_marquardt(
+        &mut self,
+        q: &mut [Element],
+        z: &[f64],
+        visible: &[usize],
+        only: Option<usize>,
+        max_iterations: usize,
+    ) -> (f64, usize) {
+        let model = self.model.clone();
+        let p = model.dof;
+        let free = |c: usize| {
+            only.map_or(true, |j| {
+                (model.joints[j].offset..model.joints[j].offset + model.joints[j].dof())
+                    .contains(&c)
+            })
+        };
+        let mut jtj = DMatrix::zeros(p, p);
+        let mut jty = DVector::zeros(p);
+        let mut lambda = 1e-3;
+        let mut cost = self.marker_cost(q, z, visible);
+        let mut iterations = 0;
+        let mut trial = q.to_vec();
+        for _ in 0..max_iterations {
+            iterations += 1;
+            self.normal_equations(q, z, visible, &mut jtj, &mut jty);
+            let mut a = jtj.clone();
+            for r in 0..p {
+                for c in 0..p {
+                    if !(free(r) && free(c)) {
+                        a[(r, c)] = if r == c { 1.0 } else { 0.0 };
+                    }
+                }
+                if !free(r) {
+                    jty[r] = 0.0;
+                }
+                a[(r, r)] += lambda * (jtj[(r, r)] + 1e-6);
+            }
+            if !cholesky_in_place(&mut a, p) {
+                lambda *= 10.0;
+                continue;
+            }
+            let mut d = DMatrix::from_column_slice(p, 1, jty.as_slice());
+            solve_lower_in_place(&a, &mut d, p, 1);
+            solve_lower_transpose_in_place(&a, &mut d, p, 1);
+            trial.copy_from_slice(q);
+            for (j, joint) in model.joints.iter().enumerate() {
+                let (o, dof) = (joint.offset, joint.dof());
+                if dof > 0 {
+                    trial[j].rplus_mut(&d.as_slice()[o..o + dof]);
+                }
+            }
+            let new_cost = self.marker_cost(&trial, z, visible);
+            if new_cost < cost {
+                let gain = cost - new_cost;
+                q.copy_from_slice(&trial);
+                cost = new_cost;
+                lambda = (lambda / 3.0).max(1e-9);
+                if gain < 1e-14 * (1.0 + cost) || d.norm() < 1e-10 {
+                    break;
+                }
+            } else {
+                lambda *= 4.0;
+                if lambda > 1e8 {
+                    break;
+                }
+            }
+        }
+        (cost, iterations)
     }
 
     /// Σ‖z_i − h_i(q)‖² over visible markers.
@@ -190,6 +263,21 @@ impl Filter {
         let origin = model.joints[j].origin;
         let target = SE3::new(SO3::from_matrix_unchecked(r), t).compose(&origin);
         q[j] = Element::SE3(origin.inverse().compose(&target));
+    }
+}
+
+/// Starting values tried for one joint when rebuilding a pose: the identity and the half turns
+/// about each axis (a limb the wrong way round is the typical local minimum).
+fn starting_rotations(kind: &JointKind) -> Vec<Element> {
+    let pi = std::f64::consts::PI;
+    match kind {
+        JointKind::Spherical => std::iter::once(Vec3::zeros())
+            .chain((0..3).map(|a| Vec3::ith(a, pi)))
+            .map(|v| Element::SO3(SO3::exp(&v)))
+            .collect(),
+        JointKind::Revolute { .. } => vec![Element::SO2(SO2::exp(0.0)), Element::SO2(SO2::exp(pi))],
+        JointKind::Prismatic { .. } => vec![Element::R(0.0)],
+        _ => Vec::new(),
     }
 }
 
