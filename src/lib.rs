@@ -37,9 +37,11 @@
 //! filter.predict(0.01).unwrap();
 //! assert_eq!(filter.update_markers(&frame).unwrap(), 2);
 //! ```
-#![forbid(unsafe_code)]
+// `unsafe` lives only in `ffi` (the C ABI), which allows it for itself.
+#![deny(unsafe_code)]
 
 pub mod analysis;
+pub mod ffi;
 pub mod filter;
 pub mod io;
 pub mod kinematics;

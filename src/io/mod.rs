@@ -11,13 +11,17 @@
 //! | [`trc`] | OpenSim TRC marker trajectories (read and write) | [`MarkerTrajectory`] |
 //! | [`mot`] | OpenSim `.mot` / `.sto` tables (e.g. inverse-kinematics results) | [`JointAngleTable`] |
 //! | [`markers`] | the in-memory marker trajectory, resampling and label selection | |
+//! | [`csv`] | joint angles, rotations, marker residuals/NIS (write); IMU samples (read and write) | CSV text |
+//! | [`bvh`] | Biovision hierarchy of an estimated motion (write; read back for checks) | BVH text |
 //!
 //! Occluded marker samples are stored as `NaN` in all three coordinates.
 
 pub mod amc;
 pub mod asf;
 pub mod biomod;
+pub mod bvh;
 pub mod c3d;
+pub mod csv;
 pub mod markers;
 pub mod mot;
 pub mod trc;

@@ -13,6 +13,7 @@
 //! child link's origin.
 
 mod build;
+pub mod builtin;
 mod error;
 mod euler;
 mod layout;

@@ -1,0 +1,508 @@
+// lgekf: an Extended Kalman Filter on matrix Lie groups for human motion — C# bindings.
+//
+// P/Invoke over the C API (include/lgekf.h), usable from Unity and .NET: put liblgekf.so /
+// lgekf.dll / liblgekf.dylib where the runtime finds native plugins (Unity: Assets/Plugins; mono:
+// next to the executable or on LD_LIBRARY_PATH). Handles are SafeHandles; Model and Filter are
+// IDisposable. Every failing call throws LgekfException with the status and the library's
+// message, and leaves the filter unchanged. Arrays are double[]: positions x, y, z per marker,
+// matrices row-major, quaternions (w, x, y, z), SI units, z-up world (see the header).
+//
+// Threads: a Model is immutable and may be shared; a Filter is used by one thread at a time.
+using System;
+using System.Runtime.InteropServices;
+using System.Text;
+
+namespace Lgekf
+{
+    /// <summary>lgekf_status: 0 is success.</summary>
+    public enum Status
+    {
+        Ok = 0,
+        NullPointer = 1,
+        SizeMismatch = 2,
+        NonFinite = 3,
+        InvalidDt = 4,
+        InvalidConfig = 5,
+        UnknownName = 6,
+        IndexOutOfRange = 7,
+        InvalidUrdf = 8,
+        InvalidLayout = 9,
+        IoError = 10,
+        InvalidArgument = 11,
+        NotPositiveDefinite = 12,
+        NotEnoughMarkers = 13,
+        Poisoned = 14,
+        Panic = 15,
+    }
+
+    public enum JointKind { Fixed = 0, Revolute = 1, Prismatic = 2, Spherical = 3, Floating = 4 }
+
+    public enum Representation { Lie = 0, Euler = 1 }
+
+    public enum EulerOrder { XYZ = 0, XZY = 1, YXZ = 2, YZX = 3, ZXY = 4, ZYX = 5 }
+
+    public enum MarkerUpdate { Ekf = 0, Ukf = 1 }
+
+    public enum MarkerStatus { Used = 0, Occluded = 1, Rejected = 2 }
+
+    /// <summary>A failed lgekf call: the status and the library's message.</summary>
+    public class LgekfException : Exception
+    {
+        public Status Status { get; private set; }
+
+        public LgekfException(Status status, string message) : base(status + ": " + message)
+        {
+            Status = status;
+        }
+    }
+
+    /// <summary>lgekf_config: filter settings in SI units. Start from Config.Default().</summary>
+    [StructLayout(LayoutKind.Sequential)]
+    public struct Config
+    {
+        public Representation Representation;
+        public EulerOrder EulerOrder;
+        public MarkerUpdate MarkerUpdate;
+        public uint MarkerIterations;
+        public double MarkerStd;
+        public double GyroStd;
+        public double AccelStd;
+        public double JerkRotation;
+        public double JerkTranslation;
+        public double InitialPositionStd;
+        public double InitialVelocityStd;
+        public double InitialAccelerationStd;
+        public double GateChi2;
+        public double GravityX;
+        public double GravityY;
+        public double GravityZ;
+
+        /// <summary>The library defaults (human motion at 30–120 Hz).</summary>
+        public static Config Default()
+        {
+            Config c;
+            Native.Check(Native.lgekf_config_default(out c));
+            return c;
+        }
+    }
+
+    /// <summary>A joint: its coordinates are [Offset, Offset + Dof) of every per-dof array.</summary>
+    public struct Joint
+    {
+        public string Name;
+        public JointKind Kind;
+        public int Dof;
+        public int Offset;
+        public int Parent;
+        public int Child;
+    }
+
+    /// <summary>Rank test of the stacked marker Jacobian (paper eq. 24).</summary>
+    public class ObservabilityReport
+    {
+        public int Rank;
+        public int Dof;
+        public double[] SingularValues;
+        public string[] UnobservableJoints;
+        public string[] MarkersOnAxes;
+    }
+
+    public sealed class ModelHandle : SafeHandle
+    {
+        public ModelHandle() : base(IntPtr.Zero, true) { }
+
+        public override bool IsInvalid { get { return handle == IntPtr.Zero; } }
+
+        protected override bool ReleaseHandle()
+        {
+            Native.lgekf_model_destroy(handle);
+            return true;
+        }
+    }
+
+    public sealed class FilterHandle : SafeHandle
+    {
+        public FilterHandle() : base(IntPtr.Zero, true) { }
+
+        public override bool IsInvalid { get { return handle == IntPtr.Zero; } }
+
+        protected override bool ReleaseHandle()
+        {
+            Native.lgekf_destroy(handle);
+            return true;
+        }
+    }
+
+    internal static class Native
+    {
+        private const string Lib = "lgekf";
+        private const CallingConvention C = CallingConvention.Cdecl;
+
+        internal static void Check(int status)
+        {
+            if (status != 0)
+            {
+                throw new LgekfException((Status)status, Utf8(lgekf_last_error_message()));
+            }
+        }
+
+        /// <summary>A NUL-terminated UTF-8 copy of a string (null stays null).</summary>
+        internal static byte[] Utf8(string s)
+        {
+            if (s == null) return null;
+            byte[] raw = Encoding.UTF8.GetBytes(s);
+            byte[] z = new byte[raw.Length + 1];
+            Array.Copy(raw, z, raw.Length);
+            return z;
+        }
+
+        /// <summary>Reads a NUL-terminated UTF-8 string owned by the library.</summary>
+        internal static string Utf8(IntPtr p)
+        {
+            if (p == IntPtr.Zero) return null;
+            int n = 0;
+            while (Marshal.ReadByte(p, n) != 0) n++;
+            byte[] bytes = new byte[n];
+            Marshal.Copy(p, bytes, 0, n);
+            return Encoding.UTF8.GetString(bytes);
+        }
+
+        internal static UIntPtr Len(Array a) { return new UIntPtr(a == null ? 0u : (uint)a.Length); }
+
+        [DllImport(Lib, CallingConvention = C)] internal static extern IntPtr lgekf_version();
+        [DllImport(Lib, CallingConvention = C)] internal static extern IntPtr lgekf_last_error_message();
+        [DllImport(Lib, CallingConvention = C)] internal static extern IntPtr lgekf_status_string(int status);
+
+        [DllImport(Lib, CallingConvention = C)]
+        internal static extern int lgekf_model_from_urdf_string(byte[] urdf, byte[] layoutJson, uint flags, out ModelHandle model);
+        [DllImport(Lib, CallingConvention = C)]
+        internal static extern int lgekf_model_from_urdf_file(byte[] urdfPath, byte[] layoutPath, uint flags, out ModelHandle model);
+        [DllImport(Lib, CallingConvention = C)] internal static extern void lgekf_model_destroy(IntPtr model);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_model_dof(ModelHandle m, out UIntPtr dof);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_model_representation(ModelHandle m, out int r);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_model_joint_count(ModelHandle m, out UIntPtr n);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_model_joint_name(ModelHandle m, UIntPtr i, out IntPtr name);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_model_joint_kind(ModelHandle m, UIntPtr i, out int kind);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_model_joint_dof(ModelHandle m, UIntPtr i, out UIntPtr dof);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_model_joint_offset(ModelHandle m, UIntPtr i, out UIntPtr offset);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_model_joint_links(ModelHandle m, UIntPtr i, out UIntPtr parent, out UIntPtr child);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_model_joint_index(ModelHandle m, byte[] name, out UIntPtr index);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_model_link_count(ModelHandle m, out UIntPtr n);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_model_link_name(ModelHandle m, UIntPtr i, out IntPtr name);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_model_link_index(ModelHandle m, byte[] name, out UIntPtr index);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_model_marker_count(ModelHandle m, out UIntPtr n);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_model_marker_name(ModelHandle m, UIntPtr i, out IntPtr name);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_model_marker_index(ModelHandle m, byte[] name, out UIntPtr index);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_model_imu_count(ModelHandle m, out UIntPtr n);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_model_imu_name(ModelHandle m, UIntPtr i, out IntPtr name);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_model_imu_index(ModelHandle m, byte[] name, out UIntPtr index);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_model_lie_joint_count(ModelHandle m, out UIntPtr n);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_model_lie_joint_name(ModelHandle m, UIntPtr i, out IntPtr name);
+        [DllImport(Lib, CallingConvention = C)]
+        internal static extern int lgekf_model_forward_kinematics(ModelHandle m, double[] q, UIntPtr qLen, [Out] double[] worldTLink, UIntPtr len);
+        [DllImport(Lib, CallingConvention = C)]
+        internal static extern int lgekf_model_marker_positions(ModelHandle m, double[] q, UIntPtr qLen, [Out] double[] xyz, UIntPtr len);
+        [DllImport(Lib, CallingConvention = C)]
+        internal static extern int lgekf_model_observability(ModelHandle m, double[] q, UIntPtr qLen, byte[] useMarkers, UIntPtr useLen,
+            out UIntPtr rank, [Out] double[] sv, UIntPtr svLen, [Out] byte[] jointUnobservable, UIntPtr juLen,
+            [Out] byte[] markerOnAxis, UIntPtr maLen);
+
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_config_default(out Config config);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_create(ModelHandle m, ref Config config, out FilterHandle filter);
+        [DllImport(Lib, CallingConvention = C)] internal static extern void lgekf_destroy(IntPtr filter);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_filter_model(FilterHandle f, out ModelHandle model);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_filter_dof(FilterHandle f, out UIntPtr dof);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_predict(FilterHandle f, double dt);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_update_markers(FilterHandle f, double[] xyz, UIntPtr len, out UIntPtr used);
+        [DllImport(Lib, CallingConvention = C)]
+        internal static extern int lgekf_update_imu(FilterHandle f, double[] gyro, UIntPtr gyroLen, double[] accel, UIntPtr accelLen, out UIntPtr used);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_initialize_from_markers(FilterHandle f, double[] xyz, UIntPtr len);
+        [DllImport(Lib, CallingConvention = C)]
+        internal static extern int lgekf_get_state(FilterHandle f, [Out] double[] q, UIntPtr qLen, [Out] double[] omega, UIntPtr wLen, [Out] double[] alpha, UIntPtr aLen);
+        [DllImport(Lib, CallingConvention = C)]
+        internal static extern int lgekf_set_state(FilterHandle f, double[] q, UIntPtr qLen, double[] omega, UIntPtr wLen, double[] alpha, UIntPtr aLen,
+            double[] covariance, UIntPtr covLen);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_get_velocities(FilterHandle f, [Out] double[] v, UIntPtr len);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_get_accelerations(FilterHandle f, [Out] double[] v, UIntPtr len);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_get_covariance(FilterHandle f, [Out] double[] v, UIntPtr len);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_get_joint_rotations(FilterHandle f, [Out] double[] v, UIntPtr len);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_get_joint_quaternions(FilterHandle f, [Out] double[] v, UIntPtr len);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_get_predicted_markers(FilterHandle f, [Out] double[] v, UIntPtr len);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_get_marker_nis(FilterHandle f, [Out] double[] v, UIntPtr len);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_get_marker_status(FilterHandle f, [Out] int[] v, UIntPtr len);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_get_gate_suspended(FilterHandle f, out byte suspended);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_get_imu_nis(FilterHandle f, out double nis);
+    }
+
+    /// <summary>An immutable skeleton with its markers and IMUs.</summary>
+    public sealed class Model : IDisposable
+    {
+        public const uint FloatingBase = 1;
+        public const uint NoFusion = 2;
+
+        internal readonly ModelHandle Handle;
+
+        public int Dof { get; private set; }
+        public Representation Representation { get; private set; }
+        public Joint[] Joints { get; private set; }
+        public string[] JointNames { get; private set; }
+        public string[] LinkNames { get; private set; }
+        public string[] MarkerNames { get; private set; }
+        public string[] ImuNames { get; private set; }
+        /// <summary>Joints of the Lie form: the order of JointRotations/JointQuaternions.</summary>
+        public string[] LieJointNames { get; private set; }
+
+        internal Model(ModelHandle handle)
+        {
+            Handle = handle;
+            UIntPtr n;
+            Native.Check(Native.lgekf_model_dof(Handle, out n));
+            Dof = (int)n;
+            int rep;
+            Native.Check(Native.lgekf_model_representation(Handle, out rep));
+            Representation = (Representation)rep;
+            JointNames = Names(Native.lgekf_model_joint_count, Native.lgekf_model_joint_name);
+            LinkNames = Names(Native.lgekf_model_link_count, Native.lgekf_model_link_name);
+            MarkerNames = Names(Native.lgekf_model_marker_count, Native.lgekf_model_marker_name);
+            ImuNames = Names(Native.lgekf_model_imu_count, Native.lgekf_model_imu_name);
+            LieJointNames = Names(Native.lgekf_model_lie_joint_count, Native.lgekf_model_lie_joint_name);
+            Joints = new Joint[JointNames.Length];
+            for (int i = 0; i < Joints.Length; i++)
+            {
+                UIntPtr ui = new UIntPtr((uint)i), dof, offset, parent, child;
+                int kind;
+                Native.Check(Native.lgekf_model_joint_kind(Handle, ui, out kind));
+                Native.Check(Native.lgekf_model_joint_dof(Handle, ui, out dof));
+                Native.Check(Native.lgekf_model_joint_offset(Handle, ui, out offset));
+                Native.Check(Native.lgekf_model_joint_links(Handle, ui, out parent, out child));
+                Joints[i] = new Joint
+                {
+                    Name = JointNames[i], Kind = (JointKind)kind, Dof = (int)dof, Offset = (int)offset,
+                    Parent = (int)parent, Child = (int)child,
+                };
+            }
+        }
+
+        private delegate int CountFn(ModelHandle m, out UIntPtr n);
+        private delegate int NameFn(ModelHandle m, UIntPtr i, out IntPtr name);
+
+        private string[] Names(CountFn count, NameFn name)
+        {
+            UIntPtr n;
+            Native.Check(count(Handle, out n));
+            string[] names = new string[(int)n];
+            for (int i = 0; i < names.Length; i++)
+            {
+                IntPtr p;
+                Native.Check(name(Handle, new UIntPtr((uint)i), out p));
+                names[i] = Native.Utf8(p);
+            }
+            return names;
+        }
+
+        /// <summary>Loads URDF text with an optional JSON sensor layout (null for none).</summary>
+        public static Model FromUrdfString(string urdf, string layoutJson = null, uint flags = 0)
+        {
+            ModelHandle h;
+            Native.Check(Native.lgekf_model_from_urdf_string(Native.Utf8(urdf), Native.Utf8(layoutJson), flags, out h));
+            return new Model(h);
+        }
+
+        /// <summary>Loads a URDF file with an optional JSON sensor-layout file.</summary>
+        public static Model FromUrdfFile(string urdfPath, string layoutPath = null, uint flags = 0)
+        {
+            ModelHandle h;
+            Native.Check(Native.lgekf_model_from_urdf_file(Native.Utf8(urdfPath), Native.Utf8(layoutPath), flags, out h));
+            return new Model(h);
+        }
+
+        private delegate int IndexFn(ModelHandle m, byte[] name, out UIntPtr index);
+
+        private int Index(IndexFn fn, string name)
+        {
+            UIntPtr i;
+            Native.Check(fn(Handle, Native.Utf8(name), out i));
+            return (int)i;
+        }
+
+        public int JointIndex(string name) { return Index(Native.lgekf_model_joint_index, name); }
+        public int LinkIndex(string name) { return Index(Native.lgekf_model_link_index, name); }
+        public int MarkerIndex(string name) { return Index(Native.lgekf_model_marker_index, name); }
+        public int ImuIndex(string name) { return Index(Native.lgekf_model_imu_index, name); }
+
+        /// <summary>World pose of every link at positions q: 16 per link, row-major 4×4.</summary>
+        public double[] ForwardKinematics(double[] q)
+        {
+            double[] out_ = new double[16 * LinkNames.Length];
+            Native.Check(Native.lgekf_model_forward_kinematics(Handle, q, Native.Len(q), out_, Native.Len(out_)));
+            return out_;
+        }
+
+        /// <summary>World position of every marker at positions q: x, y, z per marker.</summary>
+        public double[] MarkerPositions(double[] q)
+        {
+            double[] out_ = new double[3 * MarkerNames.Length];
+            Native.Check(Native.lgekf_model_marker_positions(Handle, q, Native.Len(q), out_, Native.Len(out_)));
+            return out_;
+        }
+
+        /// <summary>Observability of the marker set at q (all markers, or those flagged in use).</summary>
+        public ObservabilityReport Observability(double[] q, bool[] use = null)
+        {
+            byte[] useBytes = null;
+            if (use != null)
+            {
+                useBytes = new byte[use.Length];
+                for (int i = 0; i < use.Length; i++) useBytes[i] = use[i] ? (byte)1 : (byte)0;
+            }
+            UIntPtr rank;
+            double[] sv = new double[Dof];
+            byte[] ju = new byte[JointNames.Length];
+            byte[] ma = new byte[MarkerNames.Length];
+            Native.Check(Native.lgekf_model_observability(Handle, q, Native.Len(q), useBytes, Native.Len(useBytes),
+                out rank, sv, Native.Len(sv), ju, Native.Len(ju), ma, Native.Len(ma)));
+            return new ObservabilityReport
+            {
+                Rank = (int)rank, Dof = Dof, SingularValues = sv,
+                UnobservableJoints = Flagged(JointNames, ju), MarkersOnAxes = Flagged(MarkerNames, ma),
+            };
+        }
+
+        private static string[] Flagged(string[] names, byte[] flags)
+        {
+            var list = new System.Collections.Generic.List<string>();
+            for (int i = 0; i < names.Length; i++) if (flags[i] != 0) list.Add(names[i]);
+            return list.ToArray();
+        }
+
+        public void Dispose() { Handle.Dispose(); }
+    }
+
+    /// <summary>An LG-EKF (or Euler EKF / UKF) over a model. One thread at a time.</summary>
+    public sealed class Filter : IDisposable
+    {
+        private readonly FilterHandle handle;
+
+        /// <summary>The model the filter runs on (the Euler form for an Euler filter).</summary>
+        public Model Model { get; private set; }
+        public int Dof { get; private set; }
+        public int StateDim { get { return 3 * Dof; } }
+
+        public Filter(Model model, Config config)
+        {
+            Native.Check(Native.lgekf_create(model.Handle, ref config, out handle));
+            ModelHandle mh;
+            Native.Check(Native.lgekf_filter_model(handle, out mh));
+            Model = new Model(mh);
+            Dof = Model.Dof;
+        }
+
+        public Filter(Model model) : this(model, Config.Default()) { }
+
+        public void Predict(double dt) { Native.Check(Native.lgekf_predict(handle, dt)); }
+
+        /// <summary>Marker update: x, y, z per marker (m), NaN = occluded. Returns markers used.</summary>
+        public int UpdateMarkers(double[] xyz)
+        {
+            UIntPtr used;
+            Native.Check(Native.lgekf_update_markers(handle, xyz, Native.Len(xyz), out used));
+            return (int)used;
+        }
+
+        /// <summary>IMU update: 3 gyro (rad/s) and 3 accelerometer (m/s²) values per IMU.</summary>
+        public int UpdateImu(double[] gyro, double[] accel)
+        {
+            UIntPtr used;
+            Native.Check(Native.lgekf_update_imu(handle, gyro, Native.Len(gyro), accel, Native.Len(accel), out used));
+            return (int)used;
+        }
+
+        public void InitializeFromMarkers(double[] xyz)
+        {
+            Native.Check(Native.lgekf_initialize_from_markers(handle, xyz, Native.Len(xyz)));
+        }
+
+        /// <summary>Positions (per-joint tangent logs), body-frame velocities and accelerations.</summary>
+        public void GetState(out double[] q, out double[] omega, out double[] alpha)
+        {
+            double[] a = new double[Dof], b = new double[Dof], c = new double[Dof];
+            Native.Check(Native.lgekf_get_state(handle, a, Native.Len(a), b, Native.Len(b), c, Native.Len(c)));
+            q = a;
+            omega = b;
+            alpha = c;
+        }
+
+        /// <summary>Replaces the mean and, when given, the covariance (n×n row-major).</summary>
+        public void SetState(double[] q, double[] omega, double[] alpha, double[] covariance = null)
+        {
+            Native.Check(Native.lgekf_set_state(handle, q, Native.Len(q), omega, Native.Len(omega), alpha, Native.Len(alpha),
+                covariance, Native.Len(covariance)));
+        }
+
+        private delegate int GetFn(FilterHandle f, double[] v, UIntPtr len);
+
+        private double[] Get(GetFn fn, int n)
+        {
+            double[] v = new double[n];
+            Native.Check(fn(handle, v, Native.Len(v)));
+            return v;
+        }
+
+        public double[] Velocities { get { return Get(Native.lgekf_get_velocities, Dof); } }
+        public double[] Accelerations { get { return Get(Native.lgekf_get_accelerations, Dof); } }
+        /// <summary>Tangent covariance, StateDim × StateDim row-major, order [θ; ω; α].</summary>
+        public double[] Covariance { get { return Get(Native.lgekf_get_covariance, StateDim * StateDim); } }
+        /// <summary>9 per Lie joint (Model.LieJointNames), row-major 3×3.</summary>
+        public double[] JointRotations() { return Get(Native.lgekf_get_joint_rotations, 9 * Model.LieJointNames.Length); }
+        /// <summary>4 per Lie joint, (w, x, y, z).</summary>
+        public double[] JointQuaternions() { return Get(Native.lgekf_get_joint_quaternions, 4 * Model.LieJointNames.Length); }
+        public double[] PredictedMarkers() { return Get(Native.lgekf_get_predicted_markers, 3 * Model.MarkerNames.Length); }
+        public double[] MarkerNis { get { return Get(Native.lgekf_get_marker_nis, Model.MarkerNames.Length); } }
+
+        public MarkerStatus[] MarkerStatus
+        {
+            get
+            {
+                int[] raw = new int[Model.MarkerNames.Length];
+                Native.Check(Native.lgekf_get_marker_status(handle, raw, Native.Len(raw)));
+                MarkerStatus[] s = new MarkerStatus[raw.Length];
+                for (int i = 0; i < raw.Length; i++) s[i] = (MarkerStatus)raw[i];
+                return s;
+            }
+        }
+
+        public bool GateSuspended
+        {
+            get
+            {
+                byte b;
+                Native.Check(Native.lgekf_get_gate_suspended(handle, out b));
+                return b != 0;
+            }
+        }
+
+        public double ImuNis
+        {
+            get
+            {
+                double v;
+                Native.Check(Native.lgekf_get_imu_nis(handle, out v));
+                return v;
+            }
+        }
+
+        public void Dispose()
+        {
+            handle.Dispose();
+            if (Model != null) Model.Dispose();
+        }
+    }
+
+    public static class Library
+    {
+        /// <summary>Version of the loaded native library, e.g. "0.1.0".</summary>
+        public static string Version { get { return Native.Utf8(Native.lgekf_version()); } }
+
+        public static string StatusName(Status s) { return Native.Utf8(Native.lgekf_status_string((int)s)); }
+    }
+}

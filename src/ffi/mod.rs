@@ -1,0 +1,51 @@
+//! The C ABI (DESIGN §6): opaque handles, one status enum, thread-local error text, a panic guard.
+//!
+//! This is the only module with `unsafe`; the layers it wraps (lie → model → kinematics →
+//! filter) never see a raw pointer. The header `include/lgekf.h` is generated from this module by
+//! cbindgen (pinned version, see `cbindgen.toml`) and committed; `tests/header.rs` fails when it
+//! is stale. Item docs are copied into the header, so they speak C.
+//!
+//! Layout: `error` (status codes, last error, the `ffi_guard!` macro), `ptr` (checked
+//! pointer and slice access), `model` (`lgekf_model_*`), `filter` (`lgekf_config_default`,
+//! `lgekf_create`, … ).
+#![allow(unsafe_code)]
+#![allow(non_camel_case_types)]
+#![allow(non_snake_case)] // frame and matrix names: world_T_link, P
+#![allow(clippy::not_unsafe_ptr_arg_deref)]
+#![allow(clippy::missing_safety_doc)]
+
+#[macro_use]
+mod error;
+mod filter;
+mod model;
+mod ptr;
+#[cfg(test)]
+mod tests;
+
+pub use error::{lgekf_last_error_message, lgekf_status, lgekf_status_string};
+pub use filter::*;
+pub use model::*;
+
+use std::ffi::{c_char, CStr};
+
+/// Major version of the library (semantic versioning; equals Cargo.toml's version).
+pub const LGEKF_VERSION_MAJOR: u32 = 0;
+/// Minor version of the library.
+pub const LGEKF_VERSION_MINOR: u32 = 1;
+/// Patch version of the library.
+pub const LGEKF_VERSION_PATCH: u32 = 0;
+/// Version of the C ABI: bumped on any incompatible change of a signature, struct or enum value.
+pub const LGEKF_ABI_VERSION: u32 = 1;
+
+const VERSION: &CStr =
+    match CStr::from_bytes_with_nul(concat!(env!("CARGO_PKG_VERSION"), "\0").as_bytes()) {
+        Ok(v) => v,
+        Err(_) => panic!("the crate version contains a NUL"),
+    };
+
+/// The library version as text, e.g. `"0.1.0"` (static storage, never NULL). Compare it with
+/// `LGEKF_VERSION_MAJOR/MINOR/PATCH` to detect a header/library mismatch.
+#[no_mangle]
+pub extern "C" fn lgekf_version() -> *const c_char {
+    ffi_guard!(or c"".as_ptr() => { VERSION.as_ptr() })
+}
