@@ -4,8 +4,8 @@
 use nalgebra::{Matrix6, Vector6};
 
 use super::linalg::{
-    axpy, axpy_columns, cholesky_in_place, col, col_mut, mirror_lower, solve_lower_in_place,
-    symmetrize,
+    axpy, axpy_columns, cholesky_in_place, col, col_mut, copy, mirror_lower, solve_lower_in_place,
+    symmetrize, zero,
 };
 use super::{Filter, FilterError};
 use crate::kinematics::{forward_kinematics, forward_velocities, imu_jacobians, imu_predictions};
@@ -52,8 +52,8 @@ impl Filter {
         // Sequential processing, one IMU (6 rows) at a time at the same linearisation point: exact
         // for independent noises, and each step is a rank-6 update of P that touches only the
         // IMU's path columns when forming P·Hᵀ.
-        self.ws.nn.copy_from(&self.P); // restored if a step fails
-        self.ws.nu.fill(0.0);
+        copy(&mut self.ws.nn, &self.P); // restored if a step fails
+        self.ws.nu.as_mut_slice().fill(0.0);
         let mut nis = 0.0;
         let mut used = 0;
         for i in 0..k {
@@ -103,7 +103,7 @@ impl Filter {
             }
         }
         // P·Hᵀ from the lower triangle of P: column c is row c left of the diagonal, then column c.
-        ws.U.fill(0.0);
+        zero(&mut ws.U);
         let ps = self.P.as_slice();
         for (t, &c) in cols.iter().enumerate() {
             let pc = &mut ws.pcol.as_mut_slice()[..n];

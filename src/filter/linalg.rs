@@ -3,28 +3,29 @@
 use nalgebra::DMatrix;
 
 /// Cholesky factor `A = L·Lᵀ` of the leading `n×n` block, written into its lower triangle
-/// (the strict upper triangle is zeroed). Returns `false` when `A` is not positive definite.
+/// (the strict upper triangle is zeroed). Reads only the lower triangle. Returns `false` when `A`
+/// is not positive definite. Left-looking by columns: `L[j.., j] = (A[j.., j] − Σ_k L[j, k]·L[j.., k]) / L[j, j]`.
 pub fn cholesky_in_place(a: &mut DMatrix<f64>, n: usize) -> bool {
+    let r = a.nrows();
+    let s = a.as_mut_slice();
     for j in 0..n {
-        let mut d = a[(j, j)];
-        for k in 0..j {
-            d -= a[(j, k)] * a[(j, k)];
+        let (left, right) = s.split_at_mut(j * r);
+        let (coef, y) = right[..r].split_at_mut(j);
+        // The strict upper part of column j holds −L[j, 0..j] while column j is formed.
+        for (k, c) in coef.iter_mut().enumerate() {
+            *c = -left[k * r + j];
         }
+        let y = &mut y[..n - j];
+        axpy_columns_of(y, coef, left, r, 0, j..n);
+        let d = y[0];
         if !(d > 0.0) || !d.is_finite() {
             return false;
         }
         let d = d.sqrt();
-        a[(j, j)] = d;
-        for i in (j + 1)..n {
-            let mut s = a[(i, j)];
-            for k in 0..j {
-                s -= a[(i, k)] * a[(j, k)];
-            }
-            a[(i, j)] = s / d;
-        }
-        for i in 0..j {
-            a[(i, j)] = 0.0;
-        }
+        y[0] = d;
+        let inv = 1.0 / d;
+        y[1..].iter_mut().for_each(|v| *v *= inv);
+        coef.fill(0.0);
     }
     true
 }
@@ -75,6 +76,41 @@ pub fn symmetrize(a: &mut DMatrix<f64>, n: usize) {
     }
 }
 
+/// Copies the strict lower triangle of the leading `n×n` block onto the upper one.
+pub fn mirror_lower(a: &mut DMatrix<f64>, n: usize) {
+    let r = a.nrows();
+    let s = a.as_mut_slice();
+    for i in 1..n {
+        let (left, right) = s.split_at_mut(i * r);
+        for (upper, column) in right[..i].iter_mut().zip(left.chunks_exact(r)) {
+            *upper = column[i];
+        }
+    }
+}
+
+/// `dst = srcᵀ` for square `n×n` matrices.
+pub fn transpose_into(src: &DMatrix<f64>, dst: &mut DMatrix<f64>) {
+    let n = src.nrows();
+    debug_assert!(src.ncols() == n && dst.nrows() == n && dst.ncols() == n);
+    for (i, out) in dst.as_mut_slice().chunks_exact_mut(n).enumerate() {
+        for (v, column) in out.iter_mut().zip(src.as_slice().chunks_exact(n)) {
+            *v = column[i];
+        }
+    }
+}
+
+/// Sets every entry to zero.
+#[inline]
+pub fn zero(m: &mut DMatrix<f64>) {
+    m.as_mut_slice().fill(0.0);
+}
+
+/// `dst = src` for matrices of the same shape.
+#[inline]
+pub fn copy(dst: &mut DMatrix<f64>, src: &DMatrix<f64>) {
+    dst.as_mut_slice().copy_from_slice(src.as_slice());
+}
+
 /// Column `j` of a column-major matrix.
 #[inline]
 pub fn col(m: &DMatrix<f64>, j: usize) -> &[f64] {
@@ -92,7 +128,7 @@ pub fn col_mut(m: &mut DMatrix<f64>, j: usize) -> &mut [f64] {
 /// `a·x + y`, fused where the target has FMA (x86-64-v3, see .cargo/config.toml), plain otherwise
 /// (a software fused multiply-add would be far slower).
 #[inline(always)]
-fn fmadd(a: f64, x: f64, y: f64) -> f64 {
+pub(crate) fn fmadd(a: f64, x: f64, y: f64) -> f64 {
     if cfg!(target_feature = "fma") {
         a.mul_add(x, y)
     } else {
@@ -127,15 +163,32 @@ pub fn dot(x: &[f64], y: &[f64]) -> f64 {
     s
 }
 
-/// Copies the strict lower triangle of the leading `n×n` block onto the upper one.
-pub fn mirror_lower(a: &mut DMatrix<f64>, n: usize) {
-    let r = a.nrows();
-    let s = a.as_mut_slice();
-    for i in 1..n {
-        let (left, right) = s.split_at_mut(i * r);
-        for (upper, column) in right[..i].iter_mut().zip(left.chunks_exact(r)) {
-            *upper = column[i];
+/// `y = Σ_t coef[t]·column(m, cols[t])` (at most 18 terms), four columns per pass over `y`.
+pub fn combine_columns(y: &mut [f64], coef: &[f64], cols: &[usize], m: &DMatrix<f64>) {
+    let c = |t: usize| col(m, cols[t]);
+    // The first pass writes instead of accumulating.
+    match coef.len() {
+        0 => y.fill(0.0),
+        1 => y.iter_mut().zip(c(0)).for_each(|(v, x)| *v = coef[0] * x),
+        _ => {
+            let (x0, x1) = (c(0), c(1));
+            for i in 0..y.len() {
+                y[i] = fmadd(coef[1], x1[i], coef[0] * x0[i]);
+            }
         }
+    }
+    let mut t = coef.len().min(2);
+    while t + 4 <= coef.len() {
+        axpy4(
+            y,
+            [coef[t], coef[t + 1], coef[t + 2], coef[t + 3]],
+            [c(t), c(t + 1), c(t + 2), c(t + 3)],
+        );
+        t += 4;
+    }
+    while t < coef.len() {
+        axpy(y, coef[t], c(t));
+        t += 1;
     }
 }
 

@@ -9,9 +9,10 @@
 use nalgebra::{Matrix3, Vector3};
 
 use super::linalg::{
-    axpy, axpy_columns, axpy_columns_of, cholesky_in_place, col, col_mut, dot, mirror_lower,
-    symmetrize,
+    axpy, axpy_columns, axpy_columns_of, cholesky_in_place, col, col_mut, copy, dot, mirror_lower,
+    combine_columns, symmetrize, transpose_into, zero,
 };
+use super::gemm::{gemm_nt, View};
 use super::{Filter, FilterError, MarkerStatus, MarkerUpdate};
 use crate::kinematics::{forward_kinematics, marker_jacobians, marker_positions};
 use crate::lie::product::rjac;
@@ -114,48 +115,72 @@ impl Filter {
         visible - rejected
     }
 
-    /// Innovation covariance of marker `i`: `H_i·P_θθ·H_iᵀ + σ²I` over its path columns only.
+    /// Innovation covariance of marker `i` (from [`Filter::marker_innovation_covs`]).
     fn marker_innovation_cov(&self, i: usize) -> Matrix3<f64> {
+        self.ws.s3[i]
+    }
+
+    /// `S_i = H_i·P_θθ·H_iᵀ + σ²I` of every marker seen in `z`, over its path columns only:
+    /// `P[cols, cols]` is gathered once per link and shared by the link's markers.
+    fn marker_innovation_covs(&mut self, z: &[f64]) {
         let sigma2 = self.config.marker_std.powi(2);
-        let H = &self.data.marker_jac;
-        let cols = &self.ws.marker_cols[i];
-        // T = H_i·P[cols, cols] (3×k), then S = T·H_iᵀ + σ²I; marker i's rows of column c of H
-        // are contiguous.
-        let (hs, hr) = (H.as_slice(), H.nrows());
-        let h = |c: usize| &hs[c * hr + 3 * i..c * hr + 3 * i + 3];
-        let mut s = Matrix3::identity() * sigma2;
-        for &b in cols {
-            let pb = col(&self.P, b);
-            let mut t = [0.0; 3];
-            for &a in cols {
-                let (ha, pab) = (h(a), pb[a]);
-                t[0] += ha[0] * pab;
-                t[1] += ha[1] * pab;
-                t[2] += ha[2] * pab;
+        let ws = &mut self.ws;
+        let (hs, hr) = (self.data.marker_jac.as_slice(), self.data.marker_jac.nrows());
+        for group in &ws.marker_groups {
+            let visible = |i: &&usize| z[3 * **i..3 * **i + 3].iter().all(|v| !v.is_nan());
+            if !group.markers.iter().any(|i| visible(&i)) {
+                continue;
             }
-            let hb = h(b);
-            for e in 0..3 {
-                for f in 0..3 {
-                    s[(e, f)] += t[e] * hb[f];
+            let cols = &group.cols;
+            let k = cols.len();
+            let pcc = &mut ws.pcc[..k * k];
+            for (s, &cs) in cols.iter().enumerate() {
+                let pc = col(&self.P, cs);
+                for (t, &ct) in cols.iter().enumerate() {
+                    pcc[s * k + t] = pc[ct];
                 }
             }
+            for &i in group.markers.iter().filter(visible) {
+                let (h0, h1, h2) = gather_marker_rows(&mut ws.hm, hs, hr, i, cols);
+                // T = P_cc·H_iᵀ (k×3), then S = H_i·T + σ²I.
+                let tk = &mut ws.tk[..3 * k];
+                tk.fill(0.0);
+                let (t0, rest) = tk.split_at_mut(k);
+                let (t1, t2) = rest.split_at_mut(k);
+                for s in 0..k {
+                    let pc = &pcc[s * k..(s + 1) * k];
+                    axpy(t0, h0[s], pc);
+                    axpy(t1, h1[s], pc);
+                    axpy(t2, h2[s], pc);
+                }
+                let h = [h0, h1, h2];
+                let t = [&*t0, &*t1, &*t2];
+                let mut si = Matrix3::identity() * sigma2;
+                for e in 0..3 {
+                    for f in 0..3 {
+                        si[(e, f)] += dot(h[e], t[f]);
+                    }
+                }
+                ws.s3[i] = si;
+            }
         }
-        s
     }
 
     fn update_markers_ekf(&mut self, z: &[f64]) -> Result<usize, FilterError> {
         let model = self.model.clone();
         let p = model.dof;
-        let n = 3 * p;
         forward_kinematics(&model, &mut self.data, &self.q);
         marker_positions(&model, &mut self.data);
         marker_jacobians(&model, &mut self.data);
+        self.marker_innovation_covs(z);
         let used = self.gate_markers(z, Filter::marker_innovation_cov);
         if used == 0 {
             return Ok(0);
         }
         // L = chol(P_θθ), shared by every iteration.
-        self.ws.L.copy_from(&self.P.view((0, 0), (p, p)));
+        for j in 0..p {
+            col_mut(&mut self.ws.L, j).copy_from_slice(&col(&self.P, j)[..p]);
+        }
         if !cholesky_in_place(&mut self.ws.L, p) {
             return Err(FilterError::NotPositiveDefinite);
         }
@@ -199,7 +224,6 @@ impl Filter {
             self.information_correction(true)?;
             self.ws.nu.copy_from(&self.ws.nu_prev);
         }
-        symmetrize(&mut self.P, n);
         self.apply_correction();
         Ok(used)
     }
@@ -295,51 +319,57 @@ impl Filter {
         // A = Σ H_iᵀH_i/σ², b = Σ H_iᵀy_i/σ² over used markers, path columns only.
         let inv_s2 = 1.0 / self.config.marker_std.powi(2);
         let ws = &mut self.ws;
-        ws.A.fill(0.0);
-        ws.b.fill(0.0);
-        let H = &self.data.marker_jac;
-        for i in 0..model.markers.len() {
-            if self.stats.status[i] != MarkerStatus::Used {
+        zero(&mut ws.A);
+        ws.b.as_mut_slice().fill(0.0);
+        // Per link: K = Σ H_iᵀH_i and c = Σ H_iᵀy_i over its used markers (k×k, dense), then
+        // scattered once into A[cols, cols] (lower triangle) and b[cols].
+        let (hs, hr) = (self.data.marker_jac.as_slice(), self.data.marker_jac.nrows());
+        for group in &ws.marker_groups {
+            let used = |i: &&usize| self.stats.status[**i] == MarkerStatus::Used;
+            if !group.markers.iter().any(|i| used(&i)) {
                 continue;
             }
-            // Gather H_i (3×k) into rows of hm; A[cols, cols] += H_iᵀH_i/σ² (lower triangle).
-            let cols = &ws.marker_cols[i];
+            let cols = &group.cols;
             let k = cols.len();
-            for (t, &c) in cols.iter().enumerate() {
-                for e in 0..3 {
-                    ws.hm[e * p + t] = H[(3 * i + e, c)];
+            let kk = &mut ws.pcc[..k * k];
+            kk.fill(0.0);
+            let kb = &mut ws.tk[..k];
+            kb.fill(0.0);
+            for &i in group.markers.iter().filter(used) {
+                let (h0, h1, h2) = gather_marker_rows(&mut ws.hm, hs, hr, i, cols);
+                let y = [ws.y[3 * i], ws.y[3 * i + 1], ws.y[3 * i + 2]];
+                for s in 0..k {
+                    let kc = &mut kk[s * k + s..(s + 1) * k];
+                    axpy(kc, h0[s], &h0[s..]);
+                    axpy(kc, h1[s], &h1[s..]);
+                    axpy(kc, h2[s], &h2[s..]);
+                    kb[s] += h0[s] * y[0] + h1[s] * y[1] + h2[s] * y[2];
                 }
             }
-            let (h0, rest) = ws.hm.split_at(p);
-            let (h1, h2) = rest.split_at(p);
-            let y = [ws.y[3 * i], ws.y[3 * i + 1], ws.y[3 * i + 2]];
-            for (t, &c) in cols.iter().enumerate() {
-                ws.b[c] += inv_s2 * (h0[t] * y[0] + h1[t] * y[1] + h2[t] * y[2]);
-                let (g0, g1, g2) = (inv_s2 * h0[t], inv_s2 * h1[t], inv_s2 * h2[t]);
-                let acol = col_mut(&mut ws.A, c);
-                for s in t..k {
-                    acol[cols[s]] += g0 * h0[s] + g1 * h1[s] + g2 * h2[s];
+            for (s, &cs) in cols.iter().enumerate() {
+                ws.b[cs] += inv_s2 * kb[s];
+                let acol = col_mut(&mut ws.A, cs);
+                for (t, &ct) in cols.iter().enumerate().skip(s) {
+                    acol[ct] += inv_s2 * kk[s * k + t];
                 }
             }
         }
         mirror_lower(&mut ws.A, p);
-        // AL = A·L (L lower triangular: column j combines columns j.. of A).
-        for j in 0..p {
-            let out = col_mut(&mut ws.AL, j);
-            out.fill(0.0);
-            axpy_columns_of(out, &col(&ws.L, j)[j..p], ws.A.as_slice(), p, j, 0..p);
+        // X = Lᵀ·A = (A·L)ᵀ, then M = I + X·L = I + Lᵀ·A·L (lower triangle) = Lm·Lmᵀ.
+        transpose_into(&ws.L, &mut ws.LT);
+        zero(&mut ws.X);
+        let (lt, a) = (View::of(&ws.LT, 0, 0), View::of(&ws.A, 0, 0));
+        gemm_nt(ws.X.as_mut_slice(), p, p, p, lt, a, p, 1.0, false);
+        zero(&mut ws.M);
+        for i in 0..p {
+            ws.M[(i, i)] = 1.0;
         }
-        // M = I + Lᵀ·AL (symmetric; L's column i is zero above row i) = Lm·Lmᵀ.
-        for j in 0..p {
-            for i in j..p {
-                ws.M[(i, j)] = dot(&col(&ws.L, i)[i..p], &col(&ws.AL, j)[i..p])
-                    + if i == j { 1.0 } else { 0.0 };
-            }
-        }
-        mirror_lower(&mut ws.M, p);
+        let x = View::of(&ws.X, 0, 0);
+        gemm_nt(ws.M.as_mut_slice(), p, p, p, x, lt, p, 1.0, true);
         if !cholesky_in_place(&mut ws.M, p) {
             return Err(FilterError::NotPositiveDefinite);
         }
+        transpose_into(&ws.X, &mut ws.AL);
         // u = Lm⁻¹·Lᵀ·b.
         for i in 0..p {
             let mut s = dot(&col(&ws.L, i)[i..p], &ws.b.as_slice()[i..p]);
@@ -348,8 +378,8 @@ impl Filter {
             }
             ws.u[i] = s / ws.M[(i, i)];
         }
-        // Xt = AL·Lm⁻ᵀ (= Xᵀ with X = Lm⁻¹·(AL)ᵀ), column by column into G.
-        ws.G.copy_from(&ws.AL);
+        // Xt = AL·Lm⁻ᵀ, column by column into G.
+        copy(&mut ws.G, &ws.AL);
         for e in 0..p {
             for f in 0..e {
                 ws.u2[f] = -ws.M[(e, f)];
@@ -364,33 +394,22 @@ impl Filter {
             ws.u2[e] = -ws.u[e];
         }
         axpy_columns(ws.b.as_mut_slice(), ws.u2.as_slice(), &ws.G, 0..p);
-        for j in 0..p {
-            for e in 0..p {
-                ws.u2[e] = -ws.G[(j, e)];
-            }
-            let out = col_mut(&mut ws.AL, j);
-            out.copy_from_slice(&ws.A.as_slice()[j * p..(j + 1) * p]);
-            axpy_columns(out, ws.u2.as_slice(), &ws.G, 0..p);
-        }
+        copy(&mut ws.AL, &ws.A);
+        let g = View::of(&ws.G, 0, 0);
+        gemm_nt(ws.AL.as_mut_slice(), p, p, p, g, g, p, -1.0, true);
+        mirror_lower(&mut ws.AL, p);
         // ν = P[:,θ]·b.
-        ws.nu.fill(0.0);
+        ws.nu.as_mut_slice().fill(0.0);
         axpy_columns(ws.nu.as_mut_slice(), ws.b.as_slice(), &self.P, 0..3 * p);
         if commit {
-            // GBt = Γ·P[θ,:] (p×n); P⁺ = P − P[:,θ]·GBt, lower triangle then mirrored.
+            // BG = P[:,θ]·Γ (n×p); P⁺ = P − BG·P[:,θ]ᵀ, lower triangle then mirrored.
             let n = 3 * p;
-            for j in 0..n {
-                let out = col_mut(&mut ws.GBt, j);
-                out.fill(0.0);
-                axpy_columns(out, &col(&self.P, j)[..p], &ws.AL, 0..p);
-            }
-            for j in 0..n {
-                let out = &mut col_mut(&mut ws.nn, j)[j..n];
-                out.copy_from_slice(&col(&self.P, j)[j..n]);
-                for (k, g) in col(&ws.GBt, j).iter().enumerate() {
-                    ws.u2[k] = -g;
-                }
-                axpy_columns(out, &ws.u2.as_slice()[..p], &self.P, j..n);
-            }
+            let (pt, gamma) = (View::of(&self.P, 0, 0), View::of(&ws.AL, 0, 0));
+            zero(&mut ws.BG);
+            gemm_nt(ws.BG.as_mut_slice(), n, n, p, pt, gamma, p, 1.0, false);
+            copy(&mut ws.nn, &self.P);
+            let bg = View::of(&ws.BG, 0, 0);
+            gemm_nt(ws.nn.as_mut_slice(), n, n, n, bg, pt, p, -1.0, true);
             mirror_lower(&mut ws.nn, n);
             std::mem::swap(&mut self.P, &mut ws.nn);
         }
@@ -416,37 +435,74 @@ impl Filter {
             self.omega[i] += self.ws.nu[p + i];
             self.alpha[i] += self.ws.nu[2 * p + i];
         }
-        // Columns then rows of each SO(3)/SE(3) position block (J_r = 1 for SO(2) and R).
+        // P = [Pθθ Pθr; Prθ Prr] (r = ω, α) becomes [J·Pθθ·Jᵀ, J·Pθr; Prθ·Jᵀ, Prr] with
+        // J = blockdiag(J_r(ν_j)) (1 for SO(2) and R). Columns θ_j ← ·J_rᵀ over all rows (through
+        // the scratch columns of U), rows θ_j ← J_r· over the θ columns only, Pθr mirrored from Prθ.
+        let cols: [usize; 6] = std::array::from_fn(|k| k);
+        let mut any = false;
         for (j, joint) in model.joints.iter().enumerate() {
             let (o, d) = (joint.offset, joint.dof());
             if d <= 1 {
                 continue;
             }
+            any = true;
             let jr = self.ws.jr[j];
-            // P[:, θ_j] ← P[:, θ_j]·J_rᵀ: combinations of whole columns, via the scratch columns of U.
             for r in 0..d {
-                let out = col_mut(&mut self.ws.U, r % 6);
-                out.fill(0.0);
-                for k in 0..d {
-                    axpy(out, jr[(r, k)], col(&self.P, o + k));
-                }
-                if r == d - 1 || r % 6 == 5 {
-                    for rr in (r - r % 6)..=r {
-                        col_mut(&mut self.P, o + rr).copy_from_slice(col(&self.ws.U, rr % 6));
-                    }
-                }
+                let coef: [f64; 6] = std::array::from_fn(|k| jr[(r, k)]);
+                let src_cols: [usize; 6] = std::array::from_fn(|k| o + k.min(d - 1));
+                combine_columns(col_mut(&mut self.ws.U, r), &coef[..d], &src_cols[..d], &self.P);
             }
-            // P[θ_j, :] ← J_r·P[θ_j, :]: d strided rows.
-            let ps = self.P.as_mut_slice();
-            let mut tmp = [0.0f64; 6];
-            for c in 0..n {
-                let column = &mut ps[c * n + o..c * n + o + d];
-                for (r, t) in tmp.iter_mut().enumerate().take(d) {
-                    *t = (0..d).fold(0.0, |acc, k| acc + jr[(r, k)] * column[k]);
-                }
-                column.copy_from_slice(&tmp[..d]);
+            for r in 0..d {
+                col_mut(&mut self.P, o + r).copy_from_slice(col(&self.ws.U, cols[r]));
             }
         }
-        symmetrize(&mut self.P, n);
+        if !any {
+            return;
+        }
+        let ps = self.P.as_mut_slice();
+        for column in ps.chunks_exact_mut(n).take(p) {
+            for (j, joint) in model.joints.iter().enumerate() {
+                let (o, d) = (joint.offset, joint.dof());
+                if d <= 1 {
+                    continue;
+                }
+                let jr = &self.ws.jr[j];
+                let seg = &mut column[o..o + d];
+                let mut tmp = [0.0f64; 6];
+                for (r, t) in tmp.iter_mut().enumerate().take(d) {
+                    *t = (0..d).fold(0.0, |acc, k| acc + jr[(r, k)] * seg[k]);
+                }
+                seg.copy_from_slice(&tmp[..d]);
+            }
+        }
+        let (theta_cols, rest) = ps.split_at_mut(p * n);
+        for (c, column) in rest.chunks_exact_mut(n).enumerate() {
+            for (r, v) in column[..p].iter_mut().enumerate() {
+                *v = theta_cols[r * n + p + c];
+            }
+        }
+        symmetrize(&mut self.P, p);
     }
+}
+
+
+/// Gathers marker `i`'s three Jacobian rows over `cols` into `buf` (three rows of `buf.len()/3`)
+/// and returns them as contiguous slices of length `cols.len()`.
+fn gather_marker_rows<'b>(
+    buf: &'b mut [f64],
+    hs: &[f64],
+    hr: usize,
+    i: usize,
+    cols: &[usize],
+) -> (&'b [f64], &'b [f64], &'b [f64]) {
+    let (k, stride) = (cols.len(), buf.len() / 3);
+    for (t, &c) in cols.iter().enumerate() {
+        let h = &hs[c * hr + 3 * i..c * hr + 3 * i + 3];
+        buf[t] = h[0];
+        buf[stride + t] = h[1];
+        buf[2 * stride + t] = h[2];
+    }
+    let (h0, rest) = buf.split_at(stride);
+    let (h1, h2) = rest.split_at(stride);
+    (&h0[..k], &h1[..k], &h2[..k])
 }

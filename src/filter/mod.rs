@@ -13,6 +13,7 @@
 #![allow(non_snake_case)]
 
 mod config;
+mod gemm;
 mod imu_update;
 mod init;
 pub(crate) mod linalg;
@@ -103,8 +104,12 @@ struct Workspace {
     M: DMatrix<f64>,
     /// `p×p` Γ = `(I + A·P_θθ)⁻¹·A`.
     G: DMatrix<f64>,
-    /// `p×n` scratch `Γ·P[θ,:]`.
-    GBt: DMatrix<f64>,
+    /// `n×p` scratch `P[:,θ]·Γ`.
+    BG: DMatrix<f64>,
+    /// `p×p` `Lᵀ`.
+    LT: DMatrix<f64>,
+    /// `p×p` `X = Lᵀ·A`.
+    X: DMatrix<f64>,
     /// Length-p information vector `b = HᵀR⁻¹y`, then `(I + A P_θθ)⁻¹ b`.
     b: DVector<f64>,
     /// Length-p scratch.
@@ -141,6 +146,34 @@ struct Workspace {
     branch_markers: Vec<Vec<usize>>,
     /// Per marker: state columns (θ offsets) of the joints on its path.
     marker_cols: Vec<Vec<usize>>,
+    /// Markers grouped by link, with the link's path columns.
+    marker_groups: Vec<MarkerGroup>,
+    /// `k×k` scratch over one link's path columns (`P[cols, cols]`, then `Σ H_iᵀH_i`).
+    pcc: Vec<f64>,
+    /// `3×p` scratch (`P_cc·H_iᵀ`, then `Σ H_iᵀy_i`).
+    tk: Vec<f64>,
+    /// Per marker: innovation covariance `S_i` of the current frame.
+    s3: Vec<nalgebra::Matrix3<f64>>,
+}
+
+/// θ columns of the joints on the path to `link`, ascending.
+fn marker_cols_of(model: &Model, link: usize) -> Vec<usize> {
+    let mut cols: Vec<usize> = model.link_path[link]
+        .iter()
+        .flat_map(|&j| {
+            let jt = &model.joints[j];
+            jt.offset..jt.offset + jt.dof()
+        })
+        .collect();
+    cols.sort_unstable();
+    cols
+}
+
+/// Markers on one link and that link's path columns (ascending θ offsets).
+#[derive(Clone, Debug)]
+struct MarkerGroup {
+    markers: Vec<usize>,
+    cols: Vec<usize>,
 }
 
 /// One LG-EKF (or Euler EKF / UKF) over a shared model.
@@ -212,15 +245,7 @@ impl Filter {
         let marker_cols = model
             .markers
             .iter()
-            .map(|mk| {
-                model.link_path[mk.link]
-                    .iter()
-                    .flat_map(|&j| {
-                        let jt = &model.joints[j];
-                        jt.offset..jt.offset + jt.dof()
-                    })
-                    .collect()
-            })
+            .map(|mk| marker_cols_of(&model, mk.link))
             .collect();
         let ws = Workspace {
             nn: DMatrix::zeros(n, n),
@@ -232,7 +257,9 @@ impl Filter {
             AL: DMatrix::zeros(p, p),
             M: DMatrix::zeros(p, p),
             G: DMatrix::zeros(p, p),
-            GBt: DMatrix::zeros(p, n),
+            BG: DMatrix::zeros(n, p),
+            LT: DMatrix::zeros(p, p),
+            X: DMatrix::zeros(p, p),
             b: DVector::zeros(p),
             u: DVector::zeros(p),
             u2: DVector::zeros(p),
@@ -249,6 +276,18 @@ impl Filter {
             },
             S: DMatrix::zeros(rows, rows),
             yg: DVector::zeros(rows),
+            marker_groups: (0..model.links.len())
+                .filter_map(|l| {
+                    let markers: Vec<usize> = (0..m).filter(|&i| model.markers[i].link == l).collect();
+                    (!markers.is_empty()).then(|| MarkerGroup {
+                        cols: marker_cols_of(&model, l),
+                        markers,
+                    })
+                })
+                .collect(),
+            pcc: vec![0.0; p * p],
+            tk: vec![0.0; 3 * p],
+            s3: vec![nalgebra::Matrix3::zeros(); m],
             marker_cols,
             q_iter: model.zero_configuration(),
             branch_markers: model

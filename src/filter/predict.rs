@@ -2,7 +2,7 @@
 
 use nalgebra::DMatrix;
 
-use super::linalg::{axpy, col, col_mut};
+use super::linalg::{col, col_mut, combine_columns};
 
 use super::{Filter, FilterError};
 use crate::lie::product::{adj_exp_neg, rjac};
@@ -41,7 +41,7 @@ impl Filter {
             &self.P,
             &mut self.ws.nn,
         );
-        self.ws.nn.transpose_to(&mut self.P);
+        super::linalg::transpose_into(&self.ws.nn, &mut self.P);
         apply_f_columns(
             &model,
             &self.ws.ad,
@@ -117,21 +117,31 @@ fn apply_f_columns(
 ) {
     let p = model.dof;
     let half_dt2 = 0.5 * dt * dt;
+    let (mut coef, mut cols) = ([0.0; 18], [0usize; 18]);
     for (j, joint) in model.joints.iter().enumerate() {
         let (o, d) = (joint.offset, joint.dof());
+        let (a, b) = (&ad[j], &jr[j]);
         for r in 0..d {
-            let (a, b) = (&ad[j], &jr[j]);
-            let out = col_mut(dst, o + r);
-            out.fill(0.0);
+            let mut m = 0;
             for k in 0..d {
-                let (sa, sb) = (a[(r, k)], b[(r, k)]);
-                axpy(out, sa, col(src, o + k));
-                axpy(out, sb * dt, col(src, p + o + k));
-                axpy(out, sb * half_dt2, col(src, 2 * p + o + k));
+                for (v, c) in [
+                    (a[(r, k)], o + k),
+                    (b[(r, k)] * dt, p + o + k),
+                    (b[(r, k)] * half_dt2, 2 * p + o + k),
+                ] {
+                    if v != 0.0 {
+                        (coef[m], cols[m]) = (v, c);
+                        m += 1;
+                    }
+                }
             }
-            let out = col_mut(dst, p + o + r);
-            out.copy_from_slice(col(src, p + o + r));
-            axpy(out, dt, col(src, 2 * p + o + r));
+            combine_columns(col_mut(dst, o + r), &coef[..m], &cols[..m], src);
+            combine_columns(
+                col_mut(dst, p + o + r),
+                &[1.0, dt],
+                &[p + o + r, 2 * p + o + r],
+                src,
+            );
             col_mut(dst, 2 * p + o + r).copy_from_slice(col(src, 2 * p + o + r));
         }
     }

@@ -1,0 +1,160 @@
+//! The filter's one dense product kernel, `C += α·A·Bᵀ` on column-major slices, register-blocked
+//! in 8×4 tiles so the accumulators stay in registers (no packing, no allocation). It carries the
+//! covariance updates `P − (P_θ·Γ)·P_θᵀ`, `Γ = A − G·Gᵀ` and the IMU's rank-6 `P − U·Uᵀ`.
+
+use super::linalg::fmadd;
+
+/// A column-major matrix: element `(i, j)` at `data[j·ld + i]` (a sub-block starts at an offset).
+#[derive(Clone, Copy, Debug)]
+pub struct View<'a> {
+    /// Column-major storage from the block's first element.
+    pub data: &'a [f64],
+    /// Leading dimension (distance between columns).
+    pub ld: usize,
+}
+
+impl<'a> View<'a> {
+    /// The block of `m` starting at `(row, col)`.
+    pub fn of(m: &'a nalgebra::DMatrix<f64>, row: usize, col: usize) -> View<'a> {
+        let ld = m.nrows();
+        View {
+            data: &m.as_slice()[col * ld + row..],
+            ld,
+        }
+    }
+}
+
+/// `C[i, j] += α·Σ_{t<k} A[i, t]·B[j, t]` for `i < m`, `j < cols` (`c` column-major with `ldc`).
+/// With `lower`, only tiles reaching the diagonal or below are computed: entries with `i ≥ j` are
+/// exact, a few just above the diagonal are also written, and the caller mirrors the lower
+/// triangle afterwards.
+#[allow(clippy::too_many_arguments)]
+pub fn gemm_nt(
+    c: &mut [f64],
+    ldc: usize,
+    m: usize,
+    cols: usize,
+    a: View,
+    b: View,
+    k: usize,
+    alpha: f64,
+    lower: bool,
+) {
+    if k == 0 {
+        return;
+    }
+    let mut j = 0;
+    while j < cols {
+        let nr = match cols - j {
+            r if r >= 4 => 4,
+            r if r >= 2 => 2,
+            _ => 1,
+        };
+        let mut i = if lower { j } else { 0 };
+        while i < m {
+            let mr = match m - i {
+                r if r >= 8 => 8,
+                r if r >= 4 => 4,
+                r if r >= 2 => 2,
+                _ => 1,
+            };
+            let at = Tile { c: &mut *c, ldc, i, j, a, b, k, alpha };
+            match (mr, nr) {
+                (8, 4) => at.run::<8, 4>(),
+                (8, 2) => at.run::<8, 2>(),
+                (8, _) => at.run::<8, 1>(),
+                (4, 4) => at.run::<4, 4>(),
+                (4, 2) => at.run::<4, 2>(),
+                (4, _) => at.run::<4, 1>(),
+                (2, 4) => at.run::<2, 4>(),
+                (2, 2) => at.run::<2, 2>(),
+                (2, _) => at.run::<2, 1>(),
+                (_, 4) => at.run::<1, 4>(),
+                (_, 2) => at.run::<1, 2>(),
+                (_, _) => at.run::<1, 1>(),
+            }
+            i += mr;
+        }
+        j += nr;
+    }
+}
+
+/// One output tile at `(i, j)`.
+struct Tile<'c, 'a> {
+    c: &'c mut [f64],
+    ldc: usize,
+    i: usize,
+    j: usize,
+    a: View<'a>,
+    b: View<'a>,
+    k: usize,
+    alpha: f64,
+}
+
+impl Tile<'_, '_> {
+    #[inline(always)]
+    fn run<const MR: usize, const NR: usize>(self) {
+        let mut acc = [[0.0f64; MR]; NR];
+        let (a, b) = (self.a, self.b);
+        for t in 0..self.k {
+            let at = &a.data[t * a.ld + self.i..][..MR];
+            let bt = &b.data[t * b.ld + self.j..][..NR];
+            for q in 0..NR {
+                for r in 0..MR {
+                    acc[q][r] = fmadd(bt[q], at[r], acc[q][r]);
+                }
+            }
+        }
+        for (q, acc_q) in acc.iter().enumerate() {
+            let out = &mut self.c[(self.j + q) * self.ldc + self.i..][..MR];
+            for r in 0..MR {
+                out[r] = fmadd(self.alpha, acc_q[r], out[r]);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::DMatrix;
+
+    fn lcg(seed: &mut u64) -> f64 {
+        *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((*seed >> 11) as f64) / ((1u64 << 53) as f64) - 0.5
+    }
+
+    #[test]
+    fn matches_the_naive_product_on_every_tile_shape() {
+        let mut seed = 7;
+        for &(m, cols, k) in &[(1, 1, 1), (3, 5, 2), (13, 7, 9), (102, 102, 34), (9, 3, 6)] {
+            for lower in [false, true] {
+                let a = DMatrix::from_fn(m + 2, k, |_, _| lcg(&mut seed));
+                let b = DMatrix::from_fn(cols + 1, k + 1, |_, _| lcg(&mut seed));
+                let c0 = DMatrix::from_fn(m, cols, |_, _| lcg(&mut seed));
+                let mut c = c0.clone();
+                gemm_nt(
+                    c.as_mut_slice(),
+                    m,
+                    m,
+                    cols,
+                    View::of(&a, 1, 0),
+                    View::of(&b, 1, 1),
+                    k,
+                    -0.5,
+                    lower,
+                );
+                for i in 0..m {
+                    for j in 0..cols {
+                        if lower && i < j {
+                            continue;
+                        }
+                        let s: f64 = (0..k).map(|t| a[(i + 1, t)] * b[(j + 1, t + 1)]).sum();
+                        let want = c0[(i, j)] - 0.5 * s;
+                        assert!((c[(i, j)] - want).abs() < 1e-13, "{m}×{cols}×{k} at ({i},{j})");
+                    }
+                }
+            }
+        }
+    }
+}

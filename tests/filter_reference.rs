@@ -1,0 +1,260 @@
+//! The structured filter equals the textbook dense EKF: predict (eqs. 6–8 with a dense `F`),
+//! marker update and IMU update (eqs. 9–12 with `K = P·Hᵀ·S⁻¹` and the `J_r(ν)` reset), on
+//! biorbd's fullbody3d (SE(3) pelvis, SO(3) and SO(2) joints; 52 markers, 13 IMUs) in Lie form and
+//! on its Euler form. Guards every blocked / information-form shortcut of `src/filter`.
+
+#![allow(non_snake_case)]
+
+mod common;
+
+use std::sync::Arc;
+
+use nalgebra::{DMatrix, DVector};
+use rand::Rng;
+
+use common::*;
+use lgekf::filter::{Filter, FilterConfig};
+use lgekf::kinematics::*;
+use lgekf::lie::product::{adj_exp_neg, rjac};
+use lgekf::lie::Element;
+use lgekf::model::Model;
+
+fn fullbody3d() -> lgekf::io::BioMod {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../shared/peers/biorbd/models/fullbody3d.bioMod"
+    );
+    lgekf::io::read_biomod(path).expect("fullbody3d.bioMod")
+}
+
+/// A random state near the zero pose and a random SPD covariance.
+fn random_state(model: &Model, seed: u64) -> (Vec<Element>, Vec<f64>, Vec<f64>, DMatrix<f64>) {
+    let mut rng = rng(seed);
+    let p = model.dof;
+    let n = 3 * p;
+    let q: Vec<Element> = model
+        .zero_configuration()
+        .into_iter()
+        .zip(&model.joints)
+        .map(|(e, j)| {
+            let tau: Vec<f64> = (0..j.dof()).map(|_| rng.gen_range(-0.6..0.6)).collect();
+            e.rplus(&tau)
+        })
+        .collect();
+    let omega: Vec<f64> = (0..p).map(|_| rng.gen_range(-2.0..2.0)).collect();
+    let alpha: Vec<f64> = (0..p).map(|_| rng.gen_range(-5.0..5.0)).collect();
+    let a = DMatrix::from_fn(n, n, |_, _| rng.gen_range(-1.0..1.0));
+    let mut P = &a * a.transpose() * (1e-3 / n as f64);
+    for i in 0..n {
+        P[(i, i)] += 1e-4;
+    }
+    (q, omega, alpha, P)
+}
+
+fn config() -> FilterConfig {
+    FilterConfig {
+        gate_chi2: f64::INFINITY,
+        jerk_rotation: 50.0,
+        jerk_translation: 50.0,
+        ..FilterConfig::default()
+    }
+}
+
+/// `J = blockdiag(J_r(ν_θj))` on the θ block, identity on ω and α.
+fn reset_jacobian(model: &Model, nu: &DVector<f64>) -> DMatrix<f64> {
+    let n = 3 * model.dof;
+    let mut J = DMatrix::identity(n, n);
+    for joint in &model.joints {
+        if let Some(kind) = joint.kind.factor() {
+            let (o, d) = (joint.offset, joint.dof());
+            let jr = rjac(kind, &nu.as_slice()[o..o + d]);
+            for r in 0..d {
+                for c in 0..d {
+                    J[(o + r, o + c)] = jr[(r, c)];
+                }
+            }
+        }
+    }
+    J
+}
+
+/// The dense update `ν = K·y`, `P⁺ = J·(P − K·H·P)·Jᵀ` for `H` (rows × n) and diagonal `R`.
+fn dense_update(
+    model: &Model,
+    P: &DMatrix<f64>,
+    H: &DMatrix<f64>,
+    r: &DVector<f64>,
+    y: &DVector<f64>,
+) -> (DVector<f64>, DMatrix<f64>) {
+    let S = H * P * H.transpose() + DMatrix::from_diagonal(r);
+    let K = P * H.transpose() * S.try_inverse().expect("S invertible");
+    let nu = &K * y;
+    let Pc = P - &K * H * P;
+    let J = reset_jacobian(model, &nu);
+    (nu.clone(), &J * Pc * J.transpose())
+}
+
+/// Compares the filter's state with the reference `(q ⊕ ν, ω + ν_ω, α + ν_α, P)`.
+fn assert_state(
+    f: &Filter,
+    model: &Model,
+    q: &[Element],
+    omega: &[f64],
+    alpha: &[f64],
+    nu: &DVector<f64>,
+    P: &DMatrix<f64>,
+    what: &str,
+) {
+    let p = model.dof;
+    let scale = P.amax();
+    let dp = (f.covariance() - P).amax() / scale;
+    assert!(dp < 1e-9, "{what}: covariance differs by {dp:e} (relative)");
+    let mut worst = 0.0f64;
+    for (j, joint) in model.joints.iter().enumerate() {
+        let d = joint.dof();
+        if d == 0 {
+            continue;
+        }
+        let want = q[j].rplus(&nu.as_slice()[joint.offset..joint.offset + d]);
+        let mut diff = [0.0; 6];
+        f.configuration()[j].rminus(&want, &mut diff[..d]);
+        worst = worst.max(diff.iter().fold(0.0, |m: f64, v| m.max(v.abs())));
+    }
+    for i in 0..p {
+        worst = worst.max((f.velocities()[i] - (omega[i] + nu[p + i])).abs());
+        worst = worst.max((f.accelerations()[i] - (alpha[i] + nu[2 * p + i])).abs());
+    }
+    assert!(worst < 1e-9, "{what}: mean differs by {worst:e}");
+    println!("{what}: covariance {dp:.1e} (relative), mean {worst:.1e}");
+}
+
+fn check_model(model: Model, label: &str) {
+    let model = Arc::new(model);
+    let (p, n) = (model.dof, 3 * model.dof);
+    let (q0, omega0, alpha0, P0) = random_state(&model, 11);
+    let mut f = Filter::new(model.clone(), config()).unwrap();
+    f.set_state(&q0, &omega0, &alpha0, Some(&P0)).unwrap();
+
+    // Predict: dense F (eq. 8) and the white-jerk Q mapped by Φ = diag(J_r(Ω), I, I).
+    let dt = 1.0 / 60.0;
+    let jerk = 50.0;
+    let mut F = DMatrix::zeros(n, n);
+    let mut Phi = DMatrix::identity(n, n);
+    let mut step = DVector::zeros(n);
+    for joint in &model.joints {
+        let (o, d) = (joint.offset, joint.dof());
+        let Some(kind) = joint.kind.factor() else { continue };
+        let tau: Vec<f64> = (0..d).map(|k| omega0[o + k] * dt + 0.5 * alpha0[o + k] * dt * dt).collect();
+        let (ad, jr) = (adj_exp_neg(kind, &tau), rjac(kind, &tau));
+        for r in 0..d {
+            step[o + r] = tau[r];
+            for c in 0..d {
+                F[(o + r, o + c)] = ad[(r, c)];
+                F[(o + r, p + o + c)] = dt * jr[(r, c)];
+                F[(o + r, 2 * p + o + c)] = 0.5 * dt * dt * jr[(r, c)];
+                Phi[(o + r, o + c)] = jr[(r, c)];
+            }
+            F[(p + o + r, p + o + r)] = 1.0;
+            F[(p + o + r, 2 * p + o + r)] = dt;
+            F[(2 * p + o + r, 2 * p + o + r)] = 1.0;
+        }
+    }
+    let mut Q = DMatrix::zeros(n, n);
+    for i in 0..p {
+        let (t, w, a) = (i, p + i, 2 * p + i);
+        let qd = |k: i32, c: f64| jerk * dt.powi(k) / c;
+        Q[(t, t)] = qd(5, 20.0);
+        Q[(t, w)] = qd(4, 8.0);
+        Q[(w, t)] = qd(4, 8.0);
+        Q[(t, a)] = qd(3, 6.0);
+        Q[(a, t)] = qd(3, 6.0);
+        Q[(w, w)] = qd(3, 3.0);
+        Q[(w, a)] = qd(2, 2.0);
+        Q[(a, w)] = qd(2, 2.0);
+        Q[(a, a)] = qd(1, 1.0);
+    }
+    let P1 = &F * &P0 * F.transpose() + &Phi * Q * Phi.transpose();
+    f.predict(dt).unwrap();
+    let mut nu = DVector::zeros(n);
+    nu.rows_mut(0, p).copy_from(&step.rows(0, p));
+    for i in 0..p {
+        nu[p + i] = alpha0[i] * dt;
+    }
+    // The mean after predict: θ·Exp(Ω), ω + α·dt, α (ν_α = 0).
+    assert_state(&f, &model, &q0, &omega0, &alpha0, &nu, &P1, &format!("{label} predict"));
+
+    // Marker update with three occluded markers, measurements off the prediction by ~5 mm.
+    let (q1, omega1, alpha1) = (
+        f.configuration().to_vec(),
+        f.velocities().as_slice().to_vec(),
+        f.accelerations().as_slice().to_vec(),
+    );
+    let mut data = Data::new(&model);
+    forward_kinematics(&model, &mut data, &q1);
+    marker_positions(&model, &mut data);
+    marker_jacobians(&model, &mut data);
+    let m = model.markers.len();
+    let mut rng = rng(5);
+    let mut z: Vec<f64> = data.marker_world.iter().flat_map(|v| [v.x, v.y, v.z]).collect();
+    z.iter_mut().for_each(|v| *v += rng.gen_range(-0.008..0.008));
+    let occluded = [1, m / 2, m - 1];
+    for &i in &occluded {
+        z[3 * i] = f64::NAN;
+    }
+    let visible: Vec<usize> = (0..m).filter(|i| !occluded.contains(i)).collect();
+    let rows = 3 * visible.len();
+    let mut H = DMatrix::zeros(rows, n);
+    let mut y = DVector::zeros(rows);
+    for (v, &i) in visible.iter().enumerate() {
+        for e in 0..3 {
+            y[3 * v + e] = z[3 * i + e] - data.marker_world[i][e];
+            for c in 0..p {
+                H[(3 * v + e, c)] = data.marker_jac[(3 * i + e, c)];
+            }
+        }
+    }
+    let r = DVector::from_element(rows, config().marker_std.powi(2));
+    let (nu, P2) = dense_update(&model, f.covariance(), &H, &r, &y);
+    assert_eq!(f.update_markers(&z).unwrap(), visible.len());
+    assert_state(&f, &model, &q1, &omega1, &alpha1, &nu, &P2, &format!("{label} marker update"));
+
+    // IMU update (all IMUs), samples off the prediction.
+    let (q2, omega2, alpha2) = (
+        f.configuration().to_vec(),
+        f.velocities().as_slice().to_vec(),
+        f.accelerations().as_slice().to_vec(),
+    );
+    let g = config().gravity;
+    forward_kinematics(&model, &mut data, &q2);
+    forward_velocities(&model, &mut data, &q2, &omega2, &alpha2);
+    imu_predictions(&model, &mut data, &g);
+    imu_jacobians(&model, &mut data, &g);
+    let k = model.imus.len();
+    let mut gyro = vec![0.0; 3 * k];
+    let mut accel = vec![0.0; 3 * k];
+    let mut y = DVector::zeros(6 * k);
+    let mut r = DVector::zeros(6 * k);
+    for i in 0..k {
+        for e in 0..3 {
+            gyro[3 * i + e] = data.gyro[i][e] + rng.gen_range(-0.05..0.05);
+            accel[3 * i + e] = data.accel[i][e] + rng.gen_range(-0.5..0.5);
+            y[6 * i + e] = gyro[3 * i + e] - data.gyro[i][e];
+            y[6 * i + 3 + e] = accel[3 * i + e] - data.accel[i][e];
+            r[6 * i + e] = config().gyro_std.powi(2);
+            r[6 * i + 3 + e] = config().accel_std.powi(2);
+        }
+    }
+    let (nu, P3) = dense_update(&model, f.covariance(), &data.imu_jac, &r, &y);
+    assert_eq!(f.update_imu(&gyro, &accel).unwrap(), k);
+    assert_state(&f, &model, &q2, &omega2, &alpha2, &nu, &P3, &format!("{label} IMU update"));
+}
+
+#[test]
+fn structured_filter_equals_the_dense_textbook_ekf_in_lie_form() {
+    check_model(fullbody3d().lie_model().unwrap(), "fullbody3d Lie");
+}
+
+#[test]
+fn structured_filter_equals_the_dense_textbook_ekf_in_euler_form() {
+    check_model(fullbody3d().euler_model().unwrap(), "fullbody3d Euler");
+}
