@@ -4,9 +4,10 @@
 use nalgebra::{Matrix6, Vector6};
 
 use super::linalg::{
-    axpy, axpy_columns, cholesky_in_place, col, col_mut, copy, mirror_lower, solve_lower_in_place,
+    axpy, cholesky_in_place, col, col_mut, copy, mirror_lower, solve_lower_in_place,
     symmetrize, zero,
 };
+use super::gemm::{gemm_nt, View};
 use super::{Filter, FilterError};
 use crate::kinematics::{forward_kinematics, forward_velocities, imu_jacobians, imu_predictions};
 
@@ -94,31 +95,35 @@ impl Filter {
         let ws = &mut self.ws;
         let H = &self.data.imu_jac;
         let cols = &ws.imu_cols[i];
-        // H_i's six rows gathered over its path columns (hi[e·n + t] = H[6i + e, cols[t]]).
+        // H_i's six rows over its path columns, step-major (hi[6t + e] = H[6i + e, cols[t]]) for the
+        // product kernel, and the same rows row-major (ht[e·n + t]) for the dot products below.
         let k = cols.len();
         let (hs, hr) = (H.as_slice(), H.nrows());
         for (t, &c) in cols.iter().enumerate() {
             for e in 0..6 {
-                ws.hi[e * n + t] = hs[c * hr + 6 * i + e];
+                let v = hs[c * hr + 6 * i + e];
+                ws.hi[6 * t + e] = v;
+                ws.ht[e * n + t] = v;
             }
         }
-        // P·Hᵀ from the lower triangle of P: column c is row c left of the diagonal, then column c.
-        zero(&mut ws.U);
+        // Columns cols of P gathered from its lower triangle (column c is row c left of the
+        // diagonal, then column c), then P·Hᵀ = P[:, cols]·H_iᵀ with the product kernel.
         let ps = self.P.as_slice();
         for (t, &c) in cols.iter().enumerate() {
-            let pc = &mut ws.pcol.as_mut_slice()[..n];
+            let pc = &mut ws.pcols[t * n..(t + 1) * n];
             for (r, v) in pc[..c].iter_mut().enumerate() {
                 *v = ps[c + r * n];
             }
             pc[c..].copy_from_slice(&ps[c * n + c..(c + 1) * n]);
-            for e in 0..6 {
-                axpy(col_mut(&mut ws.U, e), ws.hi[e * n + t], pc);
-            }
         }
+        zero(&mut ws.U);
+        let pv = View { data: &ws.pcols, ld: n };
+        let hv = View { data: &ws.hi, ld: 6 };
+        gemm_nt(ws.U.as_mut_slice(), n, n, 6, pv, hv, k, 1.0, false);
         let mut S = Matrix6::<f64>::zeros();
         let mut y = Vector6::<f64>::zeros();
         for e in 0..6 {
-            let he = &ws.hi[e * n..e * n + k];
+            let he = &ws.ht[e * n..e * n + k];
             for f in 0..6 {
                 let uf = col(&ws.U, f);
                 S[(e, f)] = he.iter().zip(cols).map(|(h, &c)| h * uf[c]).sum::<f64>();
@@ -150,10 +155,8 @@ impl Filter {
             axpy(ws.nu.as_mut_slice(), w[e], col(&ws.U, e));
         }
         // Lower triangle only; the caller mirrors once after the last IMU.
-        for j in 0..n {
-            let a: [f64; 6] = std::array::from_fn(|e| -ws.U[(j, e)]);
-            axpy_columns(&mut col_mut(&mut self.P, j)[j..n], &a, &ws.U, j..n);
-        }
+        let u = View::of(&ws.U, 0, 0);
+        gemm_nt(self.P.as_mut_slice(), n, n, n, u, u, 6, -1.0, true);
         Ok(w.norm_squared())
     }
 

@@ -118,8 +118,6 @@ struct Workspace {
     hm: Vec<f64>,
     /// Length-p scratch (coefficients of a column combination).
     u2: DVector<f64>,
-    /// Length-n scratch: one full column of P gathered from its lower triangle.
-    pcol: DVector<f64>,
     /// Length-n correction ν.
     nu: DVector<f64>,
     /// Iterated update: the previous iterate's correction.
@@ -138,8 +136,12 @@ struct Workspace {
     q_iter: Vec<Element>,
     /// IMU update: `P·Hᵀ` then `U = P·Hᵀ·Ls⁻ᵀ` of one IMU (n × 6).
     U: DMatrix<f64>,
-    /// IMU update: one IMU's six Jacobian rows gathered over its path columns (6 × n).
+    /// IMU update: one IMU's six Jacobian rows over its path columns, step-major (`6t + e`).
     hi: Vec<f64>,
+    /// IMU update: the same rows, row-major (`e·n + t`).
+    ht: Vec<f64>,
+    /// IMU update: the path columns of P (n each), gathered from its lower triangle.
+    pcols: Vec<f64>,
     /// Per IMU: state columns (θ, ω and α) of the joints on its path.
     imu_cols: Vec<Vec<usize>>,
     /// Per moving joint: the markers on links below it (the gate's branch-release rule).
@@ -264,7 +266,6 @@ impl Filter {
             u: DVector::zeros(p),
             u2: DVector::zeros(p),
             hm: vec![0.0; 3 * p],
-            pcol: DVector::zeros(n),
             nu: DVector::zeros(n),
             nu_prev: DVector::zeros(n),
             y: DVector::zeros(3 * m),
@@ -300,6 +301,8 @@ impl Filter {
                 .collect(),
             U: DMatrix::zeros(n, 6),
             hi: vec![0.0; 6 * n],
+            ht: vec![0.0; 6 * n],
+            pcols: vec![0.0; n * n],
             imu_cols: model
                 .imus
                 .iter()
