@@ -163,32 +163,38 @@ pub fn dot(x: &[f64], y: &[f64]) -> f64 {
     s
 }
 
-/// `y = Σ_t coef[t]·column(m, cols[t])` (at most 18 terms), four columns per pass over `y`.
+/// `y = Σ_t coef[t]·column(m, cols[t])`, up to four columns per pass over `y`.
 pub fn combine_columns(y: &mut [f64], coef: &[f64], cols: &[usize], m: &DMatrix<f64>) {
-    let c = |t: usize| col(m, cols[t]);
-    // The first pass writes instead of accumulating.
-    match coef.len() {
-        0 => y.fill(0.0),
-        1 => y.iter_mut().zip(c(0)).for_each(|(v, x)| *v = coef[0] * x),
-        _ => {
-            let (x0, x1) = (c(0), c(1));
-            for i in 0..y.len() {
-                y[i] = fmadd(coef[1], x1[i], coef[0] * x0[i]);
-            }
-        }
+    if coef.is_empty() {
+        y.fill(0.0);
+        return;
     }
-    let mut t = coef.len().min(2);
-    while t + 4 <= coef.len() {
-        axpy4(
-            y,
-            [coef[t], coef[t + 1], coef[t + 2], coef[t + 3]],
-            [c(t), c(t + 1), c(t + 2), c(t + 3)],
-        );
-        t += 4;
-    }
+    let mut t = 0;
     while t < coef.len() {
-        axpy(y, coef[t], c(t));
-        t += 1;
+        let g = (coef.len() - t).min(4);
+        let (c, x) = (&coef[t..t + g], |u: usize| col(m, cols[t + u]));
+        let first = t == 0;
+        match g {
+            4 => pass::<4>(y, [c[0], c[1], c[2], c[3]], [x(0), x(1), x(2), x(3)], first),
+            3 => pass::<3>(y, [c[0], c[1], c[2]], [x(0), x(1), x(2)], first),
+            2 => pass::<2>(y, [c[0], c[1]], [x(0), x(1)], first),
+            _ => pass::<1>(y, [c[0]], [x(0)], first),
+        }
+        t += g;
+    }
+}
+
+/// `y = Σ_k a[k]·x_k` (`write`) or `y += Σ_k a[k]·x_k`, one load/store of `y` per element.
+#[inline(always)]
+fn pass<const G: usize>(y: &mut [f64], a: [f64; G], x: [&[f64]; G], write: bool) {
+    let n = y.len();
+    let x: [&[f64]; G] = std::array::from_fn(|k| &x[k][..n]);
+    for i in 0..n {
+        let mut v = if write { 0.0 } else { y[i] };
+        for k in 0..G {
+            v = fmadd(a[k], x[k][i], v);
+        }
+        y[i] = v;
     }
 }
 
