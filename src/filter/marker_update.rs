@@ -9,12 +9,12 @@
 use nalgebra::{Matrix3, Vector3};
 
 use super::linalg::{
-    axpy, axpy_columns, axpy_columns_of, cholesky_in_place, col, col_mut, copy, dot, mirror_lower,
+    axpy_columns, axpy_columns_of, cholesky_in_place, col, col_mut, copy, dot, mirror_lower,
     combine_columns, symmetrize, transpose_into, zero,
 };
 use super::gemm::{gemm_nt, View};
 use super::{Filter, FilterError, MarkerStatus, MarkerUpdate};
-use crate::kinematics::{forward_kinematics, marker_jacobians, marker_positions};
+use crate::kinematics::{forward_kinematics, joint_motion_axes, marker_positions};
 use crate::lie::product::rjac;
 
 impl Filter {
@@ -120,19 +120,55 @@ impl Filter {
         self.ws.s3[i]
     }
 
-    /// `S_i = H_i·P_θθ·H_iᵀ + σ²I` of every marker seen in `z`, over its path columns only:
-    /// `P[cols, cols]` is gathered once per link and shared by the link's markers.
+    /// `G_ℓ = [Tc − Tφ × c_j; Tφ]` (6×k, one column per path column) of every marker link, so
+    /// that marker `i` on link `ℓ` has `H_i = [I, −[p_i]×]·G_ℓ`. With `relinearised`, each joint
+    /// block is right-multiplied by `ws.jr` (`H̃ = H·J_r(δ)` of the iterated update). Valid after
+    /// forward kinematics.
+    fn link_jacobians(&mut self, relinearised: bool) {
+        let model = &self.model;
+        let ws = &mut self.ws;
+        for (group, g) in ws.marker_groups.iter().zip(ws.group_g.iter_mut()) {
+            for (t, &(j, k)) in group.dofs.iter().enumerate() {
+                let (tc, tphi) = joint_motion_axes(model, &self.data, j, k);
+                let a = tc - tphi.cross(&self.data.world_p_link[model.joints[j].child]);
+                g[6 * t..6 * t + 6].copy_from_slice(&[a.x, a.y, a.z, tphi.x, tphi.y, tphi.z]);
+            }
+            if relinearised {
+                let mut t = 0;
+                while t < group.dofs.len() {
+                    let j = group.dofs[t].0;
+                    let d = model.joints[j].dof();
+                    if d > 1 {
+                        let jr = &ws.jr[j];
+                        let mut block: Vec6x6 = [[0.0; 6]; 6];
+                        for (c, column) in block.iter_mut().enumerate().take(d) {
+                            column.copy_from_slice(&g[6 * (t + c)..6 * (t + c) + 6]);
+                        }
+                        for c in 0..d {
+                            for e in 0..6 {
+                                g[6 * (t + c) + e] = (0..d).map(|kk| block[kk][e] * jr[(kk, c)]).sum();
+                            }
+                        }
+                    }
+                    t += d;
+                }
+            }
+        }
+    }
+
+    /// `S_i = H_i·P_θθ·H_iᵀ + σ²I` of every marker seen in `z`: per link `C = G·P[cols, cols]·Gᵀ`
+    /// (6×6), then `S_i = E_i·C·E_iᵀ` with `E_i = [I, −[p_i]×]`. Needs [`Self::link_jacobians`].
     fn marker_innovation_covs(&mut self, z: &[f64]) {
         let sigma2 = self.config.marker_std.powi(2);
         let ws = &mut self.ws;
-        let (hs, hr) = (self.data.marker_jac.as_slice(), self.data.marker_jac.nrows());
-        for group in &ws.marker_groups {
+        for (group, g) in ws.marker_groups.iter().zip(&ws.group_g) {
             let visible = |i: &&usize| z[3 * **i..3 * **i + 3].iter().all(|v| !v.is_nan());
             if !group.markers.iter().any(|i| visible(&i)) {
                 continue;
             }
             let cols = &group.cols;
             let k = cols.len();
+            // P_cc (k×k, symmetric, so column t is row t) and Gᵀ row-major (gt[f·k + s]).
             let pcc = &mut ws.pcc[..k * k];
             for (s, &cs) in cols.iter().enumerate() {
                 let pc = col(&self.P, cs);
@@ -140,28 +176,25 @@ impl Filter {
                     pcc[s * k + t] = pc[ct];
                 }
             }
+            let gt = &mut ws.tk[..6 * k];
+            for t in 0..k {
+                for f in 0..6 {
+                    gt[f * k + t] = g[6 * t + f];
+                }
+            }
+            // PG = P_cc·Gᵀ (k×6, column f at pg[f·k..]); C = G·PG.
+            let pg = &mut ws.hm[..6 * k];
+            for f in 0..6 {
+                for t in 0..k {
+                    pg[f * k + t] = dot(&pcc[t * k..(t + 1) * k], &gt[f * k..(f + 1) * k]);
+                }
+            }
+            let c6 = nalgebra::Matrix6::from_fn(|e, f| {
+                dot(&gt[e * k..(e + 1) * k], &pg[f * k..(f + 1) * k])
+            });
             for &i in group.markers.iter().filter(visible) {
-                let (h0, h1, h2) = gather_marker_rows(&mut ws.hm, hs, hr, i, cols);
-                // T = P_cc·H_iᵀ (k×3), then S = H_i·T + σ²I.
-                let tk = &mut ws.tk[..3 * k];
-                tk.fill(0.0);
-                let (t0, rest) = tk.split_at_mut(k);
-                let (t1, t2) = rest.split_at_mut(k);
-                for s in 0..k {
-                    let pc = &pcc[s * k..(s + 1) * k];
-                    axpy(t0, h0[s], pc);
-                    axpy(t1, h1[s], pc);
-                    axpy(t2, h2[s], pc);
-                }
-                let h = [h0, h1, h2];
-                let t = [&*t0, &*t1, &*t2];
-                let mut si = Matrix3::identity() * sigma2;
-                for e in 0..3 {
-                    for f in 0..3 {
-                        si[(e, f)] += dot(h[e], t[f]);
-                    }
-                }
-                ws.s3[i] = si;
+                let e = marker_selector(&self.data.marker_world[i]);
+                ws.s3[i] = e * c6 * e.transpose() + Matrix3::identity() * sigma2;
             }
         }
     }
@@ -171,7 +204,7 @@ impl Filter {
         let p = model.dof;
         forward_kinematics(&model, &mut self.data, &self.q);
         marker_positions(&model, &mut self.data);
-        marker_jacobians(&model, &mut self.data);
+        self.link_jacobians(false);
         self.marker_innovation_covs(z);
         let used = self.gate_markers(z, Filter::marker_innovation_cov);
         if used == 0 {
@@ -277,36 +310,25 @@ impl Filter {
         }
         forward_kinematics(&model, &mut self.data, &self.ws.q_iter);
         marker_positions(&model, &mut self.data);
-        marker_jacobians(&model, &mut self.data);
-        let H = &mut self.data.marker_jac;
-        for (i, mk) in model.markers.iter().enumerate() {
-            if self.stats.status[i] != MarkerStatus::Used {
-                continue;
-            }
-            for &j in &model.link_path[mk.link] {
-                let (o, d) = (model.joints[j].offset, model.joints[j].dof());
-                if d > 1 {
-                    let jr = self.ws.jr[j];
-                    let mut tmp = [[0.0f64; 6]; 3];
-                    for r in 0..3 {
-                        for c in 0..d {
-                            tmp[r][c] = (0..d).map(|k| H[(3 * i + r, o + k)] * jr[(k, c)]).sum();
-                        }
-                    }
-                    for r in 0..3 {
-                        for c in 0..d {
-                            H[(3 * i + r, o + c)] = tmp[r][c];
-                        }
-                    }
+        self.link_jacobians(true);
+        let ws = &mut self.ws;
+        for (group, g) in ws.marker_groups.iter().zip(&ws.group_g) {
+            // G̃·δ over the link's path columns, then y_i = z_i − h_i + E_i·(G̃·δ).
+            let mut gd = nalgebra::Vector6::zeros();
+            for (t, &c) in group.cols.iter().enumerate() {
+                for e in 0..6 {
+                    gd[e] += g[6 * t + e] * ws.nu[c];
                 }
             }
-            let h = self.data.marker_world[i];
-            for r in 0..3 {
-                let mut y = z[3 * i + r] - h[r];
-                for &c in &self.ws.marker_cols[i] {
-                    y += H[(3 * i + r, c)] * self.ws.nu[c];
+            for &i in &group.markers {
+                if self.stats.status[i] != MarkerStatus::Used {
+                    continue;
                 }
-                self.ws.y[3 * i + r] = y;
+                let h = self.data.marker_world[i];
+                let shift = marker_selector(&h) * gd;
+                for r in 0..3 {
+                    ws.y[3 * i + r] = z[3 * i + r] - h[r] + shift[r];
+                }
             }
         }
     }
@@ -321,36 +343,45 @@ impl Filter {
         let ws = &mut self.ws;
         zero(&mut ws.A);
         ws.b.as_mut_slice().fill(0.0);
-        // Per link: K = Σ H_iᵀH_i and c = Σ H_iᵀy_i over its used markers (k×k, dense), then
-        // scattered once into A[cols, cols] (lower triangle) and b[cols].
-        let (hs, hr) = (self.data.marker_jac.as_slice(), self.data.marker_jac.nrows());
-        for group in &ws.marker_groups {
-            let used = |i: &&usize| self.stats.status[**i] == MarkerStatus::Used;
-            if !group.markers.iter().any(|i| used(&i)) {
+        // Per link: W = Σ E_iᵀE_i and r = Σ E_iᵀy_i over its used markers (E_i = [I, −[p_i]×]),
+        // then A[cols, cols] += Gᵀ·W·G/σ² (lower triangle) and b[cols] += Gᵀ·r/σ².
+        for (group, g) in ws.marker_groups.iter().zip(&ws.group_g) {
+            let mut w = nalgebra::Matrix6::<f64>::zeros();
+            let mut r = nalgebra::Vector6::<f64>::zeros();
+            let mut any = false;
+            for &i in &group.markers {
+                if self.stats.status[i] != MarkerStatus::Used {
+                    continue;
+                }
+                any = true;
+                let e = marker_selector(&self.data.marker_world[i]);
+                w += e.transpose() * e;
+                r += e.transpose() * Vector3::new(ws.y[3 * i], ws.y[3 * i + 1], ws.y[3 * i + 2]);
+            }
+            if !any {
                 continue;
             }
             let cols = &group.cols;
             let k = cols.len();
-            let kk = &mut ws.pcc[..k * k];
-            kk.fill(0.0);
-            let kb = &mut ws.tk[..k];
-            kb.fill(0.0);
-            for &i in group.markers.iter().filter(used) {
-                let (h0, h1, h2) = gather_marker_rows(&mut ws.hm, hs, hr, i, cols);
-                let y = [ws.y[3 * i], ws.y[3 * i + 1], ws.y[3 * i + 2]];
-                for s in 0..k {
-                    let kc = &mut kk[s * k + s..(s + 1) * k];
-                    axpy(kc, h0[s], &h0[s..]);
-                    axpy(kc, h1[s], &h1[s..]);
-                    axpy(kc, h2[s], &h2[s..]);
-                    kb[s] += h0[s] * y[0] + h1[s] * y[1] + h2[s] * y[2];
-                }
+            // WG = W·G (6×k, column t at wg[6t..]).
+            let wg = &mut ws.hm[..6 * k];
+            for t in 0..k {
+                let gt = nalgebra::Vector6::from_column_slice(&g[6 * t..6 * t + 6]);
+                wg[6 * t..6 * t + 6].copy_from_slice((w * gt).as_slice());
             }
             for (s, &cs) in cols.iter().enumerate() {
-                ws.b[cs] += inv_s2 * kb[s];
+                let gs = &g[6 * s..6 * s + 6];
+                ws.b[cs] += inv_s2 * (0..6).map(|e| gs[e] * r[e]).sum::<f64>();
                 let acol = col_mut(&mut ws.A, cs);
                 for (t, &ct) in cols.iter().enumerate().skip(s) {
-                    acol[ct] += inv_s2 * kk[s * k + t];
+                    let wt = &wg[6 * t..6 * t + 6];
+                    acol[ct] += inv_s2
+                        * (gs[0] * wt[0]
+                            + gs[1] * wt[1]
+                            + gs[2] * wt[2]
+                            + gs[3] * wt[3]
+                            + gs[4] * wt[4]
+                            + gs[5] * wt[5]);
                 }
             }
         }
@@ -486,23 +517,13 @@ impl Filter {
 }
 
 
-/// Gathers marker `i`'s three Jacobian rows over `cols` into `buf` (three rows of `buf.len()/3`)
-/// and returns them as contiguous slices of length `cols.len()`.
-fn gather_marker_rows<'b>(
-    buf: &'b mut [f64],
-    hs: &[f64],
-    hr: usize,
-    i: usize,
-    cols: &[usize],
-) -> (&'b [f64], &'b [f64], &'b [f64]) {
-    let (k, stride) = (cols.len(), buf.len() / 3);
-    for (t, &c) in cols.iter().enumerate() {
-        let h = &hs[c * hr + 3 * i..c * hr + 3 * i + 3];
-        buf[t] = h[0];
-        buf[stride + t] = h[1];
-        buf[2 * stride + t] = h[2];
-    }
-    let (h0, rest) = buf.split_at(stride);
-    let (h1, h2) = rest.split_at(stride);
-    (&h0[..k], &h1[..k], &h2[..k])
+/// A 6×6 block as columns.
+type Vec6x6 = [[f64; 6]; 6];
+
+/// `E = [I, −[p]×]` (3×6): maps a link's `[Tc − Tφ × c; Tφ]` column to the marker at `p`.
+fn marker_selector(p: &Vector3<f64>) -> nalgebra::Matrix3x6<f64> {
+    let mut e = nalgebra::Matrix3x6::zeros();
+    e.fixed_view_mut::<3, 3>(0, 0).copy_from(&Matrix3::identity());
+    e.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-crate::lie::so3::hat(p)));
+    e
 }

@@ -150,6 +150,8 @@ struct Workspace {
     marker_cols: Vec<Vec<usize>>,
     /// Markers grouped by link, with the link's path columns.
     marker_groups: Vec<MarkerGroup>,
+    /// Per marker group: its link Jacobian `G_ℓ` (6 × k, column-major).
+    group_g: Vec<Vec<f64>>,
     /// `k×k` scratch over one link's path columns (`P[cols, cols]`, then `Σ H_iᵀH_i`).
     pcc: Vec<f64>,
     /// `3×p` scratch (`P_cc·H_iᵀ`, then `Σ H_iᵀy_i`).
@@ -176,6 +178,8 @@ fn marker_cols_of(model: &Model, link: usize) -> Vec<usize> {
 struct MarkerGroup {
     markers: Vec<usize>,
     cols: Vec<usize>,
+    /// `(joint, dof)` of each path column, in `cols` order.
+    dofs: Vec<(usize, usize)>,
 }
 
 /// One LG-EKF (or Euler EKF / UKF) over a shared model.
@@ -249,7 +253,7 @@ impl Filter {
             .iter()
             .map(|mk| marker_cols_of(&model, mk.link))
             .collect();
-        let ws = Workspace {
+        let mut ws = Workspace {
             nn: DMatrix::zeros(n, n),
             ad: vec![Mat6::identity(); model.joints.len()],
             jr: vec![Mat6::identity(); model.joints.len()],
@@ -265,7 +269,7 @@ impl Filter {
             b: DVector::zeros(p),
             u: DVector::zeros(p),
             u2: DVector::zeros(p),
-            hm: vec![0.0; 3 * p],
+            hm: vec![0.0; 6 * p],
             nu: DVector::zeros(n),
             nu_prev: DVector::zeros(n),
             y: DVector::zeros(3 * m),
@@ -280,14 +284,23 @@ impl Filter {
             marker_groups: (0..model.links.len())
                 .filter_map(|l| {
                     let markers: Vec<usize> = (0..m).filter(|&i| model.markers[i].link == l).collect();
-                    (!markers.is_empty()).then(|| MarkerGroup {
-                        cols: marker_cols_of(&model, l),
-                        markers,
+                    (!markers.is_empty()).then(|| {
+                        let mut dofs: Vec<(usize, usize)> = model.link_path[l]
+                            .iter()
+                            .flat_map(|&j| (0..model.joints[j].dof()).map(move |k| (j, k)))
+                            .collect();
+                        dofs.sort_unstable_by_key(|&(j, k)| model.joints[j].offset + k);
+                        MarkerGroup {
+                            cols: marker_cols_of(&model, l),
+                            markers,
+                            dofs,
+                        }
                     })
                 })
                 .collect(),
             pcc: vec![0.0; p * p],
-            tk: vec![0.0; 3 * p],
+            group_g: Vec::new(),
+            tk: vec![0.0; 6 * p],
             s3: vec![nalgebra::Matrix3::zeros(); m],
             marker_cols,
             q_iter: model.zero_configuration(),
@@ -319,6 +332,7 @@ impl Filter {
                 })
                 .collect(),
         };
+        ws.group_g = ws.marker_groups.iter().map(|g| vec![0.0; 6 * g.cols.len()]).collect();
         let mut P = DMatrix::zeros(n, n);
         for i in 0..p {
             P[(i, i)] = config.initial_position_std.powi(2);
