@@ -11,6 +11,8 @@ pub struct View<'a> {
     pub data: &'a [f64],
     /// Leading dimension (distance between columns).
     pub ld: usize,
+    /// Upper triangular: `(i, t)` is zero for `t < i`, so products skip those steps.
+    pub upper: bool,
 }
 
 impl<'a> View<'a> {
@@ -20,6 +22,15 @@ impl<'a> View<'a> {
         View {
             data: &m.as_slice()[col * ld + row..],
             ld,
+            upper: false,
+        }
+    }
+
+    /// [`View::of`] for an upper triangular block.
+    pub fn upper_of(m: &'a nalgebra::DMatrix<f64>, row: usize, col: usize) -> View<'a> {
+        View {
+            upper: true,
+            ..View::of(m, row, col)
         }
     }
 }
@@ -96,7 +107,9 @@ impl Tile<'_, '_> {
     fn run<const MR: usize, const NR: usize>(self) {
         let mut acc = [[0.0f64; MR]; NR];
         let (a, b) = (self.a, self.b);
-        for t in 0..self.k {
+        // Steps where a triangular operand is zero for every row (column) of the tile are skipped.
+        let first = (if a.upper { self.i } else { 0 }).max(if b.upper { self.j } else { 0 });
+        for t in first..self.k {
             let at = &a.data[t * a.ld + self.i..][..MR];
             let bt = &b.data[t * b.ld + self.j..][..NR];
             for q in 0..NR {
@@ -122,6 +135,23 @@ mod tests {
     fn lcg(seed: &mut u64) -> f64 {
         *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
         ((*seed >> 11) as f64) / ((1u64 << 53) as f64) - 0.5
+    }
+
+    #[test]
+    fn triangular_operands_skip_only_zero_steps() {
+        let mut seed = 3;
+        let n = 21;
+        let l = DMatrix::from_fn(n, n, |i, t| if t < i { 0.0 } else { lcg(&mut seed) });
+        let b = DMatrix::from_fn(n, n, |_, _| lcg(&mut seed));
+        for (a_upper, b_upper) in [(true, false), (false, true)] {
+            let (a, bb) = if a_upper { (&l, &b) } else { (&b, &l) };
+            let mut c = DMatrix::zeros(n, n);
+            let av = View { upper: a_upper, ..View::of(a, 0, 0) };
+            let bv = View { upper: b_upper, ..View::of(bb, 0, 0) };
+            gemm_nt(c.as_mut_slice(), n, n, n, av, bv, n, 1.0, false);
+            let want = a * bb.transpose();
+            assert!((c - want).amax() < 1e-13);
+        }
     }
 
     #[test]

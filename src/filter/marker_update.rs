@@ -389,7 +389,7 @@ impl Filter {
         // X = Lᵀ·A = (A·L)ᵀ, then M = I + X·L = I + Lᵀ·A·L (lower triangle) = Lm·Lmᵀ.
         transpose_into(&ws.L, &mut ws.LT);
         zero(&mut ws.X);
-        let (lt, a) = (View::of(&ws.LT, 0, 0), View::of(&ws.A, 0, 0));
+        let (lt, a) = (View::upper_of(&ws.LT, 0, 0), View::of(&ws.A, 0, 0));
         gemm_nt(ws.X.as_mut_slice(), p, p, p, lt, a, p, 1.0, false);
         zero(&mut ws.M);
         for i in 0..p {

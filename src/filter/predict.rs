@@ -2,7 +2,7 @@
 
 use nalgebra::DMatrix;
 
-use super::linalg::{col, col_mut, combine_columns};
+use super::linalg::{col, col_mut, combine_columns, fmadd};
 
 use super::{Filter, FilterError};
 use crate::lie::product::{adj_exp_neg, rjac};
@@ -117,25 +117,28 @@ fn apply_f_columns(
 ) {
     let p = model.dof;
     let half_dt2 = 0.5 * dt * dt;
-    let (mut coef, mut cols) = ([0.0; 18], [0usize; 18]);
     for (j, joint) in model.joints.iter().enumerate() {
         let (o, d) = (joint.offset, joint.dof());
+        if d == 0 {
+            continue;
+        }
+        // coef[r][t]: weight of source column t (θ_j, then ω_j, then α_j) in output column θ_j[r].
         let (a, b) = (&ad[j], &jr[j]);
-        for r in 0..d {
-            let mut m = 0;
+        let mut coef = [[0.0; 18]; 6];
+        for (r, row) in coef.iter_mut().enumerate().take(d) {
             for k in 0..d {
-                for (v, c) in [
-                    (a[(r, k)], o + k),
-                    (b[(r, k)] * dt, p + o + k),
-                    (b[(r, k)] * half_dt2, 2 * p + o + k),
-                ] {
-                    if v != 0.0 {
-                        (coef[m], cols[m]) = (v, c);
-                        m += 1;
-                    }
-                }
+                row[k] = a[(r, k)];
+                row[d + k] = b[(r, k)] * dt;
+                row[2 * d + k] = b[(r, k)] * half_dt2;
             }
-            combine_columns(col_mut(dst, o + r), &coef[..m], &cols[..m], src);
+        }
+        match d {
+            1 => block_columns::<1, 3>(dst, src, o, p, &coef),
+            3 => block_columns::<3, 9>(dst, src, o, p, &coef),
+            6 => block_columns::<6, 18>(dst, src, o, p, &coef),
+            _ => unreachable!("joints have 1, 3 or 6 dof"),
+        }
+        for r in 0..d {
             combine_columns(
                 col_mut(dst, p + o + r),
                 &[1.0, dt],
@@ -143,6 +146,48 @@ fn apply_f_columns(
                 src,
             );
             col_mut(dst, 2 * p + o + r).copy_from_slice(col(src, 2 * p + o + r));
+        }
+    }
+}
+
+/// `dst[:, o + r] = Σ_t coef[r][t]·src[:, c_t]` for `r < D` over the `T = 3D` source columns
+/// `θ_j, ω_j, α_j` (offsets `o`, `p + o`, `2p + o`), eight rows at a time with the `D` outputs in
+/// registers: one load of each source element per joint instead of one per output column.
+fn block_columns<const D: usize, const T: usize>(
+    dst: &mut DMatrix<f64>,
+    src: &DMatrix<f64>,
+    o: usize,
+    p: usize,
+    coef: &[[f64; 18]; 6],
+) {
+    let n = src.nrows();
+    let s = src.as_slice();
+    let source: [&[f64]; T] = std::array::from_fn(|t| {
+        let c = (t / D) * p + o + t % D;
+        &s[c * n..(c + 1) * n]
+    });
+    let out = &mut dst.as_mut_slice()[o * n..(o + D) * n];
+    const R: usize = 8;
+    let mut i = 0;
+    while i + R <= n {
+        let mut acc = [[0.0f64; R]; D];
+        for (t, x) in source.iter().enumerate() {
+            let x = &x[i..i + R];
+            for (r, acc_r) in acc.iter_mut().enumerate() {
+                let w = coef[r][t];
+                for e in 0..R {
+                    acc_r[e] = fmadd(w, x[e], acc_r[e]);
+                }
+            }
+        }
+        for (r, acc_r) in acc.iter().enumerate() {
+            out[r * n + i..r * n + i + R].copy_from_slice(acc_r);
+        }
+        i += R;
+    }
+    for e in i..n {
+        for r in 0..D {
+            out[r * n + e] = (0..T).fold(0.0, |v, t| fmadd(coef[r][t], source[t][e], v));
         }
     }
 }
