@@ -284,7 +284,7 @@ fn sensor_points(m: &Model, q: &[Element]) -> Vec<Vec3> {
 pub fn run(a: &ConvertArgs) -> CliResult<()> {
     let loaded = load(&a.model)?;
     let m = &loaded.model;
-    println!("model: {} — {}", loaded.source, describe(m));
+    outln!("model: {} — {}", loaded.source, describe(m));
     let (urdf, layout) = to_urdf(m);
     create_dir(&a.out)?;
     let stem: String = m
@@ -309,7 +309,7 @@ pub fn run(a: &ConvertArgs) -> CliResult<()> {
         .map_err(|e| format!("cannot write {}: {e}", urdf_path.display()))?;
     std::fs::write(&layout_path, layout.to_json_string())
         .map_err(|e| format!("cannot write {}: {e}", layout_path.display()))?;
-    println!(
+    outln!(
         "wrote {} and {}",
         urdf_path.display(),
         layout_path.display()
@@ -324,7 +324,7 @@ pub fn run(a: &ConvertArgs) -> CliResult<()> {
         },
     )?
     .with_layout(&layout)?;
-    println!("reloaded: {}", describe(&back));
+    outln!("reloaded: {}", describe(&back));
     if back.dof != m.dof || back.joints.len() != m.joints.len() {
         return Err(format!(
             "the written URDF reloads with {} joints / {} dof, the source has {} / {}",
@@ -346,7 +346,7 @@ pub fn run(a: &ConvertArgs) -> CliResult<()> {
             worst = worst.max((x - y).norm());
         }
     }
-    println!(
+    outln!(
         "check: markers and IMUs of the reloaded files match the source within {worst:.1e} m \
          at 20 random configurations"
     );

@@ -381,7 +381,7 @@ pub fn run(a: &DemoArgs) -> CliResult<()> {
     let dt = 1.0 / a.rate;
     let sim = simulate(&lie, &euler, a.rate, a.duration, a.noise_mm, a.seed)?;
     let n = sim.times.len();
-    println!(
+    outln!(
         "lgekf demo: built-in full body ({} dof, {} markers), {:.1} s at {} Hz ({} frames), \
          marker noise {} mm",
         lie.dof,
@@ -421,11 +421,11 @@ pub fn run(a: &DemoArgs) -> CliResult<()> {
             fmt(max(&in_lock(e)), 4),
         ]);
     }
-    println!(
+    outln!(
         "\nRotation error D_F = ‖I − R_estᵀ·R_true‖_F per 3-dof joint (Euler form: XYZ; lock = \
          frames with the middle angle within 9° of ±90°):\n"
     );
-    print!(
+    out!(
         "{}",
         table(
             &[
@@ -463,9 +463,9 @@ pub fn run(a: &DemoArgs) -> CliResult<()> {
             fmt(runs[1].us_per_frame, 1),
         ],
     ];
-    println!();
-    print!("{}", table(&["", "LG-EKF", "Euler EKF"], &summary));
-    println!(
+    outln!();
+    out!("{}", table(&["", "LG-EKF", "Euler EKF"], &summary));
+    outln!(
         "\n(marker MAE is against the noisy measurements: {:.2} mm is the floor for σ = {} mm; \
          start: LG-EKF initialisation, {} iterations, RMS {:.2} mm)",
         a.noise_mm * (8.0 / std::f64::consts::PI).sqrt(),
@@ -475,7 +475,7 @@ pub fn run(a: &DemoArgs) -> CliResult<()> {
     );
     for r in &runs {
         if let Some((k, e)) = &r.failed_at {
-            println!("{}: stopped at frame {k}: {e}", r.name);
+            outln!("{}: stopped at frame {k}: {e}", r.name);
         }
     }
 
@@ -511,11 +511,11 @@ pub fn run(a: &DemoArgs) -> CliResult<()> {
             first_lost = Some((rate, s));
         }
     }
-    println!(
+    outln!(
         "\nThe same motion at lower frame rates (lost: some 3-dof joint off by D_F > 0.5, about \
          20°):\n"
     );
-    print!(
+    out!(
         "{}",
         table(
             &[
@@ -530,7 +530,7 @@ pub fn run(a: &DemoArgs) -> CliResult<()> {
         )
     );
     let low = |l: Option<f64>| l.map_or("none".to_string(), |r| format!("{r} Hz"));
-    println!(
+    outln!(
         "tracks at every rate down to: LG-EKF {}, Euler EKF {}",
         low(lowest[0]),
         low(lowest[1])
@@ -566,12 +566,12 @@ pub fn run(a: &DemoArgs) -> CliResult<()> {
     }
     let bvh_e_path = a.out.join("demo_euler_ekf.bvh");
     bvh_e.write_file(&bvh_e_path, dt)?;
-    println!(
+    outln!(
         "\nwrote {} (error over time), {} and {} (estimated motion)",
         written.join(", "),
         bvh_path.display(),
         bvh_e_path.display()
     );
-    println!("done in {:.2} s", started.elapsed().as_secs_f64());
+    outln!("done in {:.2} s", started.elapsed().as_secs_f64());
     Ok(())
 }

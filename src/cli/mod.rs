@@ -4,6 +4,31 @@
 //! success; an error prints `lgekf: <reason>` on standard error and returns 1 (2 for bad
 //! arguments, from clap).
 
+/// `println!` that ends the process quietly (exit 0) when standard output is closed, e.g. by
+/// `lgekf demo | head`, instead of panicking on the broken pipe.
+macro_rules! outln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        if let Err(e) = writeln!(std::io::stdout(), $($arg)*) {
+            if e.kind() == std::io::ErrorKind::BrokenPipe {
+                std::process::exit(0);
+            }
+        }
+    }};
+}
+
+/// `print!` with the same broken-pipe handling as [`outln!`].
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        if let Err(e) = write!(std::io::stdout(), $($arg)*) {
+            if e.kind() == std::io::ErrorKind::BrokenPipe {
+                std::process::exit(0);
+            }
+        }
+    }};
+}
+
 mod convert;
 mod demo;
 mod models;

@@ -59,7 +59,7 @@ fn print_report(what: &str, r: &ObservabilityReport) {
         .get(r.rank.saturating_sub(1))
         .copied()
         .unwrap_or(0.0);
-    println!(
+    outln!(
         "{what}: rank {}/{}{}, σ_max {:.3e}, smallest non-zero σ {:.3e} (condition {:.1e})",
         r.rank,
         r.dof,
@@ -69,20 +69,20 @@ fn print_report(what: &str, r: &ObservabilityReport) {
         smax / smin_nonzero.max(1e-300)
     );
     if !r.unobservable_joints.is_empty() {
-        println!(
+        outln!(
             "  unobservable joints: {}",
             r.unobservable_joints.join(", ")
         );
     }
     for (m, j) in &r.markers_on_axes {
-        println!("  marker {m} lies on the axis of joint {j} (III.D)");
+        outln!("  marker {m} lies on the axis of joint {j} (III.D)");
     }
 }
 
 pub fn run(a: &ObservabilityArgs) -> CliResult<()> {
     let loaded = load(&a.model)?;
     let m = &loaded.model;
-    println!("model: {} — {}", loaded.source, describe(m));
+    outln!("model: {} — {}", loaded.source, describe(m));
     if m.markers.is_empty() {
         return Err("the model has no markers: give a sensor layout with --layout".into());
     }
@@ -94,7 +94,7 @@ pub fn run(a: &ObservabilityArgs) -> CliResult<()> {
         .map(|l| m.links[l].name.as_str())
         .collect();
     if !bare.is_empty() {
-        println!("  links without markers: {}", bare.join(", "));
+        outln!("  links without markers: {}", bare.join(", "));
     }
     if a.random > 0 {
         let mut rng = StdRng::seed_from_u64(a.seed);
@@ -126,15 +126,15 @@ pub fn run(a: &ObservabilityArgs) -> CliResult<()> {
         } else {
             String::new()
         };
-        println!(
+        outln!(
             "{} random poses (rotations up to {}°): {full} full rank, lowest rank {min_rank}/{}{cond}",
             a.random, a.max_angle_deg, m.dof
         );
         for (j, c) in &unobs {
-            println!("  {j} unobservable at {c} of {} poses", a.random);
+            outln!("  {j} unobservable at {c} of {} poses", a.random);
         }
         for ((mk, j), c) in &on_axes {
-            println!("  marker {mk} on the axis of {j} at {c} poses");
+            outln!("  marker {mk} on the axis of {j} at {c} poses");
         }
     }
     Ok(())

@@ -150,12 +150,12 @@ pub fn run(a: &TrackArgs) -> CliResult<()> {
         FilterKind::Lie => lie.clone(),
         FilterKind::Euler | FilterKind::Ukf => Arc::new(lie.euler(order)),
     };
-    println!("model: {} — {}", loaded.source, describe(&lie));
+    outln!("model: {} — {}", loaded.source, describe(&lie));
 
     // Markers: read, map, orient, resample.
     let mut traj = read_markers(&a.markers)?;
     let zeros = traj.occlude_exact_zeros();
-    println!(
+    outln!(
         "markers: {} — {} labels, {} frames at {} Hz ({:.2} s){}",
         a.markers.display(),
         traj.labels.len(),
@@ -188,18 +188,18 @@ pub fn run(a: &TrackArgs) -> CliResult<()> {
         .map(String::as_str)
         .collect();
     let n_matched = lie.markers.len() - missing.len();
-    println!(
+    outln!(
         "labels: {n_matched} of the model's {} markers found in the file",
         lie.markers.len()
     );
     if !missing.is_empty() {
-        println!(
+        outln!(
             "  not in the file (occluded throughout): {}",
             missing.join(" ")
         );
     }
     if !ignored.is_empty() {
-        println!(
+        outln!(
             "  file labels the model does not have (ignored): {}",
             ignored.join(" ")
         );
@@ -215,11 +215,11 @@ pub fn run(a: &TrackArgs) -> CliResult<()> {
     let up = match a.up {
         Up::Auto => match detect_up(&lie, &traj) {
             Some((u, k)) => {
-                println!("up axis: {} (detected on frame {k})", axis_name(&u));
+                outln!("up axis: {} (detected on frame {k})", axis_name(&u));
                 u
             }
             None => {
-                println!("up axis: +z (not detected: too few markers seen)");
+                outln!("up axis: +z (not detected: too few markers seen)");
                 Vec3::z()
             }
         },
@@ -232,7 +232,7 @@ pub fn run(a: &TrackArgs) -> CliResult<()> {
                 Up::NegZ => -Vec3::z(),
                 _ => Vec3::z(),
             };
-            println!("up axis: {} (given)", axis_name(&u));
+            outln!("up axis: {} (given)", axis_name(&u));
             u
         }
     };
@@ -250,7 +250,7 @@ pub fn run(a: &TrackArgs) -> CliResult<()> {
         if (rate - traj.rate).abs() > 1e-9 * rate {
             let from = traj.rate;
             traj = traj.resample(rate);
-            println!("resampled {from} Hz → {rate} Hz: {} frames", traj.frames);
+            outln!("resampled {from} Hz → {rate} Hz: {} frames", traj.frames);
         }
     }
     let frames = a.max_frames.map_or(traj.frames, |m| m.min(traj.frames));
@@ -264,7 +264,7 @@ pub fn run(a: &TrackArgs) -> CliResult<()> {
         Some(p) => {
             let names: Vec<&str> = model.imus.iter().map(|i| i.name.as_str()).collect();
             let s = read_imu_csv(p, &names)?;
-            println!(
+            outln!(
                 "IMUs: {} — {} samples for {} of the model's {} IMUs",
                 p.display(),
                 s.time.len(),
@@ -272,7 +272,7 @@ pub fn run(a: &TrackArgs) -> CliResult<()> {
                 names.len()
             );
             if !s.missing.is_empty() {
-                println!("  not in the file: {}", s.missing.join(" "));
+                outln!("  not in the file: {}", s.missing.join(" "));
             }
             Some(s)
         }
@@ -334,7 +334,7 @@ pub fn run(a: &TrackArgs) -> CliResult<()> {
             .into())
         }
     };
-    println!(
+    outln!(
         "filter: {} with marker σ {marker_std_mm} mm — initialised on frame {k0} (t = {:.3} s), \
          RMS marker fit {:.1} mm",
         match a.filter {
@@ -569,7 +569,7 @@ pub fn run(a: &TrackArgs) -> CliResult<()> {
         a.out.display(),
         started.elapsed().as_secs_f64()
     ));
-    print!("{s}");
+    out!("{s}");
     std::fs::write(a.out.join("summary.txt"), &s)
         .map_err(|e| format!("cannot write the summary: {e}"))?;
     Ok(())
