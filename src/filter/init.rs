@@ -45,7 +45,19 @@ impl Filter {
         // A residual above the marker noise may mean a local minimum (a limb turned the wrong way):
         // rebuild the pose joint by joint from the root, each joint from a few starting rotations
         // fitted to the markers below it, then refine everything again and keep the better pose.
-        let tolerance = visible.len() as f64 * self.config.marker_std.powi(2);
+        // Only joints above a marker whose residual exceeds 3σ are rebuilt (noise alone rarely
+        // does that), so noisy but correct fits stay cheap.
+        let sigma = self.config.marker_std;
+        let tolerance = visible.len() as f64 * sigma.powi(2);
+        forward_kinematics(&model, &mut self.data, &q);
+        marker_positions(&model, &mut self.data);
+        let outlying: Vec<bool> = (0..m)
+            .map(|i| {
+                let h = self.data.marker_world[i];
+                let r2: f64 = (0..3).map(|e| (z[3 * i + e] - h[e]).powi(2)).sum();
+                r2 > 9.0 * sigma * sigma
+            })
+            .collect();
         if cost > tolerance {
             let mut qh = model.zero_configuration();
             self.align_floating_base(&mut qh, z, &visible);
@@ -59,7 +71,7 @@ impl Filter {
                     .copied()
                     .filter(|&i| model.link_path[model.markers[i].link].contains(&j))
                     .collect();
-                if below.is_empty() {
+                if below.is_empty() || !below.iter().any(|&i| outlying[i]) {
                     continue;
                 }
                 let mut best: Option<(f64, Element)> = None;
