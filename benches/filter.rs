@@ -163,6 +163,12 @@ fn full_body(c: &mut Criterion) {
         "fullbody3d_euler",
         fullbody3d().euler_model().unwrap(),
     );
+    bench_model(
+        c,
+        "fullbody",
+        "builtin_lie",
+        lgekf::model::builtin::full_body(),
+    );
     bench_model(c, "fullbody", "human48_lie", human48());
     bench_model(
         c,

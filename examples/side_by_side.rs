@@ -5,6 +5,9 @@
 //! side_by_side <model.bioMod> <dir> [freq_hz=120] [skip_s=1]
 //! ```
 //!
+//! Environment `LGEKF_JERK_ROTATION`, `LGEKF_JERK_TRANSLATION`, `LGEKF_MARKER_STD` (SI units)
+//! override the defaults for a tuning run (`LGEKF_JERK_ROTATION=5e2 bash bench/side_by_side.sh`).
+//!
 //! `<dir>` holds the files written by `bench/side_by_side.py`:
 //! - `q_true.csv`: header = biorbd dof names, one row per frame (rad / m);
 //! - `markers_noisy.csv`, `markers_true.csv`: header = `<marker>_x,<marker>_y,<marker>_z,…`
@@ -166,7 +169,18 @@ fn main() -> Res<()> {
     let is_rot: Vec<bool> = q_true.header.iter().map(|n| !n.contains("Trans")).collect();
 
     let model = Arc::new(lie_model);
-    let config = FilterConfig::default();
+    // Defaults, unless overridden for a tuning run (LGEKF_JERK_ROTATION, LGEKF_JERK_TRANSLATION,
+    // LGEKF_MARKER_STD, SI units).
+    let mut config = FilterConfig::default();
+    for (var, field) in [
+        ("LGEKF_JERK_ROTATION", &mut config.jerk_rotation),
+        ("LGEKF_JERK_TRANSLATION", &mut config.jerk_translation),
+        ("LGEKF_MARKER_STD", &mut config.marker_std),
+    ] {
+        if let Ok(v) = std::env::var(var) {
+            *field = v.parse().map_err(|e| format!("{var}={v}: {e}"))?;
+        }
+    }
     let mut filter = Filter::new(model.clone(), config.clone())?;
     let dt = 1.0 / fs_hz;
     let nq = q_true.header.len();
