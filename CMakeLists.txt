@@ -1,9 +1,13 @@
-# Top-level CMake project: builds the C tests of the C API and registers every language's tests
-# (C, C as C++, Python, C#) in ctest. The library itself is built by cargo.
+# Top-level CMake project: builds liblgekf with cargo, the C tests of the C API and cpp-example/,
+# and registers every language's tests in ctest (cargo test, C, C as C++, C++ beside KDL, Python,
+# C#, packaging). It also installs and exports the library for C/C++ users.
 #
 #   cmake -S . -B build -DLGEKF_PYTHON=$PWD/.venv/bin/python && cmake --build build && ctest --test-dir build
+#   cmake --install build --prefix /usr/local      # lgekf.h, liblgekf.so/.a, CMake package, lgekf.pc
 #
-# Downstream C/C++ projects (cpp-example/) link the imported target `lgekf::lgekf`.
+# Downstream C/C++ projects link `lgekf::lgekf` (shared) or `lgekf::lgekf_static`: in this tree
+# directly, elsewhere through find_package(lgekf CONFIG) on the installed package or on this build
+# tree (-DCMAKE_PREFIX_PATH=<build>), or through pkg-config (lgekf, lgekf-static).
 cmake_minimum_required(VERSION 3.16)
 
 # The version comes from Cargo.toml, so there is one source of truth.
@@ -16,6 +20,8 @@ set(LGEKF_CARGO_PROFILE "debug" CACHE STRING "Cargo profile of the library: debu
 option(LGEKF_REQUIRE_ALL "Fail instead of skipping when Python, mono or valgrind is missing" OFF)
 option(LGEKF_SANITIZE "Build the C tests with AddressSanitizer + UndefinedBehaviorSanitizer" ON)
 option(LGEKF_CPP_EXAMPLE "Build cpp-example/ when it exists" ON)
+option(LGEKF_CARGO_TEST "Register `cargo test` as the ctest cargo.test" ON)
+option(LGEKF_PACKAGING_TEST "Register the ctest that installs lgekf and builds against the installed package" ON)
 set(LGEKF_PYTHON "" CACHE FILEPATH "Python interpreter with numpy and pytest (default: .venv/bin/python)")
 
 if(DEFINED ENV{CARGO_TARGET_DIR})
@@ -23,8 +29,15 @@ if(DEFINED ENV{CARGO_TARGET_DIR})
 else()
   set(_lgekf_target_dir "${CMAKE_CURRENT_SOURCE_DIR}/target")
 endif()
-set(LGEKF_LIB_DIR "${_lgekf_target_dir}/${LGEKF_CARGO_PROFILE}" CACHE PATH "Directory of liblgekf")
+# Directory of liblgekf: cargo's <target dir>/<profile> unless set to another one (a default left
+# in the cache by an earlier configure follows a change of LGEKF_CARGO_PROFILE).
+if(NOT LGEKF_LIB_DIR OR LGEKF_LIB_DIR STREQUAL "${_lgekf_target_dir}/debug"
+   OR LGEKF_LIB_DIR STREQUAL "${_lgekf_target_dir}/release")
+  set(LGEKF_LIB_DIR "${_lgekf_target_dir}/${LGEKF_CARGO_PROFILE}" CACHE PATH
+    "Directory of liblgekf (default: cargo's <target dir>/<LGEKF_CARGO_PROFILE>)" FORCE)
+endif()
 set(LGEKF_LIBRARY "${LGEKF_LIB_DIR}/${CMAKE_SHARED_LIBRARY_PREFIX}lgekf${CMAKE_SHARED_LIBRARY_SUFFIX}")
+set(LGEKF_STATIC_LIBRARY "${LGEKF_LIB_DIR}/${CMAKE_STATIC_LIBRARY_PREFIX}lgekf${CMAKE_STATIC_LIBRARY_SUFFIX}")
 set(LGEKF_INCLUDE_DIR "${CMAKE_CURRENT_SOURCE_DIR}/include")
 
 function(lgekf_missing what)
@@ -36,8 +49,11 @@ function(lgekf_missing what)
 endfunction()
 
 # --- the library, built by cargo --------------------------------------------------------------
+find_program(CARGO cargo HINTS "$ENV{HOME}/.cargo/bin")
 if(LGEKF_CARGO_BUILD)
-  find_program(CARGO cargo HINTS "$ENV{HOME}/.cargo/bin" REQUIRED)
+  if(NOT CARGO)
+    message(FATAL_ERROR "lgekf: cargo not found (install Rust, or -DLGEKF_CARGO_BUILD=OFF with a built library)")
+  endif()
   set(_lgekf_profile_flag "")
   if(LGEKF_CARGO_PROFILE STREQUAL "release")
     set(_lgekf_profile_flag "--release")
@@ -45,7 +61,7 @@ if(LGEKF_CARGO_BUILD)
   add_custom_target(lgekf_cargo ALL
     COMMAND "${CARGO}" build --lib --locked ${_lgekf_profile_flag}
     WORKING_DIRECTORY "${CMAKE_CURRENT_SOURCE_DIR}"
-    BYPRODUCTS "${LGEKF_LIBRARY}"
+    BYPRODUCTS "${LGEKF_LIBRARY}" "${LGEKF_STATIC_LIBRARY}"
     COMMENT "cargo build --lib (liblgekf, ${LGEKF_CARGO_PROFILE})"
     USES_TERMINAL)
 else()
@@ -59,7 +75,76 @@ set_target_properties(lgekf PROPERTIES
   INTERFACE_INCLUDE_DIRECTORIES "${LGEKF_INCLUDE_DIR}")
 add_library(lgekf::lgekf ALIAS lgekf)
 
+# The static library needs the system libraries of Rust's std (rustc --print native-static-libs
+# on Linux: -lgcc_s -lutil -lrt -lpthread -lm -ldl -lc).
+find_package(Threads REQUIRED)
+set(LGEKF_NATIVE_STATIC_LIBS gcc_s util rt ${CMAKE_DL_LIBS} m c)
+list(REMOVE_DUPLICATES LGEKF_NATIVE_STATIC_LIBS)
+add_library(lgekf_static STATIC IMPORTED GLOBAL)
+set_target_properties(lgekf_static PROPERTIES
+  IMPORTED_LOCATION "${LGEKF_STATIC_LIBRARY}"
+  IMPORTED_LINK_INTERFACE_LANGUAGES "C"
+  INTERFACE_INCLUDE_DIRECTORIES "${LGEKF_INCLUDE_DIR}"
+  INTERFACE_LINK_LIBRARIES "Threads::Threads;${LGEKF_NATIVE_STATIC_LIBS}")
+add_library(lgekf::lgekf_static ALIAS lgekf_static)
+
+# --- packaging: install rules, CMake package (installed and build tree), pkg-config -------------
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+set(_lgekf_cmake_dir "${CMAKE_INSTALL_LIBDIR}/cmake/lgekf")
+set(_lgekf_pc_dir "${CMAKE_INSTALL_LIBDIR}/pkgconfig")
+set(_lgekf_ldflags "")
+foreach(_l pthread ${LGEKF_NATIVE_STATIC_LIBS})
+  string(APPEND _lgekf_ldflags " -l${_l}")
+endforeach()
+string(STRIP "${_lgekf_ldflags}" LGEKF_NATIVE_STATIC_LDFLAGS)
+
+# The installed package: paths relative to the install prefix, so `cmake --install --prefix`
+# and a moved tree both work.
+set(LGEKF_CONFIG_INCLUDE_DIR "${CMAKE_INSTALL_INCLUDEDIR}")
+set(LGEKF_CONFIG_SHARED_LIBRARY "${CMAKE_INSTALL_LIBDIR}/${CMAKE_SHARED_LIBRARY_PREFIX}lgekf${CMAKE_SHARED_LIBRARY_SUFFIX}")
+set(LGEKF_CONFIG_STATIC_LIBRARY "${CMAKE_INSTALL_LIBDIR}/${CMAKE_STATIC_LIBRARY_PREFIX}lgekf${CMAKE_STATIC_LIBRARY_SUFFIX}")
+configure_package_config_file(cmake/lgekfConfig.cmake.in
+  "${CMAKE_CURRENT_BINARY_DIR}/install/lgekfConfig.cmake"
+  INSTALL_DESTINATION "${_lgekf_cmake_dir}"
+  PATH_VARS LGEKF_CONFIG_INCLUDE_DIR LGEKF_CONFIG_SHARED_LIBRARY LGEKF_CONFIG_STATIC_LIBRARY)
+# The build-tree package (find_package with -DCMAKE_PREFIX_PATH=<this build dir>): absolute paths
+# into the checkout and cargo's target directory.
+set(LGEKF_CONFIG_INCLUDE_DIR "${LGEKF_INCLUDE_DIR}")
+set(LGEKF_CONFIG_SHARED_LIBRARY "${LGEKF_LIBRARY}")
+set(LGEKF_CONFIG_STATIC_LIBRARY "${LGEKF_STATIC_LIBRARY}")
+configure_package_config_file(cmake/lgekfConfig.cmake.in
+  "${CMAKE_CURRENT_BINARY_DIR}/lgekfConfig.cmake"
+  INSTALL_DESTINATION "${CMAKE_CURRENT_BINARY_DIR}"
+  PATH_VARS LGEKF_CONFIG_INCLUDE_DIR LGEKF_CONFIG_SHARED_LIBRARY LGEKF_CONFIG_STATIC_LIBRARY)
+write_basic_package_version_file("${CMAKE_CURRENT_BINARY_DIR}/lgekfConfigVersion.cmake"
+  COMPATIBILITY SameMinorVersion)
+
+# pkg-config files locate the prefix from their own directory (${pcfiledir}).
+file(RELATIVE_PATH LGEKF_PC_TO_PREFIX "/_prefix/${_lgekf_pc_dir}" "/_prefix")
+string(REGEX REPLACE "/$" "" LGEKF_PC_TO_PREFIX "${LGEKF_PC_TO_PREFIX}")
+configure_file(cmake/lgekf.pc.in "${CMAKE_CURRENT_BINARY_DIR}/install/lgekf.pc" @ONLY)
+configure_file(cmake/lgekf-static.pc.in "${CMAKE_CURRENT_BINARY_DIR}/install/lgekf-static.pc" @ONLY)
+
+install(FILES "${LGEKF_INCLUDE_DIR}/lgekf.h" DESTINATION "${CMAKE_INSTALL_INCLUDEDIR}")
+install(FILES "${LGEKF_LIBRARY}" "${LGEKF_STATIC_LIBRARY}" DESTINATION "${CMAKE_INSTALL_LIBDIR}")
+install(FILES "${CMAKE_CURRENT_BINARY_DIR}/install/lgekfConfig.cmake"
+  "${CMAKE_CURRENT_BINARY_DIR}/lgekfConfigVersion.cmake" DESTINATION "${_lgekf_cmake_dir}")
+install(FILES "${CMAKE_CURRENT_BINARY_DIR}/install/lgekf.pc"
+  "${CMAKE_CURRENT_BINARY_DIR}/install/lgekf-static.pc" DESTINATION "${_lgekf_pc_dir}")
+
 enable_testing()
+
+# --- Rust: cargo test (unit, integration, doc and header tests) --------------------------------
+# Its output goes to cargo-test.log as well, so scripts/test.sh can count the Rust tests inside.
+if(LGEKF_CARGO_TEST AND CARGO)
+  add_test(NAME cargo.test
+    COMMAND sh "${CMAKE_CURRENT_SOURCE_DIR}/scripts/cargo_test.sh" "${CARGO}" "${CMAKE_CURRENT_BINARY_DIR}/cargo-test.log"
+    WORKING_DIRECTORY "${CMAKE_CURRENT_SOURCE_DIR}")
+  set_tests_properties(cargo.test PROPERTIES TIMEOUT 3600)
+elseif(LGEKF_CARGO_TEST)
+  lgekf_missing("cargo (for the cargo.test)")
+endif()
 
 # --- C tests: C11 and C++17, sanitizers, valgrind ---------------------------------------------
 set(_lgekf_warnings -Wall -Wextra -Wpedantic -Werror)
@@ -157,4 +242,24 @@ endif()
 # --- the C++ example (KDL comparison), when present -------------------------------------------
 if(LGEKF_CPP_EXAMPLE AND EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/cpp-example/CMakeLists.txt")
   add_subdirectory(cpp-example)
+endif()
+
+# --- packaging: install into a temporary prefix and build against it ----------------------------
+if(LGEKF_PACKAGING_TEST)
+  find_program(PKG_CONFIG_EXECUTABLE NAMES pkg-config pkgconf)
+  find_program(READELF readelf)
+  if(PKG_CONFIG_EXECUTABLE AND READELF)
+    if(TARGET fk_compare)
+      set(_lgekf_with_example 1)
+    else()
+      set(_lgekf_with_example 0)
+    endif()
+    add_test(NAME packaging.install
+      COMMAND sh "${CMAKE_CURRENT_SOURCE_DIR}/tests/packaging/check_install.sh"
+        "${CMAKE_CURRENT_SOURCE_DIR}" "${CMAKE_CURRENT_BINARY_DIR}" "${CMAKE_CURRENT_BINARY_DIR}/packaging"
+        "${CMAKE_COMMAND}" "${CMAKE_C_COMPILER}" "${PKG_CONFIG_EXECUTABLE}" ${_lgekf_with_example})
+    set_tests_properties(packaging.install PROPERTIES TIMEOUT 900)
+  else()
+    lgekf_missing("pkg-config and readelf (for packaging.install)")
+  endif()
 endif()

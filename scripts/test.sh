@@ -2,14 +2,19 @@
 # The project's test command: installs what it needs, builds, and runs every test.
 # Usage: ./scripts/test.sh   (run from anywhere; CI calls exactly this)
 #
-# 1. system tools (cmake, C/C++ compilers, valgrind, mono, python3 venv): installed with apt-get
-#    when running as root, otherwise the exact command is printed and the script stops;
+# 1. system packages (cmake, C/C++ compilers, valgrind, mono, python3 venv, pkg-config, Eigen,
+#    orocos KDL, kdl_parser, urdfdom): installed with apt-get when running as root, otherwise the
+#    exact command is printed and the script stops;
 # 2. the pinned cbindgen (cbindgen.toml), for the header check in tests/header.rs;
 # 3. a local venv (.venv) with numpy, pytest and the Python bindings (editable);
-# 4. cargo build + cargo test (Rust unit, integration and header tests);
-# 5. CMake + ctest: the C API tests as C11 and C++17 under ASan+UBSan, a valgrind run, the
-#    Python pytest and the C# mono test.
-# The last line sums every test that ran: "lgekf: N passed, N failed".
+# 4. cargo test --all-targets --no-run (compiles every Rust target in the test profile, so that
+#    cargo.test below only runs them);
+# 5. CMake builds liblgekf (release), the C tests and cpp-example/, then ctest runs everything:
+#    cargo test (cargo.test), the C API tests as C11 and C++17 under ASan+UBSan and valgrind, the
+#    exported-symbol check, the C++ programs beside KDL (cpp_example.*), the Python pytest, the C#
+#    mono test and the packaging test (install, find_package, pkg-config, cpp-example standalone).
+# The last line sums every test that ran, counting each Rust test inside cargo.test:
+# "lgekf: N passed, N failed".
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export PATH="$HOME/.cargo/bin:$PATH"
@@ -20,7 +25,8 @@ if [ ! -d ../shared/data ]; then
   exit 1
 fi
 
-# --- 1. system tools ---------------------------------------------------------------------------
+# --- 1. system packages ------------------------------------------------------------------------
+installed() { dpkg-query -W -f='${Status}' "$1" 2>/dev/null | grep -q 'install ok installed'; }
 missing=()
 command -v cmake >/dev/null 2>&1 || missing+=(cmake)
 command -v cc >/dev/null 2>&1 || missing+=(gcc)
@@ -33,6 +39,12 @@ if ! command -v python3 >/dev/null 2>&1; then
 elif ! python3 -c 'import ensurepip, venv' >/dev/null 2>&1; then
   missing+=(python3-venv)
 fi
+command -v pkg-config >/dev/null 2>&1 || missing+=(pkg-config)
+command -v readelf >/dev/null 2>&1 || missing+=(binutils)
+# cpp-example/: Eigen, orocos KDL, kdl_parser, urdfdom (headers and libraries).
+for pkg in libeigen3-dev liborocos-kdl-dev libkdl-parser-dev liburdfdom-dev; do
+  installed "$pkg" || missing+=("$pkg")
+done
 if [ ${#missing[@]} -gt 0 ]; then
   if [ "$(id -u)" -eq 0 ]; then
     echo "lgekf: installing ${missing[*]}"
@@ -63,29 +75,42 @@ if ! .venv/bin/python -m pip show --quiet lgekf >/dev/null 2>&1; then
   .venv/bin/python -m pip install --quiet --disable-pip-version-check --no-deps -e bindings/python
 fi
 
-# --- 4. Rust -------------------------------------------------------------------------------------
-cargo build --all-targets --locked
+# --- 4. Rust: every target, built as cargo test builds it (cargo.test in ctest runs them) --------
+cargo test --all-targets --no-run --locked
+
+# --- 5. CMake/ctest: cargo test, C, C++ beside KDL, Python, C#, packaging ------------------------
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
+cargo_log=build/cargo-test.log
+rm -f "$cargo_log"
 status=0
-cargo test --locked --no-fail-fast 2>&1 | tee "$log" || status=$?
-
-# --- 5. C, C++, Python, C# through CMake/ctest ---------------------------------------------------
-ctest_status=0
 {
-  cmake -S . -B build -DLGEKF_REQUIRE_ALL=ON -DLGEKF_PYTHON="$PWD/.venv/bin/python" &&
+  cmake -S . -B build -DLGEKF_REQUIRE_ALL=ON -DLGEKF_CARGO_PROFILE=release \
+    -DLGEKF_PYTHON="$PWD/.venv/bin/python" &&
     cmake --build build -j2 &&
     ctest --test-dir build --output-on-failure -j2
-} 2>&1 | tee -a "$log" || ctest_status=$?
-if [ "$ctest_status" -ne 0 ] && ! grep -q "tests failed out of" "$log"; then
-  echo "lgekf: the CMake build failed before ctest ran" | tee -a "$log"
-  echo "test result: FAILED. 0 passed; 1 failed" >>"$log"
+} 2>&1 | tee "$log" || status=$?
+if [ "$status" -ne 0 ] && ! grep -q "tests failed out of" "$log"; then
+  echo "lgekf: the CMake build failed before ctest ran"
+  echo "lgekf: 0 passed, 1 failed"
+  exit "$status"
 fi
-[ "$ctest_status" -eq 0 ] || status=$ctest_status
 
-# One closing line over every test binary (cargo prints one per binary, doc tests last) and
-# ctest's summary ("100% tests passed, 0 tests failed out of 12").
-awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
-     /tests passed, [0-9]+ tests failed out of [0-9]+/ { f += $4; p += $NF - $4 }
-     END { printf "lgekf: %d passed, %d failed\n", p, f }' "$log"
+# One closing line: every Rust test inside cargo.test (cargo prints one "test result:" line per
+# test binary, doc tests last, into build/cargo-test.log) plus every other ctest test ("100% tests
+# passed, 0 tests failed out of 16"); cargo.test itself counts only when it failed without a
+# failing Rust test (a build error).
+cargo_passed=$(grep -q "cargo.test .*Passed" "$log" && echo 1 || echo 0)
+[ -f "$cargo_log" ] || : >"$cargo_log"
+awk -v cargo_log="$cargo_log" -v cargo_passed="$cargo_passed" '
+  FILENAME == cargo_log {
+    if (/^test result:/) for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) cp += $i; if ($(i+1) ~ /^failed/) cf += $i }
+    next
+  }
+  /tests passed, [0-9]+ tests failed out of [0-9]+/ { tf = $4; tt = $NF }
+  END {
+    p = cp + tt - tf; f = cf + tf
+    if (cargo_passed == 1) p -= 1; else if (cf > 0) f -= 1
+    printf "lgekf: %d passed, %d failed\n", p, f
+  }' "$cargo_log" "$log"
 exit "$status"
