@@ -18,44 +18,12 @@
 use std::sync::Arc;
 use std::time::Instant;
 
-use lgekf::analysis::cmu::{markdown_tables, run_sequence, ExperimentConfig, SequenceReport};
+use lgekf::analysis::cmu::{
+    markdown_tables, run_sequence, ExperimentConfig, SequenceReport, SEQUENCES,
+};
 use lgekf::io::{cmu_marker_layout, read_amc, read_asf};
 
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/cmu_asf_amc");
-
-/// `(name, skeleton, motion)` of the six sequences.
-const SEQUENCES: [(&str, &str, &str); 6] = [
-    (
-        "10_01 kick",
-        "terryum_athletic/10.asf",
-        "terryum_athletic/10_01.amc",
-    ),
-    (
-        "10_02 kick",
-        "terryum_athletic/10.asf",
-        "terryum_athletic/10_02.amc",
-    ),
-    (
-        "10_03 kick",
-        "terryum_athletic/10.asf",
-        "terryum_athletic/10_03.amc",
-    ),
-    (
-        "pirouette",
-        "gsimchoni_mocap/pirouette.asf",
-        "gsimchoni_mocap/pirouette.amc",
-    ),
-    (
-        "charleston1",
-        "gsimchoni_mocap/charleston.asf",
-        "gsimchoni_mocap/charleston1.amc",
-    ),
-    (
-        "02_01 walk",
-        "taiyoshoe_motioncapturepy/02.asf",
-        "taiyoshoe_motioncapturepy/02_01.amc",
-    ),
-];
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();

@@ -32,45 +32,11 @@
 use std::sync::{Arc, OnceLock};
 
 use lgekf::analysis::cmu::{
-    markdown_tables, run_sequence, ExperimentConfig, SequenceReport, TABLE_STEP,
+    markdown_tables, run_sequence, ExperimentConfig, SequenceReport, SEQUENCES, TABLE_STEP,
 };
 use lgekf::io::{cmu_marker_layout, read_amc, read_asf};
 
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/cmu_asf_amc");
-
-/// The sequences, in the example's order (the noise seed is 1 + index, as there).
-const SEQUENCES: [(&str, &str, &str); 6] = [
-    (
-        "10_01 kick",
-        "terryum_athletic/10.asf",
-        "terryum_athletic/10_01.amc",
-    ),
-    (
-        "10_02 kick",
-        "terryum_athletic/10.asf",
-        "terryum_athletic/10_02.amc",
-    ),
-    (
-        "10_03 kick",
-        "terryum_athletic/10.asf",
-        "terryum_athletic/10_03.amc",
-    ),
-    (
-        "pirouette",
-        "gsimchoni_mocap/pirouette.asf",
-        "gsimchoni_mocap/pirouette.amc",
-    ),
-    (
-        "charleston1",
-        "gsimchoni_mocap/charleston.asf",
-        "gsimchoni_mocap/charleston1.amc",
-    ),
-    (
-        "02_01 walk",
-        "taiyoshoe_motioncapturepy/02.asf",
-        "taiyoshoe_motioncapturepy/02_01.amc",
-    ),
-];
 
 fn run(k: usize) -> SequenceReport {
     let (name, asf, amc) = SEQUENCES[k];

@@ -76,6 +76,41 @@ use crate::kinematics::{forward_kinematics, marker_positions, Data};
 use crate::lie::{Element, Mat3};
 use crate::model::{JointKind, Model, Representation};
 
+/// `(name, ASF skeleton, AMC motion)` of the experiment's six sequences, relative to
+/// `../shared/data/cmu_asf_amc` (the order fixes each run's noise seed, 1 + index).
+pub const SEQUENCES: [(&str, &str, &str); 6] = [
+    (
+        "10_01 kick",
+        "terryum_athletic/10.asf",
+        "terryum_athletic/10_01.amc",
+    ),
+    (
+        "10_02 kick",
+        "terryum_athletic/10.asf",
+        "terryum_athletic/10_02.amc",
+    ),
+    (
+        "10_03 kick",
+        "terryum_athletic/10.asf",
+        "terryum_athletic/10_03.amc",
+    ),
+    (
+        "pirouette",
+        "gsimchoni_mocap/pirouette.asf",
+        "gsimchoni_mocap/pirouette.amc",
+    ),
+    (
+        "charleston1",
+        "gsimchoni_mocap/charleston.asf",
+        "gsimchoni_mocap/charleston1.amc",
+    ),
+    (
+        "02_01 walk",
+        "taiyoshoe_motioncapturepy/02.asf",
+        "taiyoshoe_motioncapturepy/02_01.amc",
+    ),
+];
+
 /// Half-width of a gimbal-lock region around ±90° of the second Euler angle (degrees; paper
 /// Tables III–IV).
 pub const GIMBAL_MARGIN_DEG: f64 = 9.0;
