@@ -214,8 +214,23 @@ fn check_model(model: Model, label: &str) {
         }
     }
     let r = DVector::from_element(rows, config().marker_std.powi(2));
+    // Per-marker NIS yᵢᵀ·Sᵢ⁻¹·yᵢ with Sᵢ = Hᵢ·P·Hᵢᵀ + σ²I (what the gate tests).
+    let nis_ref: Vec<f64> = (0..visible.len())
+        .map(|v| {
+            let hv = H.rows(3 * v, 3).into_owned();
+            let s = &hv * f.covariance() * hv.transpose()
+                + DMatrix::identity(3, 3) * config().marker_std.powi(2);
+            let yv = y.rows(3 * v, 3).into_owned();
+            (yv.transpose() * s.try_inverse().unwrap() * &yv)[(0, 0)]
+        })
+        .collect();
     let (nu, P2) = dense_update(&model, f.covariance(), &H, &r, &y);
     assert_eq!(f.update_markers(&z).unwrap(), visible.len());
+    for (v, &i) in visible.iter().enumerate() {
+        let (got, want) = (f.marker_nis()[i], nis_ref[v]);
+        assert!((got - want).abs() <= 1e-9 * want.max(1.0), "{label}: NIS of marker {i}: {got} vs {want}");
+    }
+    assert!(occluded.iter().all(|&i| f.marker_nis()[i].is_nan()));
     assert_state(&f, &model, &q1, &omega1, &alpha1, &nu, &P2, &format!("{label} marker update"));
 
     // IMU update (all IMUs), samples off the prediction.

@@ -163,41 +163,6 @@ pub fn dot(x: &[f64], y: &[f64]) -> f64 {
     s
 }
 
-/// `y = Σ_t coef[t]·column(m, cols[t])`, up to four columns per pass over `y`.
-pub fn combine_columns(y: &mut [f64], coef: &[f64], cols: &[usize], m: &DMatrix<f64>) {
-    if coef.is_empty() {
-        y.fill(0.0);
-        return;
-    }
-    let mut t = 0;
-    while t < coef.len() {
-        let g = (coef.len() - t).min(4);
-        let (c, x) = (&coef[t..t + g], |u: usize| col(m, cols[t + u]));
-        let first = t == 0;
-        match g {
-            4 => pass::<4>(y, [c[0], c[1], c[2], c[3]], [x(0), x(1), x(2), x(3)], first),
-            3 => pass::<3>(y, [c[0], c[1], c[2]], [x(0), x(1), x(2)], first),
-            2 => pass::<2>(y, [c[0], c[1]], [x(0), x(1)], first),
-            _ => pass::<1>(y, [c[0]], [x(0)], first),
-        }
-        t += g;
-    }
-}
-
-/// `y = Σ_k a[k]·x_k` (`write`) or `y += Σ_k a[k]·x_k`, one load/store of `y` per element.
-#[inline(always)]
-fn pass<const G: usize>(y: &mut [f64], a: [f64; G], x: [&[f64]; G], write: bool) {
-    let n = y.len();
-    let x: [&[f64]; G] = std::array::from_fn(|k| &x[k][..n]);
-    for i in 0..n {
-        let mut v = if write { 0.0 } else { y[i] };
-        for k in 0..G {
-            v = fmadd(a[k], x[k][i], v);
-        }
-        y[i] = v;
-    }
-}
-
 /// `y += Σ_k a[k]·x_k` over four vectors in one pass (one load/store of `y` per element).
 #[inline]
 pub fn axpy4(y: &mut [f64], a: [f64; 4], x: [&[f64]; 4]) {

@@ -10,9 +10,10 @@ use nalgebra::{Matrix3, Vector3};
 
 use super::linalg::{
     axpy_columns, axpy_columns_of, cholesky_in_place, col, col_mut, copy, dot, mirror_lower,
-    combine_columns, symmetrize, transpose_into, zero,
+    symmetrize, transpose_into, zero,
 };
 use super::gemm::{gemm_nt, View};
+use super::linalg::fmadd;
 use super::{Filter, FilterError, MarkerStatus, MarkerUpdate};
 use crate::kinematics::{forward_kinematics, joint_motion_axes, marker_positions};
 use crate::lie::product::rjac;
@@ -168,7 +169,8 @@ impl Filter {
             }
             let cols = &group.cols;
             let k = cols.len();
-            // P_cc (k×k, symmetric, so column t is row t) and Gᵀ row-major (gt[f·k + s]).
+            // P_cc (k×k), then GP = G·P_cc (6×k) and C = GP·Gᵀ with the product kernel (P_cc is
+            // symmetric, so it serves as its own transpose; G is stored 6×k column-major).
             let pcc = &mut ws.pcc[..k * k];
             for (s, &cs) in cols.iter().enumerate() {
                 let pc = col(&self.P, cs);
@@ -176,22 +178,12 @@ impl Filter {
                     pcc[s * k + t] = pc[ct];
                 }
             }
-            let gt = &mut ws.tk[..6 * k];
-            for t in 0..k {
-                for f in 0..6 {
-                    gt[f * k + t] = g[6 * t + f];
-                }
-            }
-            // PG = P_cc·Gᵀ (k×6, column f at pg[f·k..]); C = G·PG.
-            let pg = &mut ws.hm[..6 * k];
-            for f in 0..6 {
-                for t in 0..k {
-                    pg[f * k + t] = dot(&pcc[t * k..(t + 1) * k], &gt[f * k..(f + 1) * k]);
-                }
-            }
-            let c6 = nalgebra::Matrix6::from_fn(|e, f| {
-                dot(&gt[e * k..(e + 1) * k], &pg[f * k..(f + 1) * k])
-            });
+            let gv = View { data: g, ld: 6, upper: false };
+            let gp = &mut ws.hm[..6 * k];
+            gp.fill(0.0);
+            gemm_nt(gp, 6, 6, k, gv, View { data: pcc, ld: k, upper: false }, k, 1.0, false);
+            let mut c6 = nalgebra::Matrix6::<f64>::zeros();
+            gemm_nt(c6.as_mut_slice(), 6, 6, 6, View { data: gp, ld: 6, upper: false }, gv, k, 1.0, false);
             for &i in group.markers.iter().filter(visible) {
                 let e = marker_selector(&self.data.marker_world[i]);
                 ws.s3[i] = e * c6 * e.transpose() + Matrix3::identity() * sigma2;
@@ -409,16 +401,24 @@ impl Filter {
             }
             ws.u[i] = s / ws.M[(i, i)];
         }
-        // Xt = AL·Lm⁻ᵀ, column by column into G.
+        // Xt = AL·Lm⁻ᵀ into G, eight columns at a time: the columns before the block through the
+        // product kernel, then forward substitution inside the block.
         copy(&mut ws.G, &ws.AL);
-        for e in 0..p {
-            for f in 0..e {
-                ws.u2[f] = -ws.M[(e, f)];
+        for e0 in (0..p).step_by(8) {
+            let e1 = (e0 + 8).min(p);
+            let (done, block) = ws.G.as_mut_slice().split_at_mut(e0 * p);
+            let lm = View { data: &ws.M.as_slice()[e0..], ld: p, upper: false };
+            let g = View { data: done, ld: p, upper: false };
+            gemm_nt(&mut block[..(e1 - e0) * p], p, p, e1 - e0, g, lm, e0, -1.0, false);
+            for e in e0..e1 {
+                for f in e0..e {
+                    ws.u2[f - e0] = -ws.M[(e, f)];
+                }
+                let (left, right) = block.split_at_mut((e - e0) * p);
+                axpy_columns_of(&mut right[..p], &ws.u2.as_slice()[..e - e0], left, p, 0, 0..p);
+                let d = 1.0 / ws.M[(e, e)];
+                right[..p].iter_mut().for_each(|v| *v *= d);
             }
-            let (left, right) = ws.G.as_mut_slice().split_at_mut(e * p);
-            axpy_columns_of(&mut right[..p], &ws.u2.as_slice()[..e], left, p, 0, 0..p);
-            let d = 1.0 / ws.M[(e, e)];
-            right[..p].iter_mut().for_each(|v| *v *= d);
         }
         // (I + A·P_θθ)⁻¹·b = b − Xt·u; Γ = A − Xt·Xtᵀ (into AL).
         for e in 0..p {
@@ -469,23 +469,14 @@ impl Filter {
         // P = [Pθθ Pθr; Prθ Prr] (r = ω, α) becomes [J·Pθθ·Jᵀ, J·Pθr; Prθ·Jᵀ, Prr] with
         // J = blockdiag(J_r(ν_j)) (1 for SO(2) and R). Columns θ_j ← ·J_rᵀ over all rows (through
         // the scratch columns of U), rows θ_j ← J_r· over the θ columns only, Pθr mirrored from Prθ.
-        let cols: [usize; 6] = std::array::from_fn(|k| k);
         let mut any = false;
         for (j, joint) in model.joints.iter().enumerate() {
-            let (o, d) = (joint.offset, joint.dof());
-            if d <= 1 {
-                continue;
+            match joint.dof() {
+                3 => right_multiply_columns::<3>(&mut self.P, joint.offset, &self.ws.jr[j]),
+                6 => right_multiply_columns::<6>(&mut self.P, joint.offset, &self.ws.jr[j]),
+                _ => continue,
             }
             any = true;
-            let jr = self.ws.jr[j];
-            for r in 0..d {
-                let coef: [f64; 6] = std::array::from_fn(|k| jr[(r, k)]);
-                let src_cols: [usize; 6] = std::array::from_fn(|k| o + k.min(d - 1));
-                combine_columns(col_mut(&mut self.ws.U, r), &coef[..d], &src_cols[..d], &self.P);
-            }
-            for r in 0..d {
-                col_mut(&mut self.P, o + r).copy_from_slice(col(&self.ws.U, cols[r]));
-            }
         }
         if !any {
             return;
@@ -516,6 +507,32 @@ impl Filter {
     }
 }
 
+
+/// `P[:, o..o+D] ← P[:, o..o+D]·Jᵀ` in place, eight rows at a time (each output row needs only the
+/// same row of the block).
+fn right_multiply_columns<const D: usize>(P: &mut nalgebra::DMatrix<f64>, o: usize, jr: &crate::lie::Mat6) {
+    let n = P.nrows();
+    let block = &mut P.as_mut_slice()[o * n..(o + D) * n];
+    let mut i = 0;
+    while i < n {
+        let h = (n - i).min(8);
+        let mut x = [[0.0f64; 8]; D];
+        for (k, xk) in x.iter_mut().enumerate() {
+            xk[..h].copy_from_slice(&block[k * n + i..k * n + i + h]);
+        }
+        for r in 0..D {
+            let mut out = [0.0f64; 8];
+            for (k, xk) in x.iter().enumerate() {
+                let w = jr[(r, k)];
+                for e in 0..8 {
+                    out[e] = fmadd(w, xk[e], out[e]);
+                }
+            }
+            block[r * n + i..r * n + i + h].copy_from_slice(&out[..h]);
+        }
+        i += h;
+    }
+}
 
 /// A 6×6 block as columns.
 type Vec6x6 = [[f64; 6]; 6];

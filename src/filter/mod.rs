@@ -154,8 +154,6 @@ struct Workspace {
     group_g: Vec<Vec<f64>>,
     /// `k×k` scratch over one link's path columns (`P[cols, cols]`, then `Σ H_iᵀH_i`).
     pcc: Vec<f64>,
-    /// `3×p` scratch (`P_cc·H_iᵀ`, then `Σ H_iᵀy_i`).
-    tk: Vec<f64>,
     /// Per marker: innovation covariance `S_i` of the current frame.
     s3: Vec<nalgebra::Matrix3<f64>>,
 }
@@ -300,7 +298,6 @@ impl Filter {
                 .collect(),
             pcc: vec![0.0; p * p],
             group_g: Vec::new(),
-            tk: vec![0.0; 6 * p],
             s3: vec![nalgebra::Matrix3::zeros(); m],
             marker_cols,
             q_iter: model.zero_configuration(),

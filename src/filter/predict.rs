@@ -31,15 +31,28 @@ impl Filter {
             self.ws.ad[j] = adj_exp_neg(kind, &tau[..d]);
             self.ws.jr[j] = rjac(kind, &tau[..d]);
         }
-        // P⁻ = F·P·Fᵀ: M = P·Fᵀ by block column operations, then the same on Mᵀ = F·P (P is
-        // symmetric), since F·P·Fᵀ = (F·P)·Fᵀ = Mᵀ·Fᵀ; the second pass fills the lower triangle.
-        let (ad, jr) = (&self.ws.ad, &self.ws.jr);
-        apply_f_columns(&model, ad, jr, dt, &self.P, &mut self.ws.nn, false);
+        // P⁻ = F·P·Fᵀ: M = P·Fᵀ by block column operations, then (M·... ) again on Mᵀ = F·P,
+        // since F·P·Fᵀ = (F·P)·Fᵀ = Mᵀ·Fᵀ.
+        apply_f_columns(
+            &model,
+            &self.ws.ad,
+            &self.ws.jr,
+            dt,
+            &self.P,
+            &mut self.ws.nn,
+        );
         super::linalg::transpose_into(&self.ws.nn, &mut self.P);
-        apply_f_columns(&model, ad, jr, dt, &self.P, &mut self.ws.nn, true);
+        apply_f_columns(
+            &model,
+            &self.ws.ad,
+            &self.ws.jr,
+            dt,
+            &self.P,
+            &mut self.ws.nn,
+        );
         std::mem::swap(&mut self.P, &mut self.ws.nn);
         self.add_process_noise(dt);
-        super::linalg::mirror_lower(&mut self.P, 3 * p);
+        super::linalg::symmetrize(&mut self.P, 3 * p);
         // Mean: θ ← θ·Exp(Ω), ω ← ω + α·dt.
         for (j, joint) in model.joints.iter().enumerate() {
             if joint.dof() > 0 {
@@ -93,8 +106,7 @@ impl Filter {
 
 /// `dst = src·Fᵀ` for the block structure of eq. (8), as whole-column combinations: per joint,
 /// `dst[:,θ] = src[:,θ]·Ad(Exp(−Ω))ᵀ + (dt·src[:,ω] + dt²/2·src[:,α])·J_r(Ω)ᵀ`,
-/// `dst[:,ω] = src[:,ω] + dt·src[:,α]`, `dst[:,α] = src[:,α]`. With `lower`, each column is
-/// written from (about) its diagonal down only: exact on and below the diagonal, to be mirrored.
+/// `dst[:,ω] = src[:,ω] + dt·src[:,α]`, `dst[:,α] = src[:,α]`.
 fn apply_f_columns(
     model: &crate::model::Model,
     ad: &[Mat6],
@@ -102,10 +114,8 @@ fn apply_f_columns(
     dt: f64,
     src: &DMatrix<f64>,
     dst: &mut DMatrix<f64>,
-    lower: bool,
 ) {
     let p = model.dof;
-    let n = 3 * p;
     let half_dt2 = 0.5 * dt * dt;
     for (j, joint) in model.joints.iter().enumerate() {
         let (o, d) = (joint.offset, joint.dof());
@@ -122,37 +132,32 @@ fn apply_f_columns(
                 row[2 * d + k] = b[(r, k)] * half_dt2;
             }
         }
-        let first = if lower { o } else { 0 };
         match d {
-            1 => block_columns::<1, 3>(dst, src, o, p, &coef, first),
-            3 => block_columns::<3, 9>(dst, src, o, p, &coef, first),
-            6 => block_columns::<6, 18>(dst, src, o, p, &coef, first),
+            1 => block_columns::<1, 3>(dst, src, o, p, &coef),
+            3 => block_columns::<3, 9>(dst, src, o, p, &coef),
+            6 => block_columns::<6, 18>(dst, src, o, p, &coef),
             _ => unreachable!("joints have 1, 3 or 6 dof"),
         }
         for r in 0..d {
             let (w, a) = (p + o + r, 2 * p + o + r);
-            let rows = if lower { w..n } else { 0..n };
-            let (sw, sa) = (&col(src, w)[rows.clone()], &col(src, a)[rows.clone()]);
-            for ((v, x), y) in col_mut(dst, w)[rows].iter_mut().zip(sw).zip(sa) {
+            let (sw, sa) = (col(src, w), col(src, a));
+            for ((v, x), y) in col_mut(dst, w).iter_mut().zip(sw).zip(sa) {
                 *v = fmadd(dt, *y, *x);
             }
-            let rows = if lower { a..n } else { 0..n };
-            col_mut(dst, a)[rows.clone()].copy_from_slice(&col(src, a)[rows]);
+            col_mut(dst, 2 * p + o + r).copy_from_slice(col(src, 2 * p + o + r));
         }
     }
 }
 
 /// `dst[:, o + r] = Σ_t coef[r][t]·src[:, c_t]` for `r < D` over the `T = 3D` source columns
 /// `θ_j, ω_j, α_j` (offsets `o`, `p + o`, `2p + o`), eight rows at a time with the `D` outputs in
-/// registers: one load of each source element per joint instead of one per output column. Rows
-/// from `first_row` on.
+/// registers: one load of each source element per joint instead of one per output column.
 fn block_columns<const D: usize, const T: usize>(
     dst: &mut DMatrix<f64>,
     src: &DMatrix<f64>,
     o: usize,
     p: usize,
     coef: &[[f64; 18]; 6],
-    first_row: usize,
 ) {
     let n = src.nrows();
     let s = src.as_slice();
@@ -162,7 +167,7 @@ fn block_columns<const D: usize, const T: usize>(
     });
     let out = &mut dst.as_mut_slice()[o * n..(o + D) * n];
     const R: usize = 8;
-    let mut i = first_row;
+    let mut i = 0;
     while i + R <= n {
         let mut acc = [[0.0f64; R]; D];
         for (t, x) in source.iter().enumerate() {
