@@ -34,35 +34,44 @@ fn committed_header_equals_what_the_pinned_cbindgen_generates() {
         format!("cbindgen {pinned}"),
         "wrong cbindgen; install the pinned one: {install}"
     );
-    let out = std::env::temp_dir().join(format!("lgekf-header-{}.h", std::process::id()));
-    let run = Command::new("cbindgen")
-        .current_dir(ROOT)
-        .args(["--config", "cbindgen.toml", "--quiet", "--output"])
-        .arg(&out)
-        .arg("src/ffi/mod.rs")
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "cbindgen failed: {}",
-        String::from_utf8_lossy(&run.stderr)
-    );
-    let generated = std::fs::read_to_string(&out).unwrap();
-    let _ = std::fs::remove_file(&out);
     let committed = header();
-    if generated != committed {
-        let first = generated
-            .lines()
-            .zip(committed.lines())
-            .position(|(g, c)| g != c)
-            .unwrap_or_else(|| generated.lines().count().min(committed.lines().count()));
-        panic!(
-            "include/lgekf.h is stale (first difference at line {}: generated {:?}, committed {:?}); \
-             regenerate it with `cbindgen --config cbindgen.toml --output include/lgekf.h src/ffi/mod.rs`",
-            first + 1,
-            generated.lines().nth(first).unwrap_or("<end>"),
-            committed.lines().nth(first).unwrap_or("<end>"),
+    // From src/ffi (the documented command) and from the whole crate (what a plain
+    // `cbindgen --config cbindgen.toml` in the repo root does): both must give the committed file.
+    for (label, input) in [
+        ("src/ffi/mod.rs", Some("src/ffi/mod.rs")),
+        ("the crate", None),
+    ] {
+        let out = std::env::temp_dir().join(format!("lgekf-header-{}.h", std::process::id()));
+        let mut cmd = Command::new("cbindgen");
+        cmd.current_dir(ROOT)
+            .args(["--config", "cbindgen.toml", "--quiet", "--output"])
+            .arg(&out);
+        if let Some(input) = input {
+            cmd.arg(input);
+        }
+        let run = cmd.output().unwrap();
+        assert!(
+            run.status.success(),
+            "cbindgen failed: {}",
+            String::from_utf8_lossy(&run.stderr)
         );
+        let generated = std::fs::read_to_string(&out).unwrap();
+        let _ = std::fs::remove_file(&out);
+        if generated != committed {
+            let first = generated
+                .lines()
+                .zip(committed.lines())
+                .position(|(g, c)| g != c)
+                .unwrap_or_else(|| generated.lines().count().min(committed.lines().count()));
+            panic!(
+                "include/lgekf.h is stale against cbindgen on {label} (first difference at line {}: \
+                 generated {:?}, committed {:?}); regenerate it with \
+                 `cbindgen --config cbindgen.toml --output include/lgekf.h src/ffi/mod.rs`",
+                first + 1,
+                generated.lines().nth(first).unwrap_or("<end>"),
+                committed.lines().nth(first).unwrap_or("<end>"),
+            );
+        }
     }
     println!(
         "include/lgekf.h equals cbindgen {pinned} output ({} lines)",

@@ -147,6 +147,8 @@ pub enum MarkerGroup {
 
 impl MarkerGroup {
     /// Every group, in the column order of Table II.
+    ///
+    /// cbindgen:ignore
     pub const ALL: [MarkerGroup; 5] = [
         MarkerGroup::Arms,
         MarkerGroup::Legs,

@@ -22,6 +22,8 @@ const GIMBAL_TOL: f64 = 1e-9;
 
 impl EulerOrder {
     /// Every order.
+    ///
+    /// cbindgen:ignore
     pub const ALL: [EulerOrder; 6] = [
         EulerOrder::XYZ,
         EulerOrder::XZY,
