@@ -149,17 +149,29 @@ fn a_closed_pipe_ends_the_command_quietly() {
     use std::process::{Command, Stdio};
     // `lgekf demo | head -1`: the reader goes away after one line.
     let mut child = Command::new(BIN)
-        .args(["demo", "--duration", "0.5", "--out", scratch("pipe").to_str().unwrap()])
+        .args([
+            "demo",
+            "--duration",
+            "0.5",
+            "--out",
+            scratch("pipe").to_str().unwrap(),
+        ])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     let mut first = String::new();
-    BufReader::new(child.stdout.take().unwrap()).read_line(&mut first).unwrap();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut first)
+        .unwrap();
     assert!(first.starts_with("lgekf demo"), "{first}");
     let out = child.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "status {:?}, stderr {stderr}", out.status);
+    assert!(
+        out.status.success(),
+        "status {:?}, stderr {stderr}",
+        out.status
+    );
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
 

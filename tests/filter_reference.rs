@@ -143,8 +143,12 @@ fn check_model(model: Model, label: &str) {
     let mut step = DVector::zeros(n);
     for joint in &model.joints {
         let (o, d) = (joint.offset, joint.dof());
-        let Some(kind) = joint.kind.factor() else { continue };
-        let tau: Vec<f64> = (0..d).map(|k| omega0[o + k] * dt + 0.5 * alpha0[o + k] * dt * dt).collect();
+        let Some(kind) = joint.kind.factor() else {
+            continue;
+        };
+        let tau: Vec<f64> = (0..d)
+            .map(|k| omega0[o + k] * dt + 0.5 * alpha0[o + k] * dt * dt)
+            .collect();
         let (ad, jr) = (adj_exp_neg(kind, &tau), rjac(kind, &tau));
         for r in 0..d {
             step[o + r] = tau[r];
@@ -181,7 +185,16 @@ fn check_model(model: Model, label: &str) {
         nu[p + i] = alpha0[i] * dt;
     }
     // The mean after predict: θ·Exp(Ω), ω + α·dt, α (ν_α = 0).
-    assert_state(&f, &model, &q0, &omega0, &alpha0, &nu, &P1, &format!("{label} predict"));
+    assert_state(
+        &f,
+        &model,
+        &q0,
+        &omega0,
+        &alpha0,
+        &nu,
+        &P1,
+        &format!("{label} predict"),
+    );
 
     // Marker update with three occluded markers, measurements off the prediction by ~5 mm.
     let (q1, omega1, alpha1) = (
@@ -195,8 +208,13 @@ fn check_model(model: Model, label: &str) {
     marker_jacobians(&model, &mut data);
     let m = model.markers.len();
     let mut rng = rng(5);
-    let mut z: Vec<f64> = data.marker_world.iter().flat_map(|v| [v.x, v.y, v.z]).collect();
-    z.iter_mut().for_each(|v| *v += rng.gen_range(-0.008..0.008));
+    let mut z: Vec<f64> = data
+        .marker_world
+        .iter()
+        .flat_map(|v| [v.x, v.y, v.z])
+        .collect();
+    z.iter_mut()
+        .for_each(|v| *v += rng.gen_range(-0.008..0.008));
     let occluded = [1, m / 2, m - 1];
     for &i in &occluded {
         z[3 * i] = f64::NAN;
@@ -228,10 +246,22 @@ fn check_model(model: Model, label: &str) {
     assert_eq!(f.update_markers(&z).unwrap(), visible.len());
     for (v, &i) in visible.iter().enumerate() {
         let (got, want) = (f.marker_nis()[i], nis_ref[v]);
-        assert!((got - want).abs() <= 1e-9 * want.max(1.0), "{label}: NIS of marker {i}: {got} vs {want}");
+        assert!(
+            (got - want).abs() <= 1e-9 * want.max(1.0),
+            "{label}: NIS of marker {i}: {got} vs {want}"
+        );
     }
     assert!(occluded.iter().all(|&i| f.marker_nis()[i].is_nan()));
-    assert_state(&f, &model, &q1, &omega1, &alpha1, &nu, &P2, &format!("{label} marker update"));
+    assert_state(
+        &f,
+        &model,
+        &q1,
+        &omega1,
+        &alpha1,
+        &nu,
+        &P2,
+        &format!("{label} marker update"),
+    );
 
     // IMU update (all IMUs), samples off the prediction.
     let (q2, omega2, alpha2) = (
@@ -261,7 +291,16 @@ fn check_model(model: Model, label: &str) {
     }
     let (nu, P3) = dense_update(&model, f.covariance(), &data.imu_jac, &r, &y);
     assert_eq!(f.update_imu(&gyro, &accel).unwrap(), k);
-    assert_state(&f, &model, &q2, &omega2, &alpha2, &nu, &P3, &format!("{label} IMU update"));
+    assert_state(
+        &f,
+        &model,
+        &q2,
+        &omega2,
+        &alpha2,
+        &nu,
+        &P3,
+        &format!("{label} IMU update"),
+    );
 }
 
 #[test]

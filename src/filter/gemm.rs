@@ -69,7 +69,16 @@ pub fn gemm_nt(
                 r if r >= 2 => 2,
                 _ => 1,
             };
-            let at = Tile { c: &mut *c, ldc, i, j, a, b, k, alpha };
+            let at = Tile {
+                c: &mut *c,
+                ldc,
+                i,
+                j,
+                a,
+                b,
+                k,
+                alpha,
+            };
             match (mr, nr) {
                 (8, 4) => at.run::<8, 4>(),
                 (8, 2) => at.run::<8, 2>(),
@@ -133,7 +142,9 @@ mod tests {
     use nalgebra::DMatrix;
 
     fn lcg(seed: &mut u64) -> f64 {
-        *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        *seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         ((*seed >> 11) as f64) / ((1u64 << 53) as f64) - 0.5
     }
 
@@ -146,8 +157,14 @@ mod tests {
         for (a_upper, b_upper) in [(true, false), (false, true)] {
             let (a, bb) = if a_upper { (&l, &b) } else { (&b, &l) };
             let mut c = DMatrix::zeros(n, n);
-            let av = View { upper: a_upper, ..View::of(a, 0, 0) };
-            let bv = View { upper: b_upper, ..View::of(bb, 0, 0) };
+            let av = View {
+                upper: a_upper,
+                ..View::of(a, 0, 0)
+            };
+            let bv = View {
+                upper: b_upper,
+                ..View::of(bb, 0, 0)
+            };
             gemm_nt(c.as_mut_slice(), n, n, n, av, bv, n, 1.0, false);
             let want = a * bb.transpose();
             assert!((c - want).amax() < 1e-13);
@@ -181,7 +198,10 @@ mod tests {
                         }
                         let s: f64 = (0..k).map(|t| a[(i + 1, t)] * b[(j + 1, t + 1)]).sum();
                         let want = c0[(i, j)] - 0.5 * s;
-                        assert!((c[(i, j)] - want).abs() < 1e-13, "{m}×{cols}×{k} at ({i},{j})");
+                        assert!(
+                            (c[(i, j)] - want).abs() < 1e-13,
+                            "{m}×{cols}×{k} at ({i},{j})"
+                        );
                     }
                 }
             }

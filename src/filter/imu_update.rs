@@ -3,11 +3,11 @@
 
 use nalgebra::{Matrix6, Vector6};
 
-use super::linalg::{
-    axpy, cholesky_in_place, col, col_mut, copy, mirror_lower, solve_lower_in_place,
-    symmetrize, zero,
-};
 use super::gemm::{gemm_nt, View};
+use super::linalg::{
+    axpy, cholesky_in_place, col, col_mut, copy, mirror_lower, solve_lower_in_place, symmetrize,
+    zero,
+};
 use super::{Filter, FilterError};
 use crate::kinematics::{forward_kinematics, forward_velocities, imu_jacobians, imu_predictions};
 
@@ -117,8 +117,16 @@ impl Filter {
             pc[c..].copy_from_slice(&ps[c * n + c..(c + 1) * n]);
         }
         zero(&mut ws.U);
-        let pv = View { data: &ws.pcols, ld: n, upper: false };
-        let hv = View { data: &ws.hi, ld: 6, upper: false };
+        let pv = View {
+            data: &ws.pcols,
+            ld: n,
+            upper: false,
+        };
+        let hv = View {
+            data: &ws.hi,
+            ld: 6,
+            upper: false,
+        };
         gemm_nt(ws.U.as_mut_slice(), n, n, 6, pv, hv, k, 1.0, false);
         let mut S = Matrix6::<f64>::zeros();
         let mut y = Vector6::<f64>::zeros();

@@ -8,12 +8,12 @@
 
 use nalgebra::{Matrix3, Vector3};
 
+use super::gemm::{gemm_nt, View};
+use super::linalg::fmadd;
 use super::linalg::{
     axpy_columns, axpy_columns_of, cholesky_in_place, col, col_mut, copy, dot, mirror_lower,
     symmetrize, transpose_into, zero,
 };
-use super::gemm::{gemm_nt, View};
-use super::linalg::fmadd;
 use super::{Filter, FilterError, MarkerStatus, MarkerUpdate};
 use crate::kinematics::{forward_kinematics, joint_motion_axes, marker_positions};
 use crate::lie::product::rjac;
@@ -147,7 +147,8 @@ impl Filter {
                         }
                         for c in 0..d {
                             for e in 0..6 {
-                                g[6 * (t + c) + e] = (0..d).map(|kk| block[kk][e] * jr[(kk, c)]).sum();
+                                g[6 * (t + c) + e] =
+                                    (0..d).map(|kk| block[kk][e] * jr[(kk, c)]).sum();
                             }
                         }
                     }
@@ -178,12 +179,44 @@ impl Filter {
                     pcc[s * k + t] = pc[ct];
                 }
             }
-            let gv = View { data: g, ld: 6, upper: false };
+            let gv = View {
+                data: g,
+                ld: 6,
+                upper: false,
+            };
             let gp = &mut ws.hm[..6 * k];
             gp.fill(0.0);
-            gemm_nt(gp, 6, 6, k, gv, View { data: pcc, ld: k, upper: false }, k, 1.0, false);
+            gemm_nt(
+                gp,
+                6,
+                6,
+                k,
+                gv,
+                View {
+                    data: pcc,
+                    ld: k,
+                    upper: false,
+                },
+                k,
+                1.0,
+                false,
+            );
             let mut c6 = nalgebra::Matrix6::<f64>::zeros();
-            gemm_nt(c6.as_mut_slice(), 6, 6, 6, View { data: gp, ld: 6, upper: false }, gv, k, 1.0, false);
+            gemm_nt(
+                c6.as_mut_slice(),
+                6,
+                6,
+                6,
+                View {
+                    data: gp,
+                    ld: 6,
+                    upper: false,
+                },
+                gv,
+                k,
+                1.0,
+                false,
+            );
             for &i in group.markers.iter().filter(visible) {
                 let e = marker_selector(&self.data.marker_world[i]);
                 ws.s3[i] = e * c6 * e.transpose() + Matrix3::identity() * sigma2;
@@ -407,15 +440,40 @@ impl Filter {
         for e0 in (0..p).step_by(8) {
             let e1 = (e0 + 8).min(p);
             let (done, block) = ws.G.as_mut_slice().split_at_mut(e0 * p);
-            let lm = View { data: &ws.M.as_slice()[e0..], ld: p, upper: false };
-            let g = View { data: done, ld: p, upper: false };
-            gemm_nt(&mut block[..(e1 - e0) * p], p, p, e1 - e0, g, lm, e0, -1.0, false);
+            let lm = View {
+                data: &ws.M.as_slice()[e0..],
+                ld: p,
+                upper: false,
+            };
+            let g = View {
+                data: done,
+                ld: p,
+                upper: false,
+            };
+            gemm_nt(
+                &mut block[..(e1 - e0) * p],
+                p,
+                p,
+                e1 - e0,
+                g,
+                lm,
+                e0,
+                -1.0,
+                false,
+            );
             for e in e0..e1 {
                 for f in e0..e {
                     ws.u2[f - e0] = -ws.M[(e, f)];
                 }
                 let (left, right) = block.split_at_mut((e - e0) * p);
-                axpy_columns_of(&mut right[..p], &ws.u2.as_slice()[..e - e0], left, p, 0, 0..p);
+                axpy_columns_of(
+                    &mut right[..p],
+                    &ws.u2.as_slice()[..e - e0],
+                    left,
+                    p,
+                    0,
+                    0..p,
+                );
                 let d = 1.0 / ws.M[(e, e)];
                 right[..p].iter_mut().for_each(|v| *v *= d);
             }
@@ -507,10 +565,13 @@ impl Filter {
     }
 }
 
-
 /// `P[:, o..o+D] ← P[:, o..o+D]·Jᵀ` in place, eight rows at a time (each output row needs only the
 /// same row of the block).
-fn right_multiply_columns<const D: usize>(P: &mut nalgebra::DMatrix<f64>, o: usize, jr: &crate::lie::Mat6) {
+fn right_multiply_columns<const D: usize>(
+    P: &mut nalgebra::DMatrix<f64>,
+    o: usize,
+    jr: &crate::lie::Mat6,
+) {
     let n = P.nrows();
     let block = &mut P.as_mut_slice()[o * n..(o + D) * n];
     let mut i = 0;
@@ -540,7 +601,9 @@ type Vec6x6 = [[f64; 6]; 6];
 /// `E = [I, −[p]×]` (3×6): maps a link's `[Tc − Tφ × c; Tφ]` column to the marker at `p`.
 fn marker_selector(p: &Vector3<f64>) -> nalgebra::Matrix3x6<f64> {
     let mut e = nalgebra::Matrix3x6::zeros();
-    e.fixed_view_mut::<3, 3>(0, 0).copy_from(&Matrix3::identity());
-    e.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-crate::lie::so3::hat(p)));
+    e.fixed_view_mut::<3, 3>(0, 0)
+        .copy_from(&Matrix3::identity());
+    e.fixed_view_mut::<3, 3>(0, 3)
+        .copy_from(&(-crate::lie::so3::hat(p)));
     e
 }

@@ -281,7 +281,8 @@ impl Filter {
             yg: DVector::zeros(rows),
             marker_groups: (0..model.links.len())
                 .filter_map(|l| {
-                    let markers: Vec<usize> = (0..m).filter(|&i| model.markers[i].link == l).collect();
+                    let markers: Vec<usize> =
+                        (0..m).filter(|&i| model.markers[i].link == l).collect();
                     (!markers.is_empty()).then(|| {
                         let mut dofs: Vec<(usize, usize)> = model.link_path[l]
                             .iter()
@@ -329,7 +330,11 @@ impl Filter {
                 })
                 .collect(),
         };
-        ws.group_g = ws.marker_groups.iter().map(|g| vec![0.0; 6 * g.cols.len()]).collect();
+        ws.group_g = ws
+            .marker_groups
+            .iter()
+            .map(|g| vec![0.0; 6 * g.cols.len()])
+            .collect();
         let mut P = DMatrix::zeros(n, n);
         for i in 0..p {
             P[(i, i)] = config.initial_position_std.powi(2);
