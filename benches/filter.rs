@@ -4,9 +4,11 @@
 
 use std::sync::Arc;
 
+#[path = "../examples/support/mod.rs"]
+mod support;
+
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use lgekf::filter::{Filter, FilterConfig};
-use lgekf::kinematics::{forward_kinematics, marker_positions, Data};
 use lgekf::model::{Model, SensorLayout, UrdfOptions};
 
 /// A chain of `dof` degrees of freedom: spherical joints (plus one revolute for the remainder),
@@ -88,19 +90,7 @@ fn human48() -> Model {
 
 /// A filter at a steady state with a marker frame and an IMU sample to feed it.
 fn setup(model: &Arc<Model>) -> (Filter, Vec<f64>, Vec<f64>, Vec<f64>) {
-    let mut data = Data::new(model);
-    let q = model.zero_configuration();
-    forward_kinematics(model, &mut data, &q);
-    marker_positions(model, &mut data);
-    let z: Vec<f64> = data
-        .marker_world
-        .iter()
-        .flat_map(|p| [p.x + 0.001, p.y, p.z])
-        .collect();
-    let gyro = vec![0.0; 3 * model.imus.len()];
-    let accel: Vec<f64> = (0..model.imus.len())
-        .flat_map(|_| [0.0, 0.0, 9.81])
-        .collect();
+    let (z, gyro, accel) = support::steady_frame(model);
     let mut f = Filter::new(model.clone(), FilterConfig::default()).unwrap();
     for _ in 0..20 {
         f.predict(0.01).unwrap();

@@ -2,10 +2,11 @@
 //! `valgrind --tool=callgrind target/release/examples/frame_loop 200 [model.bioMod]` (default: the
 //! 54-dof robotology human with one marker per link and its 17 IMUs).
 
+mod support;
+
 use std::sync::Arc;
 
 use lgekf::filter::{Filter, FilterConfig};
-use lgekf::kinematics::{forward_kinematics, marker_positions, Data};
 use lgekf::model::{Model, SensorLayout, UrdfOptions};
 
 fn main() {
@@ -49,18 +50,7 @@ fn main() {
 }
 
 fn run(model: Arc<Model>, frames: usize) {
-    let mut data = Data::new(&model);
-    forward_kinematics(&model, &mut data, &model.zero_configuration());
-    marker_positions(&model, &mut data);
-    let z: Vec<f64> = data
-        .marker_world
-        .iter()
-        .flat_map(|p| [p.x + 0.001, p.y, p.z])
-        .collect();
-    let gyro = vec![0.0; 3 * model.imus.len()];
-    let accel: Vec<f64> = (0..model.imus.len())
-        .flat_map(|_| [0.0, 0.0, 9.81])
-        .collect();
+    let (z, gyro, accel) = support::steady_frame(&model);
     let mut f = Filter::new(model.clone(), FilterConfig::default()).unwrap();
     let mut t = [0.0f64; 3];
     for _ in 0..frames {

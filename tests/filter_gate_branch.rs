@@ -4,11 +4,12 @@
 //! 72 mm by frame 150). The gate now lifts itself for a branch whose visible markers it would
 //! all reject.
 
-use std::sync::Arc;
+mod common;
+
+use common::cmu_sequence;
 
 use lgekf::analysis::marker_mae_mm;
 use lgekf::filter::{Filter, FilterConfig};
-use lgekf::io::{cmu_marker_layout, read_amc, read_asf};
 use lgekf::kinematics::{forward_kinematics, marker_positions, Data};
 
 const DIR: &str = concat!(
@@ -19,14 +20,7 @@ const DIR: &str = concat!(
 /// Worst and mean per-frame marker MAE (mm) over 10_03 at 120 Hz, noise-free, default config
 /// with the given gate.
 fn run(gate_chi2: f64) -> (f64, f64) {
-    let skel = read_asf(format!("{DIR}/10.asf")).unwrap();
-    let motion = read_amc(format!("{DIR}/10_03.amc"), &skel).unwrap();
-    let lie = Arc::new(
-        skel.lie_model()
-            .unwrap()
-            .with_layout(&cmu_marker_layout(&skel).unwrap())
-            .unwrap(),
-    );
+    let (motion, lie) = cmu_sequence(&format!("{DIR}/10.asf"), &format!("{DIR}/10_03.amc"));
     let mut data = Data::new(&lie);
     let mut f = Filter::new(
         lie.clone(),

@@ -3,11 +3,12 @@
 //! 0.1 mm). A residual far above the marker noise now triggers a joint-by-joint rebuild from a few
 //! starting rotations per joint before the global refinement.
 
-use std::sync::Arc;
+mod common;
+
+use common::cmu_sequence;
 use std::time::Instant;
 
 use lgekf::filter::{Filter, FilterConfig};
-use lgekf::io::{cmu_marker_layout, read_amc, read_asf};
 use lgekf::kinematics::{forward_kinematics, marker_positions, Data};
 
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/cmu_asf_amc");
@@ -31,14 +32,7 @@ fn first_frame_initialisation_finds_real_cmu_poses() {
     ];
     let (mut total, mut fits, mut worst_ms) = (0, 0, 0.0f64);
     for (asf, amc) in sets {
-        let skel = read_asf(format!("{DATA}/{asf}")).unwrap();
-        let motion = read_amc(format!("{DATA}/{amc}"), &skel).unwrap();
-        let lie = Arc::new(
-            skel.lie_model()
-                .unwrap()
-                .with_layout(&cmu_marker_layout(&skel).unwrap())
-                .unwrap(),
-        );
+        let (motion, lie) = cmu_sequence(&format!("{DATA}/{asf}"), &format!("{DATA}/{amc}"));
         let mut data = Data::new(&lie);
         let mut bad = 0;
         for k in (0..motion.frames).step_by(40) {

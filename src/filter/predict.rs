@@ -31,25 +31,12 @@ impl Filter {
             self.ws.ad[j] = adj_exp_neg(kind, &tau[..d]);
             self.ws.jr[j] = rjac(kind, &tau[..d]);
         }
-        // P⁻ = F·P·Fᵀ: M = P·Fᵀ by block column operations, then (M·... ) again on Mᵀ = F·P,
-        // since F·P·Fᵀ = (F·P)·Fᵀ = Mᵀ·Fᵀ.
-        apply_f_columns(
-            &model,
-            &self.ws.ad,
-            &self.ws.jr,
-            dt,
-            &self.P,
-            &mut self.ws.nn,
-        );
+        // P⁻ = F·P·Fᵀ: M = P·Fᵀ by block column operations, then the same on Mᵀ = F·P (P is
+        // symmetric), since F·P·Fᵀ = (F·P)·Fᵀ = Mᵀ·Fᵀ.
+        let (ad, jr) = (&self.ws.ad, &self.ws.jr);
+        apply_f_columns(&model, ad, jr, dt, &self.P, &mut self.ws.nn);
         super::linalg::transpose_into(&self.ws.nn, &mut self.P);
-        apply_f_columns(
-            &model,
-            &self.ws.ad,
-            &self.ws.jr,
-            dt,
-            &self.P,
-            &mut self.ws.nn,
-        );
+        apply_f_columns(&model, ad, jr, dt, &self.P, &mut self.ws.nn);
         std::mem::swap(&mut self.P, &mut self.ws.nn);
         self.add_process_noise(dt);
         super::linalg::symmetrize(&mut self.P, 3 * p);

@@ -157,3 +157,14 @@ pub fn human48_with_markers(offsets: &[[f64; 3]]) -> Model {
         SensorLayout::from_json_str(&format!(r#"{{"markers": [{}]}}"#, markers.join(","))).unwrap();
     model.with_layout(&layout).unwrap()
 }
+
+/// A CMU ASF skeleton driven by its AMC motion, as the Lie model with the CMU 41-marker set.
+pub fn cmu_sequence(asf: &str, amc: &str) -> (lgekf::io::AmcMotion, Arc<Model>) {
+    let skel = lgekf::io::read_asf(asf).unwrap();
+    let motion = lgekf::io::read_amc(amc, &skel).unwrap();
+    let layout = lgekf::io::cmu_marker_layout(&skel).unwrap();
+    (
+        motion,
+        Arc::new(skel.lie_model().unwrap().with_layout(&layout).unwrap()),
+    )
+}
