@@ -16,14 +16,19 @@ pub struct View<'a> {
 }
 
 impl<'a> View<'a> {
-    /// The block of `m` starting at `(row, col)`.
-    pub fn of(m: &'a nalgebra::DMatrix<f64>, row: usize, col: usize) -> View<'a> {
-        let ld = m.nrows();
+    /// A general (not triangular) view of column-major `data` with leading dimension `ld`.
+    pub fn new(data: &'a [f64], ld: usize) -> View<'a> {
         View {
-            data: &m.as_slice()[col * ld + row..],
+            data,
             ld,
             upper: false,
         }
+    }
+
+    /// The block of `m` starting at `(row, col)`.
+    pub fn of(m: &'a nalgebra::DMatrix<f64>, row: usize, col: usize) -> View<'a> {
+        let ld = m.nrows();
+        View::new(&m.as_slice()[col * ld + row..], ld)
     }
 
     /// [`View::of`] for an upper triangular block.

@@ -117,16 +117,8 @@ impl Filter {
             pc[c..].copy_from_slice(&ps[c * n + c..(c + 1) * n]);
         }
         zero(&mut ws.U);
-        let pv = View {
-            data: &ws.pcols,
-            ld: n,
-            upper: false,
-        };
-        let hv = View {
-            data: &ws.hi,
-            ld: 6,
-            upper: false,
-        };
+        let pv = View::new(&ws.pcols, n);
+        let hv = View::new(&ws.hi, 6);
         gemm_nt(ws.U.as_mut_slice(), n, n, 6, pv, hv, k, 1.0, false);
         let mut S = Matrix6::<f64>::zeros();
         let mut y = Vector6::<f64>::zeros();

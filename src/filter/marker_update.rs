@@ -179,39 +179,17 @@ impl Filter {
                     pcc[s * k + t] = pc[ct];
                 }
             }
-            let gv = View {
-                data: g,
-                ld: 6,
-                upper: false,
-            };
+            let gv = View::new(g, 6);
             let gp = &mut ws.hm[..6 * k];
             gp.fill(0.0);
-            gemm_nt(
-                gp,
-                6,
-                6,
-                k,
-                gv,
-                View {
-                    data: pcc,
-                    ld: k,
-                    upper: false,
-                },
-                k,
-                1.0,
-                false,
-            );
+            gemm_nt(gp, 6, 6, k, gv, View::new(pcc, k), k, 1.0, false);
             let mut c6 = nalgebra::Matrix6::<f64>::zeros();
             gemm_nt(
                 c6.as_mut_slice(),
                 6,
                 6,
                 6,
-                View {
-                    data: gp,
-                    ld: 6,
-                    upper: false,
-                },
+                View::new(gp, 6),
                 gv,
                 k,
                 1.0,
@@ -440,16 +418,8 @@ impl Filter {
         for e0 in (0..p).step_by(8) {
             let e1 = (e0 + 8).min(p);
             let (done, block) = ws.G.as_mut_slice().split_at_mut(e0 * p);
-            let lm = View {
-                data: &ws.M.as_slice()[e0..],
-                ld: p,
-                upper: false,
-            };
-            let g = View {
-                data: done,
-                ld: p,
-                upper: false,
-            };
+            let lm = View::new(&ws.M.as_slice()[e0..], p);
+            let g = View::new(done, p);
             gemm_nt(
                 &mut block[..(e1 - e0) * p],
                 p,
