@@ -5,8 +5,8 @@ use nalgebra::{Matrix6, Vector6};
 
 use super::gemm::{gemm_nt, View};
 use super::linalg::{
-    axpy, cholesky_in_place, col, col_mut, copy, mirror_lower, solve_lower_in_place, symmetrize,
-    zero,
+    axpy, cholesky_in_place, col, col_mut, copy, fmadd, mirror_lower, solve_lower_in_place,
+    symmetrize, zero,
 };
 use super::{Filter, FilterError};
 use crate::kinematics::{forward_kinematics, forward_velocities, imu_jacobians, imu_predictions};
@@ -95,16 +95,11 @@ impl Filter {
         let ws = &mut self.ws;
         let H = &self.data.imu_jac;
         let cols = &ws.imu_cols[i];
-        // H_i's six rows over its path columns, step-major (hi[6t + e] = H[6i + e, cols[t]]) for the
-        // product kernel, and the same rows row-major (ht[e·n + t]) for the dot products below.
+        // H_i's six rows over its path columns, step-major (hi[6t + e] = H[6i + e, cols[t]]).
         let k = cols.len();
         let (hs, hr) = (H.as_slice(), H.nrows());
         for (t, &c) in cols.iter().enumerate() {
-            for e in 0..6 {
-                let v = hs[c * hr + 6 * i + e];
-                ws.hi[6 * t + e] = v;
-                ws.ht[e * n + t] = v;
-            }
+            ws.hi[6 * t..6 * t + 6].copy_from_slice(&hs[c * hr + 6 * i..c * hr + 6 * i + 6]);
         }
         // Columns cols of P gathered from its lower triangle (column c is row c left of the
         // diagonal, then column c), then P·Hᵀ = P[:, cols]·H_iᵀ with the product kernel.
@@ -120,21 +115,33 @@ impl Filter {
         let pv = View::new(&ws.pcols, n);
         let hv = View::new(&ws.hi, 6);
         gemm_nt(ws.U.as_mut_slice(), n, n, 6, pv, hv, k, 1.0, false);
+        // S = H_i·(P·Hᵀ)[cols, :] + R and H_i·ν[cols] as sums of outer products over the path
+        // columns (36 independent accumulators rather than 36 serial dot products).
         let mut S = Matrix6::<f64>::zeros();
+        let mut hnu = Vector6::<f64>::zeros();
+        let us = ws.U.as_slice();
+        for (t, &c) in cols.iter().enumerate() {
+            let h = &ws.hi[6 * t..6 * t + 6];
+            for f in 0..6 {
+                let u = us[f * n + c];
+                for e in 0..6 {
+                    S[(e, f)] = fmadd(h[e], u, S[(e, f)]);
+                }
+            }
+            let v = ws.nu[c];
+            for e in 0..6 {
+                hnu[e] = fmadd(h[e], v, hnu[e]);
+            }
+        }
         let mut y = Vector6::<f64>::zeros();
         for e in 0..6 {
-            let he = &ws.ht[e * n..e * n + k];
-            for f in 0..6 {
-                let uf = col(&ws.U, f);
-                S[(e, f)] = he.iter().zip(cols).map(|(h, &c)| h * uf[c]).sum::<f64>();
-            }
             let (meas, pred, var) = if e < 3 {
                 (gi[e], self.data.gyro[i][e], sg)
             } else {
                 (ai[e - 3], self.data.accel[i][e - 3], sa)
             };
             S[(e, e)] += var;
-            y[e] = meas - pred - he.iter().zip(cols).map(|(h, &c)| h * ws.nu[c]).sum::<f64>();
+            y[e] = meas - pred - hnu[e];
         }
         let Some(chol) = S.cholesky() else {
             return Err(FilterError::NotPositiveDefinite);

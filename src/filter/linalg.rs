@@ -2,33 +2,63 @@
 
 use nalgebra::DMatrix;
 
+use super::gemm::{gemm_nt, View};
+
 /// Cholesky factor `A = L·Lᵀ` of the leading `n×n` block, written into its lower triangle
 /// (the strict upper triangle is zeroed). Reads only the lower triangle. Returns `false` when `A`
-/// is not positive definite. Left-looking by columns: `L[j.., j] = (A[j.., j] − Σ_k L[j, k]·L[j.., k]) / L[j, j]`.
+/// is not positive definite. Blocked right-looking: each panel of [`CHOLESKY_BLOCK`] columns is
+/// factored left-looking inside the panel, then the trailing block takes `−L₂₁·L₂₁ᵀ` through the
+/// product kernel.
 pub fn cholesky_in_place(a: &mut DMatrix<f64>, n: usize) -> bool {
     let r = a.nrows();
     let s = a.as_mut_slice();
-    for j in 0..n {
-        let (left, right) = s.split_at_mut(j * r);
-        let (coef, y) = right[..r].split_at_mut(j);
-        // The strict upper part of column j holds −L[j, 0..j] while column j is formed.
-        for (k, c) in coef.iter_mut().enumerate() {
-            *c = -left[k * r + j];
+    let mut j0 = 0;
+    while j0 < n {
+        let j1 = (j0 + CHOLESKY_BLOCK).min(n);
+        for j in j0..j1 {
+            let (left, right) = s.split_at_mut(j * r);
+            let (above, y) = right[..r].split_at_mut(j);
+            // The strict upper part of column j holds −L[j, j0..j] while column j is formed.
+            let coef = &mut above[j0..];
+            for (k, c) in coef.iter_mut().enumerate() {
+                *c = -left[(j0 + k) * r + j];
+            }
+            let y = &mut y[..n - j];
+            axpy_columns_of(y, coef, left, r, j0, j..n);
+            let d = y[0];
+            if !(d > 0.0) || !d.is_finite() {
+                return false;
+            }
+            let d = d.sqrt();
+            y[0] = d;
+            let inv = 1.0 / d;
+            y[1..].iter_mut().for_each(|v| *v *= inv);
         }
-        let y = &mut y[..n - j];
-        axpy_columns_of(y, coef, left, r, 0, j..n);
-        let d = y[0];
-        if !(d > 0.0) || !d.is_finite() {
-            return false;
+        if j1 < n {
+            let (head, tail) = s.split_at_mut(j1 * r);
+            let l21 = View::new(&head[j0 * r + j1..], r);
+            gemm_nt(
+                &mut tail[j1..],
+                r,
+                n - j1,
+                n - j1,
+                l21,
+                l21,
+                j1 - j0,
+                -1.0,
+                true,
+            );
         }
-        let d = d.sqrt();
-        y[0] = d;
-        let inv = 1.0 / d;
-        y[1..].iter_mut().for_each(|v| *v *= inv);
-        coef.fill(0.0);
+        j0 = j1;
+    }
+    for (j, column) in s.chunks_exact_mut(r).take(n).enumerate() {
+        column[..j].fill(0.0);
     }
     true
 }
+
+/// Panel width of [`cholesky_in_place`].
+const CHOLESKY_BLOCK: usize = 8;
 
 /// Solves `L·X = B` in place for the leading `n×cols` block of `b`, `L` lower triangular `n×n`.
 pub fn solve_lower_in_place(l: &DMatrix<f64>, b: &mut DMatrix<f64>, n: usize, cols: usize) {
@@ -206,5 +236,39 @@ pub fn axpy_columns_of(
     while k < a.len() {
         axpy(y, a[k], c(k));
         k += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn blocked_cholesky_matches_nalgebra_on_every_panel_shape() {
+        let mut seed = 11u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64) / ((1u64 << 53) as f64) - 0.5
+        };
+        for n in [1, 2, 7, 8, 9, 16, 17, 34, 41] {
+            let b = DMatrix::from_fn(n, n, |_, _| next());
+            let spd = &b * b.transpose() + DMatrix::identity(n, n) * 0.1;
+            // Leading block of a larger buffer, with junk in the upper triangle.
+            let mut a = DMatrix::from_fn(n + 3, n + 1, |_, _| next());
+            for j in 0..n {
+                for i in j..n {
+                    a[(i, j)] = spd[(i, j)];
+                }
+            }
+            assert!(cholesky_in_place(&mut a, n));
+            let want = spd.clone().cholesky().unwrap().l();
+            let got = a.view((0, 0), (n, n));
+            assert!((got - &want).amax() < 1e-12, "n = {n}");
+            let mut bad = spd.clone();
+            bad[(n - 1, n - 1)] = -1.0;
+            assert!(!cholesky_in_place(&mut bad, n), "n = {n}");
+        }
     }
 }

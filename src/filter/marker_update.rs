@@ -122,17 +122,26 @@ impl Filter {
     }
 
     /// `G_ℓ = [Tc − Tφ × c_j; Tφ]` (6×k, one column per path column) of every marker link, so
-    /// that marker `i` on link `ℓ` has `H_i = [I, −[p_i]×]·G_ℓ`. With `relinearised`, each joint
-    /// block is right-multiplied by `ws.jr` (`H̃ = H·J_r(δ)` of the iterated update). Valid after
-    /// forward kinematics.
+    /// that marker `i` on link `ℓ` has `H_i = [I, −[p_i]×]·G_ℓ`; the columns are the joints'
+    /// spatial twists (`ws.twists`), shared by every link below. With `relinearised`, each joint
+    /// block of `G_ℓ` is right-multiplied by `ws.jr` (`H̃ = H·J_r(δ)` of the iterated update).
+    /// Valid after forward kinematics.
     fn link_jacobians(&mut self, relinearised: bool) {
         let model = &self.model;
         let ws = &mut self.ws;
-        for (group, g) in ws.marker_groups.iter().zip(ws.group_g.iter_mut()) {
-            for (t, &(j, k)) in group.dofs.iter().enumerate() {
+        for j in model.moving_joints() {
+            let joint = &model.joints[j];
+            let c = self.data.world_p_link[joint.child];
+            for k in 0..joint.dof() {
                 let (tc, tphi) = joint_motion_axes(model, &self.data, j, k);
-                let a = tc - tphi.cross(&self.data.world_p_link[model.joints[j].child]);
-                g[6 * t..6 * t + 6].copy_from_slice(&[a.x, a.y, a.z, tphi.x, tphi.y, tphi.z]);
+                let a = tc - tphi.cross(&c);
+                let col = 6 * (joint.offset + k);
+                ws.twists[col..col + 6].copy_from_slice(&[a.x, a.y, a.z, tphi.x, tphi.y, tphi.z]);
+            }
+        }
+        for (group, g) in ws.marker_groups.iter().zip(ws.group_g.iter_mut()) {
+            for (t, &c) in group.cols.iter().enumerate() {
+                g[6 * t..6 * t + 6].copy_from_slice(&ws.twists[6 * c..6 * c + 6]);
             }
             if relinearised {
                 let mut t = 0;
@@ -158,44 +167,67 @@ impl Filter {
         }
     }
 
-    /// `S_i = H_i·P_θθ·H_iᵀ + σ²I` of every marker seen in `z`: per link `C = G·P[cols, cols]·Gᵀ`
-    /// (6×6), then `S_i = E_i·C·E_iᵀ` with `E_i = [I, −[p_i]×]`. Needs [`Self::link_jacobians`].
+    /// `S_i = H_i·P_θθ·H_iᵀ + σ²I` of every marker seen in `z`: `C_ℓ = G_ℓ·P[path, path]·G_ℓᵀ`
+    /// (6×6) down the tree, `C_ℓ = C_parent + Z + Zᵀ − W` with the own joint's twists `T_o`,
+    /// `Z = T_o·P[o, path]·G_ℓᵀ` and `W = T_o·P[o, o]·T_oᵀ`, then `S_i = E_i·C_ℓ·E_iᵀ` with
+    /// `E_i = [I, −[p_i]×]`. Needs [`Self::link_jacobians`] and a symmetric P.
     fn marker_innovation_covs(&mut self, z: &[f64]) {
+        let model = &self.model;
         let sigma2 = self.config.marker_std.powi(2);
+        let n = 3 * model.dof;
         let ws = &mut self.ws;
-        for (group, g) in ws.marker_groups.iter().zip(&ws.group_g) {
-            let visible = |i: &&usize| z[3 * **i..3 * **i + 3].iter().all(|v| !v.is_nan());
-            if !group.markers.iter().any(|i| visible(&i)) {
+        let (ps, tw) = (self.P.as_slice(), &ws.twists);
+        for &l in &ws.link_order {
+            let Some(j) = model.links[l].parent_joint else {
+                ws.link_c[l] = nalgebra::Matrix6::zeros();
                 continue;
-            }
-            let cols = &group.cols;
-            let k = cols.len();
-            // P_cc (k×k), then GP = G·P_cc (6×k) and C = GP·Gᵀ with the product kernel (P_cc is
-            // symmetric, so it serves as its own transpose; G is stored 6×k column-major).
-            let pcc = &mut ws.pcc[..k * k];
-            for (s, &cs) in cols.iter().enumerate() {
-                let pc = col(&self.P, cs);
-                for (t, &ct) in cols.iter().enumerate() {
-                    pcc[s * k + t] = pc[ct];
+            };
+            let joint = &model.joints[j];
+            let mut c = ws.link_c[joint.parent];
+            let (o, d) = (joint.offset, joint.dof());
+            if d > 0 {
+                // y[r] = P[o + r, path]·G_ℓᵀ and t[r] = P[o + r, o..o+d]·T_oᵀ (6 each).
+                let mut y = [[0.0f64; 6]; 6];
+                for &col in &ws.link_cols[l] {
+                    let pc = &ps[col * n + o..col * n + o + d];
+                    let g = &tw[6 * col..6 * col + 6];
+                    for (yr, &v) in y.iter_mut().zip(pc) {
+                        for e in 0..6 {
+                            yr[e] = fmadd(v, g[e], yr[e]);
+                        }
+                    }
                 }
+                let mut t = [[0.0f64; 6]; 6];
+                for s_ in 0..d {
+                    let pc = &ps[(o + s_) * n + o..(o + s_) * n + o + d];
+                    let g = &tw[6 * (o + s_)..6 * (o + s_) + 6];
+                    for (tr, &v) in t.iter_mut().zip(pc) {
+                        for e in 0..6 {
+                            tr[e] = fmadd(v, g[e], tr[e]);
+                        }
+                    }
+                }
+                let mut zw = nalgebra::Matrix6::<f64>::zeros();
+                let mut w = nalgebra::Matrix6::<f64>::zeros();
+                for r in 0..d {
+                    let g = &tw[6 * (o + r)..6 * (o + r) + 6];
+                    for f in 0..6 {
+                        for e in 0..6 {
+                            zw[(e, f)] = fmadd(g[e], y[r][f], zw[(e, f)]);
+                            w[(e, f)] = fmadd(g[e], t[r][f], w[(e, f)]);
+                        }
+                    }
+                }
+                c += zw + zw.transpose() - w;
             }
-            let gv = View::new(g, 6);
-            let gp = &mut ws.hm[..6 * k];
-            gp.fill(0.0);
-            gemm_nt(gp, 6, 6, k, gv, View::new(pcc, k), k, 1.0, false);
-            let mut c6 = nalgebra::Matrix6::<f64>::zeros();
-            gemm_nt(
-                c6.as_mut_slice(),
-                6,
-                6,
-                6,
-                View::new(gp, 6),
-                gv,
-                k,
-                1.0,
-                false,
-            );
-            for &i in group.markers.iter().filter(visible) {
+            ws.link_c[l] = c;
+        }
+        for group in &ws.marker_groups {
+            let c6 = ws.link_c[group.link];
+            for &i in &group.markers {
+                if z[3 * i..3 * i + 3].iter().any(|v| v.is_nan()) {
+                    continue;
+                }
                 let e = marker_selector(&self.data.marker_world[i]);
                 ws.s3[i] = e * c6 * e.transpose() + Matrix3::identity() * sigma2;
             }
@@ -461,16 +493,16 @@ impl Filter {
         ws.nu.as_mut_slice().fill(0.0);
         axpy_columns(ws.nu.as_mut_slice(), ws.b.as_slice(), &self.P, 0..3 * p);
         if commit {
-            // BG = P[:,θ]·Γ (n×p); P⁺ = P − BG·P[:,θ]ᵀ, lower triangle then mirrored.
+            // BG = P[:,θ]·Γ (n×p); P⁺ = P − BG·P[:,θ]ᵀ in place on the lower triangle (reading a
+            // copy of P[:,θ], whose lower part is overwritten), then mirrored.
             let n = 3 * p;
             let (pt, gamma) = (View::of(&self.P, 0, 0), View::of(&ws.AL, 0, 0));
             zero(&mut ws.BG);
             gemm_nt(ws.BG.as_mut_slice(), n, n, p, pt, gamma, p, 1.0, false);
-            copy(&mut ws.nn, &self.P);
-            let bg = View::of(&ws.BG, 0, 0);
-            gemm_nt(ws.nn.as_mut_slice(), n, n, n, bg, pt, p, -1.0, true);
-            mirror_lower(&mut ws.nn, n);
-            std::mem::swap(&mut self.P, &mut ws.nn);
+            ws.nn.as_mut_slice()[..n * p].copy_from_slice(&self.P.as_slice()[..n * p]);
+            let (bg, pt) = (View::of(&ws.BG, 0, 0), View::of(&ws.nn, 0, 0));
+            gemm_nt(self.P.as_mut_slice(), n, n, n, bg, pt, p, -1.0, true);
+            mirror_lower(&mut self.P, n);
         }
         Ok(())
     }
@@ -512,17 +544,12 @@ impl Filter {
         let ps = self.P.as_mut_slice();
         for column in ps.chunks_exact_mut(n).take(p) {
             for (j, joint) in model.joints.iter().enumerate() {
-                let (o, d) = (joint.offset, joint.dof());
-                if d <= 1 {
-                    continue;
+                let o = joint.offset;
+                match joint.dof() {
+                    3 => left_multiply_segment::<3>(&mut column[o..o + 3], &self.ws.jr[j]),
+                    6 => left_multiply_segment::<6>(&mut column[o..o + 6], &self.ws.jr[j]),
+                    _ => {}
                 }
-                let jr = &self.ws.jr[j];
-                let seg = &mut column[o..o + d];
-                let mut tmp = [0.0f64; 6];
-                for (r, t) in tmp.iter_mut().enumerate().take(d) {
-                    *t = (0..d).fold(0.0, |acc, k| acc + jr[(r, k)] * seg[k]);
-                }
-                seg.copy_from_slice(&tmp[..d]);
             }
         }
         let (theta_cols, rest) = ps.split_at_mut(p * n);
@@ -545,23 +572,47 @@ fn right_multiply_columns<const D: usize>(
     let n = P.nrows();
     let block = &mut P.as_mut_slice()[o * n..(o + D) * n];
     let mut i = 0;
+    while i + 8 <= n {
+        right_multiply_rows::<D, 8>(block, n, i, jr);
+        i += 8;
+    }
     while i < n {
-        let h = (n - i).min(8);
-        let mut x = [[0.0f64; 8]; D];
-        for (k, xk) in x.iter_mut().enumerate() {
-            xk[..h].copy_from_slice(&block[k * n + i..k * n + i + h]);
-        }
-        for r in 0..D {
-            let mut out = [0.0f64; 8];
-            for (k, xk) in x.iter().enumerate() {
-                let w = jr[(r, k)];
-                for e in 0..8 {
-                    out[e] = fmadd(w, xk[e], out[e]);
-                }
+        right_multiply_rows::<D, 1>(block, n, i, jr);
+        i += 1;
+    }
+}
+
+/// Rows `i..i+H` of [`right_multiply_columns`] (fixed sizes, so the copies stay in registers).
+#[inline(always)]
+fn right_multiply_rows<const D: usize, const H: usize>(
+    block: &mut [f64],
+    n: usize,
+    i: usize,
+    jr: &crate::lie::Mat6,
+) {
+    let mut x = [[0.0f64; H]; D];
+    for (k, xk) in x.iter_mut().enumerate() {
+        xk.copy_from_slice(&block[k * n + i..k * n + i + H]);
+    }
+    for r in 0..D {
+        let mut out = [0.0f64; H];
+        for (k, xk) in x.iter().enumerate() {
+            let w = jr[(r, k)];
+            for e in 0..H {
+                out[e] = fmadd(w, xk[e], out[e]);
             }
-            block[r * n + i..r * n + i + h].copy_from_slice(&out[..h]);
         }
-        i += h;
+        block[r * n + i..r * n + i + H].copy_from_slice(&out);
+    }
+}
+
+/// `seg ← J·seg` for one joint's `D` entries of a column.
+#[inline(always)]
+fn left_multiply_segment<const D: usize>(seg: &mut [f64], jr: &crate::lie::Mat6) {
+    let mut x = [0.0f64; D];
+    x.copy_from_slice(&seg[..D]);
+    for (r, v) in seg[..D].iter_mut().enumerate() {
+        *v = (0..D).fold(0.0, |acc, k| fmadd(jr[(r, k)], x[k], acc));
     }
 }
 

@@ -138,8 +138,6 @@ struct Workspace {
     U: DMatrix<f64>,
     /// IMU update: one IMU's six Jacobian rows over its path columns, step-major (`6t + e`).
     hi: Vec<f64>,
-    /// IMU update: the same rows, row-major (`e·n + t`).
-    ht: Vec<f64>,
     /// IMU update: the path columns of P (n each), gathered from its lower triangle.
     pcols: Vec<f64>,
     /// Per IMU: state columns (θ, ω and α) of the joints on its path.
@@ -152,8 +150,15 @@ struct Workspace {
     marker_groups: Vec<MarkerGroup>,
     /// Per marker group: its link Jacobian `G_ℓ` (6 × k, column-major).
     group_g: Vec<Vec<f64>>,
-    /// `k×k` scratch over one link's path columns (`P[cols, cols]`, then `Σ H_iᵀH_i`).
-    pcc: Vec<f64>,
+    /// Spatial twist `[Tc − Tφ × c; Tφ]` of every state column at the current linearisation
+    /// (6 per θ column); `G_ℓ` is its columns on the path to `ℓ`.
+    twists: Vec<f64>,
+    /// Links ordered parents first.
+    link_order: Vec<usize>,
+    /// Per link: θ columns of the joints on its path, ascending.
+    link_cols: Vec<Vec<usize>>,
+    /// Per link: `G_ℓ·P[path, path]·G_ℓᵀ` (6×6) of the current frame.
+    link_c: Vec<nalgebra::Matrix6<f64>>,
     /// Per marker: innovation covariance `S_i` of the current frame.
     s3: Vec<nalgebra::Matrix3<f64>>,
 }
@@ -176,6 +181,8 @@ fn marker_cols_of(model: &Model, link: usize) -> Vec<usize> {
 struct MarkerGroup {
     markers: Vec<usize>,
     cols: Vec<usize>,
+    /// The link.
+    link: usize,
     /// `(joint, dof)` of each path column, in `cols` order.
     dofs: Vec<(usize, usize)>,
 }
@@ -291,13 +298,23 @@ impl Filter {
                         dofs.sort_unstable_by_key(|&(j, k)| model.joints[j].offset + k);
                         MarkerGroup {
                             cols: marker_cols_of(&model, l),
+                            link: l,
                             markers,
                             dofs,
                         }
                     })
                 })
                 .collect(),
-            pcc: vec![0.0; p * p],
+            twists: vec![0.0; 6 * p],
+            link_order: {
+                let mut order: Vec<usize> = (0..model.links.len()).collect();
+                order.sort_by_key(|&l| model.link_path[l].len());
+                order
+            },
+            link_cols: (0..model.links.len())
+                .map(|l| marker_cols_of(&model, l))
+                .collect(),
+            link_c: vec![nalgebra::Matrix6::zeros(); model.links.len()],
             group_g: Vec::new(),
             s3: vec![nalgebra::Matrix3::zeros(); m],
             marker_cols,
@@ -312,7 +329,6 @@ impl Filter {
                 .collect(),
             U: DMatrix::zeros(n, 6),
             hi: vec![0.0; 6 * n],
-            ht: vec![0.0; 6 * n],
             pcols: vec![0.0; n * n],
             imu_cols: model
                 .imus
