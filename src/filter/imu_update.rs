@@ -5,8 +5,8 @@ use nalgebra::{Matrix6, Vector6};
 
 use super::gemm::{gemm_nt, View};
 use super::linalg::{
-    axpy, cholesky_in_place, col, col_mut, copy, fmadd, mirror_lower, solve_lower_in_place,
-    symmetrize, zero,
+    axpy, axpy_columns_of, cholesky_in_place, copy, fmadd, mirror_lower, solve_lower_in_place,
+    symmetrize,
 };
 use super::{Filter, FilterError};
 use crate::kinematics::{forward_kinematics, forward_velocities, imu_jacobians, imu_predictions};
@@ -51,41 +51,49 @@ impl Filter {
         imu_jacobians(&model, &mut self.data, &g);
         let (sg, sa) = (self.config.gyro_std.powi(2), self.config.accel_std.powi(2));
         // Sequential processing, one IMU (6 rows) at a time at the same linearisation point: exact
-        // for independent noises, and each step is a rank-6 update of P that touches only the
-        // IMU's path columns when forming P·Hᵀ.
+        // for independent noises. Each IMU's gain touches only its path columns when forming
+        // P·Hᵀ; the rank-6 downdates of P are applied IMU_BATCH at a time.
         copy(&mut self.ws.nn, &self.P); // restored if a step fails
         self.ws.nu.as_mut_slice().fill(0.0);
         let mut nis = 0.0;
-        let mut used = 0;
+        let (mut used, mut pending) = (0, 0);
         for i in 0..k {
             let (gi, ai) = (&gyro[3 * i..3 * i + 3], &accel[3 * i..3 * i + 3]);
             if gi.iter().chain(ai).any(|v| v.is_nan()) {
                 continue;
             }
             used += 1;
-            match self.imu_step(i, gi, ai, sg, sa) {
+            match self.imu_gain(i, pending, gi, ai, sg, sa) {
                 Ok(v) => nis += v,
                 Err(e) => {
                     std::mem::swap(&mut self.P, &mut self.ws.nn);
                     return Err(e);
                 }
             }
+            pending += 1;
+            if pending == IMU_BATCH {
+                self.downdate_imus(pending);
+                pending = 0;
+            }
         }
         if used == 0 {
             return Ok(0);
         }
+        self.downdate_imus(pending);
         mirror_lower(&mut self.P, n);
         self.apply_correction();
         self.imu_nis = nis;
         Ok(used)
     }
 
-    /// One IMU's rank-6 update: `PHᵀ` over its path columns, `S = H·PHᵀ + R = Ls·Lsᵀ`,
-    /// `U = PHᵀ·Ls⁻ᵀ`, `w = Ls⁻¹·(y − H·ν)`, `ν += U·w`, `P −= U·Uᵀ` on the lower triangle
-    /// (the upper one is stale until the caller mirrors it). Returns `‖w‖²`.
-    fn imu_step(
+    /// One IMU's gain into columns `6·slot..6·slot+6` of `ws.U`, with P = the stored P less the
+    /// `slot` pending downdates `U_s·U_sᵀ` before it: `PHᵀ = P·Hᵀ − Σ_s U_s·(H·U_s)ᵀ` over the
+    /// IMU's path columns, `S = H·PHᵀ + R = Ls·Lsᵀ`, `U = PHᵀ·Ls⁻ᵀ`, `w = Ls⁻¹·(y − H·ν)`,
+    /// `ν += U·w`. Returns `‖w‖²`.
+    fn imu_gain(
         &mut self,
         i: usize,
+        slot: usize,
         gi: &[f64],
         ai: &[f64],
         sg: f64,
@@ -102,7 +110,8 @@ impl Filter {
             ws.hi[6 * t..6 * t + 6].copy_from_slice(&hs[c * hr + 6 * i..c * hr + 6 * i + 6]);
         }
         // Columns cols of P gathered from its lower triangle (column c is row c left of the
-        // diagonal, then column c), then P·Hᵀ = P[:, cols]·H_iᵀ with the product kernel.
+        // diagonal, then column c), then P·Hᵀ = P[:, cols]·H_iᵀ with the product kernel, less
+        // the pending downdates.
         let ps = self.P.as_slice();
         for (t, &c) in cols.iter().enumerate() {
             let pc = &mut ws.pcols[t * n..(t + 1) * n];
@@ -111,26 +120,25 @@ impl Filter {
             }
             pc[c..].copy_from_slice(&ps[c * n + c..(c + 1) * n]);
         }
-        zero(&mut ws.U);
+        let (done, u) = ws.U.as_mut_slice().split_at_mut(6 * slot * n);
+        let u = &mut u[..6 * n];
+        u.fill(0.0);
         let pv = View::new(&ws.pcols, n);
         let hv = View::new(&ws.hi, 6);
-        gemm_nt(ws.U.as_mut_slice(), n, n, 6, pv, hv, k, 1.0, false);
-        // S = H_i·(P·Hᵀ)[cols, :] + R and H_i·ν[cols] as sums of outer products over the path
-        // columns (36 independent accumulators rather than 36 serial dot products).
-        let mut S = Matrix6::<f64>::zeros();
-        let mut hnu = Vector6::<f64>::zeros();
-        let us = ws.U.as_slice();
-        for (t, &c) in cols.iter().enumerate() {
-            let h = &ws.hi[6 * t..6 * t + 6];
-            for f in 0..6 {
-                let u = us[f * n + c];
-                for e in 0..6 {
-                    S[(e, f)] = fmadd(h[e], u, S[(e, f)]);
-                }
-            }
-            let v = ws.nu[c];
+        gemm_nt(u, n, n, 6, pv, hv, k, 1.0, false);
+        for s_ in 0..slot {
+            let d = path_product(&ws.hi, cols, &done[6 * s_ * n..], n);
             for e in 0..6 {
-                hnu[e] = fmadd(h[e], v, hnu[e]);
+                let coef: [f64; 6] = std::array::from_fn(|f| -d[(e, f)]);
+                axpy_columns_of(&mut u[e * n..(e + 1) * n], &coef, done, n, 6 * s_, 0..n);
+            }
+        }
+        // S = H_i·PHᵀ[cols, :] + R and H_i·ν[cols], as sums over the path columns.
+        let mut S = path_product(&ws.hi, cols, u, n);
+        let mut hnu = [0.0f64; 6];
+        for (t, &c) in cols.iter().enumerate() {
+            for (e, acc) in hnu.iter_mut().enumerate() {
+                *acc = fmadd(ws.hi[6 * t + e], ws.nu[c], *acc);
             }
         }
         let mut y = Vector6::<f64>::zeros();
@@ -152,19 +160,27 @@ impl Filter {
         for e in 0..6 {
             for f in 0..e {
                 let l = ls[(e, f)];
-                let (left, right) = ws.U.as_mut_slice().split_at_mut(e * n);
+                let (left, right) = u.split_at_mut(e * n);
                 axpy(&mut right[..n], -l, &left[f * n..(f + 1) * n]);
             }
             let d = 1.0 / ls[(e, e)];
-            col_mut(&mut ws.U, e).iter_mut().for_each(|v| *v *= d);
+            u[e * n..(e + 1) * n].iter_mut().for_each(|v| *v *= d);
         }
         for e in 0..6 {
-            axpy(ws.nu.as_mut_slice(), w[e], col(&ws.U, e));
+            axpy(ws.nu.as_mut_slice(), w[e], &u[e * n..(e + 1) * n]);
         }
-        // Lower triangle only; the caller mirrors once after the last IMU.
-        let u = View::of(&ws.U, 0, 0);
-        gemm_nt(self.P.as_mut_slice(), n, n, n, u, u, 6, -1.0, true);
         Ok(w.norm_squared())
+    }
+
+    /// `P −= U·Uᵀ` over the first `6·imus` columns of `ws.U`, lower triangle only (the caller
+    /// mirrors once after the last IMU).
+    fn downdate_imus(&mut self, imus: usize) {
+        if imus == 0 {
+            return;
+        }
+        let n = 3 * self.model.dof;
+        let u = View::of(&self.ws.U, 0, 0);
+        gemm_nt(self.P.as_mut_slice(), n, n, n, u, u, 6 * imus, -1.0, true);
     }
 
     /// Tail of a general update: expects `S` (r×r innovation covariance), `W = Cov(z, x)` (rows
@@ -194,4 +210,23 @@ impl Filter {
         self.apply_correction();
         Ok(nis)
     }
+}
+
+/// IMUs whose rank-6 downdates of P are applied together (one rank-`6·IMU_BATCH` product).
+pub(super) const IMU_BATCH: usize = 2;
+
+/// `H_i·X[cols, :]` (6×6) for `h[6t + e] = H_i[e, cols[t]]` and the six columns of `x` (`n` rows
+/// each), as a sum of outer products over the path columns (36 independent accumulators).
+fn path_product(h: &[f64], cols: &[usize], x: &[f64], n: usize) -> Matrix6<f64> {
+    let mut m = Matrix6::<f64>::zeros();
+    for (t, &c) in cols.iter().enumerate() {
+        let ht = &h[6 * t..6 * t + 6];
+        for f in 0..6 {
+            let v = x[f * n + c];
+            for e in 0..6 {
+                m[(e, f)] = fmadd(ht[e], v, m[(e, f)]);
+            }
+        }
+    }
+    m
 }

@@ -134,7 +134,8 @@ struct Workspace {
     yg: DVector<f64>,
     /// Iterated update: the configuration `μ⁻·Exp(δ_i)` being linearised at.
     q_iter: Vec<Element>,
-    /// IMU update: `P·Hᵀ` then `U = P·Hᵀ·Ls⁻ᵀ` of one IMU (n × 6).
+    /// IMU update: `P·Hᵀ` then `U = P·Hᵀ·Ls⁻ᵀ` of the IMUs whose downdates are pending
+    /// (n × 6·[`imu_update::IMU_BATCH`]).
     U: DMatrix<f64>,
     /// IMU update: one IMU's six Jacobian rows over its path columns, step-major (`6t + e`).
     hi: Vec<f64>,
@@ -327,7 +328,7 @@ impl Filter {
                         .collect()
                 })
                 .collect(),
-            U: DMatrix::zeros(n, 6),
+            U: DMatrix::zeros(n, 6 * imu_update::IMU_BATCH),
             hi: vec![0.0; 6 * n],
             pcols: vec![0.0; n * n],
             imu_cols: model
