@@ -124,45 +124,34 @@ impl Filter {
     /// `G_ℓ = [Tc − Tφ × c_j; Tφ]` (6×k, one column per path column) of every marker link, so
     /// that marker `i` on link `ℓ` has `H_i = [I, −[p_i]×]·G_ℓ`; the columns are the joints'
     /// spatial twists (`ws.twists`), shared by every link below. With `relinearised`, each joint
-    /// block of `G_ℓ` is right-multiplied by `ws.jr` (`H̃ = H·J_r(δ)` of the iterated update).
-    /// Valid after forward kinematics.
+    /// block is right-multiplied by `ws.jr` (`H̃ = H·J_r(δ)` of the iterated update). Valid after
+    /// forward kinematics.
     fn link_jacobians(&mut self, relinearised: bool) {
         let model = &self.model;
         let ws = &mut self.ws;
         for j in model.moving_joints() {
             let joint = &model.joints[j];
+            let (o, d) = (joint.offset, joint.dof());
             let c = self.data.world_p_link[joint.child];
-            for k in 0..joint.dof() {
+            let mut block: Vec6x6 = [[0.0; 6]; 6];
+            for (k, column) in block.iter_mut().enumerate().take(d) {
                 let (tc, tphi) = joint_motion_axes(model, &self.data, j, k);
                 let a = tc - tphi.cross(&c);
-                let col = 6 * (joint.offset + k);
-                ws.twists[col..col + 6].copy_from_slice(&[a.x, a.y, a.z, tphi.x, tphi.y, tphi.z]);
+                *column = [a.x, a.y, a.z, tphi.x, tphi.y, tphi.z];
+            }
+            for k in 0..d {
+                let column = if relinearised && d > 1 {
+                    let jr = &ws.jr[j];
+                    std::array::from_fn(|e| (0..d).map(|kk| block[kk][e] * jr[(kk, k)]).sum())
+                } else {
+                    block[k]
+                };
+                ws.twists[6 * (o + k)..6 * (o + k) + 6].copy_from_slice(&column);
             }
         }
         for (group, g) in ws.marker_groups.iter().zip(ws.group_g.iter_mut()) {
             for (t, &c) in group.cols.iter().enumerate() {
                 g[6 * t..6 * t + 6].copy_from_slice(&ws.twists[6 * c..6 * c + 6]);
-            }
-            if relinearised {
-                let mut t = 0;
-                while t < group.dofs.len() {
-                    let j = group.dofs[t].0;
-                    let d = model.joints[j].dof();
-                    if d > 1 {
-                        let jr = &ws.jr[j];
-                        let mut block: Vec6x6 = [[0.0; 6]; 6];
-                        for (c, column) in block.iter_mut().enumerate().take(d) {
-                            column.copy_from_slice(&g[6 * (t + c)..6 * (t + c) + 6]);
-                        }
-                        for c in 0..d {
-                            for e in 0..6 {
-                                g[6 * (t + c) + e] =
-                                    (0..d).map(|kk| block[kk][e] * jr[(kk, c)]).sum();
-                            }
-                        }
-                    }
-                    t += d;
-                }
             }
         }
     }
@@ -373,50 +362,55 @@ impl Filter {
     fn information_correction(&mut self, commit: bool) -> Result<(), FilterError> {
         let model = &self.model;
         let p = model.dof;
-        // A = Σ H_iᵀH_i/σ², b = Σ H_iᵀy_i/σ² over used markers, path columns only.
+        // A = Σ H_iᵀH_i/σ², b = Σ H_iᵀy_i/σ² over used markers. Per link W_ℓ = Σ E_iᵀE_i and
+        // r_ℓ = Σ E_iᵀy_i (E_i = [I, −[p_i]×]), summed over each subtree (W̄, r̄); then with the
+        // twists T: A[c, c'] = T_cᵀ·W̄_ℓ·T_c'/σ² for c on the joint above ℓ and c' on ℓ's path,
+        // b[c] = T_cᵀ·r̄_ℓ/σ² (columns on different branches share no marker).
         let inv_s2 = 1.0 / self.config.marker_std.powi(2);
         let ws = &mut self.ws;
-        zero(&mut ws.A);
-        ws.b.as_mut_slice().fill(0.0);
-        // Per link: W = Σ E_iᵀE_i and r = Σ E_iᵀy_i over its used markers (E_i = [I, −[p_i]×]),
-        // then A[cols, cols] += Gᵀ·W·G/σ² (lower triangle) and b[cols] += Gᵀ·r/σ².
-        for (group, g) in ws.marker_groups.iter().zip(&ws.group_g) {
-            let mut w = nalgebra::Matrix6::<f64>::zeros();
-            let mut r = nalgebra::Vector6::<f64>::zeros();
-            let mut any = false;
+        ws.wbar.fill(nalgebra::Matrix6::zeros());
+        ws.rbar.fill(nalgebra::Vector6::zeros());
+        for group in &ws.marker_groups {
             for &i in &group.markers {
                 if self.stats.status[i] != MarkerStatus::Used {
                     continue;
                 }
-                any = true;
                 let e = marker_selector(&self.data.marker_world[i]);
-                w += e.transpose() * e;
-                r += e.transpose() * Vector3::new(ws.y[3 * i], ws.y[3 * i + 1], ws.y[3 * i + 2]);
+                ws.wbar[group.link] += e.transpose() * e;
+                ws.rbar[group.link] +=
+                    e.transpose() * Vector3::new(ws.y[3 * i], ws.y[3 * i + 1], ws.y[3 * i + 2]);
             }
-            if !any {
+        }
+        for &l in ws.link_order.iter().rev() {
+            if let Some(j) = model.links[l].parent_joint {
+                let parent = model.joints[j].parent;
+                let (w, r) = (ws.wbar[l], ws.rbar[l]);
+                ws.wbar[parent] += w;
+                ws.rbar[parent] += r;
+            }
+        }
+        zero(&mut ws.A);
+        ws.b.as_mut_slice().fill(0.0);
+        let tw = &ws.twists;
+        let twist = |c: usize| nalgebra::Vector6::from_column_slice(&tw[6 * c..6 * c + 6]);
+        for (l, link) in model.links.iter().enumerate() {
+            let Some(j) = link.parent_joint else {
+                continue;
+            };
+            let (o, d) = (model.joints[j].offset, model.joints[j].dof());
+            let w = ws.wbar[l];
+            if d == 0 || w == nalgebra::Matrix6::zeros() {
                 continue;
             }
-            let cols = &group.cols;
-            let k = cols.len();
-            // WG = W·G (6×k, column t at wg[6t..]).
-            let wg = &mut ws.hm[..6 * k];
-            for t in 0..k {
-                let gt = nalgebra::Vector6::from_column_slice(&g[6 * t..6 * t + 6]);
-                wg[6 * t..6 * t + 6].copy_from_slice((w * gt).as_slice());
-            }
-            for (s, &cs) in cols.iter().enumerate() {
-                let gs = &g[6 * s..6 * s + 6];
-                ws.b[cs] += inv_s2 * (0..6).map(|e| gs[e] * r[e]).sum::<f64>();
-                let acol = col_mut(&mut ws.A, cs);
-                for (t, &ct) in cols.iter().enumerate().skip(s) {
-                    let wt = &wg[6 * t..6 * t + 6];
-                    acol[ct] += inv_s2
-                        * (gs[0] * wt[0]
-                            + gs[1] * wt[1]
-                            + gs[2] * wt[2]
-                            + gs[3] * wt[3]
-                            + gs[4] * wt[4]
-                            + gs[5] * wt[5]);
+            for c in o..o + d {
+                let t = twist(c);
+                let wt = w * t;
+                ws.b[c] = inv_s2 * t.dot(&ws.rbar[l]);
+                for &c2 in &ws.link_cols[l] {
+                    if (o..o + d).contains(&c2) && c2 > c {
+                        continue;
+                    }
+                    ws.A[(c.max(c2), c.min(c2))] = inv_s2 * twist(c2).dot(&wt);
                 }
             }
         }

@@ -114,8 +114,6 @@ struct Workspace {
     b: DVector<f64>,
     /// Length-p scratch.
     u: DVector<f64>,
-    /// Marker update: one marker's Jacobian rows gathered over its path columns (3 × p).
-    hm: Vec<f64>,
     /// Length-p scratch (coefficients of a column combination).
     u2: DVector<f64>,
     /// Length-n correction ν.
@@ -160,6 +158,10 @@ struct Workspace {
     link_cols: Vec<Vec<usize>>,
     /// Per link: `G_ℓ·P[path, path]·G_ℓᵀ` (6×6) of the current frame.
     link_c: Vec<nalgebra::Matrix6<f64>>,
+    /// Per link: `Σ E_iᵀE_i` over the used markers of its subtree (information matrix build).
+    wbar: Vec<nalgebra::Matrix6<f64>>,
+    /// Per link: `Σ E_iᵀy_i` over the used markers of its subtree.
+    rbar: Vec<nalgebra::Vector6<f64>>,
     /// Per marker: innovation covariance `S_i` of the current frame.
     s3: Vec<nalgebra::Matrix3<f64>>,
 }
@@ -184,8 +186,6 @@ struct MarkerGroup {
     cols: Vec<usize>,
     /// The link.
     link: usize,
-    /// `(joint, dof)` of each path column, in `cols` order.
-    dofs: Vec<(usize, usize)>,
 }
 
 /// One LG-EKF (or Euler EKF / UKF) over a shared model.
@@ -275,7 +275,6 @@ impl Filter {
             b: DVector::zeros(p),
             u: DVector::zeros(p),
             u2: DVector::zeros(p),
-            hm: vec![0.0; 6 * p],
             nu: DVector::zeros(n),
             nu_prev: DVector::zeros(n),
             y: DVector::zeros(3 * m),
@@ -291,18 +290,10 @@ impl Filter {
                 .filter_map(|l| {
                     let markers: Vec<usize> =
                         (0..m).filter(|&i| model.markers[i].link == l).collect();
-                    (!markers.is_empty()).then(|| {
-                        let mut dofs: Vec<(usize, usize)> = model.link_path[l]
-                            .iter()
-                            .flat_map(|&j| (0..model.joints[j].dof()).map(move |k| (j, k)))
-                            .collect();
-                        dofs.sort_unstable_by_key(|&(j, k)| model.joints[j].offset + k);
-                        MarkerGroup {
-                            cols: marker_cols_of(&model, l),
-                            link: l,
-                            markers,
-                            dofs,
-                        }
+                    (!markers.is_empty()).then(|| MarkerGroup {
+                        cols: marker_cols_of(&model, l),
+                        link: l,
+                        markers,
                     })
                 })
                 .collect(),
@@ -316,6 +307,8 @@ impl Filter {
                 .map(|l| marker_cols_of(&model, l))
                 .collect(),
             link_c: vec![nalgebra::Matrix6::zeros(); model.links.len()],
+            wbar: vec![nalgebra::Matrix6::zeros(); model.links.len()],
+            rbar: vec![nalgebra::Vector6::zeros(); model.links.len()],
             group_g: Vec::new(),
             s3: vec![nalgebra::Matrix3::zeros(); m],
             marker_cols,
