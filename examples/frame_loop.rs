@@ -1,6 +1,7 @@
 //! Runs N frames (predict + marker update + IMU update) of the 54-dof human for profiling, e.g.
-//! `valgrind --tool=callgrind target/release/examples/frame_loop 200 [model.bioMod]` (default: the
-//! 54-dof robotology human with one marker per link and its 17 IMUs).
+//! `cargo build --profile profiling --example frame_loop` (release with line tables), then
+//! `valgrind --tool=callgrind target/profiling/examples/frame_loop 200 [model.bioMod]` (default:
+//! the 54-dof robotology human with one marker per link and its 17 IMUs).
 
 mod support;
 

@@ -63,6 +63,85 @@ fn malformed_xml() {
 }
 
 #[test]
+fn root_must_be_one_robot() {
+    for (text, words) in [
+        ("", &["no <robot> element"][..]),
+        (
+            r#"<model name="r"><link name="a"/></model>"#,
+            &["root element is <model>"],
+        ),
+        (
+            r#"<robot name="r"><link name="a"/></robot><robot/>"#,
+            &["second root element"],
+        ),
+        (
+            r#"<robot name="r"><link name="a"/></robot>junk"#,
+            &["text outside the <robot>"],
+        ),
+    ] {
+        let e = load_err(text);
+        assert!(matches!(e, ModelError::Xml { .. }), "{e:?}");
+        contains_all(&e, words);
+    }
+}
+
+#[test]
+fn missing_required_attribute_or_element() {
+    let joint =
+        |body: &str| format!(r#"<robot name="r"><link name="a"/><link name="b"/>{body}</robot>"#);
+    let pc = r#"<parent link="a"/><child link="b"/>"#;
+    for (text, words) in [
+        (
+            joint(&format!(r#"<joint type="fixed">{pc}</joint>"#)),
+            &["<joint> at byte 48", "no 'name' attribute"][..],
+        ),
+        (
+            joint(&format!(r#"<joint name="j">{pc}</joint>"#)),
+            &["joint 'j'", "no 'type' attribute"],
+        ),
+        (
+            joint(r#"<joint name="j" type="fixed"><child link="b"/></joint>"#),
+            &["joint 'j'", "no <parent link="],
+        ),
+        (
+            joint(r#"<joint name="j" type="fixed"><parent link="a"/></joint>"#),
+            &["joint 'j'", "no <child link="],
+        ),
+        (
+            joint(r#"<joint name="j" type="fixed"><parent/><child link="b"/></joint>"#),
+            &["<parent> of joint 'j'", "no 'link' attribute"],
+        ),
+        (
+            joint(&format!(
+                r#"<joint name="j" type="revolute">{pc}<axis/></joint>"#
+            )),
+            &["<axis> of joint 'j'", "no 'xyz' attribute"],
+        ),
+        (
+            joint(&format!(
+                r#"<joint name="j" type="fixed">{pc}<origin/><origin/></joint>"#
+            )),
+            &["joint 'j'", "more than one <origin>"],
+        ),
+        (
+            r#"<robot name="r"><link/></robot>"#.to_string(),
+            &["<link> at byte 16", "no 'name' attribute"],
+        ),
+    ] {
+        let e = load_err(&text);
+        assert!(matches!(e, ModelError::Xml { .. }), "{e:?}");
+        contains_all(&e, words);
+    }
+}
+
+#[test]
+fn unknown_joint_type() {
+    let e = load_err(&chain(J1, J2, "").replacen(r#"type="revolute""#, r#"type="hinge""#, 1));
+    assert!(matches!(e, ModelError::UnsupportedJoint { .. }), "{e:?}");
+    contains_all(&e, &["j1", "unsupported joint type", "hinge"]);
+}
+
+#[test]
 fn missing_parent_link() {
     let e = load_err(&chain(
         r#"<parent link="nope"/><child link="b"/><axis xyz="1 0 0"/>"#,

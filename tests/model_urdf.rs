@@ -582,6 +582,61 @@ fn unpaired_sensor_and_options() {
     assert!(d.fuse && !d.floating_base);
 }
 
+/// The defaults the URDF reader fills in: no `<origin>` is the identity, no `<axis>` is x, and
+/// limits are kept only from a `<limit>` with `lower` or `upper` on a revolute/prismatic joint.
+#[test]
+fn urdf_defaults() {
+    let urdf = r#"<?xml version="1.0"?>
+    <!-- link geometry, dynamics, gazebo and transmission elements are skipped -->
+    <robot name="r">
+      <link name="a"><visual><origin xyz="not read"/></visual></link>
+      <link name="b"/><link name="c"/><link name="d"/><link name="e"/>
+      <joint name="rev" type="revolute"><parent link="a"/><child link="b"/>
+        <limit upper="1" effort="1" velocity="1"/><dynamics damping="0.1"/></joint>
+      <joint name="pri" type="prismatic"><origin rpy="0 0 1.5"/><parent link="b"/><child link="c"/>
+        <axis xyz="0 0 -2"/><limit effort="1" velocity="1"/></joint>
+      <joint name="con" type="continuous"><origin xyz="0 0 0.5"/><parent link="c"/><child link="d"/>
+        <limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+      <joint name="fix" type="fixed"><parent link="d"/><child link="e"/></joint>
+      <gazebo><joint name="ghost" type="hinge"/></gazebo>
+      <transmission name="t"><joint name="rev"/></transmission>
+    </robot>"#;
+    let opts = UrdfOptions {
+        fuse: false,
+        ..UrdfOptions::default()
+    };
+    let m = Model::from_urdf_str(urdf, &opts).unwrap();
+    assert_eq!(m.name, "r");
+    let j: Vec<_> = m
+        .joints
+        .iter()
+        .map(|j| (j.name.as_str(), &j.kind, j.limits))
+        .collect();
+    let limits = |lower, upper| Some(lgekf::model::Limits { lower, upper });
+    assert_eq!(
+        j,
+        [
+            (
+                "rev",
+                &JointKind::Revolute { axis: Vec3::x() },
+                limits(0.0, 1.0)
+            ),
+            ("pri", &JointKind::Prismatic { axis: -Vec3::z() }, None),
+            ("con", &JointKind::Revolute { axis: Vec3::x() }, None),
+            ("fix", &JointKind::Fixed, None),
+        ]
+    );
+    assert_eq!(m.joints[0].origin, SE3::identity());
+    assert_eq!(
+        m.joints[1].origin,
+        SE3::from_xyz_rpy(&[0.0; 3], &[0.0, 0.0, 1.5])
+    );
+    assert_eq!(
+        m.joints[2].origin,
+        SE3::from_xyz_rpy(&[0.0, 0.0, 0.5], &[0.0; 3])
+    );
+}
+
 #[test]
 fn prismatic_root_chain_fuses_to_floating() {
     let mut urdf = String::from(r#"<robot name="r"><link name="w"/>"#);

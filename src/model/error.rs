@@ -77,7 +77,7 @@ pub enum ModelError {
     Io { path: String, message: String },
     /// An API call named a joint, link, marker or IMU that does not exist.
     UnknownName { what: &'static str, name: String },
-    /// A URDF joint type this crate does not model (planar).
+    /// A URDF joint type this crate does not model (planar, or a type URDF does not define).
     UnsupportedJoint { joint: String, joint_type: String },
     /// An [`EulerSpec`](super::EulerSpec) that does not fit its joint.
     InvalidEulerSpec { joint: String, message: String },

@@ -1,5 +1,5 @@
-//! URDF loading: joints and links through `urdf-rs`, `<sensor>` elements (and a strict check of
-//! every number `urdf-rs` reads for us) through `quick-xml`, then revolute-triple → SO(3) fusion.
+//! URDF loading: one `quick-xml` pass reads the links, joints and `<sensor>` elements and checks
+//! every number it reads, then revolute-triple → SO(3) fusion.
 //!
 //! The reading rules are documented on [`Model::from_urdf_str`].
 
@@ -10,8 +10,7 @@ use quick_xml::events::{BytesStart, Event};
 use quick_xml::Reader;
 
 use super::build::{
-    build, check_vec, common_prefix_name, fold_chain, orthogonal, unique_name, Parts,
-    ZERO_TRANSLATION,
+    build, common_prefix_name, fold_chain, orthogonal, unique_name, Parts, ZERO_TRANSLATION,
 };
 use super::{
     EulerSpec, FusedLink, Imu, Joint, JointKind, Limits, Link, Marker, Model, ModelError,
@@ -43,14 +42,21 @@ impl Model {
     /// Loads a URDF document.
     ///
     /// What is read, and how:
+    /// - The root element must be `<robot>` (its `name` is optional). Its `<link name>` and
+    ///   `<joint name type>` children are read, with the joint's `<parent link>`, `<child link>`,
+    ///   `<origin xyz rpy>`, `<axis xyz>` and `<limit lower upper>`; everything else (link
+    ///   geometry and inertia, joint dynamics, `<gazebo>`, `<transmission>`, …) is skipped.
+    ///   Malformed XML, a missing required attribute or element, or a repeated joint child
+    ///   element is a [`ModelError::Xml`].
     /// - Joint types: `fixed`; `revolute` and `continuous` → [`JointKind::Revolute`] (limits kept
     ///   for `revolute` when a `<limit>` element gives them); `prismatic` (limits kept);
-    ///   `floating`; `spherical`; `planar` is an error.
+    ///   `floating`; `spherical`; `planar` and any other type are an error.
+    /// - A missing `<origin>` is the identity, a missing `xyz` or `rpy` is zero. A `<limit>`
+    ///   without `lower` (`upper`) has 0 there; its `effort` and `velocity` are not read.
     /// - Axes are normalised; a zero axis on a revolute/prismatic joint is an error. A missing
     ///   `<axis>` means `1 0 0` (URDF default).
-    /// - `urdf-rs` silently drops unparsable numbers and accepts `NaN`; every `xyz`/`rpy`/axis/limit
-    ///   attribute is therefore re-read here and must hold exactly the expected count of finite
-    ///   numbers.
+    /// - Every `xyz`/`rpy`/axis/limit attribute must hold exactly the expected count of finite
+    ///   numbers (`NaN`, `inf` and unparsable text are errors, never dropped).
     /// - Sensors: top-level `<sensor name type>` with `<parent link>` and `<origin xyz rpy>`; only
     ///   the types `gyroscope` and `accelerometer` are read, others (cameras, …) are ignored, as are
     ///   `<sensor>` elements inside `<gazebo>`. A gyroscope and an accelerometer on the same link
@@ -71,37 +77,27 @@ impl Model {
     ///   already has a link of that name is then a duplicate-name error.
     pub fn from_urdf_str(text: &str, opts: &UrdfOptions) -> Result<Model, ModelError> {
         let scan = scan_xml(text)?;
-        let robot = urdf_rs::read_from_string(text).map_err(|e| ModelError::Xml {
-            message: e.to_string(),
-        })?;
-
-        let links: Vec<Link> = robot
+        let links: Vec<Link> = scan
             .links
             .iter()
-            .map(|l| Link {
-                name: l.name.clone(),
+            .map(|name| Link {
+                name: name.clone(),
                 parent_joint: None,
             })
             .collect();
         let mut link_of: HashMap<&str, usize> = HashMap::new();
-        for (i, l) in robot.links.iter().enumerate() {
-            link_of.entry(l.name.as_str()).or_insert(i);
+        for (i, name) in scan.links.iter().enumerate() {
+            link_of.entry(name.as_str()).or_insert(i);
         }
-
-        let same_count = scan.joints.len() == robot.joints.len();
-        let mut joints = Vec::with_capacity(robot.joints.len());
-        for (i, uj) in robot.joints.iter().enumerate() {
-            let has_limit = if same_count {
-                scan.joints[i].has_limit
-            } else {
-                uj.limit.lower != 0.0 || uj.limit.upper != 0.0
-            };
-            joints.push(convert_joint(uj, i, has_limit, &link_of)?);
-        }
-
+        let joints = scan
+            .joints
+            .iter()
+            .enumerate()
+            .map(|(i, j)| convert_joint(j, i, &link_of))
+            .collect::<Result<Vec<_>, _>>()?;
         let imus = pair_sensors(&scan.sensors, &link_of)?;
         let mut model = build(Parts {
-            name: robot.name.clone(),
+            name: scan.robot,
             links,
             joints,
             markers: Vec::new(),
@@ -130,34 +126,29 @@ impl Model {
     }
 }
 
+/// The joint `index` of the document, with its links resolved and its type mapped to a kind.
 fn convert_joint(
-    uj: &urdf_rs::Joint,
+    j: &JointScan,
     index: usize,
-    has_limit: bool,
     link_of: &HashMap<&str, usize>,
 ) -> Result<Joint, ModelError> {
-    let name = &uj.name;
-    let parent =
-        *link_of
-            .get(uj.parent.link.as_str())
-            .ok_or_else(|| ModelError::MissingParentLink {
-                joint: name.clone(),
-                link: uj.parent.link.clone(),
-            })?;
-    let child =
-        *link_of
-            .get(uj.child.link.as_str())
-            .ok_or_else(|| ModelError::MissingChildLink {
-                joint: name.clone(),
-                link: uj.child.link.clone(),
-            })?;
-    let xyz = uj.origin.xyz.0;
-    let rpy = uj.origin.rpy.0;
-    check_vec("joint", name, "origin xyz", &Vec3::from(xyz))?;
-    check_vec("joint", name, "origin rpy", &Vec3::from(rpy))?;
+    let name = &j.name;
+    let parent = link_element(name, "parent", &j.parent)?;
+    let parent = *link_of
+        .get(parent)
+        .ok_or_else(|| ModelError::MissingParentLink {
+            joint: name.clone(),
+            link: parent.to_string(),
+        })?;
+    let child = link_element(name, "child", &j.child)?;
+    let child = *link_of
+        .get(child)
+        .ok_or_else(|| ModelError::MissingChildLink {
+            joint: name.clone(),
+            link: child.to_string(),
+        })?;
     let axis = || -> Result<Vec3, ModelError> {
-        let a = Vec3::from(uj.axis.xyz.0);
-        check_vec("joint", name, "axis xyz", &a)?;
+        let a = Vec3::from(j.axis.unwrap_or([1.0, 0.0, 0.0]));
         let n = a.norm();
         if n == 0.0 {
             return Err(ModelError::ZeroAxis {
@@ -166,30 +157,28 @@ fn convert_joint(
         }
         Ok(a / n)
     };
-    let limits = || -> Result<Option<Limits>, ModelError> {
-        if !has_limit {
-            return Ok(None);
-        }
-        let (lower, upper) = (uj.limit.lower, uj.limit.upper);
-        super::build::check_num("joint", name, "limit lower", lower)?;
-        super::build::check_num("joint", name, "limit upper", upper)?;
-        Ok(Some(Limits { lower, upper }))
-    };
-    use urdf_rs::JointType as T;
-    let (kind, limits) = match uj.joint_type {
-        T::Fixed => (JointKind::Fixed, None),
-        T::Revolute => (JointKind::Revolute { axis: axis()? }, limits()?),
-        T::Continuous => (JointKind::Revolute { axis: axis()? }, None),
-        T::Prismatic => (JointKind::Prismatic { axis: axis()? }, limits()?),
-        T::Floating => (JointKind::Floating, None),
-        T::Spherical => (JointKind::Spherical, None),
-        T::Planar => {
+    let limits = j
+        .limit
+        .filter(|[lower, upper]| lower.is_some() || upper.is_some())
+        .map(|[lower, upper]| Limits {
+            lower: lower.unwrap_or(0.0),
+            upper: upper.unwrap_or(0.0),
+        });
+    let (kind, limits) = match j.kind.as_str() {
+        "fixed" => (JointKind::Fixed, None),
+        "revolute" => (JointKind::Revolute { axis: axis()? }, limits),
+        "continuous" => (JointKind::Revolute { axis: axis()? }, None),
+        "prismatic" => (JointKind::Prismatic { axis: axis()? }, limits),
+        "floating" => (JointKind::Floating, None),
+        "spherical" => (JointKind::Spherical, None),
+        other => {
             return Err(ModelError::UnsupportedJoint {
                 joint: name.clone(),
-                joint_type: "planar".into(),
+                joint_type: other.to_string(),
             })
         }
     };
+    let (xyz, rpy) = j.origin.unwrap_or_default();
     Ok(Joint {
         name: name.clone(),
         kind,
@@ -204,17 +193,49 @@ fn convert_joint(
     })
 }
 
-/// What the strict XML pass found.
+/// The link named by the joint's `<parent>` or `<child>` element (`tag`), which must be present.
+fn link_element<'a>(
+    joint: &str,
+    tag: &str,
+    link: &'a Option<String>,
+) -> Result<&'a str, ModelError> {
+    link.as_deref().ok_or_else(|| {
+        xml_error(format!(
+            "joint '{joint}' has no <{tag} link=\"...\"/> element"
+        ))
+    })
+}
+
+/// What the XML pass found, each list in document order.
+#[derive(Default)]
 struct Scan {
-    /// Top-level `<joint>` elements, in document order.
+    /// Whether the root `<robot>` element has been seen.
+    has_root: bool,
+    /// The `name` of `<robot>` (empty when absent).
+    robot: String,
+    /// The names of the top-level `<link>` elements.
+    links: Vec<String>,
+    /// Top-level `<joint>` elements.
     joints: Vec<JointScan>,
-    /// Top-level gyroscope and accelerometer `<sensor>` elements, in document order.
+    /// Top-level gyroscope and accelerometer `<sensor>` elements.
     sensors: Vec<SensorScan>,
 }
 
+/// One top-level `<joint>` element as written (its numbers already checked); `None` = absent.
 struct JointScan {
     name: String,
-    has_limit: bool,
+    /// The `type` attribute.
+    kind: String,
+    /// `<parent link>`.
+    parent: Option<String>,
+    /// `<child link>`.
+    child: Option<String>,
+    /// `<origin>` xyz and rpy, each zero when its attribute is absent.
+    origin: Option<([f64; 3], [f64; 3])>,
+    /// `<axis xyz>`.
+    axis: Option<[f64; 3]>,
+    /// `<limit>` lower and upper.
+    limit: Option<[Option<f64>; 2]>,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq)]
@@ -241,28 +262,26 @@ enum Context {
     Other,
 }
 
-/// One pass over the document with quick-xml: reads the sensors and checks every number of
-/// joint and sensor elements.
+/// One pass over the document with quick-xml: reads links, joints and sensors, checking every
+/// number it reads.
 fn scan_xml(text: &str) -> Result<Scan, ModelError> {
     let mut reader = Reader::from_str(text);
     let mut depth = 0usize;
     let mut context = Context::Other;
-    let mut scan = Scan {
-        joints: Vec::new(),
-        sensors: Vec::new(),
-    };
+    let mut scan = Scan::default();
     loop {
-        let event = reader.read_event().map_err(|e| ModelError::Xml {
-            message: format!("at byte {}: {e}", reader.error_position()),
-        })?;
+        let at = reader.buffer_position();
+        let event = reader
+            .read_event()
+            .map_err(|e| xml_error(format!("at byte {}: {e}", reader.error_position())))?;
         match event {
             Event::Eof => break,
             Event::Start(e) => {
-                visit(&e, depth, &mut context, &mut scan)?;
+                visit(&e, at, depth, &mut context, &mut scan)?;
                 depth += 1;
             }
             Event::Empty(e) => {
-                visit(&e, depth, &mut context, &mut scan)?;
+                visit(&e, at, depth, &mut context, &mut scan)?;
                 if depth == 1 {
                     context = Context::Other;
                 }
@@ -273,130 +292,205 @@ fn scan_xml(text: &str) -> Result<Scan, ModelError> {
                     context = Context::Other;
                 }
             }
+            Event::Text(t) if depth == 0 && !t.iter().all(u8::is_ascii_whitespace) => {
+                return Err(xml_error(format!(
+                    "at byte {at}: text outside the <robot> element"
+                )));
+            }
             _ => {}
         }
     }
     if depth != 0 {
-        return Err(ModelError::Xml {
-            message: "unexpected end of document (unclosed element)".into(),
-        });
+        return Err(xml_error(
+            "unexpected end of document (unclosed element)".into(),
+        ));
+    }
+    if !scan.has_root {
+        return Err(xml_error("the document has no <robot> element".into()));
     }
     Ok(scan)
 }
 
-/// Handles one element at `depth` (0 = `<robot>`).
+/// Handles one element starting at byte `at`, at `depth` (0 = `<robot>`).
 fn visit(
     e: &BytesStart<'_>,
+    at: u64,
     depth: usize,
     context: &mut Context,
     scan: &mut Scan,
 ) -> Result<(), ModelError> {
-    let tag = e.local_name();
-    let tag = tag.as_ref();
-    if depth == 1 {
-        *context = match tag {
-            b"joint" => {
-                let name = attr(e, "name")?.unwrap_or_default();
-                scan.joints.push(JointScan {
-                    name,
-                    has_limit: false,
-                });
-                Context::Joint
-            }
-            b"sensor" => {
-                let name = attr(e, "name")?;
-                let kind = attr(e, "type")?.unwrap_or_default().to_ascii_lowercase();
-                let kind = match kind.as_str() {
-                    "gyroscope" | "gyro" => SensorType::Gyroscope,
-                    "accelerometer" | "accel" => SensorType::Accelerometer,
-                    _ => {
-                        *context = Context::IgnoredSensor;
-                        return Ok(());
-                    }
-                };
-                let name = name.ok_or_else(|| ModelError::InvalidSensor {
-                    sensor: format!("#{}", scan.sensors.len()),
-                    message: "the <sensor> element has no name".into(),
-                })?;
-                scan.sensors.push(SensorScan {
-                    name,
-                    kind,
-                    link: None,
-                    xyz: [0.0; 3],
-                    rpy: [0.0; 3],
-                    quat_xyzw: None,
-                });
-                Context::Sensor
-            }
-            _ => Context::Other,
-        };
-        return Ok(());
-    }
-    if depth != 2 {
-        return Ok(());
-    }
-    match context {
-        Context::Joint => {
-            let Some(j) = scan.joints.last_mut() else {
-                return Ok(());
-            };
-            let name = j.name.clone();
-            match tag {
-                b"origin" => {
-                    numbers::<3>(e, "xyz", "joint", &name, "origin xyz")?;
-                    numbers::<3>(e, "rpy", "joint", &name, "origin rpy")?;
-                    numbers::<4>(e, "quat_xyzw", "joint", &name, "origin quat_xyzw")?;
-                }
-                b"axis" => {
-                    numbers::<3>(e, "xyz", "joint", &name, "axis xyz")?;
-                }
-                b"limit" => {
-                    let lower = numbers::<1>(e, "lower", "joint", &name, "limit lower")?;
-                    let upper = numbers::<1>(e, "upper", "joint", &name, "limit upper")?;
-                    j.has_limit = lower.is_some() || upper.is_some();
-                }
-                _ => {}
-            }
+    match (depth, &*context) {
+        (0, _) => root(e, at, scan),
+        (1, _) => {
+            *context = top_level(e, at, scan)?;
+            Ok(())
         }
-        Context::Sensor => {
-            let Some(s) = scan.sensors.last_mut() else {
-                return Ok(());
-            };
-            let name = s.name.clone();
-            match tag {
-                b"parent" => s.link = attr(e, "link")?,
-                b"origin" => {
-                    if let Some(v) = numbers::<3>(e, "xyz", "sensor", &name, "origin xyz")? {
-                        s.xyz = v;
-                    }
-                    if let Some(v) = numbers::<3>(e, "rpy", "sensor", &name, "origin rpy")? {
-                        s.rpy = v;
-                    }
-                    s.quat_xyzw =
-                        numbers::<4>(e, "quat_xyzw", "sensor", &name, "origin quat_xyzw")?;
-                }
-                _ => {}
-            }
+        (2, Context::Joint) => match scan.joints.last_mut() {
+            Some(j) => joint_child(e, j),
+            None => Ok(()),
+        },
+        (2, Context::Sensor) => match scan.sensors.last_mut() {
+            Some(s) => sensor_child(e, s),
+            None => Ok(()),
+        },
+        _ => Ok(()),
+    }
+}
+
+/// Checks that the root element is the one `<robot>`, and reads its name.
+fn root(e: &BytesStart<'_>, at: u64, scan: &mut Scan) -> Result<(), ModelError> {
+    if scan.has_root {
+        return Err(xml_error(format!(
+            "at byte {at}: a second root element after <robot>"
+        )));
+    }
+    if e.local_name().as_ref() != b"robot" {
+        let tag = String::from_utf8_lossy(e.name().as_ref()).into_owned();
+        return Err(xml_error(format!(
+            "at byte {at}: the root element is <{tag}>, not <robot>"
+        )));
+    }
+    scan.has_root = true;
+    scan.robot = attr(e, "name")?.unwrap_or_default();
+    Ok(())
+}
+
+/// Reads a child element of `<robot>` and says what its children are.
+fn top_level(e: &BytesStart<'_>, at: u64, scan: &mut Scan) -> Result<Context, ModelError> {
+    match e.local_name().as_ref() {
+        b"link" => {
+            let name = required(e, "name", &format!("the <link> at byte {at}"))?;
+            scan.links.push(name);
+            Ok(Context::Other)
         }
-        Context::IgnoredSensor | Context::Other => {}
+        b"joint" => {
+            let name = required(e, "name", &format!("the <joint> at byte {at}"))?;
+            let kind = required(e, "type", &format!("joint '{name}'"))?;
+            scan.joints.push(JointScan {
+                name,
+                kind,
+                parent: None,
+                child: None,
+                origin: None,
+                axis: None,
+                limit: None,
+            });
+            Ok(Context::Joint)
+        }
+        b"sensor" => sensor(e, scan),
+        _ => Ok(Context::Other),
+    }
+}
+
+/// Reads a top-level `<sensor>` element if it is a gyroscope or an accelerometer.
+fn sensor(e: &BytesStart<'_>, scan: &mut Scan) -> Result<Context, ModelError> {
+    let name = attr(e, "name")?;
+    let kind = attr(e, "type")?.unwrap_or_default().to_ascii_lowercase();
+    let kind = match kind.as_str() {
+        "gyroscope" | "gyro" => SensorType::Gyroscope,
+        "accelerometer" | "accel" => SensorType::Accelerometer,
+        _ => return Ok(Context::IgnoredSensor),
+    };
+    let name = name.ok_or_else(|| ModelError::InvalidSensor {
+        sensor: format!("#{}", scan.sensors.len()),
+        message: "the <sensor> element has no name".into(),
+    })?;
+    scan.sensors.push(SensorScan {
+        name,
+        kind,
+        link: None,
+        xyz: [0.0; 3],
+        rpy: [0.0; 3],
+        quat_xyzw: None,
+    });
+    Ok(Context::Sensor)
+}
+
+/// Reads a child element of a `<joint>`; each kind may appear once.
+fn joint_child(e: &BytesStart<'_>, j: &mut JointScan) -> Result<(), ModelError> {
+    let name = j.name.clone();
+    let owner = |tag: &str| format!("the <{tag}> of joint '{name}'");
+    let once = |tag: &str, seen: bool| {
+        if seen {
+            return Err(xml_error(format!(
+                "joint '{name}' has more than one <{tag}> element"
+            )));
+        }
+        Ok(())
+    };
+    match e.local_name().as_ref() {
+        b"parent" => {
+            once("parent", j.parent.is_some())?;
+            j.parent = Some(required(e, "link", &owner("parent"))?);
+        }
+        b"child" => {
+            once("child", j.child.is_some())?;
+            j.child = Some(required(e, "link", &owner("child"))?);
+        }
+        b"origin" => {
+            once("origin", j.origin.is_some())?;
+            let xyz = numbers::<3>(e, "xyz", "joint", &name, "origin xyz")?;
+            let rpy = numbers::<3>(e, "rpy", "joint", &name, "origin rpy")?;
+            numbers::<4>(e, "quat_xyzw", "joint", &name, "origin quat_xyzw")?;
+            j.origin = Some((xyz.unwrap_or_default(), rpy.unwrap_or_default()));
+        }
+        b"axis" => {
+            once("axis", j.axis.is_some())?;
+            let xyz = numbers::<3>(e, "xyz", "joint", &name, "axis xyz")?;
+            let missing = || xml_error(format!("{} has no 'xyz' attribute", owner("axis")));
+            j.axis = Some(xyz.ok_or_else(missing)?);
+        }
+        b"limit" => {
+            once("limit", j.limit.is_some())?;
+            let lower = numbers::<1>(e, "lower", "joint", &name, "limit lower")?;
+            let upper = numbers::<1>(e, "upper", "joint", &name, "limit upper")?;
+            j.limit = Some([lower.map(|[x]| x), upper.map(|[x]| x)]);
+        }
+        _ => {}
     }
     Ok(())
 }
 
+/// Reads a child element of a gyroscope or accelerometer `<sensor>`.
+fn sensor_child(e: &BytesStart<'_>, s: &mut SensorScan) -> Result<(), ModelError> {
+    let name = s.name.clone();
+    match e.local_name().as_ref() {
+        b"parent" => s.link = attr(e, "link")?,
+        b"origin" => {
+            if let Some(v) = numbers::<3>(e, "xyz", "sensor", &name, "origin xyz")? {
+                s.xyz = v;
+            }
+            if let Some(v) = numbers::<3>(e, "rpy", "sensor", &name, "origin rpy")? {
+                s.rpy = v;
+            }
+            s.quat_xyzw = numbers::<4>(e, "quat_xyzw", "sensor", &name, "origin quat_xyzw")?;
+        }
+        _ => {}
+    }
+    Ok(())
+}
+
+/// A [`ModelError::Xml`] with this message.
+fn xml_error(message: String) -> ModelError {
+    ModelError::Xml { message }
+}
+
 /// The unescaped value of attribute `key`, if present.
 fn attr(e: &BytesStart<'_>, key: &str) -> Result<Option<String>, ModelError> {
+    let bad = |err: &dyn std::fmt::Display| xml_error(format!("attribute '{key}': {err}"));
     match e.try_get_attribute(key) {
         Ok(Some(a)) => a
             .unescape_value()
             .map(|v| Some(v.into_owned()))
-            .map_err(|err| ModelError::Xml {
-                message: format!("attribute '{key}': {err}"),
-            }),
+            .map_err(|err| bad(&err)),
         Ok(None) => Ok(None),
-        Err(err) => Err(ModelError::Xml {
-            message: format!("attribute '{key}': {err}"),
-        }),
+        Err(err) => Err(bad(&err)),
     }
+}
+
+/// Attribute `key`, which `owner` (named so in the message) must have.
+fn required(e: &BytesStart<'_>, key: &str, owner: &str) -> Result<String, ModelError> {
+    attr(e, key)?.ok_or_else(|| xml_error(format!("{owner} has no '{key}' attribute")))
 }
 
 /// Attribute `key` read as exactly `N` finite numbers separated by whitespace.
