@@ -176,26 +176,8 @@ impl Filter {
             let (o, d) = (joint.offset, joint.dof());
             if d > 0 {
                 // y[r] = P[o + r, path]·G_ℓᵀ and t[r] = P[o + r, o..o+d]·T_oᵀ (6 each).
-                let mut y = [[0.0f64; 6]; 6];
-                for &col in &ws.link_cols[l] {
-                    let pc = &ps[col * n + o..col * n + o + d];
-                    let g = &tw[6 * col..6 * col + 6];
-                    for (yr, &v) in y.iter_mut().zip(pc) {
-                        for e in 0..6 {
-                            yr[e] = fmadd(v, g[e], yr[e]);
-                        }
-                    }
-                }
-                let mut t = [[0.0f64; 6]; 6];
-                for s_ in 0..d {
-                    let pc = &ps[(o + s_) * n + o..(o + s_) * n + o + d];
-                    let g = &tw[6 * (o + s_)..6 * (o + s_) + 6];
-                    for (tr, &v) in t.iter_mut().zip(pc) {
-                        for e in 0..6 {
-                            tr[e] = fmadd(v, g[e], tr[e]);
-                        }
-                    }
-                }
+                let y = rows_times_twists(ps, n, o, d, ws.link_cols[l].iter().copied(), tw);
+                let t = rows_times_twists(ps, n, o, d, o..o + d, tw);
                 let mut zw = nalgebra::Matrix6::<f64>::zeros();
                 let mut w = nalgebra::Matrix6::<f64>::zeros();
                 for r in 0..d {
@@ -608,6 +590,29 @@ fn left_multiply_segment<const D: usize>(seg: &mut [f64], jr: &crate::lie::Mat6)
     for (r, v) in seg[..D].iter_mut().enumerate() {
         *v = (0..D).fold(0.0, |acc, k| fmadd(jr[(r, k)], x[k], acc));
     }
+}
+
+/// `out[r] = Σ_c P[o + r, c]·T_c` over the columns `cols` (`r < d`; `T_c` = twist `c`, six
+/// values at `tw[6c..]`): rows `o..o+d` of P times the twists, read down P's columns.
+fn rows_times_twists(
+    ps: &[f64],
+    n: usize,
+    o: usize,
+    d: usize,
+    cols: impl Iterator<Item = usize>,
+    tw: &[f64],
+) -> Vec6x6 {
+    let mut out = [[0.0f64; 6]; 6];
+    for c in cols {
+        let pc = &ps[c * n + o..c * n + o + d];
+        let g = &tw[6 * c..6 * c + 6];
+        for (row, &v) in out.iter_mut().zip(pc) {
+            for e in 0..6 {
+                row[e] = fmadd(v, g[e], row[e]);
+            }
+        }
+    }
+    out
 }
 
 /// A 6×6 block as columns.

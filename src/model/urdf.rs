@@ -133,20 +133,18 @@ fn convert_joint(
     link_of: &HashMap<&str, usize>,
 ) -> Result<Joint, ModelError> {
     let name = &j.name;
-    let parent = link_element(name, "parent", &j.parent)?;
-    let parent = *link_of
-        .get(parent)
-        .ok_or_else(|| ModelError::MissingParentLink {
-            joint: name.clone(),
-            link: parent.to_string(),
-        })?;
-    let child = link_element(name, "child", &j.child)?;
-    let child = *link_of
-        .get(child)
-        .ok_or_else(|| ModelError::MissingChildLink {
-            joint: name.clone(),
-            link: child.to_string(),
-        })?;
+    let resolve = |link: &str, missing: fn(String, String) -> ModelError| {
+        link_of
+            .get(link)
+            .copied()
+            .ok_or_else(|| missing(name.clone(), link.to_string()))
+    };
+    let parent = resolve(link_element(name, "parent", &j.parent)?, |joint, link| {
+        ModelError::MissingParentLink { joint, link }
+    })?;
+    let child = resolve(link_element(name, "child", &j.child)?, |joint, link| {
+        ModelError::MissingChildLink { joint, link }
+    })?;
     let axis = || -> Result<Vec3, ModelError> {
         let a = Vec3::from(j.axis.unwrap_or([1.0, 0.0, 0.0]));
         let n = a.norm();
