@@ -13,7 +13,7 @@ fn snapshot(f: &Filter) -> (Vec<lgekf::lie::Element>, Vec<f64>, Vec<f64>, Vec<f6
         f.configuration().to_vec(),
         f.velocities().iter().copied().collect(),
         f.accelerations().iter().copied().collect(),
-        f.covariance().iter().copied().collect(),
+        covariance_of(f).iter().copied().collect(),
     )
 }
 

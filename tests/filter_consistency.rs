@@ -65,7 +65,7 @@ fn truth_step(
 }
 
 /// NEES `eᵀP⁻¹e` with `e = [θ_true ⊖ θ; ω_true − ω; α_true − α]`.
-fn nees(f: &Filter, q: &[Element], w: &[f64], a: &[f64]) -> f64 {
+fn nees(f: &mut Filter, q: &[Element], w: &[f64], a: &[f64]) -> f64 {
     let model = f.model();
     let p = model.dof;
     let mut e = DVector::zeros(3 * p);
@@ -131,7 +131,7 @@ fn average_nees_stays_inside_the_95_percent_bounds() {
             add_noise(&mut z, sigma, &mut r);
             f.predict(dt).unwrap();
             f.update_markers(&z).unwrap();
-            anees[k] += nees(&f, &q, &w, &a) / runs as f64;
+            anees[k] += nees(&mut f, &q, &w, &a) / runs as f64;
         }
     }
     let dof = (runs * n) as f64;

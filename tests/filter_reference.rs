@@ -107,7 +107,7 @@ fn assert_state(
 ) {
     let p = model.dof;
     let scale = P.amax();
-    let dp = (f.covariance() - P).amax() / scale;
+    let dp = (covariance_of(f) - P).amax() / scale;
     assert!(dp < 1e-9, "{what}: covariance differs by {dp:e} (relative)");
     let mut worst = 0.0f64;
     for (j, joint) in model.joints.iter().enumerate() {
@@ -128,15 +128,16 @@ fn assert_state(
     println!("{what}: covariance {dp:.1e} (relative), mean {worst:.1e}");
 }
 
-fn check_model(model: Model, label: &str) {
-    let model = Arc::new(model);
+/// The textbook prediction (eqs. 6–8) with a dense `F` and the white-jerk `Q` mapped by
+/// `Φ = diag(J_r(Ω), I, I)` at jerk 50: returns `P⁻` and the mean's change `ν = (Ω, α·dt, 0)`.
+fn dense_predict(
+    model: &Model,
+    omega0: &[f64],
+    alpha0: &[f64],
+    P0: &DMatrix<f64>,
+    dt: f64,
+) -> (DMatrix<f64>, DVector<f64>) {
     let (p, n) = (model.dof, 3 * model.dof);
-    let (q0, omega0, alpha0, P0) = random_state(&model, 11);
-    let mut f = Filter::new(model.clone(), config()).unwrap();
-    f.set_state(&q0, &omega0, &alpha0, Some(&P0)).unwrap();
-
-    // Predict: dense F (eq. 8) and the white-jerk Q mapped by Φ = diag(J_r(Ω), I, I).
-    let dt = 1.0 / 60.0;
     let jerk = 50.0;
     let mut F = DMatrix::zeros(n, n);
     let mut Phi = DMatrix::identity(n, n);
@@ -177,13 +178,26 @@ fn check_model(model: Model, label: &str) {
         Q[(a, w)] = qd(2, 2.0);
         Q[(a, a)] = qd(1, 1.0);
     }
-    let P1 = &F * &P0 * F.transpose() + &Phi * Q * Phi.transpose();
-    f.predict(dt).unwrap();
+    let P1 = &F * P0 * F.transpose() + &Phi * Q * Phi.transpose();
     let mut nu = DVector::zeros(n);
     nu.rows_mut(0, p).copy_from(&step.rows(0, p));
     for i in 0..p {
         nu[p + i] = alpha0[i] * dt;
     }
+    (P1, nu)
+}
+
+fn check_model(model: Model, label: &str) {
+    let model = Arc::new(model);
+    let (p, n) = (model.dof, 3 * model.dof);
+    let (q0, omega0, alpha0, P0) = random_state(&model, 11);
+    let mut f = Filter::new(model.clone(), config()).unwrap();
+    f.set_state(&q0, &omega0, &alpha0, Some(&P0)).unwrap();
+
+    // Predict: dense F (eq. 8) and the white-jerk Q mapped by Φ = diag(J_r(Ω), I, I).
+    let dt = 1.0 / 60.0;
+    let (P1, nu) = dense_predict(&model, &omega0, &alpha0, &P0, dt);
+    f.predict(dt).unwrap();
     // The mean after predict: θ·Exp(Ω), ω + α·dt, α (ν_α = 0).
     assert_state(
         &f,
@@ -300,6 +314,25 @@ fn check_model(model: Model, label: &str) {
         &nu,
         &P3,
         &format!("{label} IMU update"),
+    );
+
+    // Predict again: the update's covariance reset (eq. 12), still pending, rides on F.
+    let (q3, omega3, alpha3) = (
+        f.configuration().to_vec(),
+        f.velocities().as_slice().to_vec(),
+        f.accelerations().as_slice().to_vec(),
+    );
+    let (P4, nu) = dense_predict(&model, &omega3, &alpha3, &P3, dt);
+    f.predict(dt).unwrap();
+    assert_state(
+        &f,
+        &model,
+        &q3,
+        &omega3,
+        &alpha3,
+        &nu,
+        &P4,
+        &format!("{label} predict after an update"),
     );
 }
 

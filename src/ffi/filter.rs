@@ -537,15 +537,10 @@ pub extern "C" fn lgekf_get_covariance(
 ) -> lgekf_status {
     ffi_guard!({
         let f = unsafe { filter_ref(filter) }?;
-        let P = f.filter.covariance();
-        let n = P.nrows();
+        let n = f.filter.state_dim();
         let out = unsafe { ptr::out_slice(covariance, covariance_len, n * n, "covariance") }?;
-        for (i, row) in out.chunks_exact_mut(n.max(1)).enumerate() {
-            for (j, v) in row.iter_mut().enumerate() {
-                *v = P[(i, j)];
-            }
-        }
-        Ok(())
+        // P is symmetric: its column-major storage is also its row-major layout.
+        f.filter.covariance_into(out).map_err(Into::into)
     })
 }
 

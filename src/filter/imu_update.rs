@@ -53,6 +53,7 @@ impl Filter {
         // Sequential processing, one IMU (6 rows) at a time at the same linearisation point: exact
         // for independent noises. Each IMU's gain touches only its path columns when forming
         // P·Hᵀ; the rank-6 downdates of P are applied IMU_BATCH at a time.
+        self.settle_covariance();
         copy(&mut self.ws.nn, &self.P); // restored if a step fails
         self.ws.nu.as_mut_slice().fill(0.0);
         let mut nis = 0.0;

@@ -94,38 +94,195 @@ pub fn solve_lower_transpose_in_place(
 /// Makes the leading `n×n` block exactly symmetric by averaging it with its transpose.
 pub fn symmetrize(a: &mut DMatrix<f64>, n: usize) {
     let r = a.nrows();
-    let s = a.as_mut_slice();
-    for i in 1..n {
-        // Column i above the diagonal pairs with row i left of the diagonal.
-        let (left, right) = s.split_at_mut(i * r);
-        for (upper, column) in right[..i].iter_mut().zip(left.chunks_exact_mut(r)) {
-            let m = 0.5 * (*upper + column[i]);
-            *upper = m;
-            column[i] = m;
-        }
-    }
+    symmetrize_slice(a.as_mut_slice(), r, n);
 }
 
-/// Copies the strict lower triangle of the leading `n×n` block onto the upper one.
+/// [`symmetrize`] on a column-major slice with `r` rows, in 4×4 tiles (pairs of tiles either side
+/// of the diagonal, transposed in registers), the diagonal tiles and the ragged edge entry-wise.
+pub fn symmetrize_slice(s: &mut [f64], r: usize, n: usize) {
+    let n4 = n - n % tile::EDGE;
+    for j0 in (0..n4).step_by(tile::EDGE) {
+        for i0 in (j0 + tile::EDGE..n4).step_by(tile::EDGE) {
+            let lower = tile::load(s, r, i0, j0);
+            let upper = tile::transpose(&tile::load(s, r, j0, i0));
+            let m = tile::average(&upper, &lower);
+            tile::store(s, r, i0, j0, &m);
+            tile::store(s, r, j0, i0, &tile::transpose(&m));
+        }
+    }
+    for_remaining_pairs(n, n4, |i, j| {
+        let v = 0.5 * (s[i * r + j] + s[j * r + i]);
+        s[i * r + j] = v;
+        s[j * r + i] = v;
+    });
+}
+
+/// Copies the strict lower triangle of the leading `n×n` block onto the upper one (4×4 tiles as
+/// in [`symmetrize_slice`]).
 pub fn mirror_lower(a: &mut DMatrix<f64>, n: usize) {
     let r = a.nrows();
     let s = a.as_mut_slice();
-    for i in 1..n {
-        let (left, right) = s.split_at_mut(i * r);
-        for (upper, column) in right[..i].iter_mut().zip(left.chunks_exact(r)) {
-            *upper = column[i];
+    let n4 = n - n % tile::EDGE;
+    for j0 in (0..n4).step_by(tile::EDGE) {
+        for i0 in (j0 + tile::EDGE..n4).step_by(tile::EDGE) {
+            let upper = tile::transpose(&tile::load(s, r, i0, j0));
+            tile::store(s, r, j0, i0, &upper);
+        }
+    }
+    for_remaining_pairs(n, n4, |i, j| s[i * r + j] = s[j * r + i]);
+}
+
+/// `dst = srcᵀ` for square `n×n` matrices (4×4 tiles).
+pub fn transpose_into(src: &DMatrix<f64>, dst: &mut DMatrix<f64>) {
+    let n = src.nrows();
+    debug_assert!(src.ncols() == n && dst.nrows() == n && dst.ncols() == n);
+    let (s, d) = (src.as_slice(), dst.as_mut_slice());
+    let n4 = n - n % tile::EDGE;
+    for j0 in (0..n4).step_by(tile::EDGE) {
+        for i0 in (0..n4).step_by(tile::EDGE) {
+            tile::store(d, n, j0, i0, &tile::transpose(&tile::load(s, n, i0, j0)));
+        }
+    }
+    for j in 0..n {
+        let rows = if j < n4 { n4..n } else { 0..n };
+        for i in rows {
+            d[i * n + j] = s[j * n + i];
         }
     }
 }
 
-/// `dst = srcᵀ` for square `n×n` matrices.
-pub fn transpose_into(src: &DMatrix<f64>, dst: &mut DMatrix<f64>) {
-    let n = src.nrows();
-    debug_assert!(src.ncols() == n && dst.nrows() == n && dst.ncols() == n);
-    for (i, out) in dst.as_mut_slice().chunks_exact_mut(n).enumerate() {
-        for (v, column) in out.iter_mut().zip(src.as_slice().chunks_exact(n)) {
-            *v = column[i];
+/// Writes the transpose of the `rows×cols` block at `(r0, c0)` to the block at `(c0, r0)` of a
+/// column-major slice with `ld` rows (the two blocks must not overlap), in 4×4 tiles.
+pub fn copy_block_transposed(
+    s: &mut [f64],
+    ld: usize,
+    r0: usize,
+    c0: usize,
+    rows: usize,
+    cols: usize,
+) {
+    let (rows4, cols4) = (rows - rows % tile::EDGE, cols - cols % tile::EDGE);
+    for b in (0..cols4).step_by(tile::EDGE) {
+        for a in (0..rows4).step_by(tile::EDGE) {
+            let t = tile::transpose(&tile::load(s, ld, r0 + a, c0 + b));
+            tile::store(s, ld, c0 + b, r0 + a, &t);
         }
+    }
+    for b in 0..cols {
+        let first = if b < cols4 { rows4 } else { 0 };
+        for a in first..rows {
+            s[(r0 + a) * ld + c0 + b] = s[(c0 + b) * ld + r0 + a];
+        }
+    }
+}
+
+/// Calls `f(i, j)` (column `i`, row `j` of the upper entry; `j < i < n`) for the pairs the 4×4
+/// tiles below `n4` do not cover: inside the diagonal tiles and in the ragged last rows.
+fn for_remaining_pairs(n: usize, n4: usize, mut f: impl FnMut(usize, usize)) {
+    for i in 1..n {
+        let first = if i < n4 { i - i % tile::EDGE } else { 0 };
+        for j in first..i {
+            f(i, j);
+        }
+    }
+}
+
+/// 4×4 tiles of a column-major matrix in AVX registers (one per column; the transpose by unpacks
+/// and lane permutes) when the build targets AVX (`.cargo/config.toml`), plain arrays otherwise.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+mod tile {
+    use safe_arch::{
+        add_m256d, load_unaligned_m256d, m256d, mul_m256d, permute2z_m256d, set_splat_m256d,
+        store_unaligned_m256d, unpack_hi_m256d, unpack_lo_m256d,
+    };
+
+    /// Tile edge.
+    pub const EDGE: usize = 4;
+
+    /// Four columns of four rows.
+    pub struct Tile([m256d; 4]);
+
+    /// The tile at rows `r0..`, columns `c0..` of a column-major slice with `ld` rows.
+    #[inline(always)]
+    pub fn load(s: &[f64], ld: usize, r0: usize, c0: usize) -> Tile {
+        Tile(std::array::from_fn(|k| {
+            let at = (c0 + k) * ld + r0;
+            load_unaligned_m256d(s[at..at + 4].try_into().unwrap())
+        }))
+    }
+
+    /// Writes `t` at rows `r0..`, columns `c0..`.
+    #[inline(always)]
+    pub fn store(s: &mut [f64], ld: usize, r0: usize, c0: usize, t: &Tile) {
+        for (k, &c) in t.0.iter().enumerate() {
+            let at = (c0 + k) * ld + r0;
+            store_unaligned_m256d((&mut s[at..at + 4]).try_into().unwrap(), c);
+        }
+    }
+
+    /// `tᵀ`: pairs within the 128-bit lanes, then the lanes.
+    #[inline(always)]
+    pub fn transpose(t: &Tile) -> Tile {
+        let [r0, r1, r2, r3] = t.0;
+        let (t0, t1) = (unpack_lo_m256d(r0, r1), unpack_hi_m256d(r0, r1));
+        let (t2, t3) = (unpack_lo_m256d(r2, r3), unpack_hi_m256d(r2, r3));
+        Tile([
+            permute2z_m256d::<0x20>(t0, t2),
+            permute2z_m256d::<0x20>(t1, t3),
+            permute2z_m256d::<0x31>(t0, t2),
+            permute2z_m256d::<0x31>(t1, t3),
+        ])
+    }
+
+    /// `(a + b)/2` entry-wise.
+    #[inline(always)]
+    pub fn average(a: &Tile, b: &Tile) -> Tile {
+        let half = set_splat_m256d(0.5);
+        Tile(std::array::from_fn(|k| {
+            mul_m256d(half, add_m256d(a.0[k], b.0[k]))
+        }))
+    }
+}
+
+/// Portable form of the AVX tiles above.
+#[cfg(not(all(target_arch = "x86_64", target_feature = "avx")))]
+mod tile {
+    /// Tile edge.
+    pub const EDGE: usize = 4;
+
+    /// Four columns of four rows.
+    pub struct Tile([[f64; 4]; 4]);
+
+    /// The tile at rows `r0..`, columns `c0..` of a column-major slice with `ld` rows.
+    #[inline(always)]
+    pub fn load(s: &[f64], ld: usize, r0: usize, c0: usize) -> Tile {
+        Tile(std::array::from_fn(|k| {
+            let at = (c0 + k) * ld + r0;
+            s[at..at + 4].try_into().unwrap()
+        }))
+    }
+
+    /// Writes `t` at rows `r0..`, columns `c0..`.
+    #[inline(always)]
+    pub fn store(s: &mut [f64], ld: usize, r0: usize, c0: usize, t: &Tile) {
+        for (k, c) in t.0.iter().enumerate() {
+            let at = (c0 + k) * ld + r0;
+            s[at..at + 4].copy_from_slice(c);
+        }
+    }
+
+    /// `tᵀ`.
+    #[inline(always)]
+    pub fn transpose(t: &Tile) -> Tile {
+        Tile(std::array::from_fn(|k| std::array::from_fn(|e| t.0[e][k])))
+    }
+
+    /// `(a + b)/2` entry-wise.
+    #[inline(always)]
+    pub fn average(a: &Tile, b: &Tile) -> Tile {
+        Tile(std::array::from_fn(|k| {
+            std::array::from_fn(|e| 0.5 * (a.0[k][e] + b.0[k][e]))
+        }))
     }
 }
 
@@ -242,6 +399,60 @@ pub fn axpy_columns_of(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn tiled_transposes_match_the_entrywise_definitions() {
+        let mut seed = 5u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64) / ((1u64 << 53) as f64) - 0.5
+        };
+        for n in [1, 2, 3, 4, 5, 7, 8, 9, 13, 34, 102] {
+            for extra in [0, 3] {
+                let a = DMatrix::from_fn(n + extra, n + extra, |_, _| next());
+                let mut sym = a.clone();
+                symmetrize(&mut sym, n);
+                let mut mir = a.clone();
+                mirror_lower(&mut mir, n);
+                for i in 0..n + extra {
+                    for j in 0..n + extra {
+                        let inside = i < n && j < n;
+                        let want_sym = if inside && i != j {
+                            0.5 * (a[(i, j)] + a[(j, i)])
+                        } else {
+                            a[(i, j)]
+                        };
+                        let want_mir = if inside && i < j {
+                            a[(j, i)]
+                        } else {
+                            a[(i, j)]
+                        };
+                        assert_eq!(sym[(i, j)], want_sym, "symmetrize n = {n} ({i}, {j})");
+                        assert_eq!(mir[(i, j)], want_mir, "mirror n = {n} ({i}, {j})");
+                    }
+                }
+            }
+            let a = DMatrix::from_fn(n, n, |_, _| next());
+            let mut t = DMatrix::zeros(n, n);
+            transpose_into(&a, &mut t);
+            assert_eq!(t, a.transpose(), "transpose n = {n}");
+            let mut b = DMatrix::from_fn(3 * n, 3 * n, |_, _| next());
+            let before = b.clone();
+            copy_block_transposed(b.as_mut_slice(), 3 * n, n, 0, 2 * n, n);
+            for i in 0..3 * n {
+                for j in 0..3 * n {
+                    let want = if i < n && j >= n {
+                        before[(j, i)]
+                    } else {
+                        before[(i, j)]
+                    };
+                    assert_eq!(b[(i, j)], want, "block transpose n = {n} ({i}, {j})");
+                }
+            }
+        }
+    }
 
     #[test]
     fn blocked_cholesky_matches_nalgebra_on_every_panel_shape() {

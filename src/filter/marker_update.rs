@@ -12,7 +12,7 @@ use super::gemm::{gemm_nt, View};
 use super::linalg::fmadd;
 use super::linalg::{
     axpy_columns, axpy_columns_of, cholesky_in_place, col, col_mut, copy, dot, mirror_lower,
-    symmetrize, transpose_into, zero,
+    transpose_into, zero,
 };
 use super::{Filter, FilterError, MarkerStatus, MarkerUpdate};
 use crate::kinematics::{forward_kinematics, joint_motion_axes, marker_positions};
@@ -24,6 +24,7 @@ impl Filter {
     /// error. Returns the number of markers used.
     pub fn update_markers(&mut self, z: &[f64]) -> Result<usize, FilterError> {
         self.check_marker_frame(z)?;
+        self.settle_covariance();
         match self.config.marker_update {
             MarkerUpdate::Ekf => self.update_markers_ekf(z),
             MarkerUpdate::Ukf => self.update_markers_ukf(z),
@@ -483,112 +484,30 @@ impl Filter {
         Ok(())
     }
 
-    /// Applies `ws.nu` to the mean (`μ⁺ = μ⁻·Exp(ν)`) and resets the covariance to the new tangent
-    /// space, `P ← J_r(ν)·P·J_r(ν)ᵀ` on the position blocks (eq. 12).
+    /// Applies `ws.nu` to the mean (`μ⁺ = μ⁻·Exp(ν)`) and leaves the covariance reset to the new
+    /// tangent space, `P ← J_r(ν)·P·J_r(ν)ᵀ` (eq. 12), pending with `J_r(ν)` in `ws.jr_reset`.
     pub(super) fn apply_correction(&mut self) {
+        debug_assert!(
+            !self.reset_pending,
+            "a reset is settled before every update"
+        );
         let model = self.model.clone();
         let p = model.dof;
-        let n = 3 * p;
         for (j, joint) in model.joints.iter().enumerate() {
             let Some(kind) = joint.kind.factor() else {
                 continue;
             };
             let (o, d) = (joint.offset, joint.dof());
             let nu = &self.ws.nu.as_slice()[o..o + d];
-            self.ws.jr[j] = rjac(kind, nu);
+            self.ws.jr_reset[j] = rjac(kind, nu);
             self.q[j].rplus_mut(nu);
         }
         for i in 0..p {
             self.omega[i] += self.ws.nu[p + i];
             self.alpha[i] += self.ws.nu[2 * p + i];
         }
-        // P = [Pθθ Pθr; Prθ Prr] (r = ω, α) becomes [J·Pθθ·Jᵀ, J·Pθr; Prθ·Jᵀ, Prr] with
-        // J = blockdiag(J_r(ν_j)) (1 for SO(2) and R). Columns θ_j ← ·J_rᵀ over all rows (through
-        // the scratch columns of U), rows θ_j ← J_r· over the θ columns only, Pθr mirrored from Prθ.
-        let mut any = false;
-        for (j, joint) in model.joints.iter().enumerate() {
-            match joint.dof() {
-                3 => right_multiply_columns::<3>(&mut self.P, joint.offset, &self.ws.jr[j]),
-                6 => right_multiply_columns::<6>(&mut self.P, joint.offset, &self.ws.jr[j]),
-                _ => continue,
-            }
-            any = true;
-        }
-        if !any {
-            return;
-        }
-        let ps = self.P.as_mut_slice();
-        for column in ps.chunks_exact_mut(n).take(p) {
-            for (j, joint) in model.joints.iter().enumerate() {
-                let o = joint.offset;
-                match joint.dof() {
-                    3 => left_multiply_segment::<3>(&mut column[o..o + 3], &self.ws.jr[j]),
-                    6 => left_multiply_segment::<6>(&mut column[o..o + 6], &self.ws.jr[j]),
-                    _ => {}
-                }
-            }
-        }
-        let (theta_cols, rest) = ps.split_at_mut(p * n);
-        for (c, column) in rest.chunks_exact_mut(n).enumerate() {
-            for (r, v) in column[..p].iter_mut().enumerate() {
-                *v = theta_cols[r * n + p + c];
-            }
-        }
-        symmetrize(&mut self.P, p);
-    }
-}
-
-/// `P[:, o..o+D] ← P[:, o..o+D]·Jᵀ` in place, eight rows at a time (each output row needs only the
-/// same row of the block).
-fn right_multiply_columns<const D: usize>(
-    P: &mut nalgebra::DMatrix<f64>,
-    o: usize,
-    jr: &crate::lie::Mat6,
-) {
-    let n = P.nrows();
-    let block = &mut P.as_mut_slice()[o * n..(o + D) * n];
-    let mut i = 0;
-    while i + 8 <= n {
-        right_multiply_rows::<D, 8>(block, n, i, jr);
-        i += 8;
-    }
-    while i < n {
-        right_multiply_rows::<D, 1>(block, n, i, jr);
-        i += 1;
-    }
-}
-
-/// Rows `i..i+H` of [`right_multiply_columns`] (fixed sizes, so the copies stay in registers).
-#[inline(always)]
-fn right_multiply_rows<const D: usize, const H: usize>(
-    block: &mut [f64],
-    n: usize,
-    i: usize,
-    jr: &crate::lie::Mat6,
-) {
-    let mut x = [[0.0f64; H]; D];
-    for (k, xk) in x.iter_mut().enumerate() {
-        xk.copy_from_slice(&block[k * n + i..k * n + i + H]);
-    }
-    for r in 0..D {
-        let mut out = [0.0f64; H];
-        for (k, xk) in x.iter().enumerate() {
-            let w = jr[(r, k)];
-            for e in 0..H {
-                out[e] = fmadd(w, xk[e], out[e]);
-            }
-        }
-        block[r * n + i..r * n + i + H].copy_from_slice(&out);
-    }
-}
-
-/// `seg ← J·seg` for one joint's `D` entries of a column.
-#[inline(always)]
-fn left_multiply_segment<const D: usize>(seg: &mut [f64], jr: &crate::lie::Mat6) {
-    let mut x = [0.0f64; D];
-    x.copy_from_slice(&seg[..D]);
-    for (r, v) in seg[..D].iter_mut().enumerate() {
-        *v = (0..D).fold(0.0, |acc, k| fmadd(jr[(r, k)], x[k], acc));
+        // The reset P ← J_r(ν)·P·J_r(ν)ᵀ (eq. 12) waits for the next prediction (see `reset`).
+        self.reset_pending = model.joints.iter().any(|j| j.dof() >= 3);
     }
 }
 

@@ -19,6 +19,7 @@ mod init;
 pub(crate) mod linalg;
 mod marker_update;
 mod predict;
+mod reset;
 mod state;
 mod ukf;
 
@@ -90,8 +91,10 @@ struct Workspace {
     nn: DMatrix<f64>,
     /// Per joint: `Ad(Exp(−Ω))` (eq. 8).
     ad: Vec<Mat6>,
-    /// Per joint: `J_r(Ω)` (eq. 8) or `J_r(ν)` (covariance reset).
+    /// Per joint: `J_r(Ω)` (eq. 8) or `J_r(δ)` (iterated update).
     jr: Vec<Mat6>,
+    /// Per joint: `J_r(ν)` of the last correction (the covariance reset of eq. 12).
+    jr_reset: Vec<Mat6>,
     /// Motion increment `Ω_θ` (length p) or correction `ν` scratch.
     step: DVector<f64>,
     /// `p×p` information matrix `A = HᵀR⁻¹H`.
@@ -199,8 +202,11 @@ pub struct Filter {
     omega: DVector<f64>,
     /// Body-frame joint accelerations α (length p).
     alpha: DVector<f64>,
-    /// Tangent covariance at the mean (n×n, order `[θ; ω; α]`).
+    /// Tangent covariance (n×n, order `[θ; ω; α]`) at the mean, or, while `reset_pending`, at
+    /// the mean before the last correction (the reset `J_r(ν)·P·J_r(ν)ᵀ` still to apply).
     P: DMatrix<f64>,
+    /// Whether `P` still needs the reset of eq. (12) with `ws.jr_reset` (see `reset`).
+    reset_pending: bool,
     /// White-jerk intensity per dof (length p).
     jerk: Vec<f64>,
     /// Kinematics workspace.
@@ -263,6 +269,7 @@ impl Filter {
             nn: DMatrix::zeros(n, n),
             ad: vec![Mat6::identity(); model.joints.len()],
             jr: vec![Mat6::identity(); model.joints.len()],
+            jr_reset: vec![Mat6::identity(); model.joints.len()],
             step: DVector::zeros(p),
             A: DMatrix::zeros(p, p),
             L: DMatrix::zeros(p, p),
@@ -356,6 +363,7 @@ impl Filter {
             omega: DVector::zeros(p),
             alpha: DVector::zeros(p),
             P,
+            reset_pending: false,
             jerk,
             data: Data::new(&model),
             ws,

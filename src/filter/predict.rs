@@ -2,7 +2,7 @@
 
 use nalgebra::DMatrix;
 
-use super::linalg::{col, col_mut, fmadd};
+use super::linalg::fmadd;
 
 use super::{Filter, FilterError};
 use crate::lie::product::{adj_exp_neg, rjac};
@@ -10,7 +10,7 @@ use crate::lie::Mat6;
 
 impl Filter {
     /// Propagates the state by `dt` seconds (eqs. 6–8): `μ⁻ = μ·Exp(Ω(μ))`,
-    /// `P⁻ = F·P·Fᵀ + Φ(Ω)·Q·Φ(Ω)ᵀ`, with `F` built per joint block.
+    /// `P⁻ = F·P·Fᵀ + Φ(Ω)·Q·Φ(Ω)ᵀ`, with `F` built per joint block (times a pending reset).
     pub fn predict(&mut self, dt: f64) -> Result<(), FilterError> {
         if !(dt.is_finite() && dt > 0.0) {
             return Err(FilterError::InvalidDt(dt));
@@ -30,16 +30,23 @@ impl Filter {
             }
             self.ws.ad[j] = adj_exp_neg(kind, &tau[..d]);
             self.ws.jr[j] = rjac(kind, &tau[..d]);
+            if self.reset_pending {
+                // F·J_r(ν): the last update's covariance reset (eq. 12) rides on this product.
+                super::reset::fold_into(&mut self.ws.ad[j], &self.ws.jr_reset[j], d);
+            }
         }
-        // P⁻ = F·P·Fᵀ: M = P·Fᵀ by block column operations, then the same on Mᵀ = F·P (P is
-        // symmetric), since F·P·Fᵀ = (F·P)·Fᵀ = Mᵀ·Fᵀ.
+        self.reset_pending = false;
+        // P⁻ = F·P·Fᵀ by blocks, with F = [[A, B, C], [0, I, dt·I], [0, 0, I]] over (θ, ω, α):
+        // M = P·Fᵀ[:, θ] (n×p, column operations), P⁻[:, θ] = F·M (row operations per column),
+        // P⁻_rr = E·P_rr·Eᵀ entry-wise (r = ω, α; exactly symmetric), P⁻_θr = (P⁻_rθ)ᵀ.
+        let n = 3 * p;
         let (ad, jr) = (&self.ws.ad, &self.ws.jr);
-        apply_f_columns(&model, ad, jr, dt, &self.P, &mut self.ws.nn);
-        super::linalg::transpose_into(&self.ws.nn, &mut self.P);
-        apply_f_columns(&model, ad, jr, dt, &self.P, &mut self.ws.nn);
-        std::mem::swap(&mut self.P, &mut self.ws.nn);
+        theta_columns_times_ft(&model, ad, jr, dt, &self.P, &mut self.ws.BG);
+        propagate_rate_blocks(&mut self.P, p, dt);
+        f_times_theta_columns(&model, ad, jr, dt, &self.ws.BG, &mut self.P);
+        super::linalg::copy_block_transposed(self.P.as_mut_slice(), n, p, 0, 2 * p, p);
+        super::linalg::symmetrize(&mut self.P, p);
         self.add_process_noise(dt);
-        super::linalg::symmetrize(&mut self.P, 3 * p);
         // Mean: θ ← θ·Exp(Ω), ω ← ω + α·dt.
         for (j, joint) in model.joints.iter().enumerate() {
             if joint.dof() > 0 {
@@ -91,10 +98,24 @@ impl Filter {
     }
 }
 
-/// `dst = src·Fᵀ` for the block structure of eq. (8), as whole-column combinations: per joint,
-/// `dst[:,θ] = src[:,θ]·Ad(Exp(−Ω))ᵀ + (dt·src[:,ω] + dt²/2·src[:,α])·J_r(Ω)ᵀ`,
-/// `dst[:,ω] = src[:,ω] + dt·src[:,α]`, `dst[:,α] = src[:,α]`.
-fn apply_f_columns(
+/// The θ rows of `F` of eq. (8) for one joint: `coef[r][t]` weighs source `t` (θ_j, then ω_j,
+/// then α_j) in output θ_j[r]: `[A_j, dt·J_r(Ω), dt²/2·J_r(Ω)]`.
+fn theta_row_coefficients(ad: &Mat6, jr: &Mat6, d: usize, dt: f64) -> [[f64; 18]; 6] {
+    let half_dt2 = 0.5 * dt * dt;
+    let mut coef = [[0.0; 18]; 6];
+    for (r, row) in coef.iter_mut().enumerate().take(d) {
+        for k in 0..d {
+            row[k] = ad[(r, k)];
+            row[d + k] = jr[(r, k)] * dt;
+            row[2 * d + k] = jr[(r, k)] * half_dt2;
+        }
+    }
+    coef
+}
+
+/// `dst = (src·Fᵀ)[:, θ]` (`n×p`) as whole-column combinations: per joint
+/// `dst[:,θ_j] = src[:,θ_j]·A_jᵀ + (dt·src[:,ω_j] + dt²/2·src[:,α_j])·J_r(Ω)ᵀ`.
+fn theta_columns_times_ft(
     model: &crate::model::Model,
     ad: &[Mat6],
     jr: &[Mat6],
@@ -103,35 +124,91 @@ fn apply_f_columns(
     dst: &mut DMatrix<f64>,
 ) {
     let p = model.dof;
-    let half_dt2 = 0.5 * dt * dt;
     for (j, joint) in model.joints.iter().enumerate() {
         let (o, d) = (joint.offset, joint.dof());
-        if d == 0 {
-            continue;
-        }
-        // coef[r][t]: weight of source column t (θ_j, then ω_j, then α_j) in output column θ_j[r].
-        let (a, b) = (&ad[j], &jr[j]);
-        let mut coef = [[0.0; 18]; 6];
-        for (r, row) in coef.iter_mut().enumerate().take(d) {
-            for k in 0..d {
-                row[k] = a[(r, k)];
-                row[d + k] = b[(r, k)] * dt;
-                row[2 * d + k] = b[(r, k)] * half_dt2;
-            }
-        }
+        let coef = theta_row_coefficients(&ad[j], &jr[j], d, dt);
         match d {
+            0 => {}
             1 => block_columns::<1, 3>(dst, src, o, p, &coef),
             3 => block_columns::<3, 9>(dst, src, o, p, &coef),
             6 => block_columns::<6, 18>(dst, src, o, p, &coef),
             _ => unreachable!("joints have 1, 3 or 6 dof"),
         }
-        for r in 0..d {
-            let (w, a) = (p + o + r, 2 * p + o + r);
-            let (sw, sa) = (col(src, w), col(src, a));
-            for ((v, x), y) in col_mut(dst, w).iter_mut().zip(sw).zip(sa) {
-                *v = fmadd(dt, *y, *x);
+    }
+}
+
+/// `dst[:, θ] = F·m` column by column (`m` is `n×p`): θ_j rows `A_j·m_θj + dt·J_r·m_ωj +
+/// dt²/2·J_r·m_αj`, ω rows `m_ω + dt·m_α`, α rows `m_α`.
+fn f_times_theta_columns(
+    model: &crate::model::Model,
+    ad: &[Mat6],
+    jr: &[Mat6],
+    dt: f64,
+    m: &DMatrix<f64>,
+    dst: &mut DMatrix<f64>,
+) {
+    let (p, n) = (model.dof, 3 * model.dof);
+    let (ms, ds) = (m.as_slice(), dst.as_mut_slice());
+    for (mc, out) in ms.chunks_exact(n).zip(ds.chunks_exact_mut(n)).take(p) {
+        let (w, a) = (&mc[p..2 * p], &mc[2 * p..]);
+        for ((v, &x), &y) in out[p..2 * p].iter_mut().zip(w).zip(a) {
+            *v = fmadd(dt, y, x);
+        }
+        out[2 * p..].copy_from_slice(a);
+    }
+    for (j, joint) in model.joints.iter().enumerate() {
+        let (o, d) = (joint.offset, joint.dof());
+        let coef = theta_row_coefficients(&ad[j], &jr[j], d, dt);
+        match d {
+            0 => {}
+            1 => theta_rows::<1>(ms, ds, n, o, p, &coef),
+            3 => theta_rows::<3>(ms, ds, n, o, p, &coef),
+            6 => theta_rows::<6>(ms, ds, n, o, p, &coef),
+            _ => unreachable!("joints have 1, 3 or 6 dof"),
+        }
+    }
+}
+
+/// Rows `θ_j = o..o+D` of [`f_times_theta_columns`] in each of the `p` columns.
+fn theta_rows<const D: usize>(
+    ms: &[f64],
+    ds: &mut [f64],
+    n: usize,
+    o: usize,
+    p: usize,
+    coef: &[[f64; 18]; 6],
+) {
+    for (mc, out) in ms.chunks_exact(n).zip(ds.chunks_exact_mut(n)).take(p) {
+        let x: [f64; D] = std::array::from_fn(|k| mc[o + k]);
+        let w: [f64; D] = std::array::from_fn(|k| mc[p + o + k]);
+        let a: [f64; D] = std::array::from_fn(|k| mc[2 * p + o + k]);
+        for (r, row) in coef.iter().enumerate().take(D) {
+            let mut v = 0.0;
+            for k in 0..D {
+                v = fmadd(row[k], x[k], v);
+                v = fmadd(row[D + k], w[k], v);
+                v = fmadd(row[2 * D + k], a[k], v);
             }
-            col_mut(dst, 2 * p + o + r).copy_from_slice(col(src, 2 * p + o + r));
+            out[o + r] = v;
+        }
+    }
+}
+
+/// `P_rr ← E·P_rr·Eᵀ` in place for the rate blocks (`E = [[I, dt·I], [0, I]]` over ω, α):
+/// `ωω += dt·(αω + ωα) + dt²·αα`, `αω += dt·αα`, `ωα += dt·αα`; symmetric input stays exactly
+/// symmetric.
+fn propagate_rate_blocks(P: &mut DMatrix<f64>, p: usize, dt: f64) {
+    let n = 3 * p;
+    let dt2 = dt * dt;
+    let (_, rates) = P.as_mut_slice().split_at_mut(p * n);
+    let (w_cols, a_cols) = rates.split_at_mut(p * n);
+    for (wc, ac) in w_cols.chunks_exact_mut(n).zip(a_cols.chunks_exact_mut(n)) {
+        let (ww, aw) = wc[p..].split_at_mut(p);
+        let (wa, aa) = ac[p..].split_at_mut(p);
+        for i in 0..p {
+            ww[i] = fmadd(dt2, aa[i], fmadd(dt, aw[i] + wa[i], ww[i]));
+            aw[i] = fmadd(dt, aa[i], aw[i]);
+            wa[i] = fmadd(dt, aa[i], wa[i]);
         }
     }
 }

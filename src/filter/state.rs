@@ -56,9 +56,27 @@ impl Filter {
         &self.alpha
     }
 
-    /// Tangent covariance `P` at the mean (`n×n`, order `[θ; ω; α]`).
-    pub fn covariance(&self) -> &DMatrix<f64> {
+    /// Tangent covariance `P` at the mean (`n×n`, order `[θ; ω; α]`). Takes `&mut self` because
+    /// an update leaves the reset to the new tangent space (eq. 12) for the next prediction to
+    /// fold in; reading the covariance applies it. [`Filter::covariance_into`] reads without it.
+    pub fn covariance(&mut self) -> &DMatrix<f64> {
+        self.settle_covariance();
         &self.P
+    }
+
+    /// Writes the covariance of [`Filter::covariance`] into `out` (`n²` values; `P` is symmetric,
+    /// so row- and column-major alike) without changing the filter.
+    pub fn covariance_into(&self, out: &mut [f64]) -> Result<(), FilterError> {
+        let n = self.state_dim();
+        if out.len() != n * n {
+            return Err(FilterError::SizeMismatch {
+                what: "covariance",
+                expected: n * n,
+                got: out.len(),
+            });
+        }
+        self.settled_covariance_into(out);
+        Ok(())
     }
 
     /// Replaces the state. Lengths and finiteness are checked; on error nothing changes.
@@ -133,6 +151,9 @@ impl Filter {
             }
             self.P.copy_from(P);
             super::linalg::symmetrize(&mut self.P, n);
+            self.reset_pending = false;
+        } else {
+            self.settle_covariance();
         }
         self.q.copy_from_slice(q);
         self.omega.copy_from_slice(omega);

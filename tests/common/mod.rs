@@ -96,6 +96,15 @@ pub fn markers_at(model: &Model, q: &[Element]) -> Vec<f64> {
         .collect()
 }
 
+/// The filter's covariance read through `&Filter` ([`Filter::covariance_into`]).
+#[allow(dead_code)]
+pub fn covariance_of(f: &Filter) -> nalgebra::DMatrix<f64> {
+    let n = f.state_dim();
+    let mut out = nalgebra::DMatrix::zeros(n, n);
+    f.covariance_into(out.as_mut_slice()).unwrap();
+    out
+}
+
 /// A filter over a shared model.
 pub fn filter(model: &Arc<Model>, config: FilterConfig) -> Filter {
     Filter::new(model.clone(), config).expect("filter")
