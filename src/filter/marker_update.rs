@@ -200,8 +200,8 @@ impl Filter {
                 if z[3 * i..3 * i + 3].iter().any(|v| v.is_nan()) {
                     continue;
                 }
-                let e = marker_selector(&self.data.marker_world[i]);
-                ws.s3[i] = e * c6 * e.transpose() + Matrix3::identity() * sigma2;
+                ws.s3[i] = marker_covariance(&c6, &self.data.marker_world[i])
+                    + Matrix3::identity() * sigma2;
             }
         }
     }
@@ -358,10 +358,9 @@ impl Filter {
                 if self.stats.status[i] != MarkerStatus::Used {
                     continue;
                 }
-                let e = marker_selector(&self.data.marker_world[i]);
-                ws.wbar[group.link] += e.transpose() * e;
-                ws.rbar[group.link] +=
-                    e.transpose() * Vector3::new(ws.y[3 * i], ws.y[3 * i + 1], ws.y[3 * i + 2]);
+                let y = Vector3::new(ws.y[3 * i], ws.y[3 * i + 1], ws.y[3 * i + 2]);
+                let (w, r) = (&mut ws.wbar[group.link], &mut ws.rbar[group.link]);
+                add_marker_information(w, r, &self.data.marker_world[i], &y);
             }
         }
         for &l in ws.link_order.iter().rev() {
@@ -537,6 +536,53 @@ fn rows_times_twists(
 /// A 6×6 block as columns.
 type Vec6x6 = [[f64; 6]; 6];
 
+/// `E·C·Eᵀ` for `E = [I, −[p]×]` and a symmetric 6×6 `C = [[C₁₁, C₁₂], [C₁₂ᵀ, C₂₂]]`:
+/// `C₁₁ + K + Kᵀ + [p]×·C₂₂·[p]×ᵀ` with `K = C₁₂·[p]×` (rows `C₁₂[i,:] × p`), by cross products.
+fn marker_covariance(c: &nalgebra::Matrix6<f64>, p: &Vector3<f64>) -> Matrix3<f64> {
+    let c11 = c.fixed_view::<3, 3>(0, 0);
+    let c12 = c.fixed_view::<3, 3>(0, 3);
+    let c22 = c.fixed_view::<3, 3>(3, 3);
+    let mut k = Matrix3::zeros();
+    let mut t = Matrix3::zeros();
+    for i in 0..3 {
+        k.set_row(i, &c12.row(i).transpose().cross(p).transpose());
+        // T = −[p]×·C₂₂: column i is C₂₂[:, i] × p.
+        t.set_column(i, &c22.column(i).cross(p));
+    }
+    // [p]×·C₂₂·[p]×ᵀ = T·[p]× (T = −[p]×·C₂₂, [p]×ᵀ = −[p]×): rows T[i,:] × p.
+    let mut z = Matrix3::zeros();
+    for i in 0..3 {
+        z.set_row(i, &t.row(i).transpose().cross(p).transpose());
+    }
+    c11 + k + k.transpose() + z
+}
+
+/// Adds one marker's `EᵀE` and `Eᵀy` (`E = [I, −[p]×]`) to a link's information:
+/// `EᵀE = [[I, −[p]×], [[p]×, ‖p‖²I − p·pᵀ]]`, `Eᵀy = [y; p × y]`.
+fn add_marker_information(
+    w: &mut nalgebra::Matrix6<f64>,
+    r: &mut nalgebra::Vector6<f64>,
+    p: &Vector3<f64>,
+    y: &Vector3<f64>,
+) {
+    let hat = crate::lie::so3::hat(p);
+    let pp = p.norm_squared();
+    for i in 0..3 {
+        w[(i, i)] += 1.0;
+        for j in 0..3 {
+            w[(i, 3 + j)] -= hat[(i, j)];
+            w[(3 + i, j)] += hat[(i, j)];
+            w[(3 + i, 3 + j)] -= p[i] * p[j];
+        }
+        w[(3 + i, 3 + i)] += pp;
+    }
+    let py = p.cross(y);
+    for i in 0..3 {
+        r[i] += y[i];
+        r[3 + i] += py[i];
+    }
+}
+
 /// `E = [I, −[p]×]` (3×6): maps a link's `[Tc − Tφ × c; Tφ]` column to the marker at `p`.
 fn marker_selector(p: &Vector3<f64>) -> nalgebra::Matrix3x6<f64> {
     let mut e = nalgebra::Matrix3x6::zeros();
@@ -545,4 +591,28 @@ fn marker_selector(p: &Vector3<f64>) -> nalgebra::Matrix3x6<f64> {
     e.fixed_view_mut::<3, 3>(0, 3)
         .copy_from(&(-crate::lie::so3::hat(p)));
     e
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn closed_forms_equal_the_selector_products() {
+        let p = Vector3::new(0.3, -1.2, 0.7);
+        let g = nalgebra::Matrix6::from_fn(|i, j| ((3 * i + 5 * j) % 7) as f64 - 2.5);
+        let c = g * g.transpose();
+        let e = marker_selector(&p);
+        assert!((marker_covariance(&c, &p) - e * c * e.transpose()).amax() < 1e-12);
+        let y = Vector3::new(-0.4, 0.2, 1.1);
+        let (mut w, mut r) = (
+            nalgebra::Matrix6::identity(),
+            nalgebra::Vector6::repeat(1.0),
+        );
+        add_marker_information(&mut w, &mut r, &p, &y);
+        let w_want = nalgebra::Matrix6::identity() + e.transpose() * e;
+        let r_want = nalgebra::Vector6::repeat(1.0) + e.transpose() * y;
+        assert!((w - w_want).amax() < 1e-14);
+        assert!((r - r_want).amax() < 1e-14);
+    }
 }
