@@ -303,18 +303,26 @@ fn check_model(model: Model, label: &str) {
             r[6 * i + 3 + e] = config().accel_std.powi(2);
         }
     }
+    // The marker update's covariance reset is still pending: one copy reads (settles) P first,
+    // the other runs the IMU update with H̃ = H·J on the un-reset P.
+    let mut unsettled = f.clone();
     let (nu, P3) = dense_update(&model, f.covariance(), &data.imu_jac, &r, &y);
-    assert_eq!(f.update_imu(&gyro, &accel).unwrap(), k);
-    assert_state(
-        &f,
-        &model,
-        &q2,
-        &omega2,
-        &alpha2,
-        &nu,
-        &P3,
-        &format!("{label} IMU update"),
-    );
+    for (g, what) in [
+        (&mut f, "IMU update"),
+        (&mut unsettled, "IMU update before the reset"),
+    ] {
+        assert_eq!(g.update_imu(&gyro, &accel).unwrap(), k);
+        assert_state(
+            g,
+            &model,
+            &q2,
+            &omega2,
+            &alpha2,
+            &nu,
+            &P3,
+            &format!("{label} {what}"),
+        );
+    }
 
     // Predict again: the update's covariance reset (eq. 12), still pending, rides on F.
     let (q3, omega3, alpha3) = (

@@ -53,7 +53,6 @@ impl Filter {
         // Sequential processing, one IMU (6 rows) at a time at the same linearisation point: exact
         // for independent noises. Each IMU's gain touches only its path columns when forming
         // P·Hᵀ; the rank-6 downdates of P are applied IMU_BATCH at a time.
-        self.settle_covariance();
         copy(&mut self.ws.nn, &self.P); // restored if a step fails
         self.ws.nu.as_mut_slice().fill(0.0);
         let mut nis = 0.0;
@@ -82,6 +81,20 @@ impl Filter {
         }
         self.downdate_imus(pending);
         mirror_lower(&mut self.P, n);
+        if self.reset_pending {
+            // The correction was solved in the coordinates of the un-reset P: ν = J·ν̃.
+            for (j, joint) in model.joints.iter().enumerate() {
+                let (o, d) = (joint.offset, joint.dof());
+                if d >= 3 {
+                    let jr = &self.ws.jr_reset[j];
+                    let raw: [f64; 6] =
+                        std::array::from_fn(|k| if k < d { self.ws.nu[o + k] } else { 0.0 });
+                    for r in 0..d {
+                        self.ws.nu[o + r] = (0..d).fold(0.0, |v, k| fmadd(jr[(r, k)], raw[k], v));
+                    }
+                }
+            }
+        }
         self.apply_correction();
         self.imu_nis = nis;
         Ok(used)
@@ -109,6 +122,17 @@ impl Filter {
         let (hs, hr) = (H.as_slice(), H.nrows());
         for (t, &c) in cols.iter().enumerate() {
             ws.hi[6 * t..6 * t + 6].copy_from_slice(&hs[c * hr + 6 * i..c * hr + 6 * i + 6]);
+        }
+        if self.reset_pending {
+            // H̃ = H·J on the θ columns (the first of `cols`, joint by joint along the path).
+            let mut t = 0;
+            for &j in &self.model.link_path[self.model.imus[i].link] {
+                let d = self.model.joints[j].dof();
+                if d >= 3 {
+                    super::reset::right_multiply_rows6(&mut ws.hi[6 * t..], &ws.jr_reset[j], d);
+                }
+                t += d;
+            }
         }
         // Columns cols of P gathered from its lower triangle (column c is row c left of the
         // diagonal, then column c), then P·Hᵀ = P[:, cols]·H_iᵀ with the product kernel, less

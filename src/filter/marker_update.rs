@@ -484,12 +484,10 @@ impl Filter {
     }
 
     /// Applies `ws.nu` to the mean (`μ⁺ = μ⁻·Exp(ν)`) and leaves the covariance reset to the new
-    /// tangent space, `P ← J_r(ν)·P·J_r(ν)ᵀ` (eq. 12), pending with `J_r(ν)` in `ws.jr_reset`.
+    /// tangent space, `P ← J_r(ν)·P·J_r(ν)ᵀ` (eq. 12), pending with `J_r(ν)` in `ws.jr_reset`
+    /// (`J_r(ν)·J` when an update ran on a P with a reset `J` still pending, see `reset`).
     pub(super) fn apply_correction(&mut self) {
-        debug_assert!(
-            !self.reset_pending,
-            "a reset is settled before every update"
-        );
+        let compose = self.reset_pending;
         let model = self.model.clone();
         let p = model.dof;
         for (j, joint) in model.joints.iter().enumerate() {
@@ -498,7 +496,12 @@ impl Filter {
             };
             let (o, d) = (joint.offset, joint.dof());
             let nu = &self.ws.nu.as_slice()[o..o + d];
-            self.ws.jr_reset[j] = rjac(kind, nu);
+            let jr = rjac(kind, nu);
+            if compose && d >= 3 {
+                super::reset::compose_after(&mut self.ws.jr_reset[j], &jr, d);
+            } else {
+                self.ws.jr_reset[j] = jr;
+            }
             self.q[j].rplus_mut(nu);
         }
         for i in 0..p {

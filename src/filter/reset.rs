@@ -29,6 +29,30 @@ impl Filter {
     }
 }
 
+/// `J ← J_new·J` on the joint's `d×d` block: a second correction on top of a pending reset.
+pub(super) fn compose_after(j: &mut Mat6, j_new: &Mat6, d: usize) {
+    let old = *j;
+    for r in 0..d {
+        for k in 0..d {
+            j[(r, k)] = (0..d).fold(0.0, |v, t| fmadd(j_new[(r, t)], old[(t, k)], v));
+        }
+    }
+}
+
+/// `H·J` on the `d` columns of one joint of a Jacobian stored step-major (`h[6t + e]`, six rows):
+/// the update of a P whose reset `J` is still pending uses `H̃ = H·J` and corrects by `J·ν̃`.
+pub(super) fn right_multiply_rows6(h: &mut [f64], j: &Mat6, d: usize) {
+    let mut old = [[0.0f64; 6]; 6];
+    for (k, col) in old.iter_mut().enumerate().take(d) {
+        col.copy_from_slice(&h[6 * k..6 * k + 6]);
+    }
+    for k in 0..d {
+        for e in 0..6 {
+            h[6 * k + e] = (0..d).fold(0.0, |v, t| fmadd(old[t][e], j[(t, k)], v));
+        }
+    }
+}
+
 /// `Ad·J` restricted to the joint's `d×d` block: the prediction's position-column block of `F·J`.
 pub(super) fn fold_into(ad: &mut Mat6, jr: &Mat6, d: usize) {
     let a = *ad;
