@@ -6,7 +6,9 @@
 //! ```
 //!
 //! Environment `LGEKF_JERK_ROTATION`, `LGEKF_JERK_TRANSLATION`, `LGEKF_MARKER_STD` (SI units)
-//! override the defaults for a tuning run (`LGEKF_JERK_ROTATION=5e2 bash bench/side_by_side.sh`).
+//! override the defaults for a tuning run (`LGEKF_JERK_ROTATION=5e2 bash bench/side_by_side.sh`);
+//! `LGEKF_ADAPT_NOISE=0` turns the noise adaptation off (`noise_factors_end` in the JSON: the
+//! adapted jerk and marker-σ factors at the end), `LGEKF_TRACE=1` prints them every 0.1 s on stderr.
 //!
 //! `<dir>` holds the files written by `bench/side_by_side.py`:
 //! - `q_true.csv`: header = biorbd dof names, one row per frame (rad / m);
@@ -181,6 +183,9 @@ fn main() -> Res<()> {
             *field = v.parse().map_err(|e| format!("{var}={v}: {e}"))?;
         }
     }
+    if let Ok(v) = std::env::var("LGEKF_ADAPT_NOISE") {
+        config.adapt_noise = v != "0";
+    }
     let mut filter = Filter::new(model.clone(), config.clone())?;
     let dt = 1.0 / fs_hz;
     let nq = q_true.header.len();
@@ -203,6 +208,10 @@ fn main() -> Res<()> {
             used_total += filter.update_markers(z)?;
         }
         frame_s.push(t0.elapsed().as_secs_f64());
+        if std::env::var_os("LGEKF_TRACE").is_some() && k % 12 == 0 {
+            let (fj, fs) = filter.noise_factors();
+            eprintln!("{:.2} {fj:.4} {fs:.4}", k as f64 * dt);
+        }
         if k > 0 {
             rejected_total += filter
                 .marker_status()
@@ -290,6 +299,7 @@ fn main() -> Res<()> {
     let out = json!({
         "filter": "lgekf",
         "config": format!("{config:?}"),
+        "noise_factors_end": filter.noise_factors(),
         "model": args[1],
         "nq": nq,
         "lie_dof": model.dof,

@@ -384,6 +384,11 @@ typedef struct lgekf_config {
    * Gravity in the world frame, m/s². Default (0, 0, −9.81).
    */
   double gravity[3];
+  /**
+   * 1 (default): adapt the jerk intensities and the marker σ online (innovation whiteness and
+   * consistency, see `FilterConfig::adapt_noise`); 0: keep the configured noise fixed.
+   */
+  uint32_t adapt_noise;
 } lgekf_config;
 
 #ifdef __cplusplus

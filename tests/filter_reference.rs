@@ -56,6 +56,8 @@ fn config() -> FilterConfig {
         gate_chi2: f64::INFINITY,
         jerk_rotation: 50.0,
         jerk_translation: 50.0,
+        // The textbook reference has fixed noise.
+        adapt_noise: false,
         ..FilterConfig::default()
     }
 }

@@ -76,6 +76,8 @@ namespace Lgekf
         public double GravityX;
         public double GravityY;
         public double GravityZ;
+        /// <summary>1 (default): adapt jerk and marker σ online; 0: keep them fixed.</summary>
+        public uint AdaptNoise;
 
         /// <summary>The library defaults (human motion at 30–120 Hz).</summary>
         public static Config Default()

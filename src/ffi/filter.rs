@@ -88,6 +88,9 @@ pub struct lgekf_config {
     pub gate_chi2: f64,
     /// Gravity in the world frame, m/s². Default (0, 0, −9.81).
     pub gravity: [f64; 3],
+    /// 1 (default): adapt the jerk intensities and the marker σ online (innovation whiteness and
+    /// consistency, see `FilterConfig::adapt_noise`); 0: keep the configured noise fixed.
+    pub adapt_noise: u32,
 }
 
 impl lgekf_config {
@@ -110,6 +113,7 @@ impl lgekf_config {
             initial_acceleration_std: c.initial_acceleration_std,
             gate_chi2: c.gate_chi2,
             gravity: [c.gravity.x, c.gravity.y, c.gravity.z],
+            adapt_noise: u32::from(c.adapt_noise),
         }
     }
 
@@ -135,6 +139,16 @@ impl lgekf_config {
             1 => MarkerUpdate::Ukf,
             v => return Err(bad("marker_update", v)),
         };
+        let adapt_noise = match self.adapt_noise {
+            0 => false,
+            1 => true,
+            v => {
+                return Err(Error::new(
+                    LGEKF_INVALID_CONFIG,
+                    format!("invalid filter configuration: adapt_noise must be 0 or 1, got {v}"),
+                ))
+            }
+        };
         let config = FilterConfig {
             marker_std: self.marker_std,
             gyro_std: self.gyro_std,
@@ -149,6 +163,7 @@ impl lgekf_config {
             gravity: Vec3::from(self.gravity),
             marker_update,
             marker_iterations: self.marker_iterations as usize,
+            adapt_noise,
         };
         Ok((config, representation, order))
     }

@@ -45,12 +45,25 @@ pub struct FilterConfig {
     /// Gauss–Newton iterations of the EKF marker update (iterated EKF); 1 is the plain EKF of the
     /// paper. 2–3 help at low frame rates and when converging from far away, at 2–3× the cost.
     pub marker_iterations: usize,
+    /// Adapt the noise online (default `true`; see `src/filter/adapt.rs`). A factor on every
+    /// jerk intensity is driven by the whiteness of the marker innovations (their correlation
+    /// with the last 0.1 s of innovations: positive = the filter lags, raise the jerk; negative =
+    /// it follows the noise, lower it), within ×1/100…×10 of the configured jerk; a common factor
+    /// on `marker_std²` and the jerk keeps the mean NIS of the used markers at 3 (σ within
+    /// ×1/10…×10), so that the gate and `P` stay meaningful. Occluded and rejected markers do not
+    /// count. Both settle within 1–3 s from the configured values, which stay the starting point
+    /// (and come back with `initialize_from_markers`); [`Filter::noise_factors`] reports them.
+    /// `false` keeps the configured noise fixed (a textbook EKF, reproducible tuning).
+    ///
+    /// [`Filter::noise_factors`]: super::Filter::noise_factors
+    pub adapt_noise: bool,
 }
 
 impl Default for FilterConfig {
     /// Defaults for human motion captured at 30–120 Hz: marker σ 5 mm, gyro σ 0.01 rad/s,
     /// accelerometer σ 0.1 m/s², rotational jerk 1e4 (rad/s³)²·s, translational 1e3, initial
-    /// σ 1 (position), 1 (velocity), 10 (acceleration), gate 16.27, g = (0, 0, −9.81).
+    /// σ 1 (position), 1 (velocity), 10 (acceleration), gate 16.27, g = (0, 0, −9.81), noise
+    /// adaptation on.
     fn default() -> Self {
         FilterConfig {
             marker_std: 0.005,
@@ -66,6 +79,7 @@ impl Default for FilterConfig {
             gravity: Vec3::new(0.0, 0.0, -9.81),
             marker_update: MarkerUpdate::Ekf,
             marker_iterations: 1,
+            adapt_noise: true,
         }
     }
 }

@@ -119,6 +119,7 @@ impl Filter {
         }
         let zeros = vec![0.0; p];
         self.set_state(&q, &zeros, &zeros, Some(&P))?;
+        self.adapt.reset();
         let rms = (cost / visible.len() as f64).sqrt();
         Ok(InitReport {
             iterations,

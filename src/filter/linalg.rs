@@ -197,7 +197,7 @@ mod tile {
     };
 
     /// Tile edge.
-    pub const EDGE: usize = 4;
+    pub(super) const EDGE: usize = 4;
 
     /// Four columns of four rows.
     pub struct Tile([m256d; 4]);
@@ -248,7 +248,7 @@ mod tile {
 #[cfg(not(all(target_arch = "x86_64", target_feature = "avx")))]
 mod tile {
     /// Tile edge.
-    pub const EDGE: usize = 4;
+    pub(super) const EDGE: usize = 4;
 
     /// Four columns of four rows.
     pub struct Tile([[f64; 4]; 4]);

@@ -25,10 +25,14 @@ impl Filter {
     pub fn update_markers(&mut self, z: &[f64]) -> Result<usize, FilterError> {
         self.check_marker_frame(z)?;
         self.settle_covariance();
-        match self.config.marker_update {
+        let used = match self.config.marker_update {
             MarkerUpdate::Ekf => self.update_markers_ekf(z),
             MarkerUpdate::Ukf => self.update_markers_ukf(z),
+        }?;
+        if let Some(f) = self.adapt.commit() {
+            self.P *= f;
         }
+        Ok(used)
     }
 
     /// A marker frame must hold `3·markers` values, NaN allowed (occluded), infinities not.
@@ -70,6 +74,7 @@ impl Filter {
             let y = Vector3::new(zi[0] - h.x, zi[1] - h.y, zi[2] - h.z);
             self.ws.y.fixed_rows_mut::<3>(3 * i).copy_from(&y);
             let s = innovation_cov(self, i);
+            self.adapt.record(i, &y, &s);
             let nis = s.try_inverse().map_or(f64::INFINITY, |si| y.dot(&(si * y)));
             self.stats.nis[i] = nis;
             if nis > self.config.gate_chi2 {
@@ -114,6 +119,11 @@ impl Filter {
                 }
             }
         }
+        let (gate, suspended) = (self.config.gate_chi2, self.stats.gate_suspended);
+        let (status, nis) = (&self.stats.status, &self.stats.nis);
+        self.adapt.stage(nis, |i| {
+            !suspended && status[i] == MarkerStatus::Used && nis[i] <= gate
+        });
         visible - rejected
     }
 
@@ -163,7 +173,7 @@ impl Filter {
     /// `E_i = [I, −[p_i]×]`. Needs [`Self::link_jacobians`] and a symmetric P.
     fn marker_innovation_covs(&mut self, z: &[f64]) {
         let model = &self.model;
-        let sigma2 = self.config.marker_std.powi(2);
+        let sigma2 = self.marker_var();
         let n = 3 * model.dof;
         let ws = &mut self.ws;
         let (ps, tw) = (self.P.as_slice(), &ws.twists);
@@ -282,7 +292,7 @@ impl Filter {
         }
         forward_kinematics(&model, &mut self.data, &self.ws.q_iter);
         marker_positions(&model, &mut self.data);
-        let inv_s2 = 1.0 / self.config.marker_std.powi(2);
+        let inv_s2 = 1.0 / self.marker_var();
         let mut cost = 0.0;
         for i in 0..model.markers.len() {
             if self.stats.status[i] == MarkerStatus::Used {
@@ -349,7 +359,7 @@ impl Filter {
         // r_ℓ = Σ E_iᵀy_i (E_i = [I, −[p_i]×]), summed over each subtree (W̄, r̄); then with the
         // twists T: A[c, c'] = T_cᵀ·W̄_ℓ·T_c'/σ² for c on the joint above ℓ and c' on ℓ's path,
         // b[c] = T_cᵀ·r̄_ℓ/σ² (columns on different branches share no marker).
-        let inv_s2 = 1.0 / self.config.marker_std.powi(2);
+        let inv_s2 = 1.0 / self.marker_var();
         let ws = &mut self.ws;
         ws.wbar.fill(nalgebra::Matrix6::zeros());
         ws.rbar.fill(nalgebra::Vector6::zeros());

@@ -12,6 +12,7 @@
 //! (Woodbury). One filter is used by one thread at a time; the model is shared read-only.
 #![allow(non_snake_case)]
 
+mod adapt;
 mod config;
 mod gemm;
 mod imu_update;
@@ -216,6 +217,8 @@ pub struct Filter {
     stats: state::MarkerStats,
     /// Normalised innovation squared of the last IMU update.
     imu_nis: f64,
+    /// Online noise adaptation ([`FilterConfig::adapt_noise`]).
+    adapt: adapt::Adapt,
 }
 
 impl Filter {
@@ -369,6 +372,7 @@ impl Filter {
             ws,
             stats: state::MarkerStats::new(m),
             imu_nis: 0.0,
+            adapt: adapt::Adapt::new(m, config.adapt_noise),
             config,
             model,
         })
@@ -382,6 +386,22 @@ impl Filter {
     /// The configuration in use.
     pub fn config(&self) -> &FilterConfig {
         &self.config
+    }
+
+    /// Factors the noise adaptation applies to the configured noise, `(jerk, marker_std)`: every
+    /// white-jerk intensity is multiplied by the first, the marker σ by the second (both 1 without
+    /// [`FilterConfig::adapt_noise`] and after [`Filter::initialize_from_markers`]).
+    pub fn noise_factors(&self) -> (f64, f64) {
+        (
+            self.adapt.jerk_factor(),
+            self.adapt.marker_var_factor().sqrt(),
+        )
+    }
+
+    /// Marker variance in use: `marker_std²` times the adapted factor.
+    #[inline]
+    pub(crate) fn marker_var(&self) -> f64 {
+        self.config.marker_std.powi(2) * self.adapt.marker_var_factor()
     }
 
     /// State dimension `n = 3p`.

@@ -46,7 +46,7 @@ impl Filter {
         f_times_theta_columns(&model, ad, jr, dt, &self.ws.BG, &mut self.P);
         super::linalg::copy_block_transposed(self.P.as_mut_slice(), n, p, 0, 2 * p, p);
         super::linalg::symmetrize(&mut self.P, p);
-        self.add_process_noise(dt);
+        self.add_process_noise(dt, self.adapt.jerk_factor());
         // Mean: θ ← θ·Exp(Ω), ω ← ω + α·dt.
         for (j, joint) in model.joints.iter().enumerate() {
             if joint.dof() > 0 {
@@ -57,11 +57,13 @@ impl Filter {
         for i in 0..p {
             self.omega[i] += self.alpha[i] * dt;
         }
+        self.adapt.predicted(dt);
         Ok(())
     }
 
-    /// Adds `Φ(Ω)·Q·Φ(Ω)ᵀ` with `Q` the white-jerk noise per dof and `Φ = diag(J_r(Ω), I, I)`.
-    fn add_process_noise(&mut self, dt: f64) {
+    /// Adds `Φ(Ω)·Q·Φ(Ω)ᵀ` with `Q` the white-jerk noise per dof (times `scale`) and
+    /// `Φ = diag(J_r(Ω), I, I)`.
+    fn add_process_noise(&mut self, dt: f64, scale: f64) {
         let model = &self.model;
         let p = model.dof;
         let (dt2, dt3, dt4, dt5) = (dt * dt, dt.powi(3), dt.powi(4), dt.powi(5));
@@ -72,12 +74,12 @@ impl Filter {
                 for c in 0..d {
                     let mut tt = 0.0;
                     for k in 0..d {
-                        tt += jr[(r, k)] * jr[(c, k)] * self.jerk[o + k];
+                        tt += jr[(r, k)] * jr[(c, k)] * self.jerk[o + k] * scale;
                     }
                     self.P[(o + r, o + c)] += tt * dt5 / 20.0;
                 }
                 for k in 0..d {
-                    let qk = self.jerk[o + k];
+                    let qk = self.jerk[o + k] * scale;
                     let tw = jr[(r, k)] * qk * dt4 / 8.0;
                     let ta = jr[(r, k)] * qk * dt3 / 6.0;
                     self.P[(o + r, p + o + k)] += tw;
@@ -87,7 +89,7 @@ impl Filter {
                 }
             }
             for k in 0..d {
-                let qk = self.jerk[o + k];
+                let qk = self.jerk[o + k] * scale;
                 let (w, a) = (p + o + k, 2 * p + o + k);
                 self.P[(w, w)] += qk * dt3 / 3.0;
                 self.P[(w, a)] += qk * dt2 / 2.0;

@@ -56,7 +56,7 @@ impl Filter {
             self.data.marker_world[i] = *mi;
         }
         let used = self.gate_markers(z, |f, i| {
-            let mut s = Matrix3::identity() * f.config.marker_std.powi(2);
+            let mut s = Matrix3::identity() * f.marker_var();
             for c in 0..2 * n {
                 let d = f.ws.Zs.fixed_view::<3, 1>(3 * i, c);
                 s += d * d.transpose() * w;
@@ -72,6 +72,7 @@ impl Filter {
             .flat_map(|i| 3 * i..3 * i + 3)
             .collect();
         let r = rows.len();
+        let sigma2 = self.marker_var();
         let ws = &mut self.ws;
         for (a, &ra) in rows.iter().enumerate() {
             ws.yg[a] = ws.y[ra];
@@ -80,12 +81,7 @@ impl Filter {
                 for c in 0..2 * n {
                     acc += ws.Zs[(ra, c)] * ws.Zs[(rb, c)];
                 }
-                ws.S[(a, b)] = acc * w
-                    + if a == b {
-                        self.config.marker_std.powi(2)
-                    } else {
-                        0.0
-                    };
+                ws.S[(a, b)] = acc * w + if a == b { sigma2 } else { 0.0 };
             }
             for x in 0..n {
                 let mut acc = 0.0;

@@ -264,7 +264,7 @@ static void test_flow(void) {
   /* Track a static pose from the zero pose. */
   OK(lgekf_config_default(&cfg));
   CHECK(cfg.representation == LGEKF_REPRESENTATION_LIE && cfg.marker_std == 0.005);
-  CHECK(cfg.gravity[2] == -9.81 && cfg.marker_iterations == 1);
+  CHECK(cfg.gravity[2] == -9.81 && cfg.marker_iterations == 1 && cfg.adapt_noise == 1);
   cfg.marker_std = 1e-3;
   OK(lgekf_create(model, &cfg, &f));
   CHECK(f != NULL);
@@ -567,6 +567,9 @@ static void test_bad_inputs(void) {
   BAD(lgekf_create(model, &cfg, &out_filter), LGEKF_INVALID_CONFIG);
   OK(lgekf_config_default(&cfg));
   cfg.marker_iterations = 0;
+  BAD(lgekf_create(model, &cfg, &out_filter), LGEKF_INVALID_CONFIG);
+  OK(lgekf_config_default(&cfg));
+  cfg.adapt_noise = 2;
   BAD(lgekf_create(model, &cfg, &out_filter), LGEKF_INVALID_CONFIG);
   CHECK(out_filter == NULL);
 

@@ -192,7 +192,7 @@ public static class LgekfTest
             using (Model m = Model.FromUrdfString(ArmUrdf, ArmLayout))
             {
                 Config cfg = Config.Default();
-                Check(cfg.MarkerStd == 0.005 && cfg.GravityZ == -9.81 && cfg.MarkerIterations == 1, "defaults");
+                Check(cfg.MarkerStd == 0.005 && cfg.GravityZ == -9.81 && cfg.MarkerIterations == 1 && cfg.AdaptNoise == 1, "defaults");
                 cfg.MarkerStd = 1e-3;
                 double[] z = m.MarkerPositions(QTrue);
                 using (Filter f = new Filter(m, cfg))

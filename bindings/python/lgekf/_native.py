@@ -50,6 +50,7 @@ class Config(ctypes.Structure):
         ("initial_acceleration_std", c_double),
         ("gate_chi2", c_double),
         ("gravity", c_double * 3),
+        ("adapt_noise", c_uint32),
     ]
 
 

@@ -102,7 +102,7 @@ def test_observability(arm):
 def test_config_defaults_and_overrides():
     c = lgekf.Config()
     assert c.representation == lgekf.Representation.LIE and c.marker_std == 0.005
-    assert list(c.gravity) == [0.0, 0.0, -9.81] and c.marker_iterations == 1
+    assert list(c.gravity) == [0.0, 0.0, -9.81] and c.marker_iterations == 1 and c.adapt_noise == 1
     c = lgekf.Config(marker_std=1e-3, gravity=(0, 0, -9.8), representation=lgekf.Representation.EULER)
     assert c.marker_std == 1e-3 and list(c.gravity) == [0, 0, -9.8] and c.representation == 1
     with pytest.raises(AttributeError):
@@ -228,6 +228,7 @@ def test_bad_inputs_raise_with_status_and_message_and_change_nothing(arm):
     fails(Status.INVALID_CONFIG, lgekf.Filter, arm, lgekf.Config(marker_std=-1.0))
     fails(Status.INVALID_CONFIG, lgekf.Filter, arm, lgekf.Config(gate_chi2=float("nan")))
     fails(Status.INVALID_CONFIG, lgekf.Filter, arm, lgekf.Config(representation=7))
+    fails(Status.INVALID_CONFIG, lgekf.Filter, arm, lgekf.Config(adapt_noise=2))
 
     z = arm.marker_positions(Q_TRUE)
     with lgekf.Filter(arm) as f:
