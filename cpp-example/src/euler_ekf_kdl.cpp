@@ -12,8 +12,8 @@
 //     K = P Hᵀ (H P Hᵀ + R)⁻¹ with a Cholesky factor of the innovation covariance.
 //   - "lgekf Euler": lgekf_create with LGEKF_REPRESENTATION_EULER (revolute triples as angles).
 //   - "lgekf Lie": lgekf_create with LGEKF_REPRESENTATION_LIE (SO(3) joints, SE(3) base).
-// The two lgekf filters run with the chi-square gate off (gate_chi2 = INFINITY) and one marker
-// iteration, which is the plain EKF the C++ one implements.
+// The two lgekf filters run with the chi-square gate off (gate_chi2 = INFINITY), one marker
+// iteration and fixed noise (adapt_noise = 0), which is the plain EKF the C++ one implements.
 //
 // Printed: max and RMS D_F = ||I - R_e^T R_gt||_F per 3-dof joint, marker MAE (estimated vs true
 // noise-free markers, mm), µs per frame (predict + marker update), and the largest difference
@@ -345,6 +345,7 @@ int run(const Scenario &sc) {
   cfg.gate_chi2 = std::numeric_limits<double>::infinity();
   cfg.marker_iterations = 1;
   cfg.marker_update = LGEKF_MARKER_UPDATE_EKF;
+  cfg.adapt_noise = 0;  // the C++ EKF keeps its noise fixed
   lgekf_config cfg_euler = cfg, cfg_lie = cfg;
   cfg_euler.representation = LGEKF_REPRESENTATION_EULER;
   cfg_lie.representation = LGEKF_REPRESENTATION_LIE;

@@ -5,8 +5,8 @@ use nalgebra::{Matrix6, Vector6};
 
 use super::gemm::{gemm_nt, View};
 use super::linalg::{
-    axpy, axpy_columns_of, cholesky_in_place, copy, fmadd, mirror_lower, solve_lower_in_place,
-    symmetrize,
+    axpy, axpy_columns_of, cholesky_in_place, copy, fmadd, gather_symmetric_columns, mirror_lower,
+    solve_lower_in_place, symmetrize,
 };
 use super::{Filter, FilterError};
 use crate::kinematics::{forward_kinematics, forward_velocities, imu_jacobians, imu_predictions};
@@ -137,14 +137,7 @@ impl Filter {
         // Columns cols of P gathered from its lower triangle (column c is row c left of the
         // diagonal, then column c), then P·Hᵀ = P[:, cols]·H_iᵀ with the product kernel, less
         // the pending downdates.
-        let ps = self.P.as_slice();
-        for (t, &c) in cols.iter().enumerate() {
-            let pc = &mut ws.pcols[t * n..(t + 1) * n];
-            for (r, v) in pc[..c].iter_mut().enumerate() {
-                *v = ps[c + r * n];
-            }
-            pc[c..].copy_from_slice(&ps[c * n + c..(c + 1) * n]);
-        }
+        gather_symmetric_columns(self.P.as_slice(), n, cols, &mut ws.pcols);
         let (done, u) = ws.U.as_mut_slice().split_at_mut(6 * slot * n);
         let u = &mut u[..6 * n];
         u.fill(0.0);

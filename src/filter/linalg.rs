@@ -176,6 +176,44 @@ pub fn copy_block_transposed(
     }
 }
 
+/// `out[:, t] = P[:, cols[t]]` (`n` values each, `out` with `n` rows) from the lower triangle of
+/// a symmetric column-major `n×n` `P`: rows from `c` down come from column `c`, rows above from
+/// row `c`. Runs of three or four consecutive columns read their rows above as 4×4 tiles of the
+/// lower triangle, transposed.
+pub fn gather_symmetric_columns(ps: &[f64], n: usize, cols: &[usize], out: &mut [f64]) {
+    let mut t = 0;
+    while t < cols.len() {
+        let c = cols[t];
+        let mut g = 1;
+        while g < tile::EDGE && t + g < cols.len() && cols[t + g] == c + g {
+            g += 1;
+        }
+        let mut r = 0;
+        if g >= 3 && c + tile::EDGE <= n {
+            while r + tile::EDGE <= c {
+                let rows = tile::transpose(&tile::load(ps, n, c, r));
+                tile::store_columns(out, n, r, t, &rows, g);
+                r += tile::EDGE;
+            }
+        }
+        for r in r..c {
+            let src = &ps[r * n + c..r * n + c + g];
+            for (k, &v) in src.iter().enumerate() {
+                out[(t + k) * n + r] = v;
+            }
+        }
+        for k in 0..g {
+            let col = c + k;
+            let o = &mut out[(t + k) * n..(t + k + 1) * n];
+            for (r, v) in o[c..col].iter_mut().enumerate() {
+                *v = ps[(c + r) * n + col];
+            }
+            o[col..].copy_from_slice(&ps[col * n + col..(col + 1) * n]);
+        }
+        t += g;
+    }
+}
+
 /// Calls `f(i, j)` (column `i`, row `j` of the upper entry; `j < i < n`) for the pairs the 4×4
 /// tiles below `n4` do not cover: inside the diagonal tiles and in the ragged last rows.
 fn for_remaining_pairs(n: usize, n4: usize, mut f: impl FnMut(usize, usize)) {
@@ -214,7 +252,13 @@ mod tile {
     /// Writes `t` at rows `r0..`, columns `c0..`.
     #[inline(always)]
     pub fn store(s: &mut [f64], ld: usize, r0: usize, c0: usize, t: &Tile) {
-        for (k, &c) in t.0.iter().enumerate() {
+        store_columns(s, ld, r0, c0, t, 4);
+    }
+
+    /// Writes the first `count` columns of `t` at rows `r0..`, columns `c0..`.
+    #[inline(always)]
+    pub fn store_columns(s: &mut [f64], ld: usize, r0: usize, c0: usize, t: &Tile, count: usize) {
+        for (k, &c) in t.0.iter().enumerate().take(count) {
             let at = (c0 + k) * ld + r0;
             store_unaligned_m256d((&mut s[at..at + 4]).try_into().unwrap(), c);
         }
@@ -265,7 +309,13 @@ mod tile {
     /// Writes `t` at rows `r0..`, columns `c0..`.
     #[inline(always)]
     pub fn store(s: &mut [f64], ld: usize, r0: usize, c0: usize, t: &Tile) {
-        for (k, c) in t.0.iter().enumerate() {
+        store_columns(s, ld, r0, c0, t, 4);
+    }
+
+    /// Writes the first `count` columns of `t` at rows `r0..`, columns `c0..`.
+    #[inline(always)]
+    pub fn store_columns(s: &mut [f64], ld: usize, r0: usize, c0: usize, t: &Tile, count: usize) {
+        for (k, c) in t.0.iter().enumerate().take(count) {
             let at = (c0 + k) * ld + r0;
             s[at..at + 4].copy_from_slice(c);
         }
@@ -438,6 +488,30 @@ mod tests {
             let mut t = DMatrix::zeros(n, n);
             transpose_into(&a, &mut t);
             assert_eq!(t, a.transpose(), "transpose n = {n}");
+            let mut sym = DMatrix::from_fn(n + 5, n + 5, |_, _| next());
+            sym = &sym + sym.transpose();
+            let mut lower_only = sym.clone();
+            for j in 0..n + 5 {
+                for i in 0..j {
+                    lower_only[(i, j)] = f64::NAN;
+                }
+            }
+            let m = n + 5;
+            let cols: Vec<usize> = [0, 1, 2, 3, 4, 6, 7, 8, m - 4, m - 3, m - 2, m - 1]
+                .into_iter()
+                .filter(|&c| c < m)
+                .collect();
+            let mut out = vec![0.0; m * cols.len()];
+            gather_symmetric_columns(lower_only.as_slice(), m, &cols, &mut out);
+            for (t, &c) in cols.iter().enumerate() {
+                for r in 0..m {
+                    assert_eq!(
+                        out[t * m + r],
+                        sym[(r, c)],
+                        "gather n = {n} column {c} row {r}"
+                    );
+                }
+            }
             let mut b = DMatrix::from_fn(3 * n, 3 * n, |_, _| next());
             let before = b.clone();
             copy_block_transposed(b.as_mut_slice(), 3 * n, n, 0, 2 * n, n);

@@ -160,11 +160,6 @@ impl Filter {
                 ws.twists[6 * (o + k)..6 * (o + k) + 6].copy_from_slice(&column);
             }
         }
-        for (group, g) in ws.marker_groups.iter().zip(ws.group_g.iter_mut()) {
-            for (t, &c) in group.cols.iter().enumerate() {
-                g[6 * t..6 * t + 6].copy_from_slice(&ws.twists[6 * c..6 * c + 6]);
-            }
-        }
     }
 
     /// `S_i = H_i·P_θθ·H_iᵀ + σ²I` of every marker seen in `z`: `C_ℓ = G_ℓ·P[path, path]·G_ℓᵀ`
@@ -329,12 +324,12 @@ impl Filter {
         marker_positions(&model, &mut self.data);
         self.link_jacobians(true);
         let ws = &mut self.ws;
-        for (group, g) in ws.marker_groups.iter().zip(&ws.group_g) {
-            // G̃·δ over the link's path columns, then y_i = z_i − h_i + E_i·(G̃·δ).
+        for group in &ws.marker_groups {
+            // G̃·δ over the link's path columns (their twists), then y_i = z_i − h_i + E_i·(G̃·δ).
             let mut gd = nalgebra::Vector6::zeros();
-            for (t, &c) in group.cols.iter().enumerate() {
+            for &c in &group.cols {
                 for e in 0..6 {
-                    gd[e] += g[6 * t + e] * ws.nu[c];
+                    gd[e] += ws.twists[6 * c + e] * ws.nu[c];
                 }
             }
             for &i in &group.markers {

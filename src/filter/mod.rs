@@ -151,8 +151,6 @@ struct Workspace {
     marker_cols: Vec<Vec<usize>>,
     /// Markers grouped by link, with the link's path columns.
     marker_groups: Vec<MarkerGroup>,
-    /// Per marker group: its link Jacobian `G_ℓ` (6 × k, column-major).
-    group_g: Vec<Vec<f64>>,
     /// Spatial twist `[Tc − Tφ × c; Tφ]` of every state column at the current linearisation
     /// (6 per θ column); `G_ℓ` is its columns on the path to `ℓ`.
     twists: Vec<f64>,
@@ -268,7 +266,7 @@ impl Filter {
             .iter()
             .map(|mk| marker_cols_of(&model, mk.link))
             .collect();
-        let mut ws = Workspace {
+        let ws = Workspace {
             nn: DMatrix::zeros(n, n),
             ad: vec![Mat6::identity(); model.joints.len()],
             jr: vec![Mat6::identity(); model.joints.len()],
@@ -319,7 +317,6 @@ impl Filter {
             link_c: vec![nalgebra::Matrix6::zeros(); model.links.len()],
             wbar: vec![nalgebra::Matrix6::zeros(); model.links.len()],
             rbar: vec![nalgebra::Vector6::zeros(); model.links.len()],
-            group_g: Vec::new(),
             s3: vec![nalgebra::Matrix3::zeros(); m],
             marker_cols,
             q_iter: model.zero_configuration(),
@@ -350,11 +347,6 @@ impl Filter {
                 })
                 .collect(),
         };
-        ws.group_g = ws
-            .marker_groups
-            .iter()
-            .map(|g| vec![0.0; 6 * g.cols.len()])
-            .collect();
         let mut P = DMatrix::zeros(n, n);
         for i in 0..p {
             P[(i, i)] = config.initial_position_std.powi(2);
