@@ -46,18 +46,23 @@ impl Filter {
         // rebuild the pose joint by joint from the root, each joint from a few starting rotations
         // fitted to the markers below it, then refine everything again and keep the better pose.
         // Only joints above a marker whose residual exceeds 3σ are rebuilt (noise alone rarely
-        // does that), so noisy but correct fits stay cheap.
-        let sigma = self.config.marker_std;
-        let tolerance = visible.len() as f64 * sigma.powi(2);
+        // does that), so noisy but correct fits stay cheap. σ is the configured one or, when the
+        // markers are noisier than configured, the fit's own robust scale (median squared
+        // residual / 2.366, the χ²₃ median), at most 3× the configured σ: a limb turned the wrong
+        // way moves a minority of the markers and leaves the median alone.
         forward_kinematics(&model, &mut self.data, &q);
         marker_positions(&model, &mut self.data);
-        let outlying: Vec<bool> = (0..m)
-            .map(|i| {
-                let h = self.data.marker_world[i];
-                let r2: f64 = (0..3).map(|e| (z[3 * i + e] - h[e]).powi(2)).sum();
-                r2 > 9.0 * sigma * sigma
-            })
-            .collect();
+        let residual2 = |i: usize| -> f64 {
+            let h = self.data.marker_world[i];
+            (0..3).map(|e| (z[3 * i + e] - h[e]).powi(2)).sum()
+        };
+        let mut r2: Vec<f64> = visible.iter().map(|&i| residual2(i)).collect();
+        let mid = r2.len() / 2;
+        let median = *r2.select_nth_unstable_by(mid, f64::total_cmp).1;
+        let configured = self.config.marker_std;
+        let sigma = (median / 2.366).sqrt().clamp(configured, 3.0 * configured);
+        let tolerance = visible.len() as f64 * sigma.powi(2);
+        let outlying: Vec<bool> = (0..m).map(|i| residual2(i) > 9.0 * sigma * sigma).collect();
         if cost > tolerance {
             let mut qh = model.zero_configuration();
             self.align_floating_base(&mut qh, z, &visible);
