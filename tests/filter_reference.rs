@@ -189,6 +189,15 @@ fn dense_predict(
     (P1, nu)
 }
 
+/// The filter's mean `(θ, ω, α)`.
+fn mean_of(f: &Filter) -> (Vec<Element>, Vec<f64>, Vec<f64>) {
+    (
+        f.configuration().to_vec(),
+        f.velocities().as_slice().to_vec(),
+        f.accelerations().as_slice().to_vec(),
+    )
+}
+
 fn check_model(model: Model, label: &str) {
     let model = Arc::new(model);
     let (p, n) = (model.dof, 3 * model.dof);
@@ -213,11 +222,7 @@ fn check_model(model: Model, label: &str) {
     );
 
     // Marker update with three occluded markers, measurements off the prediction by ~5 mm.
-    let (q1, omega1, alpha1) = (
-        f.configuration().to_vec(),
-        f.velocities().as_slice().to_vec(),
-        f.accelerations().as_slice().to_vec(),
-    );
+    let (q1, omega1, alpha1) = mean_of(&f);
     let mut data = Data::new(&model);
     forward_kinematics(&model, &mut data, &q1);
     marker_positions(&model, &mut data);
@@ -280,11 +285,7 @@ fn check_model(model: Model, label: &str) {
     );
 
     // IMU update (all IMUs), samples off the prediction.
-    let (q2, omega2, alpha2) = (
-        f.configuration().to_vec(),
-        f.velocities().as_slice().to_vec(),
-        f.accelerations().as_slice().to_vec(),
-    );
+    let (q2, omega2, alpha2) = mean_of(&f);
     let g = config().gravity;
     forward_kinematics(&model, &mut data, &q2);
     forward_velocities(&model, &mut data, &q2, &omega2, &alpha2);
@@ -327,11 +328,7 @@ fn check_model(model: Model, label: &str) {
     }
 
     // Predict again: the update's covariance reset (eq. 12), still pending, rides on F.
-    let (q3, omega3, alpha3) = (
-        f.configuration().to_vec(),
-        f.velocities().as_slice().to_vec(),
-        f.accelerations().as_slice().to_vec(),
-    );
+    let (q3, omega3, alpha3) = mean_of(&f);
     let (P4, nu) = dense_predict(&model, &omega3, &alpha3, &P3, dt);
     f.predict(dt).unwrap();
     assert_state(

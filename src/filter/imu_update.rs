@@ -83,17 +83,8 @@ impl Filter {
         mirror_lower(&mut self.P, n);
         if self.reset_pending {
             // The correction was solved in the coordinates of the un-reset P: ν = J·ν̃.
-            for (j, joint) in model.joints.iter().enumerate() {
-                let (o, d) = (joint.offset, joint.dof());
-                if d >= 3 {
-                    let jr = &self.ws.jr_reset[j];
-                    let raw: [f64; 6] =
-                        std::array::from_fn(|k| if k < d { self.ws.nu[o + k] } else { 0.0 });
-                    for r in 0..d {
-                        self.ws.nu[o + r] = (0..d).fold(0.0, |v, k| fmadd(jr[(r, k)], raw[k], v));
-                    }
-                }
-            }
+            let nu = self.ws.nu.as_mut_slice();
+            super::reset::to_reset_coordinates(nu, &model, &self.ws.jr_reset);
         }
         self.apply_correction();
         self.imu_nis = nis;

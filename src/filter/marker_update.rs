@@ -502,11 +502,11 @@ impl Filter {
             let (o, d) = (joint.offset, joint.dof());
             let nu = &self.ws.nu.as_slice()[o..o + d];
             let jr = rjac(kind, nu);
-            if compose && d >= 3 {
-                super::reset::compose_after(&mut self.ws.jr_reset[j], &jr, d);
+            self.ws.jr_reset[j] = if compose && d >= 3 {
+                super::reset::block_product(&jr, &self.ws.jr_reset[j], d)
             } else {
-                self.ws.jr_reset[j] = jr;
-            }
+                jr
+            };
             self.q[j].rplus_mut(nu);
         }
         for i in 0..p {

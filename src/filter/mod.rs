@@ -90,8 +90,9 @@ impl std::error::Error for FilterError {}
 struct Workspace {
     /// `n×n` scratch for `F·P` and covariance updates.
     nn: DMatrix<f64>,
-    /// Per joint: `Ad(Exp(−Ω))` (eq. 8).
-    ad: Vec<Mat6>,
+    /// Per joint: its θ rows of `F` (eq. 8), `[Ad(Exp(−Ω))·J, dt·J_r(Ω), dt²/2·J_r(Ω)]` as
+    /// `coef[r][t]` over the sources θ_j, ω_j, α_j (`J` a pending reset, else `I`).
+    f_theta: Vec<[[f64; 18]; 6]>,
     /// Per joint: `J_r(Ω)` (eq. 8) or `J_r(δ)` (iterated update).
     jr: Vec<Mat6>,
     /// Per joint: `J_r(ν)` of the last correction (the covariance reset of eq. 12).
@@ -268,7 +269,7 @@ impl Filter {
             .collect();
         let ws = Workspace {
             nn: DMatrix::zeros(n, n),
-            ad: vec![Mat6::identity(); model.joints.len()],
+            f_theta: vec![[[0.0; 18]; 6]; model.joints.len()],
             jr: vec![Mat6::identity(); model.joints.len()],
             jr_reset: vec![Mat6::identity(); model.joints.len()],
             step: DVector::zeros(p),

@@ -28,22 +28,23 @@ impl Filter {
                 tau[k] = self.omega[o + k] * dt + 0.5 * self.alpha[o + k] * dt * dt;
                 self.ws.step[o + k] = tau[k];
             }
-            self.ws.ad[j] = adj_exp_neg(kind, &tau[..d]);
+            let mut ad = adj_exp_neg(kind, &tau[..d]);
             self.ws.jr[j] = rjac(kind, &tau[..d]);
             if self.reset_pending {
                 // F·J_r(ν): the last update's covariance reset (eq. 12) rides on this product.
-                super::reset::fold_into(&mut self.ws.ad[j], &self.ws.jr_reset[j], d);
+                ad = super::reset::block_product(&ad, &self.ws.jr_reset[j], d);
             }
+            self.ws.f_theta[j] = theta_row_coefficients(&ad, &self.ws.jr[j], d, dt);
         }
         self.reset_pending = false;
         // P⁻ = F·P·Fᵀ by blocks, with F = [[A, B, C], [0, I, dt·I], [0, 0, I]] over (θ, ω, α):
         // M = P·Fᵀ[:, θ] (n×p, column operations), P⁻[:, θ] = F·M (row operations per column),
         // P⁻_rr = E·P_rr·Eᵀ entry-wise (r = ω, α; exactly symmetric), P⁻_θr = (P⁻_rθ)ᵀ.
         let n = 3 * p;
-        let (ad, jr) = (&self.ws.ad, &self.ws.jr);
-        theta_columns_times_ft(&model, ad, jr, dt, &self.P, &mut self.ws.BG);
+        let coef = &self.ws.f_theta;
+        theta_columns_times_ft(&model, coef, &self.P, &mut self.ws.BG);
         propagate_rate_blocks(&mut self.P, p, dt);
-        f_times_theta_columns(&model, ad, jr, dt, &self.ws.BG, &mut self.P);
+        f_times_theta_columns(&model, coef, dt, &self.ws.BG, &mut self.P);
         super::linalg::copy_block_transposed(self.P.as_mut_slice(), n, p, 0, 2 * p, p);
         super::linalg::symmetrize(&mut self.P, p);
         self.add_process_noise(dt, self.adapt.jerk_factor());
@@ -119,21 +120,18 @@ fn theta_row_coefficients(ad: &Mat6, jr: &Mat6, d: usize, dt: f64) -> [[f64; 18]
 /// `dst[:,θ_j] = src[:,θ_j]·A_jᵀ + (dt·src[:,ω_j] + dt²/2·src[:,α_j])·J_r(Ω)ᵀ`.
 fn theta_columns_times_ft(
     model: &crate::model::Model,
-    ad: &[Mat6],
-    jr: &[Mat6],
-    dt: f64,
+    coef: &[[[f64; 18]; 6]],
     src: &DMatrix<f64>,
     dst: &mut DMatrix<f64>,
 ) {
     let p = model.dof;
-    for (j, joint) in model.joints.iter().enumerate() {
-        let (o, d) = (joint.offset, joint.dof());
-        let coef = theta_row_coefficients(&ad[j], &jr[j], d, dt);
-        match d {
+    for (joint, coef) in model.joints.iter().zip(coef) {
+        let o = joint.offset;
+        match joint.dof() {
             0 => {}
-            1 => block_columns::<1, 3>(dst, src, o, p, &coef),
-            3 => block_columns::<3, 9>(dst, src, o, p, &coef),
-            6 => block_columns::<6, 18>(dst, src, o, p, &coef),
+            1 => block_columns::<1, 3>(dst, src, o, p, coef),
+            3 => block_columns::<3, 9>(dst, src, o, p, coef),
+            6 => block_columns::<6, 18>(dst, src, o, p, coef),
             _ => unreachable!("joints have 1, 3 or 6 dof"),
         }
     }
@@ -143,8 +141,7 @@ fn theta_columns_times_ft(
 /// dt²/2·J_r·m_αj`, ω rows `m_ω + dt·m_α`, α rows `m_α`.
 fn f_times_theta_columns(
     model: &crate::model::Model,
-    ad: &[Mat6],
-    jr: &[Mat6],
+    coef: &[[[f64; 18]; 6]],
     dt: f64,
     m: &DMatrix<f64>,
     dst: &mut DMatrix<f64>,
@@ -158,14 +155,13 @@ fn f_times_theta_columns(
         }
         out[2 * p..].copy_from_slice(a);
     }
-    for (j, joint) in model.joints.iter().enumerate() {
-        let (o, d) = (joint.offset, joint.dof());
-        let coef = theta_row_coefficients(&ad[j], &jr[j], d, dt);
-        match d {
+    for (joint, coef) in model.joints.iter().zip(coef) {
+        let o = joint.offset;
+        match joint.dof() {
             0 => {}
-            1 => theta_rows::<1>(ms, ds, n, o, p, &coef),
-            3 => theta_rows::<3>(ms, ds, n, o, p, &coef),
-            6 => theta_rows::<6>(ms, ds, n, o, p, &coef),
+            1 => theta_rows::<1>(ms, ds, n, o, p, coef),
+            3 => theta_rows::<3>(ms, ds, n, o, p, coef),
+            6 => theta_rows::<6>(ms, ds, n, o, p, coef),
             _ => unreachable!("joints have 1, 3 or 6 dof"),
         }
     }

@@ -29,12 +29,27 @@ impl Filter {
     }
 }
 
-/// `J ← J_new·J` on the joint's `d×d` block: a second correction on top of a pending reset.
-pub(super) fn compose_after(j: &mut Mat6, j_new: &Mat6, d: usize) {
-    let old = *j;
+/// `x·y` on a joint's `d×d` block (the rest zero): `Ad·J` folds a pending reset into the
+/// prediction's `F`, `J_new·J` composes a second correction onto a pending reset.
+pub(super) fn block_product(x: &Mat6, y: &Mat6, d: usize) -> Mat6 {
+    let mut out = Mat6::zeros();
     for r in 0..d {
         for k in 0..d {
-            j[(r, k)] = (0..d).fold(0.0, |v, t| fmadd(j_new[(r, t)], old[(t, k)], v));
+            out[(r, k)] = (0..d).fold(0.0, |v, t| fmadd(x[(r, t)], y[(t, k)], v));
+        }
+    }
+    out
+}
+
+/// `v_θ ← J·v_θ` joint by joint on the first `p` entries of `v`: a correction solved against an
+/// un-reset P into the tangent at the mean, or the row pass of [`reset_tangent`] on one column.
+pub(super) fn to_reset_coordinates(nu: &mut [f64], model: &Model, jr: &[Mat6]) {
+    for (j, joint) in model.joints.iter().enumerate() {
+        let o = joint.offset;
+        match joint.dof() {
+            3 => left_multiply_segment::<3>(&mut nu[o..o + 3], &jr[j]),
+            6 => left_multiply_segment::<6>(&mut nu[o..o + 6], &jr[j]),
+            _ => {}
         }
     }
 }
@@ -53,16 +68,6 @@ pub(super) fn right_multiply_rows6(h: &mut [f64], j: &Mat6, d: usize) {
     }
 }
 
-/// `Ad·J` restricted to the joint's `d×d` block: the prediction's position-column block of `F·J`.
-pub(super) fn fold_into(ad: &mut Mat6, jr: &Mat6, d: usize) {
-    let a = *ad;
-    for r in 0..d {
-        for k in 0..d {
-            ad[(r, k)] = (0..d).fold(0.0, |v, t| fmadd(a[(r, t)], jr[(t, k)], v));
-        }
-    }
-}
-
 /// `P ← J·P·Jᵀ` on a symmetric column-major `n×n` `P` (`n = 3p`): `P = [Pθθ Pθr; Prθ Prr]`
 /// (r = ω, α) becomes `[J·Pθθ·Jᵀ, J·Pθr; Prθ·Jᵀ, Prr]`. Columns θ_j ← ·J_rᵀ over all rows,
 /// rows θ_j ← J_r· over the θ columns only, `Pθr` mirrored from `Prθ`. SO(2) and R joints have
@@ -77,14 +82,7 @@ pub(super) fn reset_tangent(ps: &mut [f64], n: usize, model: &Model, jr: &[Mat6]
         }
     }
     for column in ps.chunks_exact_mut(n).take(p) {
-        for (j, joint) in model.joints.iter().enumerate() {
-            let o = joint.offset;
-            match joint.dof() {
-                3 => left_multiply_segment::<3>(&mut column[o..o + 3], &jr[j]),
-                6 => left_multiply_segment::<6>(&mut column[o..o + 6], &jr[j]),
-                _ => {}
-            }
-        }
+        to_reset_coordinates(column, model, jr);
     }
     let (theta_cols, rest) = ps.split_at_mut(p * n);
     for (c, column) in rest.chunks_exact_mut(n).enumerate() {
