@@ -5,9 +5,10 @@ use nalgebra::{Matrix6, Vector6};
 
 use super::gemm::{gemm_nt, View};
 use super::linalg::{
-    axpy, axpy_columns_of, cholesky_in_place, copy, fmadd, gather_symmetric_columns, mirror_lower,
-    solve_lower_in_place, symmetrize,
+    cholesky_in_place, copy, fmadd, mirror_lower, solve_lower_in_place,
+    symmetric_columns_times_rows6, symmetrize,
 };
+use super::simd::{load_partial, store_partial, F4};
 use super::{Filter, FilterError};
 use crate::kinematics::{forward_kinematics, forward_velocities, imu_jacobians, imu_predictions};
 
@@ -125,25 +126,20 @@ impl Filter {
                 t += d;
             }
         }
-        // Columns cols of P gathered from its lower triangle (column c is row c left of the
-        // diagonal, then column c), then P·Hᵀ = P[:, cols]·H_iᵀ with the product kernel, less
-        // the pending downdates.
-        gather_symmetric_columns(self.P.as_slice(), n, cols, &mut ws.pcols);
+        // P·Hᵀ = P[:, cols]·H_iᵀ from P's lower triangle (the gyroscope rows are zero on the α
+        // columns, the last third of `cols`), less the pending downdates.
         let (done, u) = ws.U.as_mut_slice().split_at_mut(6 * slot * n);
         let u = &mut u[..6 * n];
-        u.fill(0.0);
-        let pv = View::new(&ws.pcols, n);
-        let hv = View::new(&ws.hi, 6);
-        gemm_nt(u, n, n, 6, pv, hv, k, 1.0, false);
-        for s_ in 0..slot {
-            let d = path_product(&ws.hi, cols, &done[6 * s_ * n..], n);
-            for e in 0..6 {
-                let coef: [f64; 6] = std::array::from_fn(|f| -d[(e, f)]);
-                axpy_columns_of(&mut u[e * n..(e + 1) * n], &coef, done, n, 6 * s_, 0..n);
-            }
-        }
-        // S = H_i·PHᵀ[cols, :] + R and H_i·ν[cols], as sums over the path columns.
+        symmetric_columns_times_rows6(self.P.as_slice(), n, cols, &ws.hi, 2 * k / 3, u);
+        // The pending downdates: PHᵀ −= V_s·D_sᵀ with D_s = H_i·V_s[cols, :], so S = H_i·PHᵀ + R
+        // loses D_s·D_sᵀ; the columns are corrected in the whitening pass below.
         let mut S = path_product(&ws.hi, cols, u, n);
+        let mut d = [[[0.0f64; 6]; 6]; IMU_BATCH];
+        for (s_, ds) in d.iter_mut().enumerate().take(slot) {
+            let dm = path_product(&ws.hi, cols, &done[6 * s_ * n..], n);
+            S -= dm * dm.transpose();
+            *ds = std::array::from_fn(|e| std::array::from_fn(|f| dm[(e, f)]));
+        }
         let mut hnu = [0.0f64; 6];
         for (t, &c) in cols.iter().enumerate() {
             for (e, acc) in hnu.iter_mut().enumerate() {
@@ -165,19 +161,14 @@ impl Filter {
         };
         let ls = chol.l();
         let w = ls.solve_lower_triangular(&y).unwrap_or_else(Vector6::zeros);
-        // U = PHᵀ·Ls⁻ᵀ column by column.
-        for e in 0..6 {
-            for f in 0..e {
-                let l = ls[(e, f)];
-                let (left, right) = u.split_at_mut(e * n);
-                axpy(&mut right[..n], -l, &left[f * n..(f + 1) * n]);
-            }
-            let d = 1.0 / ls[(e, e)];
-            u[e * n..(e + 1) * n].iter_mut().for_each(|v| *v *= d);
-        }
-        for e in 0..6 {
-            axpy(ws.nu.as_mut_slice(), w[e], &u[e * n..(e + 1) * n]);
-        }
+        let whitening = Whitening {
+            v: done,
+            d: &d[..slot],
+            l: std::array::from_fn(|e| std::array::from_fn(|f| ls[(e, f)])),
+            inv: std::array::from_fn(|e| 1.0 / ls[(e, e)]),
+            w: std::array::from_fn(|e| w[e]),
+        };
+        whitening.apply(u, n, ws.nu.as_mut_slice());
         Ok(w.norm_squared())
     }
 
@@ -224,18 +215,95 @@ impl Filter {
 /// IMUs whose rank-6 downdates of P are applied together (one rank-`6·IMU_BATCH` product).
 pub(super) const IMU_BATCH: usize = 2;
 
+/// The pass `U ← (U − Σ_s V_s·D_sᵀ)·Ls⁻ᵀ`, `ν += U·w` over the six columns of one IMU's `U`.
+struct Whitening<'a> {
+    /// The pending `V_s`, six columns of `n` each, back to back.
+    v: &'a [f64],
+    /// `D_s = H_i·V_s[cols, :]`, row-major.
+    d: &'a [[[f64; 6]; 6]],
+    /// `Ls`, row-major.
+    l: [[f64; 6]; 6],
+    /// `1/Ls[e, e]`.
+    inv: [f64; 6],
+    /// `Ls⁻¹·(y − H·ν)`.
+    w: [f64; 6],
+}
+
+impl Whitening<'_> {
+    /// Runs the pass over `u` (six columns of `n`), four rows at a time.
+    fn apply(&self, u: &mut [f64], n: usize, nu: &mut [f64]) {
+        let full = n - n % 4;
+        for r0 in (0..full).step_by(4) {
+            self.rows::<true>(u, n, r0, 4, nu);
+        }
+        if full < n {
+            self.rows::<false>(u, n, full, n - full, nu);
+        }
+    }
+
+    /// Rows `r0..r0 + len` (`len ≤ 4`, `FULL` when 4), every intermediate in registers.
+    #[inline(always)]
+    fn rows<const FULL: bool>(
+        &self,
+        u: &mut [f64],
+        n: usize,
+        r0: usize,
+        len: usize,
+        nu: &mut [f64],
+    ) {
+        let load = |s: &[f64]| {
+            if FULL {
+                F4::load(s)
+            } else {
+                load_partial(s, len)
+            }
+        };
+        let mut x = [F4::default(); 6];
+        for (e, xe) in x.iter_mut().enumerate() {
+            *xe = load(&u[e * n + r0..]);
+        }
+        for (s, ds) in self.d.iter().enumerate() {
+            for f in 0..6 {
+                let vf = load(&self.v[(6 * s + f) * n + r0..]);
+                for e in 0..6 {
+                    x[e] = F4::splat(-ds[e][f]).mul_add(vf, x[e]);
+                }
+            }
+        }
+        for e in 0..6 {
+            for f in 0..e {
+                x[e] = F4::splat(-self.l[e][f]).mul_add(x[f], x[e]);
+            }
+            x[e] = x[e].mul(F4::splat(self.inv[e]));
+        }
+        let store = |v: F4, s: &mut [f64]| {
+            if FULL {
+                v.store(s)
+            } else {
+                store_partial(v, s, len)
+            }
+        };
+        let mut acc = load(&nu[r0..]);
+        for (e, &xe) in x.iter().enumerate() {
+            store(xe, &mut u[e * n + r0..]);
+            acc = F4::splat(self.w[e]).mul_add(xe, acc);
+        }
+        store(acc, &mut nu[r0..]);
+    }
+}
+
 /// `H_i·X[cols, :]` (6×6) for `h[6t + e] = H_i[e, cols[t]]` and the six columns of `x` (`n` rows
 /// each), as a sum of outer products over the path columns (36 independent accumulators).
 fn path_product(h: &[f64], cols: &[usize], x: &[f64], n: usize) -> Matrix6<f64> {
-    let mut m = Matrix6::<f64>::zeros();
+    let mut m = [[0.0f64; 6]; 6];
     for (t, &c) in cols.iter().enumerate() {
-        let ht = &h[6 * t..6 * t + 6];
-        for f in 0..6 {
+        let ht: &[f64; 6] = h[6 * t..6 * t + 6].try_into().unwrap();
+        for (f, mf) in m.iter_mut().enumerate() {
             let v = x[f * n + c];
             for e in 0..6 {
-                m[(e, f)] = fmadd(ht[e], v, m[(e, f)]);
+                mf[e] = fmadd(ht[e], v, mf[e]);
             }
         }
     }
-    m
+    Matrix6::from_fn(|e, f| m[f][e])
 }

@@ -3,6 +3,7 @@
 use nalgebra::DMatrix;
 
 use super::gemm::{gemm_nt, View};
+use super::simd::F4;
 
 /// Cholesky factor `A = L·Lᵀ` of the leading `n×n` block, written into its lower triangle
 /// (the strict upper triangle is zeroed). Reads only the lower triangle. Returns `false` when `A`
@@ -176,42 +177,111 @@ pub fn copy_block_transposed(
     }
 }
 
-/// `out[:, t] = P[:, cols[t]]` (`n` values each, `out` with `n` rows) from the lower triangle of
-/// a symmetric column-major `n×n` `P`: rows from `c` down come from column `c`, rows above from
-/// row `c`. Runs of three or four consecutive columns read their rows above as 4×4 tiles of the
-/// lower triangle, transposed.
-pub fn gather_symmetric_columns(ps: &[f64], n: usize, cols: &[usize], out: &mut [f64]) {
-    let mut t = 0;
-    while t < cols.len() {
-        let c = cols[t];
-        let mut g = 1;
-        while g < tile::EDGE && t + g < cols.len() && cols[t + g] == c + g {
-            g += 1;
-        }
-        let mut r = 0;
-        if g >= 3 && c + tile::EDGE <= n {
-            while r + tile::EDGE <= c {
-                let rows = tile::transpose(&tile::load(ps, n, c, r));
-                tile::store_columns(out, n, r, t, &rows, g);
-                r += tile::EDGE;
-            }
-        }
-        for r in r..c {
-            let src = &ps[r * n + c..r * n + c + g];
-            for (k, &v) in src.iter().enumerate() {
-                out[(t + k) * n + r] = v;
-            }
-        }
-        for k in 0..g {
-            let col = c + k;
-            let o = &mut out[(t + k) * n..(t + k + 1) * n];
-            for (r, v) in o[c..col].iter_mut().enumerate() {
-                *v = ps[(c + r) * n + col];
-            }
-            o[col..].copy_from_slice(&ps[col * n + col..(col + 1) * n]);
-        }
-        t += g;
+/// `u[e·n + r] = Σ_t P[r, cols[t]]·h[6t + e]` (`r < n`, `e < 6`, `u` overwritten) from the lower
+/// triangle of a symmetric column-major `n×n` `P`, without forming `P[:, cols]`: rows from
+/// `cols[t]` down are read down its column, rows above along its row. Steps from `top_zero_from`
+/// on have `h[6t..6t + 3] = 0` and update only `e ≥ 3`.
+pub fn symmetric_columns_times_rows6(
+    ps: &[f64],
+    n: usize,
+    cols: &[usize],
+    h: &[f64],
+    top_zero_from: usize,
+    u: &mut [f64],
+) {
+    let split = top_zero_from.min(cols.len());
+    let mut r0 = 0;
+    while r0 + 8 <= n {
+        store_block(u, n, r0, &symmetric_block::<2>(ps, n, r0, cols, h, split));
+        r0 += 8;
     }
+    if r0 + 4 <= n {
+        store_block(u, n, r0, &symmetric_block::<1>(ps, n, r0, cols, h, split));
+        r0 += 4;
+    }
+    for r in r0..n {
+        for e in 0..6 {
+            u[e * n + r] = cols
+                .iter()
+                .enumerate()
+                .filter(|&(t, _)| e >= 3 || t < split)
+                .map(|(t, &c)| symmetric_rows::<1>(ps, n, r, c)[0] * h[6 * t + e])
+                .sum();
+        }
+    }
+}
+
+/// One step of [`symmetric_block`]: `acc[e] += P[r0.., c]·h[e]` for `e ≥ FIRST`.
+#[inline(always)]
+fn add_step<const V: usize, const FIRST: usize>(
+    acc: &mut [[F4; V]; 6],
+    ps: &[f64],
+    n: usize,
+    r0: usize,
+    c: usize,
+    h: &[f64],
+) {
+    let mut v = [F4::default(); V];
+    for (q, vq) in v.iter_mut().enumerate() {
+        *vq = F4::new(symmetric_rows::<4>(ps, n, r0 + 4 * q, c));
+    }
+    for e in FIRST..6 {
+        let s = F4::splat(h[e]);
+        for q in 0..V {
+            acc[e][q] = s.mul_add(v[q], acc[e][q]);
+        }
+    }
+}
+
+/// Writes a block of sums at rows `r0..` of the six columns of `u` (`n` rows each).
+#[inline(always)]
+fn store_block<const V: usize>(u: &mut [f64], n: usize, r0: usize, acc: &[[F4; V]; 6]) {
+    for (e, acc_e) in acc.iter().enumerate() {
+        for (q, v) in acc_e.iter().enumerate() {
+            v.store(&mut u[e * n + r0 + 4 * q..]);
+        }
+    }
+}
+
+/// `P[r0..r0 + R, c]` from the lower triangle: down column `c` when the rows are at or below the
+/// diagonal, along row `c` (one entry per column) when above it, entry by entry across it.
+#[inline(always)]
+fn symmetric_rows<const R: usize>(ps: &[f64], n: usize, r0: usize, c: usize) -> [f64; R] {
+    let mut v = [0.0; R];
+    if c <= r0 {
+        v.copy_from_slice(&ps[c * n + r0..][..R]);
+    } else if c + 1 >= r0 + R {
+        for (i, vi) in v.iter_mut().enumerate() {
+            *vi = ps[(r0 + i) * n + c];
+        }
+    } else {
+        for (i, vi) in v.iter_mut().enumerate() {
+            let r = r0 + i;
+            *vi = if r >= c { ps[c * n + r] } else { ps[r * n + c] };
+        }
+    }
+    v
+}
+
+/// The sums of rows `r0..r0 + 4·V` of [`symmetric_columns_times_rows6`] over every step, in
+/// `6·V` registers.
+#[inline(always)]
+fn symmetric_block<const V: usize>(
+    ps: &[f64],
+    n: usize,
+    r0: usize,
+    cols: &[usize],
+    h: &[f64],
+    split: usize,
+) -> [[F4; V]; 6] {
+    let mut acc = [[F4::default(); V]; 6];
+    for (t, &c) in cols.iter().enumerate().take(split) {
+        add_step::<V, 0>(&mut acc, ps, n, r0, c, &h[6 * t..6 * t + 6]);
+    }
+    for (t, &c) in cols.iter().enumerate().skip(split) {
+        add_step::<V, 3>(&mut acc, ps, n, r0, c, &h[6 * t..6 * t + 6]);
+    }
+    acc
 }
 
 /// Calls `f(i, j)` (column `i`, row `j` of the upper entry; `j < i < n`) for the pairs the 4×4
@@ -501,14 +571,19 @@ mod tests {
                 .into_iter()
                 .filter(|&c| c < m)
                 .collect();
-            let mut out = vec![0.0; m * cols.len()];
-            gather_symmetric_columns(lower_only.as_slice(), m, &cols, &mut out);
-            for (t, &c) in cols.iter().enumerate() {
+            let h: Vec<f64> = (0..6 * cols.len())
+                .map(|i| if i / 6 >= 7 && i % 6 < 3 { 0.0 } else { next() })
+                .collect();
+            let mut u = vec![f64::NAN; 6 * m];
+            symmetric_columns_times_rows6(lower_only.as_slice(), m, &cols, &h, 7, &mut u);
+            for e in 0..6 {
                 for r in 0..m {
-                    assert_eq!(
-                        out[t * m + r],
-                        sym[(r, c)],
-                        "gather n = {n} column {c} row {r}"
+                    let want: f64 = (0..cols.len())
+                        .map(|t| sym[(r, cols[t])] * h[6 * t + e])
+                        .sum();
+                    assert!(
+                        (u[e * m + r] - want).abs() < 1e-14,
+                        "symmetric product n = {n} row {r} column {e}"
                     );
                 }
             }

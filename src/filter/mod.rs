@@ -21,6 +21,7 @@ pub(crate) mod linalg;
 mod marker_update;
 mod predict;
 mod reset;
+mod simd;
 mod state;
 mod ukf;
 
@@ -142,8 +143,6 @@ struct Workspace {
     U: DMatrix<f64>,
     /// IMU update: one IMU's six Jacobian rows over its path columns, step-major (`6t + e`).
     hi: Vec<f64>,
-    /// IMU update: the path columns of P (n each), gathered from its lower triangle.
-    pcols: Vec<f64>,
     /// Per IMU: state columns (θ, ω and α) of the joints on its path.
     imu_cols: Vec<Vec<usize>>,
     /// Per moving joint: the markers on links below it (the gate's branch-release rule).
@@ -331,7 +330,6 @@ impl Filter {
                 .collect(),
             U: DMatrix::zeros(n, 6 * imu_update::IMU_BATCH),
             hi: vec![0.0; 6 * n],
-            pcols: vec![0.0; n * n],
             imu_cols: model
                 .imus
                 .iter()
