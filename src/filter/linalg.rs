@@ -7,48 +7,35 @@ use super::simd::F4;
 
 /// Cholesky factor `A = L·Lᵀ` of the leading `n×n` block, written into its lower triangle
 /// (the strict upper triangle is zeroed). Reads only the lower triangle. Returns `false` when `A`
-/// is not positive definite. Blocked right-looking: each panel of [`CHOLESKY_BLOCK`] columns is
-/// factored left-looking inside the panel, then the trailing block takes `−L₂₁·L₂₁ᵀ` through the
-/// product kernel.
+/// is not positive definite. Left-looking by panels of [`CHOLESKY_BLOCK`] columns: each panel
+/// first takes `−L[j0.., ..j0]·L[j0..j1, ..j0]ᵀ` through the product kernel (all earlier columns
+/// at once), then is factored column by column.
 pub fn cholesky_in_place(a: &mut DMatrix<f64>, n: usize) -> bool {
     let r = a.nrows();
     let s = a.as_mut_slice();
     let mut j0 = 0;
     while j0 < n {
         let j1 = (j0 + CHOLESKY_BLOCK).min(n);
-        for j in j0..j1 {
-            let (left, right) = s.split_at_mut(j * r);
-            let (above, y) = right[..r].split_at_mut(j);
-            // The strict upper part of column j holds −L[j, j0..j] while column j is formed.
-            let coef = &mut above[j0..];
-            for (k, c) in coef.iter_mut().enumerate() {
-                *c = -left[(j0 + k) * r + j];
-            }
-            let y = &mut y[..n - j];
-            axpy_columns_of(y, coef, left, r, j0, j..n);
-            let d = y[0];
+        let (head, panel) = s.split_at_mut(j0 * r);
+        if j0 > 0 {
+            let l = View::new(&head[j0..], r);
+            gemm_nt(&mut panel[j0..], r, n - j0, j1 - j0, l, l, j0, -1.0, false);
+        }
+        for c in j0..j1 {
+            let (done, rest) = panel.split_at_mut((c - j0 + 1) * r);
+            let column = &mut done[(c - j0) * r..];
+            let d = column[c];
             if !(d > 0.0) || !d.is_finite() {
                 return false;
             }
             let d = d.sqrt();
-            y[0] = d;
+            column[c] = d;
             let inv = 1.0 / d;
-            y[1..].iter_mut().for_each(|v| *v *= inv);
-        }
-        if j1 < n {
-            let (head, tail) = s.split_at_mut(j1 * r);
-            let l21 = View::new(&head[j0 * r + j1..], r);
-            gemm_nt(
-                &mut tail[j1..],
-                r,
-                n - j1,
-                n - j1,
-                l21,
-                l21,
-                j1 - j0,
-                -1.0,
-                true,
-            );
+            column[c + 1..n].iter_mut().for_each(|v| *v *= inv);
+            for c2 in c + 1..j1 {
+                let at = (c2 - c - 1) * r;
+                axpy(&mut rest[at + c2..at + n], -column[c2], &column[c2..n]);
+            }
         }
         j0 = j1;
     }
@@ -632,3 +619,4 @@ mod tests {
         }
     }
 }
+
