@@ -11,6 +11,12 @@ use super::simd::F4;
 /// first takes `−L[j0.., ..j0]·L[j0..j1, ..j0]ᵀ` through the product kernel (all earlier columns
 /// at once), then is factored column by column.
 pub fn cholesky_in_place(a: &mut DMatrix<f64>, n: usize) -> bool {
+    factor_in_place(a, n, None)
+}
+
+/// The factorisation of [`cholesky_in_place`]; with `zero_below`, pivots up to it give zero
+/// columns instead of failing.
+fn factor_in_place(a: &mut DMatrix<f64>, n: usize, zero_below: Option<f64>) -> bool {
     let r = a.nrows();
     let s = a.as_mut_slice();
     let mut j0 = 0;
@@ -25,8 +31,16 @@ pub fn cholesky_in_place(a: &mut DMatrix<f64>, n: usize) -> bool {
             let (done, rest) = panel.split_at_mut((c - j0 + 1) * r);
             let column = &mut done[(c - j0) * r..];
             let d = column[c];
-            if !(d > 0.0) || !d.is_finite() {
+            if !d.is_finite() {
                 return false;
+            }
+            match zero_below {
+                Some(tol) if d <= tol => {
+                    column[c..n].fill(0.0);
+                    continue;
+                }
+                None if d <= 0.0 => return false,
+                _ => {}
             }
             let d = d.sqrt();
             column[c] = d;
@@ -45,8 +59,50 @@ pub fn cholesky_in_place(a: &mut DMatrix<f64>, n: usize) -> bool {
     true
 }
 
+/// [`cholesky_in_place`] for a positive semidefinite `A` (a sum of outer products): a pivot at or
+/// below `64·ε·max A_jj` (rounding in a direction `A` does not see) gives a zero column, so
+/// `A = L·Lᵀ` to rounding. Returns `false` only on a non-finite pivot.
+pub fn cholesky_semidefinite_in_place(a: &mut DMatrix<f64>, n: usize) -> bool {
+    let largest = (0..n).map(|j| a[(j, j)]).fold(0.0, f64::max);
+    factor_in_place(a, n, Some(64.0 * f64::EPSILON * largest))
+}
+
 /// Panel width of [`cholesky_in_place`].
 const CHOLESKY_BLOCK: usize = 8;
+
+/// Solves `X·Lᵀ = B` in place (`X ← B·L⁻ᵀ`) for the leading `n×n` block of `x`, `L` lower
+/// triangular: eight columns at a time, the columns before the block through the product
+/// kernel, then forward substitution inside the block.
+pub fn solve_right_lower_transpose_in_place(x: &mut DMatrix<f64>, l: &DMatrix<f64>, n: usize) {
+    let (r, lr) = (x.nrows(), l.nrows());
+    for e0 in (0..n).step_by(8) {
+        let e1 = (e0 + 8).min(n);
+        let (done, block) = x.as_mut_slice().split_at_mut(e0 * r);
+        let rows = View::new(&l.as_slice()[e0..], lr);
+        let before = View::new(done, r);
+        gemm_nt(
+            &mut block[..(e1 - e0) * r],
+            r,
+            n,
+            e1 - e0,
+            before,
+            rows,
+            e0,
+            -1.0,
+            false,
+        );
+        for e in e0..e1 {
+            let mut coef = [0.0; 8];
+            for f in e0..e {
+                coef[f - e0] = -l[(e, f)];
+            }
+            let (left, right) = block.split_at_mut((e - e0) * r);
+            axpy_columns_of(&mut right[..n], &coef[..e - e0], left, r, 0, 0..n);
+            let d = 1.0 / l[(e, e)];
+            right[..n].iter_mut().for_each(|v| *v *= d);
+        }
+    }
+}
 
 /// Solves `L·X = B` in place for the leading `n×cols` block of `b`, `L` lower triangular `n×n`.
 pub fn solve_lower_in_place(l: &DMatrix<f64>, b: &mut DMatrix<f64>, n: usize, cols: usize) {
@@ -591,7 +647,7 @@ mod tests {
     }
 
     #[test]
-    fn blocked_cholesky_matches_nalgebra_on_every_panel_shape() {
+    fn cholesky_and_triangular_solves_match_their_definitions() {
         let mut seed = 11u64;
         let mut next = || {
             seed = seed
@@ -616,7 +672,34 @@ mod tests {
             let mut bad = spd.clone();
             bad[(n - 1, n - 1)] = -1.0;
             assert!(!cholesky_in_place(&mut bad, n), "n = {n}");
+            // X·Lᵀ = B.
+            let rhs = DMatrix::from_fn(n + 2, n, |_, _| next());
+            let mut x = rhs.clone();
+            solve_right_lower_transpose_in_place(&mut x, &a, n);
+            let got = x.rows(0, n) * want.transpose();
+            assert!((got - rhs.rows(0, n)).amax() < 1e-11, "right solve n = {n}");
+            assert_eq!(
+                x.rows(n, 2),
+                rhs.rows(n, 2),
+                "right solve n = {n}: rows below"
+            );
+            // Positive semidefinite: rank about n/3, plus a zero row and column (a direction no
+            // marker sees); the factor reproduces it and has a zero column there.
+            let thin = DMatrix::from_fn(n, n.div_ceil(3), |_, _| next());
+            let mut psd = &thin * thin.transpose();
+            psd.row_mut(n / 2).fill(0.0);
+            psd.column_mut(n / 2).fill(0.0);
+            let mut l = psd.clone();
+            assert!(cholesky_semidefinite_in_place(&mut l, n), "n = {n}");
+            let err = (&l * l.transpose() - &psd).amax();
+            assert!(
+                err < 1e-13 * psd.amax().max(1.0),
+                "semidefinite n = {n}: {err:e}"
+            );
+            assert!(l.column(n / 2).iter().all(|&v| v == 0.0), "n = {n}");
+            let mut nan = psd.clone();
+            nan[(0, 0)] = f64::NAN;
+            assert!(!cholesky_semidefinite_in_place(&mut nan, n), "n = {n}");
         }
     }
 }
-

@@ -1,18 +1,19 @@
 //! Marker update (eqs. 9–12) in information form on the position block.
 //!
-//! With `H = [H_θ 0 0]`, `R = σ²I` and `B = P[:,θ]`:
-//! `A = H_θᵀR⁻¹H_θ`, `b = H_θᵀR⁻¹y`, `P_θθ = L·Lᵀ`, `M = I + LᵀAL`,
-//! `Γ = (I + A·P_θθ)⁻¹·A = A − (AL)·M⁻¹·(AL)ᵀ` (Woodbury), `ν = B·(I + A·P_θθ)⁻¹·b`,
-//! `P⁺ = J_r(ν)·(P − B·Γ·Bᵀ)·J_r(ν)ᵀ`. Products are written as `Xᵀ·Y` (nalgebra's `gemm_tr`,
-//! column dot products, no packing buffers) using the symmetry of `A`, `Γ` and `P`. Only `p×p` systems are factored, never a measurement-sized one.
+//! With `H = [H_θ 0 0]`, `R = σ²I` and `B = P[:,θ]`: `A = H_θᵀR⁻¹H_θ = R_A·R_Aᵀ`,
+//! `b = H_θᵀR⁻¹y`, `Q = I + R_Aᵀ·P_θθ·R_A = U·Uᵀ` (U upper triangular),
+//! `Γ = (I + A·P_θθ)⁻¹·A = R_A·Q⁻¹·R_Aᵀ = L_γ·L_γᵀ` (Woodbury, `L_γ = R_A·U⁻ᵀ` lower triangular),
+//! `ν = B·(I + A·P_θθ)⁻¹·b = B·(b − Γ·P_θθ·b)`, `P⁺ = J_r(ν)·(P − (B·L_γ)·(B·L_γ)ᵀ)·J_r(ν)ᵀ`.
+//! Only `p×p` systems are factored, never a measurement-sized one, and no difference of large
+//! terms is formed (`Q ≥ I`).
 
 use nalgebra::{Matrix3, Vector3};
 
 use super::gemm::{gemm_nt, View};
 use super::linalg::fmadd;
 use super::linalg::{
-    axpy_columns, axpy_columns_of, cholesky_in_place, col, col_mut, copy, dot, mirror_lower,
-    transpose_into, zero,
+    axpy, axpy_columns, cholesky_in_place, cholesky_semidefinite_in_place, col, col_mut, dot,
+    mirror_lower, solve_right_lower_transpose_in_place, transpose_into, zero,
 };
 use super::{Filter, FilterError, MarkerStatus, MarkerUpdate};
 use crate::kinematics::{forward_kinematics, joint_motion_axes, marker_positions};
@@ -222,18 +223,20 @@ impl Filter {
         if used == 0 {
             return Ok(0);
         }
-        // L = chol(P_θθ), shared by every iteration.
-        for j in 0..p {
-            col_mut(&mut self.ws.L, j).copy_from_slice(&col(&self.P, j)[..p]);
-        }
-        if !cholesky_in_place(&mut self.ws.L, p) {
-            return Err(FilterError::NotPositiveDefinite);
+        let iterations = self.config.marker_iterations.max(1);
+        if iterations > 1 {
+            // L = chol(P_θθ) for the MAP cost, shared by every iteration.
+            for j in 0..p {
+                col_mut(&mut self.ws.L, j).copy_from_slice(&col(&self.P, j)[..p]);
+            }
+            if !cholesky_in_place(&mut self.ws.L, p) {
+                return Err(FilterError::NotPositiveDefinite);
+            }
         }
         // Iterated EKF (Gauss–Newton on the MAP cost with step halving): relinearise at
         // x_i = μ⁻·Exp(δ_i) with H̃ = H(x_i)·J_r(δ_i) and y = z − h(x_i) + H̃·δ_i; a step that
         // raises the cost is halved. One iteration is the plain EKF. The covariance comes from the
         // linearisation at the accepted δ.
-        let iterations = self.config.marker_iterations.max(1);
         self.ws.nu.fill(0.0);
         if iterations == 1 {
             self.information_correction(true)?;
@@ -346,7 +349,7 @@ impl Filter {
     }
 
     /// One information-form correction from `data.marker_jac` and `ws.y` over the used markers:
-    /// writes `ν` into `ws.nu`; when `commit`, also `P ← P − B·Γ·Bᵀ`. Needs `ws.L = chol(P_θθ)`.
+    /// writes `ν` into `ws.nu`; when `commit`, also `P ← P − B·Γ·Bᵀ`.
     fn information_correction(&mut self, commit: bool) -> Result<(), FilterError> {
         let model = &self.model;
         let p = model.dof;
@@ -401,88 +404,78 @@ impl Filter {
                 }
             }
         }
-        mirror_lower(&mut ws.A, p);
-        // X = Lᵀ·A = (A·L)ᵀ, then M = I + X·L = I + Lᵀ·A·L (lower triangle) = Lm·Lmᵀ.
-        transpose_into(&ws.L, &mut ws.LT);
+        // A = R·Rᵀ (semidefinite: directions no marker sees have zero pivots); Q = I + Rᵀ·P_θθ·R
+        // = U·Uᵀ with U upper triangular (the Cholesky factor of J·Q·J reversed, J the reversal),
+        // so that Γ = R·Q⁻¹·Rᵀ = L_γ·L_γᵀ with L_γ = R·U⁻ᵀ lower triangular.
+        if !cholesky_semidefinite_in_place(&mut ws.A, p) {
+            return Err(FilterError::NotPositiveDefinite);
+        }
+        transpose_into(&ws.A, &mut ws.LT);
+        let rt = View::upper_of(&ws.LT, 0, 0);
         zero(&mut ws.X);
-        let (lt, a) = (View::upper_of(&ws.LT, 0, 0), View::of(&ws.A, 0, 0));
-        gemm_nt(ws.X.as_mut_slice(), p, p, p, lt, a, p, 1.0, false);
+        gemm_nt(
+            ws.X.as_mut_slice(),
+            p,
+            p,
+            p,
+            rt,
+            View::of(&self.P, 0, 0),
+            p,
+            1.0,
+            false,
+        );
         zero(&mut ws.M);
         for i in 0..p {
             ws.M[(i, i)] = 1.0;
         }
-        let x = View::of(&ws.X, 0, 0);
-        gemm_nt(ws.M.as_mut_slice(), p, p, p, x, lt, p, 1.0, true);
-        if !cholesky_in_place(&mut ws.M, p) {
+        gemm_nt(
+            ws.M.as_mut_slice(),
+            p,
+            p,
+            p,
+            View::of(&ws.X, 0, 0),
+            rt,
+            p,
+            1.0,
+            true,
+        );
+        for j in 0..p {
+            for i in j..p {
+                ws.G[(i, j)] = ws.M[(p - 1 - j, p - 1 - i)];
+            }
+        }
+        if !cholesky_in_place(&mut ws.G, p) {
             return Err(FilterError::NotPositiveDefinite);
         }
-        transpose_into(&ws.X, &mut ws.AL);
-        // u = Lm⁻¹·Lᵀ·b.
-        for i in 0..p {
-            let mut s = dot(&col(&ws.L, i)[i..p], &ws.b.as_slice()[i..p]);
-            for k in 0..i {
-                s -= ws.M[(i, k)] * ws.u[k];
-            }
-            ws.u[i] = s / ws.M[(i, i)];
+        // L_γ·J = (R·J)·G⁻ᵀ (U = J·G·J), then L_γᵀ into LT.
+        for j in 0..p {
+            col_mut(&mut ws.AL, j).copy_from_slice(col(&ws.A, p - 1 - j));
         }
-        // Xt = AL·Lm⁻ᵀ into G, eight columns at a time: the columns before the block through the
-        // product kernel, then forward substitution inside the block.
-        copy(&mut ws.G, &ws.AL);
-        for e0 in (0..p).step_by(8) {
-            let e1 = (e0 + 8).min(p);
-            let (done, block) = ws.G.as_mut_slice().split_at_mut(e0 * p);
-            let lm = View::new(&ws.M.as_slice()[e0..], p);
-            let g = View::new(done, p);
-            gemm_nt(
-                &mut block[..(e1 - e0) * p],
-                p,
-                p,
-                e1 - e0,
-                g,
-                lm,
-                e0,
-                -1.0,
-                false,
-            );
-            for e in e0..e1 {
-                for f in e0..e {
-                    ws.u2[f - e0] = -ws.M[(e, f)];
-                }
-                let (left, right) = block.split_at_mut((e - e0) * p);
-                axpy_columns_of(
-                    &mut right[..p],
-                    &ws.u2.as_slice()[..e - e0],
-                    left,
-                    p,
-                    0,
-                    0..p,
-                );
-                let d = 1.0 / ws.M[(e, e)];
-                right[..p].iter_mut().for_each(|v| *v *= d);
+        solve_right_lower_transpose_in_place(&mut ws.AL, &ws.G, p);
+        for j in 0..p {
+            for i in 0..p {
+                ws.LT[(j, i)] = if i >= j { ws.AL[(i, p - 1 - j)] } else { 0.0 };
             }
         }
-        // (I + A·P_θθ)⁻¹·b = b − Xt·u; Γ = A − Xt·Xtᵀ (into AL).
-        for e in 0..p {
-            ws.u2[e] = -ws.u[e];
+        // (I + A·P_θθ)⁻¹·b = b − L_γ·L_γᵀ·P_θθ·b (column j of L_γ is column p − 1 − j of AL),
+        // then ν = P[:,θ]·that.
+        ws.u.as_mut_slice().fill(0.0);
+        axpy_columns(ws.u.as_mut_slice(), ws.b.as_slice(), &self.P, 0..p);
+        for j in 0..p {
+            let w = dot(col(&ws.AL, p - 1 - j), ws.u.as_slice());
+            axpy(ws.b.as_mut_slice(), -w, col(&ws.AL, p - 1 - j));
         }
-        axpy_columns(ws.b.as_mut_slice(), ws.u2.as_slice(), &ws.G, 0..p);
-        copy(&mut ws.AL, &ws.A);
-        let g = View::of(&ws.G, 0, 0);
-        gemm_nt(ws.AL.as_mut_slice(), p, p, p, g, g, p, -1.0, true);
-        mirror_lower(&mut ws.AL, p);
-        // ν = P[:,θ]·b.
         ws.nu.as_mut_slice().fill(0.0);
         axpy_columns(ws.nu.as_mut_slice(), ws.b.as_slice(), &self.P, 0..3 * p);
         if commit {
-            // BG = P[:,θ]·Γ (n×p); P⁺ = P − BG·P[:,θ]ᵀ in place on the lower triangle (reading a
-            // copy of P[:,θ], whose lower part is overwritten), then mirrored.
+            // W = P[:,θ]·L_γ (triangular: half the steps) into BG, P⁺ = P − W·Wᵀ on the lower
+            // triangle, mirrored.
             let n = 3 * p;
-            let (pt, gamma) = (View::of(&self.P, 0, 0), View::of(&ws.AL, 0, 0));
+            let (pt, lg) = (View::of(&self.P, 0, 0), View::upper_of(&ws.LT, 0, 0));
             zero(&mut ws.BG);
-            gemm_nt(ws.BG.as_mut_slice(), n, n, p, pt, gamma, p, 1.0, false);
-            ws.nn.as_mut_slice()[..n * p].copy_from_slice(&self.P.as_slice()[..n * p]);
-            let (bg, pt) = (View::of(&ws.BG, 0, 0), View::of(&ws.nn, 0, 0));
-            gemm_nt(self.P.as_mut_slice(), n, n, n, bg, pt, p, -1.0, true);
+            gemm_nt(ws.BG.as_mut_slice(), n, n, p, pt, lg, p, 1.0, false);
+            let w = View::of(&ws.BG, 0, 0);
+            gemm_nt(self.P.as_mut_slice(), n, n, n, w, w, p, -1.0, true);
             mirror_lower(&mut self.P, n);
         }
         Ok(())

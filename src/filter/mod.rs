@@ -100,28 +100,26 @@ struct Workspace {
     jr_reset: Vec<Mat6>,
     /// Motion increment `Ω_θ` (length p) or correction `ν` scratch.
     step: DVector<f64>,
-    /// `p×p` information matrix `A = HᵀR⁻¹H`.
+    /// `p×p` information matrix `A = HᵀR⁻¹H`, then its factor `R_A` (marker update).
     A: DMatrix<f64>,
-    /// `p×p` Cholesky factor of `P_θθ`.
+    /// `p×p` Cholesky factor of `P_θθ` (the iterated update's MAP cost).
     L: DMatrix<f64>,
-    /// `p×p` scratch (`A·L`, then `X`).
+    /// `p×p` `L_γ·J` (J reverses the columns).
     AL: DMatrix<f64>,
-    /// `p×p` scratch for `M = I + LᵀAL` and its factor.
+    /// `p×p` `Q = I + R_Aᵀ·P_θθ·R_A`.
     M: DMatrix<f64>,
-    /// `p×p` Γ = `(I + A·P_θθ)⁻¹·A`.
+    /// `p×p` Cholesky factor of `J·Q·J`.
     G: DMatrix<f64>,
-    /// `n×p` scratch `P[:,θ]·Γ`.
+    /// `n×p` `W = P[:,θ]·L_γ` (marker update), `(P·Fᵀ)[:, θ]` (prediction).
     BG: DMatrix<f64>,
-    /// `p×p` `Lᵀ`.
+    /// `p×p` `R_Aᵀ`, then `L_γᵀ`.
     LT: DMatrix<f64>,
-    /// `p×p` `X = Lᵀ·A`.
+    /// `p×p` `R_Aᵀ·P_θθ`.
     X: DMatrix<f64>,
     /// Length-p information vector `b = HᵀR⁻¹y`, then `(I + A P_θθ)⁻¹ b`.
     b: DVector<f64>,
     /// Length-p scratch.
     u: DVector<f64>,
-    /// Length-p scratch (coefficients of a column combination).
-    u2: DVector<f64>,
     /// Length-n correction ν.
     nu: DVector<f64>,
     /// Iterated update: the previous iterate's correction.
@@ -282,7 +280,6 @@ impl Filter {
             X: DMatrix::zeros(p, p),
             b: DVector::zeros(p),
             u: DVector::zeros(p),
-            u2: DVector::zeros(p),
             nu: DVector::zeros(n),
             nu_prev: DVector::zeros(n),
             y: DVector::zeros(3 * m),
