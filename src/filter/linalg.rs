@@ -70,40 +70,6 @@ pub fn cholesky_semidefinite_in_place(a: &mut DMatrix<f64>, n: usize) -> bool {
 /// Panel width of [`cholesky_in_place`].
 const CHOLESKY_BLOCK: usize = 8;
 
-/// Solves `X·Lᵀ = B` in place (`X ← B·L⁻ᵀ`) for the leading `n×n` block of `x`, `L` lower
-/// triangular: eight columns at a time, the columns before the block through the product
-/// kernel, then forward substitution inside the block.
-pub fn solve_right_lower_transpose_in_place(x: &mut DMatrix<f64>, l: &DMatrix<f64>, n: usize) {
-    let (r, lr) = (x.nrows(), l.nrows());
-    for e0 in (0..n).step_by(8) {
-        let e1 = (e0 + 8).min(n);
-        let (done, block) = x.as_mut_slice().split_at_mut(e0 * r);
-        let rows = View::new(&l.as_slice()[e0..], lr);
-        let before = View::new(done, r);
-        gemm_nt(
-            &mut block[..(e1 - e0) * r],
-            r,
-            n,
-            e1 - e0,
-            before,
-            rows,
-            e0,
-            -1.0,
-            false,
-        );
-        for e in e0..e1 {
-            let mut coef = [0.0; 8];
-            for f in e0..e {
-                coef[f - e0] = -l[(e, f)];
-            }
-            let (left, right) = block.split_at_mut((e - e0) * r);
-            axpy_columns_of(&mut right[..n], &coef[..e - e0], left, r, 0, 0..n);
-            let d = 1.0 / l[(e, e)];
-            right[..n].iter_mut().for_each(|v| *v *= d);
-        }
-    }
-}
-
 /// Solves `L·X = B` in place for the leading `n×cols` block of `b`, `L` lower triangular `n×n`.
 pub fn solve_lower_in_place(l: &DMatrix<f64>, b: &mut DMatrix<f64>, n: usize, cols: usize) {
     for c in 0..cols {
@@ -672,17 +638,6 @@ mod tests {
             let mut bad = spd.clone();
             bad[(n - 1, n - 1)] = -1.0;
             assert!(!cholesky_in_place(&mut bad, n), "n = {n}");
-            // X·Lᵀ = B.
-            let rhs = DMatrix::from_fn(n + 2, n, |_, _| next());
-            let mut x = rhs.clone();
-            solve_right_lower_transpose_in_place(&mut x, &a, n);
-            let got = x.rows(0, n) * want.transpose();
-            assert!((got - rhs.rows(0, n)).amax() < 1e-11, "right solve n = {n}");
-            assert_eq!(
-                x.rows(n, 2),
-                rhs.rows(n, 2),
-                "right solve n = {n}: rows below"
-            );
             // Positive semidefinite: rank about n/3, plus a zero row and column (a direction no
             // marker sees); the factor reproduces it and has a zero column there.
             let thin = DMatrix::from_fn(n, n.div_ceil(3), |_, _| next());

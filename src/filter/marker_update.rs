@@ -12,8 +12,8 @@ use nalgebra::{Matrix3, Vector3};
 use super::gemm::{gemm_nt, View};
 use super::linalg::fmadd;
 use super::linalg::{
-    axpy, axpy_columns, cholesky_in_place, cholesky_semidefinite_in_place, col, col_mut, dot,
-    mirror_lower, solve_right_lower_transpose_in_place, transpose_into, zero,
+    axpy, axpy_columns, axpy_columns_of, cholesky_in_place, cholesky_semidefinite_in_place, col,
+    col_mut, copy, dot, mirror_lower, transpose_into, zero,
 };
 use super::{Filter, FilterError, MarkerStatus, MarkerUpdate};
 use crate::kinematics::{forward_kinematics, joint_motion_axes, marker_positions};
@@ -447,23 +447,27 @@ impl Filter {
         if !cholesky_in_place(&mut ws.G, p) {
             return Err(FilterError::NotPositiveDefinite);
         }
-        // L_γ·J = (R·J)·G⁻ᵀ (U = J·G·J), then L_γᵀ into LT.
-        for j in 0..p {
-            col_mut(&mut ws.AL, j).copy_from_slice(col(&ws.A, p - 1 - j));
-        }
-        solve_right_lower_transpose_in_place(&mut ws.AL, &ws.G, p);
-        for j in 0..p {
-            for i in 0..p {
-                ws.LT[(j, i)] = if i >= j { ws.AL[(i, p - 1 - j)] } else { 0.0 };
+        // L_γ·Uᵀ = R_A with Uᵀ = J·Gᵀ·J lower triangular (Uᵀ[k, j] = G[p−1−j, p−1−k]), column by
+        // column from the last (L_γ and R_A are lower triangular), then L_γᵀ into LT.
+        copy(&mut ws.AL, &ws.A);
+        for j in (0..p).rev() {
+            let coef = &mut ws.u.as_mut_slice()[..p - 1 - j];
+            for (k, c) in coef.iter_mut().enumerate() {
+                *c = -ws.G[(p - 1 - j, p - 2 - j - k)];
             }
+            let (head, later) = ws.AL.as_mut_slice().split_at_mut((j + 1) * p);
+            let column = &mut head[j * p + j..(j + 1) * p];
+            axpy_columns_of(column, coef, later, p, 0, j..p);
+            let inv = 1.0 / ws.G[(p - 1 - j, p - 1 - j)];
+            column.iter_mut().for_each(|v| *v *= inv);
         }
-        // (I + A·P_θθ)⁻¹·b = b − L_γ·L_γᵀ·P_θθ·b (column j of L_γ is column p − 1 − j of AL),
-        // then ν = P[:,θ]·that.
+        transpose_into(&ws.AL, &mut ws.LT);
+        // (I + A·P_θθ)⁻¹·b = b − L_γ·L_γᵀ·P_θθ·b, then ν = P[:,θ]·that.
         ws.u.as_mut_slice().fill(0.0);
         axpy_columns(ws.u.as_mut_slice(), ws.b.as_slice(), &self.P, 0..p);
         for j in 0..p {
-            let w = dot(col(&ws.AL, p - 1 - j), ws.u.as_slice());
-            axpy(ws.b.as_mut_slice(), -w, col(&ws.AL, p - 1 - j));
+            let w = dot(col(&ws.AL, j), ws.u.as_slice());
+            axpy(ws.b.as_mut_slice(), -w, col(&ws.AL, j));
         }
         ws.nu.as_mut_slice().fill(0.0);
         axpy_columns(ws.nu.as_mut_slice(), ws.b.as_slice(), &self.P, 0..3 * p);

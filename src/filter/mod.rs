@@ -104,7 +104,7 @@ struct Workspace {
     A: DMatrix<f64>,
     /// `p×p` Cholesky factor of `P_θθ` (the iterated update's MAP cost).
     L: DMatrix<f64>,
-    /// `p×p` `L_γ·J` (J reverses the columns).
+    /// `p×p` `L_γ`, the lower triangular factor of `Γ`.
     AL: DMatrix<f64>,
     /// `p×p` `Q = I + R_Aᵀ·P_θθ·R_A`.
     M: DMatrix<f64>,
