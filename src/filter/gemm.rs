@@ -1,6 +1,7 @@
 //! The filter's one dense product kernel, `C += α·A·Bᵀ` on column-major slices, register-blocked
 //! in 8×4 tiles so the accumulators stay in registers (no packing, no allocation). It carries the
-//! covariance updates `P − (P_θ·Γ)·P_θᵀ`, `Γ = A − G·Gᵀ` and the IMU's rank-6 `P − U·Uᵀ`.
+//! covariance updates `P − W·Wᵀ` (`W = P_θ·L_γ`), the `p×p` chain of the marker update and the
+//! IMU's rank-6 `P − U·Uᵀ`.
 
 use super::linalg::fmadd;
 
