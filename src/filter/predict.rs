@@ -3,6 +3,7 @@
 use nalgebra::DMatrix;
 
 use super::linalg::fmadd;
+use super::simd::F4;
 
 use super::{Filter, FilterError};
 use crate::lie::product::{adj_exp_neg, rjac};
@@ -66,36 +67,37 @@ impl Filter {
     /// `Φ = diag(J_r(Ω), I, I)`.
     fn add_process_noise(&mut self, dt: f64, scale: f64) {
         let model = &self.model;
-        let p = model.dof;
+        let (p, n) = (model.dof, 3 * model.dof);
         let (dt2, dt3, dt4, dt5) = (dt * dt, dt.powi(3), dt.powi(4), dt.powi(5));
+        let ps = self.P.as_mut_slice();
         for (j, joint) in model.joints.iter().enumerate() {
             let (o, d) = (joint.offset, joint.dof());
             let jr = &self.ws.jr[j];
+            let mut q = [0.0; 6];
+            for (k, qk) in q.iter_mut().enumerate().take(d) {
+                *qk = self.jerk[o + k] * scale;
+            }
             for r in 0..d {
                 for c in 0..d {
-                    let mut tt = 0.0;
-                    for k in 0..d {
-                        tt += jr[(r, k)] * jr[(c, k)] * self.jerk[o + k] * scale;
-                    }
-                    self.P[(o + r, o + c)] += tt * dt5 / 20.0;
+                    let tt: f64 = (0..d).map(|k| jr[(r, k)] * jr[(c, k)] * q[k]).sum();
+                    ps[(o + c) * n + o + r] += tt * dt5 / 20.0;
                 }
-                for k in 0..d {
-                    let qk = self.jerk[o + k] * scale;
+                for (k, &qk) in q.iter().enumerate().take(d) {
+                    let (w, a) = (p + o + k, 2 * p + o + k);
                     let tw = jr[(r, k)] * qk * dt4 / 8.0;
                     let ta = jr[(r, k)] * qk * dt3 / 6.0;
-                    self.P[(o + r, p + o + k)] += tw;
-                    self.P[(p + o + k, o + r)] += tw;
-                    self.P[(o + r, 2 * p + o + k)] += ta;
-                    self.P[(2 * p + o + k, o + r)] += ta;
+                    ps[w * n + o + r] += tw;
+                    ps[(o + r) * n + w] += tw;
+                    ps[a * n + o + r] += ta;
+                    ps[(o + r) * n + a] += ta;
                 }
             }
-            for k in 0..d {
-                let qk = self.jerk[o + k] * scale;
+            for (k, &qk) in q.iter().enumerate().take(d) {
                 let (w, a) = (p + o + k, 2 * p + o + k);
-                self.P[(w, w)] += qk * dt3 / 3.0;
-                self.P[(w, a)] += qk * dt2 / 2.0;
-                self.P[(a, w)] += qk * dt2 / 2.0;
-                self.P[(a, a)] += qk * dt;
+                ps[w * n + w] += qk * dt3 / 3.0;
+                ps[a * n + w] += qk * dt2 / 2.0;
+                ps[w * n + a] += qk * dt2 / 2.0;
+                ps[a * n + a] += qk * dt;
             }
         }
     }
@@ -159,16 +161,17 @@ fn f_times_theta_columns(
         let o = joint.offset;
         match joint.dof() {
             0 => {}
-            1 => theta_rows::<1>(ms, ds, n, o, p, coef),
-            3 => theta_rows::<3>(ms, ds, n, o, p, coef),
-            6 => theta_rows::<6>(ms, ds, n, o, p, coef),
+            1 => theta_rows::<1, 1>(ms, ds, n, o, p, coef),
+            3 => theta_rows::<3, 1>(ms, ds, n, o, p, coef),
+            6 => theta_rows::<6, 2>(ms, ds, n, o, p, coef),
             _ => unreachable!("joints have 1, 3 or 6 dof"),
         }
     }
 }
 
-/// Rows `θ_j = o..o+D` of [`f_times_theta_columns`] in each of the `p` columns.
-fn theta_rows<const D: usize>(
+/// Rows `θ_j = o..o+D` of [`f_times_theta_columns`] in each of the `p` columns, the `D` outputs
+/// as lanes of `V = ⌈D/4⌉` registers (one fused step per source entry instead of `D`).
+fn theta_rows<const D: usize, const V: usize>(
     ms: &[f64],
     ds: &mut [f64],
     n: usize,
@@ -176,19 +179,38 @@ fn theta_rows<const D: usize>(
     p: usize,
     coef: &[[f64; 18]; 6],
 ) {
-    for (mc, out) in ms.chunks_exact(n).zip(ds.chunks_exact_mut(n)).take(p) {
-        let x: [f64; D] = std::array::from_fn(|k| mc[o + k]);
-        let w: [f64; D] = std::array::from_fn(|k| mc[p + o + k]);
-        let a: [f64; D] = std::array::from_fn(|k| mc[2 * p + o + k]);
-        for (r, row) in coef.iter().enumerate().take(D) {
-            let mut v = 0.0;
-            for k in 0..D {
-                v = fmadd(row[k], x[k], v);
-                v = fmadd(row[D + k], w[k], v);
-                v = fmadd(row[2 * D + k], a[k], v);
+    // lanes[t][q] = coef[4q..4q + 4][t], zero past D.
+    let mut lanes = [[F4::default(); V]; 18];
+    for (t, lane) in lanes.iter_mut().enumerate().take(3 * D) {
+        for (q, l) in lane.iter_mut().enumerate() {
+            let mut v = [0.0; 4];
+            for (e, ve) in v.iter_mut().enumerate() {
+                if 4 * q + e < D {
+                    *ve = coef[4 * q + e][t];
+                }
             }
-            out[o + r] = v;
+            *l = F4::new(v);
         }
+    }
+    for (mc, out) in ms.chunks_exact(n).zip(ds.chunks_exact_mut(n)).take(p) {
+        let mut acc = [F4::default(); V];
+        for k in 0..D {
+            let (x, w, a) = (
+                F4::splat(mc[o + k]),
+                F4::splat(mc[p + o + k]),
+                F4::splat(mc[2 * p + o + k]),
+            );
+            for q in 0..V {
+                acc[q] = lanes[k][q].mul_add(x, acc[q]);
+                acc[q] = lanes[D + k][q].mul_add(w, acc[q]);
+                acc[q] = lanes[2 * D + k][q].mul_add(a, acc[q]);
+            }
+        }
+        let mut rows = [0.0; 8];
+        for (q, &v) in acc.iter().enumerate() {
+            v.store(&mut rows[4 * q..]);
+        }
+        out[o..o + D].copy_from_slice(&rows[..D]);
     }
 }
 
