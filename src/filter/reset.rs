@@ -2,7 +2,7 @@
 //! blocks, kept pending after an update and folded into the next prediction's `F` (`F·J` changes
 //! only the `Ad(Exp(−Ω))` blocks), so a predict–update loop never pays for it separately.
 
-use super::linalg::{fmadd, symmetrize_slice};
+use super::linalg::{copy_block_transposed, fmadd, symmetrize_slice};
 use super::Filter;
 use crate::lie::Mat6;
 use crate::model::Model;
@@ -84,12 +84,7 @@ pub(super) fn reset_tangent(ps: &mut [f64], n: usize, model: &Model, jr: &[Mat6]
     for column in ps.chunks_exact_mut(n).take(p) {
         to_reset_coordinates(column, model, jr);
     }
-    let (theta_cols, rest) = ps.split_at_mut(p * n);
-    for (c, column) in rest.chunks_exact_mut(n).enumerate() {
-        for (r, v) in column[..p].iter_mut().enumerate() {
-            *v = theta_cols[r * n + p + c];
-        }
-    }
+    copy_block_transposed(ps, n, p, 0, 2 * p, p);
     symmetrize_slice(ps, n, p);
 }
 
