@@ -144,22 +144,16 @@ impl Tile<'_, '_> {
 
 #[cfg(test)]
 mod tests {
+    use super::super::linalg::uniform;
     use super::*;
     use nalgebra::DMatrix;
-
-    fn lcg(seed: &mut u64) -> f64 {
-        *seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((*seed >> 11) as f64) / ((1u64 << 53) as f64) - 0.5
-    }
 
     #[test]
     fn triangular_operands_skip_only_zero_steps() {
         let mut seed = 3;
         let n = 21;
-        let l = DMatrix::from_fn(n, n, |i, t| if t < i { 0.0 } else { lcg(&mut seed) });
-        let b = DMatrix::from_fn(n, n, |_, _| lcg(&mut seed));
+        let l = DMatrix::from_fn(n, n, |i, t| if t < i { 0.0 } else { uniform(&mut seed) });
+        let b = DMatrix::from_fn(n, n, |_, _| uniform(&mut seed));
         for (a_upper, b_upper) in [(true, false), (false, true)] {
             let (a, bb) = if a_upper { (&l, &b) } else { (&b, &l) };
             let mut c = DMatrix::zeros(n, n);
@@ -182,9 +176,9 @@ mod tests {
         let mut seed = 7;
         for &(m, cols, k) in &[(1, 1, 1), (3, 5, 2), (13, 7, 9), (102, 102, 34), (9, 3, 6)] {
             for lower in [false, true] {
-                let a = DMatrix::from_fn(m + 2, k, |_, _| lcg(&mut seed));
-                let b = DMatrix::from_fn(cols + 1, k + 1, |_, _| lcg(&mut seed));
-                let c0 = DMatrix::from_fn(m, cols, |_, _| lcg(&mut seed));
+                let a = DMatrix::from_fn(m + 2, k, |_, _| uniform(&mut seed));
+                let b = DMatrix::from_fn(cols + 1, k + 1, |_, _| uniform(&mut seed));
+                let c0 = DMatrix::from_fn(m, cols, |_, _| uniform(&mut seed));
                 let mut c = c0.clone();
                 gemm_nt(
                     c.as_mut_slice(),

@@ -304,114 +304,49 @@ fn for_remaining_pairs(n: usize, n4: usize, mut f: impl FnMut(usize, usize)) {
     }
 }
 
-/// 4×4 tiles of a column-major matrix in AVX registers (one per column; the transpose by unpacks
-/// and lane permutes) when the build targets AVX (`.cargo/config.toml`), plain arrays otherwise.
-#[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+/// 4×4 tiles of a column-major matrix in four-lane registers ([`F4`], one per column).
 mod tile {
-    use safe_arch::{
-        add_m256d, load_unaligned_m256d, m256d, mul_m256d, permute2z_m256d, set_splat_m256d,
-        store_unaligned_m256d, unpack_hi_m256d, unpack_lo_m256d,
-    };
+    use super::super::simd::{transpose4, F4};
 
     /// Tile edge.
-    pub(super) const EDGE: usize = 4;
+    pub(in crate::filter) const EDGE: usize = 4;
 
     /// Four columns of four rows.
-    pub struct Tile([m256d; 4]);
+    pub struct Tile([F4; 4]);
 
     /// The tile at rows `r0..`, columns `c0..` of a column-major slice with `ld` rows.
     #[inline(always)]
     pub fn load(s: &[f64], ld: usize, r0: usize, c0: usize) -> Tile {
-        Tile(std::array::from_fn(|k| {
-            let at = (c0 + k) * ld + r0;
-            load_unaligned_m256d(s[at..at + 4].try_into().unwrap())
-        }))
-    }
-
-    /// Writes `t` at rows `r0..`, columns `c0..`.
-    #[inline(always)]
-    pub fn store(s: &mut [f64], ld: usize, r0: usize, c0: usize, t: &Tile) {
-        store_columns(s, ld, r0, c0, t, 4);
-    }
-
-    /// Writes the first `count` columns of `t` at rows `r0..`, columns `c0..`.
-    #[inline(always)]
-    pub fn store_columns(s: &mut [f64], ld: usize, r0: usize, c0: usize, t: &Tile, count: usize) {
-        for (k, &c) in t.0.iter().enumerate().take(count) {
-            let at = (c0 + k) * ld + r0;
-            store_unaligned_m256d((&mut s[at..at + 4]).try_into().unwrap(), c);
+        let mut t = [F4::default(); 4];
+        for (k, c) in t.iter_mut().enumerate() {
+            *c = F4::load(&s[(c0 + k) * ld + r0..]);
         }
-    }
-
-    /// `tᵀ`: pairs within the 128-bit lanes, then the lanes.
-    #[inline(always)]
-    pub fn transpose(t: &Tile) -> Tile {
-        let [r0, r1, r2, r3] = t.0;
-        let (t0, t1) = (unpack_lo_m256d(r0, r1), unpack_hi_m256d(r0, r1));
-        let (t2, t3) = (unpack_lo_m256d(r2, r3), unpack_hi_m256d(r2, r3));
-        Tile([
-            permute2z_m256d::<0x20>(t0, t2),
-            permute2z_m256d::<0x20>(t1, t3),
-            permute2z_m256d::<0x31>(t0, t2),
-            permute2z_m256d::<0x31>(t1, t3),
-        ])
-    }
-
-    /// `(a + b)/2` entry-wise.
-    #[inline(always)]
-    pub fn average(a: &Tile, b: &Tile) -> Tile {
-        let half = set_splat_m256d(0.5);
-        Tile(std::array::from_fn(|k| {
-            mul_m256d(half, add_m256d(a.0[k], b.0[k]))
-        }))
-    }
-}
-
-/// Portable form of the AVX tiles above.
-#[cfg(not(all(target_arch = "x86_64", target_feature = "avx")))]
-mod tile {
-    /// Tile edge.
-    pub(super) const EDGE: usize = 4;
-
-    /// Four columns of four rows.
-    pub struct Tile([[f64; 4]; 4]);
-
-    /// The tile at rows `r0..`, columns `c0..` of a column-major slice with `ld` rows.
-    #[inline(always)]
-    pub fn load(s: &[f64], ld: usize, r0: usize, c0: usize) -> Tile {
-        Tile(std::array::from_fn(|k| {
-            let at = (c0 + k) * ld + r0;
-            s[at..at + 4].try_into().unwrap()
-        }))
+        Tile(t)
     }
 
     /// Writes `t` at rows `r0..`, columns `c0..`.
     #[inline(always)]
     pub fn store(s: &mut [f64], ld: usize, r0: usize, c0: usize, t: &Tile) {
-        store_columns(s, ld, r0, c0, t, 4);
-    }
-
-    /// Writes the first `count` columns of `t` at rows `r0..`, columns `c0..`.
-    #[inline(always)]
-    pub fn store_columns(s: &mut [f64], ld: usize, r0: usize, c0: usize, t: &Tile, count: usize) {
-        for (k, c) in t.0.iter().enumerate().take(count) {
-            let at = (c0 + k) * ld + r0;
-            s[at..at + 4].copy_from_slice(c);
+        for (k, c) in t.0.iter().enumerate() {
+            c.store(&mut s[(c0 + k) * ld + r0..]);
         }
     }
 
     /// `tᵀ`.
     #[inline(always)]
     pub fn transpose(t: &Tile) -> Tile {
-        Tile(std::array::from_fn(|k| std::array::from_fn(|e| t.0[e][k])))
+        Tile(transpose4(t.0))
     }
 
     /// `(a + b)/2` entry-wise.
     #[inline(always)]
     pub fn average(a: &Tile, b: &Tile) -> Tile {
-        Tile(std::array::from_fn(|k| {
-            std::array::from_fn(|e| 0.5 * (a.0[k][e] + b.0[k][e]))
-        }))
+        let half = F4::splat(0.5);
+        let mut t = [F4::default(); 4];
+        for (k, c) in t.iter_mut().enumerate() {
+            *c = half.mul(a.0[k].add(b.0[k]));
+        }
+        Tile(t)
     }
 }
 
@@ -525,6 +460,15 @@ pub fn axpy_columns_of(
     }
 }
 
+/// A uniform draw in [−0.5, 0.5) from a 64-bit LCG (reproducible test matrices of the kernels).
+#[cfg(test)]
+pub(super) fn uniform(seed: &mut u64) -> f64 {
+    *seed = seed
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    ((*seed >> 11) as f64) / ((1u64 << 53) as f64) - 0.5
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -532,12 +476,7 @@ mod tests {
     #[test]
     fn tiled_transposes_match_the_entrywise_definitions() {
         let mut seed = 5u64;
-        let mut next = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((seed >> 11) as f64) / ((1u64 << 53) as f64) - 0.5
-        };
+        let mut next = || uniform(&mut seed);
         for n in [1, 2, 3, 4, 5, 7, 8, 9, 13, 34, 102] {
             for extra in [0, 3] {
                 let a = DMatrix::from_fn(n + extra, n + extra, |_, _| next());
@@ -613,14 +552,9 @@ mod tests {
     }
 
     #[test]
-    fn cholesky_and_triangular_solves_match_their_definitions() {
+    fn cholesky_matches_nalgebra_and_factors_semidefinite_matrices() {
         let mut seed = 11u64;
-        let mut next = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((seed >> 11) as f64) / ((1u64 << 53) as f64) - 0.5
-        };
+        let mut next = || uniform(&mut seed);
         for n in [1, 2, 7, 8, 9, 16, 17, 34, 41] {
             let b = DMatrix::from_fn(n, n, |_, _| next());
             let spd = &b * b.transpose() + DMatrix::identity(n, n) * 0.1;
