@@ -53,8 +53,8 @@ fn main() {
 fn run(model: Arc<Model>, frames: usize) {
     let (z, gyro, accel) = support::steady_frame(&model);
     let mut f = Filter::new(model.clone(), FilterConfig::default()).unwrap();
-    let mut t = [0.0f64; 3];
-    for _ in 0..frames {
+    let mut t = vec![[0.0f64; 3]; frames];
+    for tk in t.iter_mut() {
         let t0 = std::time::Instant::now();
         f.predict(0.01).unwrap();
         let t1 = std::time::Instant::now();
@@ -62,18 +62,31 @@ fn run(model: Arc<Model>, frames: usize) {
         let t2 = std::time::Instant::now();
         f.update_imu(&gyro, &accel).unwrap();
         let t3 = std::time::Instant::now();
-        t[0] += (t1 - t0).as_secs_f64();
-        t[1] += (t2 - t1).as_secs_f64();
-        t[2] += (t3 - t2).as_secs_f64();
+        *tk = [t1 - t0, t2 - t1, t3 - t2].map(|d| d.as_secs_f64() * 1e6);
     }
-    let us = |x: f64| x * 1e6 / frames as f64;
+    let mean = |p: usize| t.iter().map(|x| x[p]).sum::<f64>() / frames as f64;
+    // Median and 95th percentile per frame, for one phase or predict + marker update.
+    let quantiles = |phase: &dyn Fn(&[f64; 3]) -> f64| {
+        let mut v: Vec<f64> = t.iter().map(phase).collect();
+        v.sort_by(f64::total_cmp);
+        (v[v.len() / 2], v[(v.len() * 95 / 100).min(v.len() - 1)])
+    };
+    let (pm, pm95) = quantiles(&|x| x[0] + x[1]);
+    let (imu, imu95) = quantiles(&|x| x[2]);
+    println!(
+        "{} dof, {} markers, {} IMUs, AVX-512 kernels {}: median (p95) predict + marker update {pm:.1} ({pm95:.1}) µs, IMU update {imu:.1} ({imu95:.1}) µs",
+        model.dof,
+        model.markers.len(),
+        model.imus.len(),
+        if lgekf::filter::wide_kernels() { "on" } else { "off" },
+    );
     println!(
         "{} dof, {} markers, {} IMUs: predict {:.1} µs, marker update {:.1} µs, IMU update {:.1} µs (mean of {frames} frames)",
         model.dof,
         model.markers.len(),
         model.imus.len(),
-        us(t[0]),
-        us(t[1]),
-        us(t[2])
+        mean(0),
+        mean(1),
+        mean(2)
     );
 }

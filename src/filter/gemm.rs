@@ -45,8 +45,29 @@ impl<'a> View<'a> {
 /// With `lower`, only tiles reaching the diagonal or below are computed: entries with `i ≥ j` are
 /// exact, a few just above the diagonal are also written, and the caller mirrors the lower
 /// triangle afterwards.
+/// Runs the AVX-512 form where the CPU has it (`avx512`).
 #[allow(clippy::too_many_arguments)]
 pub fn gemm_nt(
+    c: &mut [f64],
+    ldc: usize,
+    m: usize,
+    cols: usize,
+    a: View,
+    b: View,
+    k: usize,
+    alpha: f64,
+    lower: bool,
+) {
+    if super::avx512::available() {
+        super::avx512::gemm_nt(c, ldc, m, cols, a, b, k, alpha, lower);
+    } else {
+        gemm_nt_lanes(c, ldc, m, cols, a, b, k, alpha, lower);
+    }
+}
+
+/// [`gemm_nt`] in 8×4 tiles of scalars the compiler vectorises (four lanes with AVX2).
+#[allow(clippy::too_many_arguments)]
+pub(super) fn gemm_nt_lanes(
     c: &mut [f64],
     ldc: usize,
     m: usize,
@@ -156,7 +177,6 @@ mod tests {
         let b = DMatrix::from_fn(n, n, |_, _| uniform(&mut seed));
         for (a_upper, b_upper) in [(true, false), (false, true)] {
             let (a, bb) = if a_upper { (&l, &b) } else { (&b, &l) };
-            let mut c = DMatrix::zeros(n, n);
             let av = View {
                 upper: a_upper,
                 ..View::of(a, 0, 0)
@@ -165,43 +185,47 @@ mod tests {
                 upper: b_upper,
                 ..View::of(bb, 0, 0)
             };
-            gemm_nt(c.as_mut_slice(), n, n, n, av, bv, n, 1.0, false);
-            let want = a * bb.transpose();
-            assert!((c - want).amax() < 1e-13);
+            for kernel in [gemm_nt, gemm_nt_lanes] {
+                let mut c = DMatrix::zeros(n, n);
+                kernel(c.as_mut_slice(), n, n, n, av, bv, n, 1.0, false);
+                let want = a * bb.transpose();
+                assert!((c - want).amax() < 1e-13);
+            }
         }
     }
 
     #[test]
     fn matches_the_naive_product_on_every_tile_shape() {
         let mut seed = 7;
-        for &(m, cols, k) in &[(1, 1, 1), (3, 5, 2), (13, 7, 9), (102, 102, 34), (9, 3, 6)] {
+        for &(m, cols, k) in &[
+            (1, 1, 1),
+            (3, 5, 2),
+            (13, 7, 9),
+            (30, 17, 5),
+            (102, 102, 34),
+            (9, 3, 6),
+        ] {
             for lower in [false, true] {
                 let a = DMatrix::from_fn(m + 2, k, |_, _| uniform(&mut seed));
                 let b = DMatrix::from_fn(cols + 1, k + 1, |_, _| uniform(&mut seed));
                 let c0 = DMatrix::from_fn(m, cols, |_, _| uniform(&mut seed));
-                let mut c = c0.clone();
-                gemm_nt(
-                    c.as_mut_slice(),
-                    m,
-                    m,
-                    cols,
-                    View::of(&a, 1, 0),
-                    View::of(&b, 1, 1),
-                    k,
-                    -0.5,
-                    lower,
-                );
-                for i in 0..m {
-                    for j in 0..cols {
-                        if lower && i < j {
-                            continue;
+                // The dispatching kernel (AVX-512 where the CPU has it) and the four-lane one.
+                for kernel in [gemm_nt, gemm_nt_lanes] {
+                    let mut c = c0.clone();
+                    let (av, bv) = (View::of(&a, 1, 0), View::of(&b, 1, 1));
+                    kernel(c.as_mut_slice(), m, m, cols, av, bv, k, -0.5, lower);
+                    for i in 0..m {
+                        for j in 0..cols {
+                            if lower && i < j {
+                                continue;
+                            }
+                            let s: f64 = (0..k).map(|t| a[(i + 1, t)] * b[(j + 1, t + 1)]).sum();
+                            let want = c0[(i, j)] - 0.5 * s;
+                            assert!(
+                                (c[(i, j)] - want).abs() < 1e-13,
+                                "{m}×{cols}×{k} at ({i},{j})"
+                            );
                         }
-                        let s: f64 = (0..k).map(|t| a[(i + 1, t)] * b[(j + 1, t + 1)]).sum();
-                        let want = c0[(i, j)] - 0.5 * s;
-                        assert!(
-                            (c[(i, j)] - want).abs() < 1e-13,
-                            "{m}×{cols}×{k} at ({i},{j})"
-                        );
                     }
                 }
             }

@@ -190,7 +190,24 @@ pub fn copy_block_transposed(
 /// triangle of a symmetric column-major `n×n` `P`, without forming `P[:, cols]`: rows from
 /// `cols[t]` down are read down its column, rows above along its row. Steps from `top_zero_from`
 /// on have `h[6t..6t + 3] = 0` and update only `e ≥ 3`.
+/// Runs the AVX-512 form where the CPU has it (`avx512`).
 pub fn symmetric_columns_times_rows6(
+    ps: &[f64],
+    n: usize,
+    cols: &[usize],
+    h: &[f64],
+    top_zero_from: usize,
+    u: &mut [f64],
+) {
+    if super::avx512::available() {
+        super::avx512::symmetric_columns_times_rows6(ps, n, cols, h, top_zero_from, u);
+    } else {
+        symmetric_columns_times_rows6_lanes(ps, n, cols, h, top_zero_from, u);
+    }
+}
+
+/// [`symmetric_columns_times_rows6`] in blocks of eight rows, four lanes at a time.
+pub(super) fn symmetric_columns_times_rows6_lanes(
     ps: &[f64],
     n: usize,
     cols: &[usize],
@@ -522,17 +539,23 @@ mod tests {
             let h: Vec<f64> = (0..6 * cols.len())
                 .map(|i| if i / 6 >= 7 && i % 6 < 3 { 0.0 } else { next() })
                 .collect();
-            let mut u = vec![f64::NAN; 6 * m];
-            symmetric_columns_times_rows6(lower_only.as_slice(), m, &cols, &h, 7, &mut u);
-            for e in 0..6 {
-                for r in 0..m {
-                    let want: f64 = (0..cols.len())
-                        .map(|t| sym[(r, cols[t])] * h[6 * t + e])
-                        .sum();
-                    assert!(
-                        (u[e * m + r] - want).abs() < 1e-14,
-                        "symmetric product n = {n} row {r} column {e}"
-                    );
+            // The dispatching kernel (AVX-512 where the CPU has it) and the four-lane one.
+            for kernel in [
+                symmetric_columns_times_rows6,
+                symmetric_columns_times_rows6_lanes,
+            ] {
+                let mut u = vec![f64::NAN; 6 * m];
+                kernel(lower_only.as_slice(), m, &cols, &h, 7, &mut u);
+                for e in 0..6 {
+                    for r in 0..m {
+                        let want: f64 = (0..cols.len())
+                            .map(|t| sym[(r, cols[t])] * h[6 * t + e])
+                            .sum();
+                        assert!(
+                            (u[e * m + r] - want).abs() < 1e-14,
+                            "symmetric product n = {n} row {r} column {e}"
+                        );
+                    }
                 }
             }
             let mut b = DMatrix::from_fn(3 * n, 3 * n, |_, _| next());

@@ -13,6 +13,8 @@
 #![allow(non_snake_case)]
 
 mod adapt;
+#[allow(unsafe_code)] // run-time-dispatched intrinsics, each access bounds-checked
+mod avx512;
 mod config;
 mod gemm;
 mod imu_update;
@@ -28,6 +30,12 @@ mod ukf;
 pub use config::{FilterConfig, MarkerUpdate};
 pub use init::InitReport;
 pub use state::MarkerStatus;
+
+/// Whether the dense kernels run in eight AVX-512 lanes: the CPU has AVX-512F and
+/// `LGEKF_NO_AVX512` is unset (or `0`). Results agree with the four-lane kernels to rounding.
+pub fn wide_kernels() -> bool {
+    avx512::available()
+}
 
 use std::sync::Arc;
 
