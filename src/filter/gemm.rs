@@ -1,7 +1,7 @@
 //! The filter's one dense product kernel, `C += α·A·Bᵀ` on column-major slices, register-blocked
-//! in 8×4 tiles so the accumulators stay in registers (no packing, no allocation). It carries the
-//! covariance updates `P − W·Wᵀ` (`W = P_θ·L_γ`), the `p×p` chain of the marker update and the
-//! IMU's rank-6 `P − U·Uᵀ`.
+//! in 8×4 tiles so the accumulators stay in registers (no packing, no allocation; 24×8 tiles of
+//! eight lanes in `avx512` where the CPU has AVX-512F). It carries the covariance updates
+//! `P − W·Wᵀ` (`W = P_θ·L_γ`), the `p×p` chain of the marker update and the IMU's `P − U·Uᵀ`.
 
 use super::linalg::fmadd;
 
@@ -44,8 +44,7 @@ impl<'a> View<'a> {
 /// `C[i, j] += α·Σ_{t<k} A[i, t]·B[j, t]` for `i < m`, `j < cols` (`c` column-major with `ldc`).
 /// With `lower`, only tiles reaching the diagonal or below are computed: entries with `i ≥ j` are
 /// exact, a few just above the diagonal are also written, and the caller mirrors the lower
-/// triangle afterwards.
-/// Runs the AVX-512 form where the CPU has it (`avx512`).
+/// triangle afterwards. Runs the eight-lane form of `avx512` where the CPU has AVX-512F.
 #[allow(clippy::too_many_arguments)]
 pub fn gemm_nt(
     c: &mut [f64],

@@ -189,8 +189,8 @@ pub fn copy_block_transposed(
 /// `u[e·n + r] = Σ_t P[r, cols[t]]·h[6t + e]` (`r < n`, `e < 6`, `u` overwritten) from the lower
 /// triangle of a symmetric column-major `n×n` `P`, without forming `P[:, cols]`: rows from
 /// `cols[t]` down are read down its column, rows above along its row. Steps from `top_zero_from`
-/// on have `h[6t..6t + 3] = 0` and update only `e ≥ 3`.
-/// Runs the AVX-512 form where the CPU has it (`avx512`).
+/// on have `h[6t..6t + 3] = 0` and update only `e ≥ 3`. Runs the eight-lane form of `avx512`
+/// where the CPU has AVX-512F.
 pub fn symmetric_columns_times_rows6(
     ps: &[f64],
     n: usize,
