@@ -76,6 +76,7 @@ mod x86 {
         _mm512_maskz_loadu_pd, _mm512_set1_pd, _mm512_set_epi64, _mm512_setzero_pd,
     };
 
+    use super::super::gemm::{for_each_tile, widest};
     use super::View;
 
     /// The mask of the first `len` lanes (`len ≤ 8`).
@@ -146,51 +147,37 @@ mod x86 {
         alpha: f64,
         lower: bool,
     ) {
-        if k == 0 {
-            return;
-        }
-        let mut j = 0;
-        while j < cols {
-            let nr = match cols - j {
-                8.. => 8,
-                4.. => 4,
-                2.. => 2,
-                _ => 1,
+        let mr = |r: usize| r.min(24);
+        let nr = |r| widest(r, &[8, 4, 2, 1]);
+        for_each_tile(m, cols, lower, mr, nr, |i, j, rows, nr| {
+            let t = Tile {
+                ldc,
+                i,
+                j,
+                a,
+                b,
+                k,
+                alpha,
+                rows,
             };
-            let mut i = if lower { j } else { 0 };
-            while i < m {
-                let rows = (m - i).min(24);
-                let t = Tile {
-                    ldc,
-                    i,
-                    j,
-                    a,
-                    b,
-                    k,
-                    alpha,
-                    rows,
-                };
-                // SAFETY: AVX-512F (this function's feature).
-                unsafe {
-                    match (rows.div_ceil(8), nr) {
-                        (3, 8) => t.run::<3, 8>(c),
-                        (3, 4) => t.run::<3, 4>(c),
-                        (3, 2) => t.run::<3, 2>(c),
-                        (3, _) => t.run::<3, 1>(c),
-                        (2, 8) => t.run::<2, 8>(c),
-                        (2, 4) => t.run::<2, 4>(c),
-                        (2, 2) => t.run::<2, 2>(c),
-                        (2, _) => t.run::<2, 1>(c),
-                        (_, 8) => t.run::<1, 8>(c),
-                        (_, 4) => t.run::<1, 4>(c),
-                        (_, 2) => t.run::<1, 2>(c),
-                        (_, _) => t.run::<1, 1>(c),
-                    }
+            // SAFETY: AVX-512F (the caller's feature; the closure inherits it).
+            unsafe {
+                match (rows.div_ceil(8), nr) {
+                    (3, 8) => t.run::<3, 8>(c),
+                    (3, 4) => t.run::<3, 4>(c),
+                    (3, 2) => t.run::<3, 2>(c),
+                    (3, _) => t.run::<3, 1>(c),
+                    (2, 8) => t.run::<2, 8>(c),
+                    (2, 4) => t.run::<2, 4>(c),
+                    (2, 2) => t.run::<2, 2>(c),
+                    (2, _) => t.run::<2, 1>(c),
+                    (_, 8) => t.run::<1, 8>(c),
+                    (_, 4) => t.run::<1, 4>(c),
+                    (_, 2) => t.run::<1, 2>(c),
+                    (_, _) => t.run::<1, 1>(c),
                 }
-                i += rows;
             }
-            j += nr;
-        }
+        });
     }
 
     /// One output tile: `rows` rows from `i` (`MV` registers, the last one partial) by `NR`

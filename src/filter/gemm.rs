@@ -57,6 +57,9 @@ pub fn gemm_nt(
     alpha: f64,
     lower: bool,
 ) {
+    if k == 0 {
+        return;
+    }
     if super::avx512::available() {
         super::avx512::gemm_nt(c, ldc, m, cols, a, b, k, alpha, lower);
     } else {
@@ -77,52 +80,65 @@ pub(super) fn gemm_nt_lanes(
     alpha: f64,
     lower: bool,
 ) {
-    if k == 0 {
-        return;
-    }
+    let mr = |r| widest(r, &[8, 4, 2, 1]);
+    let nr = |r| widest(r, &[4, 2, 1]);
+    for_each_tile(m, cols, lower, mr, nr, |i, j, mr, nr| {
+        let at = Tile {
+            c: &mut *c,
+            ldc,
+            i,
+            j,
+            a,
+            b,
+            k,
+            alpha,
+        };
+        match (mr, nr) {
+            (8, 4) => at.run::<8, 4>(),
+            (8, 2) => at.run::<8, 2>(),
+            (8, _) => at.run::<8, 1>(),
+            (4, 4) => at.run::<4, 4>(),
+            (4, 2) => at.run::<4, 2>(),
+            (4, _) => at.run::<4, 1>(),
+            (2, 4) => at.run::<2, 4>(),
+            (2, 2) => at.run::<2, 2>(),
+            (2, _) => at.run::<2, 1>(),
+            (_, 4) => at.run::<1, 4>(),
+            (_, 2) => at.run::<1, 2>(),
+            (_, _) => at.run::<1, 1>(),
+        }
+    });
+}
+
+/// Calls `tile(i, j, rows, width)` over the tiles of an `m × cols` output: column blocks
+/// `nr(cols − j)` wide, in each of them row blocks `mr(m − i)` high from row 0, or from row `j`
+/// with `lower` (the tiles reaching the diagonal or below).
+#[inline(always)]
+pub(super) fn for_each_tile(
+    m: usize,
+    cols: usize,
+    lower: bool,
+    mr: impl Fn(usize) -> usize,
+    nr: impl Fn(usize) -> usize,
+    mut tile: impl FnMut(usize, usize, usize, usize),
+) {
     let mut j = 0;
     while j < cols {
-        let nr = match cols - j {
-            r if r >= 4 => 4,
-            r if r >= 2 => 2,
-            _ => 1,
-        };
+        let width = nr(cols - j);
         let mut i = if lower { j } else { 0 };
         while i < m {
-            let mr = match m - i {
-                r if r >= 8 => 8,
-                r if r >= 4 => 4,
-                r if r >= 2 => 2,
-                _ => 1,
-            };
-            let at = Tile {
-                c: &mut *c,
-                ldc,
-                i,
-                j,
-                a,
-                b,
-                k,
-                alpha,
-            };
-            match (mr, nr) {
-                (8, 4) => at.run::<8, 4>(),
-                (8, 2) => at.run::<8, 2>(),
-                (8, _) => at.run::<8, 1>(),
-                (4, 4) => at.run::<4, 4>(),
-                (4, 2) => at.run::<4, 2>(),
-                (4, _) => at.run::<4, 1>(),
-                (2, 4) => at.run::<2, 4>(),
-                (2, 2) => at.run::<2, 2>(),
-                (2, _) => at.run::<2, 1>(),
-                (_, 4) => at.run::<1, 4>(),
-                (_, 2) => at.run::<1, 2>(),
-                (_, _) => at.run::<1, 1>(),
-            }
-            i += mr;
+            let rows = mr(m - i);
+            tile(i, j, rows, width);
+            i += rows;
         }
-        j += nr;
+        j += width;
     }
+}
+
+/// The first of `widths` (descending, ending in 1) that is at most `r`.
+#[inline(always)]
+pub(super) fn widest(r: usize, widths: &[usize]) -> usize {
+    widths.iter().copied().find(|&w| w <= r).unwrap_or(1)
 }
 
 /// One output tile at `(i, j)`.
