@@ -59,10 +59,10 @@ if(LGEKF_CARGO_BUILD)
     set(_lgekf_profile_flag "--release")
   endif()
   add_custom_target(lgekf_cargo ALL
-    COMMAND "${CARGO}" build --lib --locked ${_lgekf_profile_flag}
+    COMMAND "${CARGO}" build -p lgekf --lib --locked ${_lgekf_profile_flag}
     WORKING_DIRECTORY "${CMAKE_CURRENT_SOURCE_DIR}"
     BYPRODUCTS "${LGEKF_LIBRARY}" "${LGEKF_STATIC_LIBRARY}"
-    COMMENT "cargo build --lib (liblgekf, ${LGEKF_CARGO_PROFILE})"
+    COMMENT "cargo build -p lgekf --lib (liblgekf, ${LGEKF_CARGO_PROFILE})"
     USES_TERMINAL)
 else()
   add_custom_target(lgekf_cargo)

@@ -8,8 +8,8 @@ set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 MODEL="${BIORBD_PEER:-$ROOT/../shared/peers/biorbd}/models/fullbody3d.bioMod"
-cargo build --release --example frame_loop
-BIN="${CARGO_TARGET_DIR:-$ROOT/target}/release/examples/frame_loop"
+cargo build --release -p lgekf-experiments --bin frame_loop
+BIN="${CARGO_TARGET_DIR:-$ROOT/target}/release/frame_loop"
 echo "== $(grep -m1 'model name' /proc/cpuinfo | sed 's/.*: //'), $(nproc) cores, $(uptime | sed 's/.*load average/load average/')"
 for _ in $(seq "${1:-5}"); do
     LGEKF_NO_AVX512=1 "$BIN" "${2:-2000}" "$MODEL" | head -1

@@ -2,7 +2,7 @@
 """Side-by-side benchmark: biorbd's KalmanReconsMarkers vs lgekf on the same model, trajectory
 and noise (issue 7, point 3; point 4 = first-frame time). Run through bench/side_by_side.sh.
 
-    python bench/side_by_side.py --lgekf-bin target/release/examples/side_by_side [options]
+    python bench/side_by_side.py --lgekf-bin target/release/side_by_side [options]
 
 The trajectory, marker noise and biorbd runs come from the peer's own benchmark,
 ../shared/peers/biorbd/bench_kalman.py (imported read-only, functions used as-is): seed 0,
@@ -53,7 +53,7 @@ def marker_dist_mm(bk, model, q_est, X_true, nm, k0):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--lgekf-bin", required=True, help="the built examples/side_by_side binary")
+    ap.add_argument("--lgekf-bin", required=True, help="the built side_by_side binary (crates/experiments)")
     ap.add_argument("--peer", default=DEFAULT_PEER, help="folder of bench_kalman.py (read-only)")
     ap.add_argument("--model", default=None, help="bioMod (default: <peer>/models/fullbody3d.bioMod)")
     ap.add_argument("--sigmas", default="1,5", help="marker noise, mm per axis")

@@ -4,7 +4,7 @@
 #   bash bench/side_by_side.sh [extra args for bench/side_by_side.py, e.g. --sigmas 1 --keep]
 #
 # Creates .venv-biorbd in the repo root (biorbd + numpy from PyPI; Python 3.11 by default,
-# override with PYTHON=...), builds examples/side_by_side in release, then runs
+# override with PYTHON=...), builds crates/experiments/src/bin/side_by_side.rs in release, then runs
 # bench/side_by_side.py: same fullbody3d model, trajectory and noise as
 # ../shared/peers/biorbd/bench_kalman.py, both filters back to back, and prints the table.
 set -euo pipefail
@@ -22,9 +22,9 @@ if ! "$VENV/bin/python" -c "import biorbd, numpy" >/dev/null 2>&1; then
     "$VENV/bin/pip" install -q --disable-pip-version-check biorbd numpy
 fi
 
-echo "== building examples/side_by_side (release)"
-cargo build --release --example side_by_side
-BIN="${CARGO_TARGET_DIR:-$ROOT/target}/release/examples/side_by_side"
+echo "== building crates/experiments/src/bin/side_by_side.rs (release)"
+cargo build --release -p lgekf-experiments --bin side_by_side
+BIN="${CARGO_TARGET_DIR:-$ROOT/target}/release/side_by_side"
 
 echo "== machine: $(nproc) cores, $(uptime | sed 's/.*load average/load average/')"
 "$VENV/bin/python" "$ROOT/bench/side_by_side.py" --lgekf-bin "$BIN" --peer "$PEER" "$@"

@@ -6,6 +6,6 @@ set -eu
 cargo=$1
 log=$2
 status=0
-"$cargo" test --locked --no-fail-fast >"$log" 2>&1 || status=$?
+"$cargo" test --workspace --locked --no-fail-fast >"$log" 2>&1 || status=$?
 cat "$log"
 exit "$status"

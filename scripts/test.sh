@@ -76,7 +76,7 @@ if ! .venv/bin/python -m pip show --quiet lgekf >/dev/null 2>&1; then
 fi
 
 # --- 4. Rust: every target, built as cargo test builds it (cargo.test in ctest runs them) --------
-cargo test --all-targets --no-run --locked
+cargo test --workspace --all-targets --no-run --locked
 
 # --- 5. CMake/ctest: cargo test, C, C++ beside KDL, Python, C#, packaging ------------------------
 log=$(mktemp)

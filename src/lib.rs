@@ -1,49 +1,51 @@
-//! # lgekf — an Extended Kalman Filter on matrix Lie groups for human motion
+//! The C ABI (DESIGN §6): opaque handles, one status enum, thread-local error text, a panic guard.
 //!
-//! Estimates joint pose, velocity and acceleration of a skeleton from optical markers and IMUs,
-//! following Joukov, Ćesić et al., *Estimation and observability analysis of human motion on Lie
-//! groups* (IEEE Trans. Cybernetics 2020). Equation numbers in the docs refer to that paper.
+//! This is the only module with `unsafe`; the layers it wraps (lie → model → kinematics →
+//! filter) never see a raw pointer. The header `include/lgekf.h` is generated from this module by
+//! cbindgen (pinned version, see `cbindgen.toml`) and committed; `tests/header.rs` fails when it
+//! is stale. Item docs are copied into the header, so they speak C.
 //!
-//! ## Conventions (stated once, used everywhere)
-//! - Perturbations are on the right: `X ⊕ ε = X·Exp(ε)`, `X ⊖ Y = Log(Y⁻¹·X)`. Covariances live in
-//!   the tangent space at the mean. Jacobians are right Jacobians: `J_r(τ)` with
-//!   `Exp(τ + δ) ≈ Exp(τ)·Exp(J_r(τ)·δ)`.
-//! - Jacobians of a function `f(X)` are taken with respect to right perturbations:
-//!   `∂f(X·Exp(ε))/∂ε` at `ε = 0`. Optional Jacobian outputs are named output-then-input
-//!   (`j_out_self`, `j_out_t`).
-//! - The SE(3) tangent is ordered `[ρ (translation); φ (rotation)]`.
-//! - Frames are named `a_T_b`, `a_R_b`, with `p_a = a_T_b · p_b` (e.g. `world_T_pelvis`).
-//! - Units: metre, second, radian. The world is z-up with gravity `g = (0, 0, −9.81)` m/s²
-//!   unless configured. File readers convert millimetres to metres.
-//! - State (eq. 5): `X = (θ, ω, α)` with `θ ∈ G_pos = SE(3) × SO(3)^a × SO(2)^b × R^c` and
-//!   `ω, α ∈ R^p`, `p = dim G_pos`; `ω` and `α` are body-frame (right-trivialised) velocity and
-//!   acceleration of each joint. The flat tangent is ordered `[θ; ω; α]`, joints in model order.
-//! - Layers point one way: [`lie`] → [`model`] → [`kinematics`] → [`filter`] / [`analysis`].
-//!
-//! ## Example
-//! ```
-//! use std::sync::Arc;
-//! use lgekf::filter::{Filter, FilterConfig};
-//! use lgekf::model::{Model, SensorLayout, UrdfOptions};
-//!
-//! let urdf = r#"<robot name="ball"><link name="base"/><link name="body"/>
-//!   <joint name="ball" type="spherical"><parent link="base"/><child link="body"/></joint></robot>"#;
-//! let layout = SensorLayout::from_json_str(r#"{"markers": [
-//!   {"name": "a", "link": "body", "position": [0.3, 0.0, 0.1]},
-//!   {"name": "b", "link": "body", "position": [0.0, 0.2, 0.25]}]}"#).unwrap();
-//! let model = Arc::new(Model::from_urdf_str(urdf, &UrdfOptions::default()).unwrap().with_layout(&layout).unwrap());
-//! let mut filter = Filter::new(model, FilterConfig::default()).unwrap();
-//! let frame = [0.3, 0.0, 0.1, 0.0, 0.2, 0.25]; // x, y, z per marker; NaN = occluded
-//! filter.predict(0.01).unwrap();
-//! assert_eq!(filter.update_markers(&frame).unwrap(), 2);
-//! ```
-// `unsafe` lives only in `ffi` (the C ABI), which allows it for itself.
-#![deny(unsafe_code)]
+//! Layout: `error` (status codes, last error, the `ffi_guard!` macro), `ptr` (checked
+//! pointer and slice access), `model` (`lgekf_model_*`), `filter` (`lgekf_config_default`,
+//! `lgekf_create`, … ).
+#![allow(unsafe_code)]
+#![allow(non_camel_case_types)]
+#![allow(non_snake_case)] // frame and matrix names: world_T_link, P
+#![allow(clippy::not_unsafe_ptr_arg_deref)]
+#![allow(clippy::missing_safety_doc)]
 
-pub mod analysis;
-pub mod ffi;
-pub mod filter;
-pub mod io;
-pub mod kinematics;
-pub mod lie;
-pub mod model;
+#[macro_use]
+mod error;
+mod filter;
+mod model;
+mod ptr;
+#[cfg(test)]
+mod tests;
+
+pub use error::{lgekf_last_error_message, lgekf_status, lgekf_status_string};
+pub use filter::*;
+pub use model::*;
+
+use std::ffi::{c_char, CStr};
+
+/// Major version of the library (semantic versioning; equals Cargo.toml's version).
+pub const LGEKF_VERSION_MAJOR: u32 = 0;
+/// Minor version of the library.
+pub const LGEKF_VERSION_MINOR: u32 = 1;
+/// Patch version of the library.
+pub const LGEKF_VERSION_PATCH: u32 = 0;
+/// Version of the C ABI: bumped on any incompatible change of a signature, struct or enum value.
+pub const LGEKF_ABI_VERSION: u32 = 1;
+
+const VERSION: &CStr =
+    match CStr::from_bytes_with_nul(concat!(env!("CARGO_PKG_VERSION"), "\0").as_bytes()) {
+        Ok(v) => v,
+        Err(_) => panic!("the crate version contains a NUL"),
+    };
+
+/// The library version as text, e.g. `"0.1.0"` (static storage, never NULL). Compare it with
+/// `LGEKF_VERSION_MAJOR/MINOR/PATCH` to detect a header/library mismatch.
+#[no_mangle]
+pub extern "C" fn lgekf_version() -> *const c_char {
+    ffi_guard!(or c"".as_ptr() => { VERSION.as_ptr() })
+}

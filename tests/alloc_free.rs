@@ -8,10 +8,10 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 
 use common::*;
-use lgekf::filter::FilterConfig;
-use lgekf::kinematics::*;
-use lgekf::lie::Vec3;
-use lgekf::model::{EulerOrder, Model};
+use lgekf_core::filter::FilterConfig;
+use lgekf_core::kinematics::*;
+use lgekf_core::lie::Vec3;
+use lgekf_core::model::{EulerOrder, Model};
 
 struct Counting;
 
@@ -84,7 +84,7 @@ fn kinematics_and_filter_steps_allocate_nothing() {
                 f.update_imu(&gyro, &accel).unwrap();
             }
             let mut out = vec![0.0; z.len()];
-            let mut rots = vec![lgekf::lie::Mat3::identity(); model.lie_joint_names.len()];
+            let mut rots = vec![lgekf_core::lie::Mat3::identity(); model.lie_joint_names.len()];
             let n = count(|| {
                 for _ in 0..10 {
                     f.predict(0.01).unwrap();

@@ -1,13 +1,13 @@
-//! The built-in full-body model (`lgekf::model::builtin`): it loads, has the documented joints,
+//! The built-in full-body model (`lgekf_core::model::builtin`): it loads, has the documented joints,
 //! markers and IMUs, its marker set observes every dof (zero pose and random poses, no marker on
 //! a joint axis), its anatomy is plausible, and its Euler form predicts the same markers.
 
 mod common;
 
-use lgekf::analysis::observability;
-use lgekf::lie::{Element, FactorKind, Vec3, SE3, SO3};
-use lgekf::model::builtin::{self, CMU_MARKERS};
-use lgekf::model::{EulerOrder, JointKind, Model};
+use lgekf_core::analysis::observability;
+use lgekf_core::lie::{Element, FactorKind, Vec3, SE3, SO3};
+use lgekf_core::model::builtin::{self, CMU_MARKERS};
+use lgekf_core::model::{EulerOrder, JointKind, Model};
 use rand::Rng;
 
 fn count(m: &Model, kind: &str) -> usize {
@@ -83,7 +83,7 @@ fn loads_with_the_documented_structure() {
     assert_eq!(os.imus.len(), 15);
     // The embedded URDF is the file in assets/.
     let file = Model::from_urdf_file(
-        concat!(env!("CARGO_MANIFEST_DIR"), "/assets/fullbody.urdf"),
+        concat!(env!("CARGO_MANIFEST_DIR"), "/crates/core/assets/fullbody.urdf"),
         &Default::default(),
     )
     .unwrap();

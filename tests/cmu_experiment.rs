@@ -3,7 +3,7 @@
 //! drives its ASF skeleton (exact ground truth), the CMU 41 markers get 1 mm noise, and the
 //! LG-EKF and the Euler EKF (ASF dof order) run at 120, 60, 40, 30, 20 and 15 Hz. The protocol
 //! (filter settings, prior on unobserved joints, start, regions, divergence) is documented in
-//! `lgekf::analysis::cmu`; `cargo run --release --example cmu_experiment` prints the same tables
+//! `lgekf_experiments::cmu`; `cargo run --release -p lgekf-experiments --bin cmu_experiment` prints the same tables
 //! (`--nocapture` shows them here too).
 //!
 //! This test runs the full protocol — all six sequences, all frames, all six rates, the same
@@ -31,10 +31,10 @@
 
 use std::sync::{Arc, OnceLock};
 
-use lgekf::analysis::cmu::{
+use lgekf_experiments::cmu::{
     markdown_tables, run_sequence, ExperimentConfig, SequenceReport, SEQUENCES, TABLE_STEP,
 };
-use lgekf::io::{cmu_marker_layout, read_amc, read_asf};
+use lgekf_io::{cmu_marker_layout, read_amc, read_asf};
 
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/cmu_asf_amc");
 

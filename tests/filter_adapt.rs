@@ -7,8 +7,8 @@ mod common;
 use std::sync::Arc;
 
 use common::*;
-use lgekf::filter::{Filter, FilterConfig};
-use lgekf::lie::{Element, Vec3, SO2, SO3};
+use lgekf_core::filter::{Filter, FilterConfig};
+use lgekf_core::lie::{Element, Vec3, SO2, SO3};
 
 /// The arm at time `t`: shoulder and elbow on slow sines.
 fn arm_pose(t: f64) -> Vec<Element> {

@@ -5,10 +5,10 @@ mod common;
 use std::sync::Arc;
 
 use common::*;
-use lgekf::filter::{Filter, FilterConfig, FilterError};
+use lgekf_core::filter::{Filter, FilterConfig, FilterError};
 
 /// Everything observable about a filter's state, for before/after comparison.
-fn snapshot(f: &Filter) -> (Vec<lgekf::lie::Element>, Vec<f64>, Vec<f64>, Vec<f64>) {
+fn snapshot(f: &Filter) -> (Vec<lgekf_core::lie::Element>, Vec<f64>, Vec<f64>, Vec<f64>) {
     (
         f.configuration().to_vec(),
         f.velocities().iter().copied().collect(),
@@ -17,7 +17,7 @@ fn snapshot(f: &Filter) -> (Vec<lgekf::lie::Element>, Vec<f64>, Vec<f64>, Vec<f6
     )
 }
 
-fn moving_filter() -> (Arc<lgekf::model::Model>, Filter, Vec<f64>) {
+fn moving_filter() -> (Arc<lgekf_core::model::Model>, Filter, Vec<f64>) {
     let model = Arc::new(arm_model());
     let mut f = filter(&model, FilterConfig::default());
     let z = markers_at(&model, &model.zero_configuration());

@@ -7,9 +7,9 @@ mod common;
 use std::sync::Arc;
 
 use common::*;
-use lgekf::filter::{Filter, FilterConfig};
-use lgekf::lie::product::rjac;
-use lgekf::lie::Element;
+use lgekf_core::filter::{Filter, FilterConfig};
+use lgekf_core::lie::product::rjac;
+use lgekf_core::lie::Element;
 use nalgebra::{DMatrix, DVector, Matrix3};
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -17,7 +17,7 @@ use rand_distr::{Distribution, StandardNormal};
 /// One truth step of the model the filter assumes: per dof `(θ, ω, α)` jerk noise `w ~ N(0, Q)`,
 /// `θ ← θ·Exp(Ω)·Exp(J_r(Ω)·w_θ)`, `ω ← ω + α·dt + w_ω`, `α ← α + w_α`.
 fn truth_step(
-    model: &lgekf::model::Model,
+    model: &lgekf_core::model::Model,
     q: &mut [Element],
     w: &mut [f64],
     a: &mut [f64],

@@ -8,9 +8,9 @@ mod common;
 
 use common::cmu_sequence;
 
-use lgekf::analysis::marker_mae_mm;
-use lgekf::filter::{Filter, FilterConfig};
-use lgekf::kinematics::{forward_kinematics, marker_positions, Data};
+use lgekf_core::analysis::marker_mae_mm;
+use lgekf_core::filter::{Filter, FilterConfig};
+use lgekf_core::kinematics::{forward_kinematics, marker_positions, Data};
 
 const DIR: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),

@@ -6,10 +6,10 @@ mod common;
 use std::sync::Arc;
 
 use common::*;
-use lgekf::analysis::frobenius_rotation_error;
-use lgekf::filter::{FilterConfig, MarkerUpdate};
-use lgekf::lie::{Element, Mat3, SO3};
-use lgekf::model::EulerOrder;
+use lgekf_core::analysis::frobenius_rotation_error;
+use lgekf_core::filter::{FilterConfig, MarkerUpdate};
+use lgekf_core::lie::{Element, Mat3, SO3};
+use lgekf_core::model::EulerOrder;
 
 /// Truth: quintic 0 → π/2 about world y in 1 s, then 0 → π/2 about world z in 1 s.
 fn truth(t: f64) -> Mat3 {

@@ -8,11 +8,11 @@ mod common;
 use std::sync::Arc;
 
 use common::*;
-use lgekf::analysis::frobenius_rotation_error;
-use lgekf::filter::FilterConfig;
-use lgekf::kinematics::{forward_kinematics, forward_velocities, imu_predictions, Data};
-use lgekf::lie::{Element, Mat3, Vec3, SO2, SO3};
-use lgekf::model::{EulerOrder, Model};
+use lgekf_core::analysis::frobenius_rotation_error;
+use lgekf_core::filter::FilterConfig;
+use lgekf_core::kinematics::{forward_kinematics, forward_velocities, imu_predictions, Data};
+use lgekf_core::lie::{Element, Mat3, Vec3, SO2, SO3};
+use lgekf_core::model::{EulerOrder, Model};
 
 const GYRO_STD: f64 = 0.01;
 const ACCEL_STD: f64 = 0.05;

@@ -7,9 +7,9 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use common::*;
-use lgekf::filter::FilterConfig;
-use lgekf::lie::{Element, Vec3, SE3, SO2, SO3};
-use lgekf::model::{JointKind, Model};
+use lgekf_core::filter::FilterConfig;
+use lgekf_core::lie::{Element, Vec3, SE3, SO2, SO3};
+use lgekf_core::model::{JointKind, Model};
 use rand::Rng;
 
 fn human_three_markers_per_link() -> Model {

@@ -8,8 +8,8 @@ mod common;
 use common::cmu_sequence;
 use std::time::Instant;
 
-use lgekf::filter::{Filter, FilterConfig};
-use lgekf::kinematics::{forward_kinematics, marker_positions, Data};
+use lgekf_core::filter::{Filter, FilterConfig};
+use lgekf_core::kinematics::{forward_kinematics, marker_positions, Data};
 
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/cmu_asf_amc");
 

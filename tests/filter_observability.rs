@@ -6,9 +6,9 @@ mod common;
 use std::sync::Arc;
 
 use common::*;
-use lgekf::analysis::{frobenius_rotation_error, marker_mae_mm, observability};
-use lgekf::filter::FilterConfig;
-use lgekf::lie::{Element, Mat3, Vec3, SO3};
+use lgekf_core::analysis::{frobenius_rotation_error, marker_mae_mm, observability};
+use lgekf_core::filter::FilterConfig;
+use lgekf_core::lie::{Element, Mat3, Vec3, SO3};
 use rand::Rng;
 
 /// A random static pose, every joint rotation vector of norm ≤ 1 rad; joint 2 gets an extra

@@ -7,9 +7,9 @@ mod common;
 use std::sync::Arc;
 
 use common::*;
-use lgekf::analysis::frobenius_rotation_error;
-use lgekf::filter::{FilterConfig, MarkerStatus};
-use lgekf::lie::{Element, Mat3, Vec3, SO2, SO3};
+use lgekf_core::analysis::frobenius_rotation_error;
+use lgekf_core::filter::{FilterConfig, MarkerStatus};
+use lgekf_core::lie::{Element, Mat3, Vec3, SO2, SO3};
 use rand::Rng;
 
 /// Smooth arm motion: shoulder swings about two axes, elbow flexes.
@@ -93,7 +93,7 @@ fn run(c: Corruption) -> (f64, f64) {
                 .zip(&model.joints)
                 .map(|(e, j)| match (e, &j.kind) {
                     (Element::SO3(s), _) => *s.matrix(),
-                    (Element::SO2(s), lgekf::model::JointKind::Revolute { axis }) => {
+                    (Element::SO2(s), lgekf_core::model::JointKind::Revolute { axis }) => {
                         *SO3::from_axis_angle(axis, s.angle()).matrix()
                     }
                     _ => Mat3::identity(),

@@ -13,18 +13,18 @@ use nalgebra::{DMatrix, DVector};
 use rand::Rng;
 
 use common::*;
-use lgekf::filter::{Filter, FilterConfig};
-use lgekf::kinematics::*;
-use lgekf::lie::product::{adj_exp_neg, rjac};
-use lgekf::lie::Element;
-use lgekf::model::Model;
+use lgekf_core::filter::{Filter, FilterConfig};
+use lgekf_core::kinematics::*;
+use lgekf_core::lie::product::{adj_exp_neg, rjac};
+use lgekf_core::lie::Element;
+use lgekf_core::model::Model;
 
-fn fullbody3d() -> lgekf::io::BioMod {
+fn fullbody3d() -> lgekf_io::BioMod {
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../shared/peers/biorbd/models/fullbody3d.bioMod"
     );
-    lgekf::io::read_biomod(path).expect("fullbody3d.bioMod")
+    lgekf_io::read_biomod(path).expect("fullbody3d.bioMod")
 }
 
 /// A random state near the zero pose and a random SPD covariance.

@@ -1,4 +1,4 @@
-//! The committed C header is exactly what the pinned cbindgen generates from src/ffi, and its
+//! The committed C header is exactly what the pinned cbindgen generates from src/ (the C ABI), and its
 //! version macros are Cargo.toml's version (STYLE: "The header is generated … and committed").
 
 use std::path::Path;
@@ -35,10 +35,10 @@ fn committed_header_equals_what_the_pinned_cbindgen_generates() {
         "wrong cbindgen; install the pinned one: {install}"
     );
     let committed = header();
-    // From src/ffi (the documented command) and from the whole crate (what a plain
+    // From src/lib.rs (the documented command) and from the whole crate (what a plain
     // `cbindgen --config cbindgen.toml` in the repo root does): both must give the committed file.
     for (label, input) in [
-        ("src/ffi/mod.rs", Some("src/ffi/mod.rs")),
+        ("src/lib.rs", Some("src/lib.rs")),
         ("the crate", None),
     ] {
         let out = std::env::temp_dir().join(format!("lgekf-header-{}.h", std::process::id()));
@@ -66,7 +66,7 @@ fn committed_header_equals_what_the_pinned_cbindgen_generates() {
             panic!(
                 "include/lgekf.h is stale against cbindgen on {label} (first difference at line {}: \
                  generated {:?}, committed {:?}); regenerate it with \
-                 `cbindgen --config cbindgen.toml --output include/lgekf.h src/ffi/mod.rs`",
+                 `cbindgen --config cbindgen.toml --output include/lgekf.h src/lib.rs`",
                 first + 1,
                 generated.lines().nth(first).unwrap_or("<end>"),
                 committed.lines().nth(first).unwrap_or("<end>"),

@@ -3,12 +3,12 @@
 //!
 //! CMU data: data obtained from mocap.cs.cmu.edu, created with funding from NSF EIA-0196217.
 
-use lgekf::analysis::observability;
-use lgekf::io::asf::{joint_name, world_R_asf, AsfDof, CMU_MARKERS};
-use lgekf::io::{cmu_marker_layout, read_amc, read_amc_str, read_asf, read_asf_str, AsfSkeleton};
-use lgekf::kinematics::{forward_kinematics, marker_positions, Data};
-use lgekf::lie::{Element, Mat3, Vec3, SO3};
-use lgekf::model::{JointKind, Model, Representation};
+use lgekf_core::analysis::observability;
+use lgekf_io::asf::{joint_name, world_R_asf, AsfDof, CMU_MARKERS};
+use lgekf_io::{cmu_marker_layout, read_amc, read_amc_str, read_asf, read_asf_str, AsfSkeleton};
+use lgekf_core::kinematics::{forward_kinematics, marker_positions, Data};
+use lgekf_core::lie::{Element, Mat3, Vec3, SO3};
+use lgekf_core::model::{JointKind, Model, Representation};
 
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/cmu_asf_amc");
 
@@ -141,7 +141,7 @@ fn euler_and_lie_models_have_the_expected_joints() {
         assert!(lie.link_index(&b.name).is_some(), "{}", b.name);
     }
     // Round trip Lie → Euler keeps the joint names and axes.
-    let back = lie.euler(lgekf::model::EulerOrder::XYZ);
+    let back = lie.euler(lgekf_core::model::EulerOrder::XYZ);
     assert_eq!(back.joints.len(), euler.joints.len());
     for (a, b) in back.joints.iter().zip(&euler.joints) {
         assert_eq!(a.name, b.name);
@@ -480,7 +480,7 @@ fn truncated_or_malformed_amc_is_an_error() {
     assert!(read_amc_str("root 1 2 3 4 5 6\n", &s).is_err());
     // A configuration for a model that is not the skeleton's is an error, not a panic.
     let m = read_amc_str(&text, &s).unwrap();
-    let other = lgekf::model::Model::from_urdf_str(
+    let other = lgekf_core::model::Model::from_urdf_str(
         r#"<robot name="r"><link name="a"/><link name="b"/><joint name="j" type="revolute">
            <parent link="a"/><child link="b"/><axis xyz="0 0 1"/>
            <limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>"#,

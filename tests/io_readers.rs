@@ -3,7 +3,7 @@
 //! CMU data: data obtained from mocap.cs.cmu.edu, created with funding from NSF EIA-0196217.
 //! OpenSim data: opensim-models (Gait2392 and Hamner pipelines).
 
-use lgekf::io::{
+use lgekf_io::{
     read_c3d, read_c3d_bytes, read_mot, read_mot_str, read_trc, read_trc_str, write_trc,
     write_trc_string, IoError, Location, MarkerTrajectory,
 };

@@ -1,19 +1,19 @@
-//! Writers of `lgekf::io::{csv, bvh}`: column counts and values of the CSV files, the BVH
+//! Writers of `lgekf_io::{csv, bvh}`: column counts and values of the CSV files, the BVH
 //! hierarchy/frames read back and its forward kinematics against the model's, the IMU-sample CSV
 //! round trip, and errors (never panics) on malformed input.
 
 mod common;
 
-use lgekf::filter::MarkerStatus;
-use lgekf::io::bvh::{read_bvh_str, BvhOptions, BvhOrder, BvhWriter};
-use lgekf::io::csv::{
+use lgekf_core::filter::MarkerStatus;
+use lgekf_io::bvh::{read_bvh_str, BvhOptions, BvhOrder, BvhWriter};
+use lgekf_io::csv::{
     marker_residual_mm, read_imu_csv_str, ImuCsv, JointAngleCsv, MarkerFrame, MarkerResidualCsv,
     RotationCsv,
 };
-use lgekf::kinematics::{forward_kinematics, Data};
-use lgekf::lie::{Element, Mat3, Vec3, SE3, SO2, SO3};
-use lgekf::model::builtin;
-use lgekf::model::{EulerOrder, Model};
+use lgekf_core::kinematics::{forward_kinematics, Data};
+use lgekf_core::lie::{Element, Mat3, Vec3, SE3, SO2, SO3};
+use lgekf_core::model::builtin;
+use lgekf_core::model::{EulerOrder, Model};
 use rand::Rng;
 
 fn rows(text: &str) -> Vec<Vec<&str>> {

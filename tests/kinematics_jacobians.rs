@@ -6,9 +6,9 @@
 mod common;
 
 use common::*;
-use lgekf::kinematics::*;
-use lgekf::lie::{Element, Vec3, SE3, SO2, SO3};
-use lgekf::model::{EulerOrder, JointKind, Model, SensorLayout, UrdfOptions};
+use lgekf_core::kinematics::*;
+use lgekf_core::lie::{Element, Vec3, SE3, SO2, SO3};
+use lgekf_core::model::{EulerOrder, JointKind, Model, SensorLayout, UrdfOptions};
 use nalgebra::DMatrix;
 use rand::rngs::StdRng;
 use rand::Rng;

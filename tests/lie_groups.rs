@@ -1,4 +1,4 @@
-//! Property and Jacobian tests for `lgekf::lie`: SO(2), SO(3), SE(3), Rⁿ and the product group.
+//! Property and Jacobian tests for `lgekf_core::lie`: SO(2), SO(3), SE(3), Rⁿ and the product group.
 //!
 //! Every analytic Jacobian is compared with a central-difference Jacobian taken on the group
 //! (inputs perturbed as `X·Exp(±h·eᵢ)`, outputs differenced as `f(X⊕hεᵢ) ⊖ f(X⊕−hεᵢ)`), by one
@@ -8,8 +8,8 @@
 use std::f64::consts::PI;
 use std::fmt::Debug;
 
-use lgekf::lie::product::{self, ProductGroup};
-use lgekf::lie::{rn, se3, so2, so3, Element, FactorKind, Mat3, Mat6, Vec3, Vec6, SE3, SO2, SO3};
+use lgekf_core::lie::product::{self, ProductGroup};
+use lgekf_core::lie::{rn, se3, so2, so3, Element, FactorKind, Mat3, Mat6, Vec3, Vec6, SE3, SO2, SO3};
 use nalgebra::{DMatrix, DVector, Matrix4, Vector2};
 use proptest::prelude::*;
 

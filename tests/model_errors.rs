@@ -1,7 +1,7 @@
 //! Every malformed input is an error whose message names the problem and the element.
 
-use lgekf::lie::{Mat3, Vec3, SE3};
-use lgekf::model::{
+use lgekf_core::lie::{Mat3, Vec3, SE3};
+use lgekf_core::model::{
     ImuSpec, Joint, JointKind, Link, MarkerSpec, Model, ModelError, Representation, SensorLayout,
     UrdfOptions,
 };
@@ -452,7 +452,7 @@ fn layout_on_link_removed_by_fusion() {
     assert!(matches!(e, ModelError::SensorOnRemovedLink { .. }), "{e:?}");
     contains_all(&e, &["RSHO", "RightUpperArm_f1", "jRightShoulder", "fused"]);
     // The Euler form names its intermediate links `<joint>_link0/1`; they cannot hold sensors.
-    let e = m.euler(lgekf::model::EulerOrder::XYZ);
+    let e = m.euler(lgekf_core::model::EulerOrder::XYZ);
     let layout =
         SensorLayout::from_json_str(r#"{"imus": [{"name": "x", "link": "jRightShoulder_link0"}]}"#)
             .unwrap();
@@ -613,15 +613,15 @@ fn euler_model_with_inconsistent_lie_mapping() {
 fn edited_model_is_reported_not_panicked_on() {
     let mut m = Model::from_urdf_file(URDF_48, &UrdfOptions::default()).unwrap();
     m.joints[3].parent = 999;
-    let e = m.try_euler(lgekf::model::EulerOrder::XYZ).unwrap_err();
+    let e = m.try_euler(lgekf_core::model::EulerOrder::XYZ).unwrap_err();
     contains_all(&e, &["parent link '#999'"]);
     assert_eq!(
-        m.euler(lgekf::model::EulerOrder::XYZ).representation,
+        m.euler(lgekf_core::model::EulerOrder::XYZ).representation,
         Representation::Lie
     );
     let mut e = Model::from_urdf_file(URDF_48, &UrdfOptions::default())
         .unwrap()
-        .euler(lgekf::model::EulerOrder::XYZ);
+        .euler(lgekf_core::model::EulerOrder::XYZ);
     e.joints[7].lie_joint = (0, 2);
     assert!(e.try_lie().is_err());
     assert_eq!(e.lie().representation, Representation::Euler);

@@ -3,8 +3,8 @@
 
 use std::collections::HashMap;
 
-use lgekf::lie::{Element, Mat3, Vec3, SE3, SO2, SO3};
-use lgekf::model::{
+use lgekf_core::lie::{Element, Mat3, Vec3, SE3, SO2, SO3};
+use lgekf_core::model::{
     EulerOrder, EulerSpec, JointKind, Model, Representation, SensorLayout, UrdfOptions,
 };
 use rand::rngs::StdRng;
@@ -612,7 +612,7 @@ fn urdf_defaults() {
         .iter()
         .map(|j| (j.name.as_str(), &j.kind, j.limits))
         .collect();
-    let limits = |lower, upper| Some(lgekf::model::Limits { lower, upper });
+    let limits = |lower, upper| Some(lgekf_core::model::Limits { lower, upper });
     assert_eq!(
         j,
         [

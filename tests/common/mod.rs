@@ -3,16 +3,25 @@
 
 use std::sync::Arc;
 
-use lgekf::filter::{Filter, FilterConfig};
-use lgekf::lie::{Element, Mat3, Vec3, SO3};
-use lgekf::model::{Model, SensorLayout, UrdfOptions};
+use lgekf_core::filter::{Filter, FilterConfig};
+use lgekf_core::lie::{Element, Mat3, Vec3, SO3};
+use lgekf_core::model::{Model, SensorLayout, UrdfOptions};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 
-/// Path of a file in ../shared/data.
+/// The workspace root (the folder with Cargo.lock), from any member's tests.
+pub fn workspace_root() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .ancestors()
+        .find(|p| p.join("Cargo.lock").exists())
+        .expect("the workspace root")
+        .to_path_buf()
+}
+
+/// Path of a file in ../shared/data (beside the checkout).
 pub fn data_path(rel: &str) -> String {
-    format!("{}/../shared/data/{rel}", env!("CARGO_MANIFEST_DIR"))
+    format!("{}/../shared/data/{rel}", workspace_root().display())
 }
 
 /// A model from URDF text and a JSON sensor layout, with fusion on.
@@ -87,9 +96,9 @@ pub fn quintic(tau: f64) -> f64 {
 
 /// Marker world positions of `model` at configuration `q`.
 pub fn markers_at(model: &Model, q: &[Element]) -> Vec<f64> {
-    let mut data = lgekf::kinematics::Data::new(model);
-    lgekf::kinematics::forward_kinematics(model, &mut data, q);
-    lgekf::kinematics::marker_positions(model, &mut data);
+    let mut data = lgekf_core::kinematics::Data::new(model);
+    lgekf_core::kinematics::forward_kinematics(model, &mut data, q);
+    lgekf_core::kinematics::marker_positions(model, &mut data);
     data.marker_world
         .iter()
         .flat_map(|p| [p.x, p.y, p.z])
@@ -168,10 +177,10 @@ pub fn human48_with_markers(offsets: &[[f64; 3]]) -> Model {
 }
 
 /// A CMU ASF skeleton driven by its AMC motion, as the Lie model with the CMU 41-marker set.
-pub fn cmu_sequence(asf: &str, amc: &str) -> (lgekf::io::AmcMotion, Arc<Model>) {
-    let skel = lgekf::io::read_asf(asf).unwrap();
-    let motion = lgekf::io::read_amc(amc, &skel).unwrap();
-    let layout = lgekf::io::cmu_marker_layout(&skel).unwrap();
+pub fn cmu_sequence(asf: &str, amc: &str) -> (lgekf_io::AmcMotion, Arc<Model>) {
+    let skel = lgekf_io::read_asf(asf).unwrap();
+    let motion = lgekf_io::read_amc(amc, &skel).unwrap();
+    let layout = lgekf_io::cmu_marker_layout(&skel).unwrap();
     (
         motion,
         Arc::new(skel.lie_model().unwrap().with_layout(&layout).unwrap()),

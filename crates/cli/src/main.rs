@@ -1,0 +1,287 @@
+//! `lgekf`: the command line (demo, track, observability, convert).
+//!
+//! ```text
+//! lgekf [demo]                 built-in model and synthetic motion through gimbal lock: LG-EKF vs Euler EKF
+//! lgekf track --model M --markers trial.c3d|trc --out DIR
+//! lgekf observability --model M
+//! lgekf convert --model M --out DIR
+//! ```
+//!
+//! `lgekf help <command>` lists every option.
+//!
+//! Every command prints a human-readable report on standard output and returns exit code 0 on
+//! success; an error prints `lgekf: <reason>` on standard error and returns 1 (2 for bad
+//! arguments, from clap).
+#![forbid(unsafe_code)]
+
+/// `println!` that ends the process quietly (exit 0) when standard output is closed, e.g. by
+/// `lgekf demo | head`, instead of panicking on the broken pipe.
+macro_rules! outln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        if let Err(e) = writeln!(std::io::stdout(), $($arg)*) {
+            if e.kind() == std::io::ErrorKind::BrokenPipe {
+                std::process::exit(0);
+            }
+        }
+    }};
+}
+
+/// `print!` with the same broken-pipe handling as [`outln!`].
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        if let Err(e) = write!(std::io::stdout(), $($arg)*) {
+            if e.kind() == std::io::ErrorKind::BrokenPipe {
+                std::process::exit(0);
+            }
+        }
+    }};
+}
+
+mod convert;
+mod demo;
+mod models;
+mod observe;
+mod plot;
+mod stats;
+mod track;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+/// Errors of the commands: any error, reported as its message.
+pub type CliResult<T> = Result<T, Box<dyn std::error::Error>>;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "lgekf",
+    version,
+    about = "LG-EKF human motion estimation from mocap markers and IMUs (Joukov, Ćesić et al. 2020)",
+    long_about = "LG-EKF human motion estimation from mocap markers and IMUs on matrix Lie groups.\n\
+                  Without a command, runs `lgekf demo`: the built-in model through shoulder and \
+                  pelvis gimbal lock, LG-EKF against the Euler-angle EKF."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Built-in model and synthetic motion through gimbal lock: LG-EKF vs Euler EKF (the default).
+    Demo(DemoArgs),
+    /// Track a marker recording (C3D or TRC, optional IMU CSV) and write CSV, BVH and plots.
+    Track(TrackArgs),
+    /// Rank test of a model's marker set (eq. 24) at the zero pose and at random poses.
+    Observability(ObservabilityArgs),
+    /// Write a model (built-in, URDF, bioMod or ASF) as URDF + sensor-layout JSON.
+    Convert(ConvertArgs),
+}
+
+/// How a model is named on the command line.
+#[derive(Args, Debug, Clone)]
+pub struct ModelArgs {
+    /// `builtin` (= `builtin:cmu`, the CMU 41-marker set), `builtin:opensim` (the OpenSim
+    /// running set), or a file: `.urdf` (with --layout), `.bioMod`, `.asf` (CMU markers placed).
+    #[arg(long, short = 'm', value_name = "M")]
+    pub model: String,
+    /// Sensor layout JSON: replaces the built-in layout, adds to a file model's sensors.
+    #[arg(long, value_name = "L.json")]
+    pub layout: Option<PathBuf>,
+    /// Add a floating base above a URDF root: `auto` when the URDF has no floating joint.
+    #[arg(long, value_enum, default_value_t = FloatingBase::Auto)]
+    pub floating_base: FloatingBase,
+}
+
+/// Whether to put a floating joint above a URDF's root link.
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FloatingBase {
+    /// When the URDF has no floating joint.
+    Auto,
+    /// Always.
+    Yes,
+    /// Never.
+    No,
+}
+
+#[derive(Args, Debug)]
+pub struct DemoArgs {
+    /// Length of the synthetic motion (s); the full motion is 8 s, shorter values cut it.
+    #[arg(long, default_value_t = 8.0)]
+    pub duration: f64,
+    /// Frame rate (Hz).
+    #[arg(long, default_value_t = 120.0)]
+    pub rate: f64,
+    /// Marker noise standard deviation (mm).
+    #[arg(long, default_value_t = 1.0)]
+    pub noise_mm: f64,
+    /// Random seed of the noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output directory (plot, BVH).
+    #[arg(long, default_value = "out")]
+    pub out: PathBuf,
+}
+
+/// Which estimator `track` runs.
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FilterKind {
+    /// LG-EKF on the Lie form (SE(3) × SO(3) × SO(2)).
+    Lie,
+    /// EKF on the Euler form (revolute/prismatic only).
+    Euler,
+    /// UKF on the Euler form.
+    Ukf,
+}
+
+/// Euler angle orders.
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+#[allow(clippy::upper_case_acronyms)]
+pub enum Order {
+    XYZ,
+    XZY,
+    YXZ,
+    YZX,
+    ZXY,
+    ZYX,
+}
+
+impl Order {
+    pub fn euler(self) -> lgekf_core::model::EulerOrder {
+        use lgekf_core::model::EulerOrder as E;
+        match self {
+            Order::XYZ => E::XYZ,
+            Order::XZY => E::XZY,
+            Order::YXZ => E::YXZ,
+            Order::YZX => E::YZX,
+            Order::ZXY => E::ZXY,
+            Order::ZYX => E::ZYX,
+        }
+    }
+}
+
+/// The vertical axis of a recording.
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Up {
+    /// Detect from the model's markers (head above feet) on the first full frame.
+    Auto,
+    #[value(name = "+x")]
+    PosX,
+    #[value(name = "-x")]
+    NegX,
+    #[value(name = "+y")]
+    PosY,
+    #[value(name = "-y")]
+    NegY,
+    #[value(name = "+z")]
+    PosZ,
+    #[value(name = "-z")]
+    NegZ,
+}
+
+#[derive(Args, Debug)]
+pub struct TrackArgs {
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Marker recording: `.c3d` or `.trc`.
+    #[arg(long, value_name = "FILE")]
+    pub markers: PathBuf,
+    /// IMU samples CSV (`time`, then `<imu>_gx,_gy,_gz,_ax,_ay,_az` per IMU; rad/s, m/s²).
+    #[arg(long, value_name = "FILE")]
+    pub imu: Option<PathBuf>,
+    /// Resample the markers to this rate (Hz) before tracking.
+    #[arg(long, value_name = "HZ")]
+    pub rate: Option<f64>,
+    /// Estimator.
+    #[arg(long, value_enum, default_value_t = FilterKind::Lie)]
+    pub filter: FilterKind,
+    /// Euler order of the Euler/UKF model and of the CSV joint angles.
+    #[arg(long, value_enum, default_value_t = Order::XYZ)]
+    pub euler_order: Order,
+    /// Marker noise σ (mm), including soft tissue and model mismatch. Default: 20 for the
+    /// built-in template skeleton (it fits a real subject to about 30 mm RMS), 5 for a file model.
+    #[arg(long)]
+    pub marker_std_mm: Option<f64>,
+    /// Gauss–Newton iterations of the marker update (1 = the paper's EKF).
+    #[arg(long, default_value_t = 1)]
+    pub iterations: usize,
+    /// White-jerk intensity of rotations ((rad/s³)²·s); raise for fast motion or low rates.
+    #[arg(long, default_value_t = 1e4)]
+    pub jerk_rotation: f64,
+    /// White-jerk intensity of translations ((m/s³)²·s).
+    #[arg(long, default_value_t = 1e3)]
+    pub jerk_translation: f64,
+    /// Chi-square gate on a marker's NIS (3 dof); `inf` disables gating.
+    #[arg(long, default_value_t = 16.27)]
+    pub gate_chi2: f64,
+    /// Vertical axis of the recording; the data are rotated so that it becomes +z.
+    #[arg(long, value_enum, default_value_t = Up::Auto)]
+    pub up: Up,
+    /// Track at most this many frames.
+    #[arg(long)]
+    pub max_frames: Option<usize>,
+    /// Output directory (CSV, BVH, SVG, summary).
+    #[arg(long, default_value = "out/track")]
+    pub out: PathBuf,
+    /// No progress bar.
+    #[arg(long)]
+    pub no_progress: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct ObservabilityArgs {
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Number of random poses.
+    #[arg(long, default_value_t = 100)]
+    pub random: usize,
+    /// Largest rotation of a random pose per joint (degrees).
+    #[arg(long, default_value_t = 90.0)]
+    pub max_angle_deg: f64,
+    /// Random seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+#[derive(Args, Debug)]
+pub struct ConvertArgs {
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Output directory: `<name>.urdf` and `<name>_layout.json`.
+    #[arg(long, default_value = "out/convert")]
+    pub out: PathBuf,
+}
+
+/// Parses the arguments and runs the command.
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        None => demo::run(&DemoArgs {
+            duration: 8.0,
+            rate: 120.0,
+            noise_mm: 1.0,
+            seed: 1,
+            out: PathBuf::from("out"),
+        }),
+        Some(Command::Demo(a)) => demo::run(&a),
+        Some(Command::Track(a)) => track::run(&a),
+        Some(Command::Observability(a)) => observe::run(&a),
+        Some(Command::Convert(a)) => convert::run(&a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("lgekf: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Creates `dir` (and parents).
+pub fn create_dir(dir: &std::path::Path) -> CliResult<()> {
+    std::fs::create_dir_all(dir)
+        .map_err(|e| format!("cannot create the output directory {}: {e}", dir.display()).into())
+}

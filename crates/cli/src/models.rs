@@ -1,0 +1,137 @@
+//! Loading the model named by `--model` (and `--layout`).
+
+use std::path::Path;
+
+use lgekf_io::{cmu_marker_layout, read_asf, read_biomod};
+use lgekf_core::model::{builtin, JointKind, Model, SensorLayout, UrdfOptions};
+
+use super::{CliResult, FloatingBase, ModelArgs};
+
+/// A loaded model in Lie form and a one-line description of where it came from.
+pub struct Loaded {
+    pub model: Model,
+    pub source: String,
+    /// Whether the skeleton is the built-in template (not fitted to the subject).
+    pub template: bool,
+}
+
+/// Loads `--model` in Lie form and applies `--layout`.
+///
+/// `builtin` / `builtin:cmu`: the built-in skeleton with the CMU set and IMUs; `builtin:opensim`:
+/// with the OpenSim running set. A layout replaces the built-in sensors. Files by extension:
+/// `.urdf` (revolute triples fused, floating base per `--floating-base`), `.biomod` (biorbd),
+/// `.asf` (Acclaim; the CMU 41-marker set is placed when the skeleton has the CMU bones);
+/// a layout adds to their sensors.
+pub fn load(args: &ModelArgs) -> CliResult<Loaded> {
+    let layout = match &args.layout {
+        Some(p) => Some(SensorLayout::from_json_file(p)?),
+        None => None,
+    };
+    let spec = args.model.as_str();
+    let (model, mut source) = match spec.to_ascii_lowercase().as_str() {
+        "builtin" | "builtin:cmu" => match &layout {
+            Some(l) => (
+                builtin::skeleton().with_layout(l)?,
+                "built-in skeleton".to_string(),
+            ),
+            None => (
+                builtin::full_body(),
+                "built-in full body, CMU 41-marker set".into(),
+            ),
+        },
+        "builtin:opensim" => match &layout {
+            Some(l) => (
+                builtin::skeleton().with_layout(l)?,
+                "built-in skeleton".to_string(),
+            ),
+            None => (
+                builtin::full_body_opensim(),
+                "built-in full body, OpenSim running marker set".into(),
+            ),
+        },
+        lower => {
+            let path = Path::new(spec);
+            let (m, what) = if lower.ends_with(".urdf") {
+                (load_urdf(path, args.floating_base)?, "URDF")
+            } else if lower.ends_with(".biomod") {
+                (read_biomod(path)?.lie_model()?, "bioMod")
+            } else if lower.ends_with(".asf") {
+                let asf = read_asf(path)?;
+                let m = asf.lie_model()?;
+                let m = match cmu_marker_layout(&asf) {
+                    Ok(l) if layout.is_none() => m.with_layout(&l)?,
+                    _ => m,
+                };
+                (m, "ASF")
+            } else if spec.starts_with("builtin") {
+                return Err(format!(
+                    "unknown built-in model '{spec}' (builtin, builtin:cmu, builtin:opensim)"
+                )
+                .into());
+            } else {
+                return Err(format!(
+                    "cannot tell the format of model '{spec}': use builtin, builtin:opensim, or a \
+                     .urdf, .bioMod or .asf file"
+                )
+                .into());
+            };
+            let m = match &layout {
+                Some(l) => m.with_layout(l)?,
+                None => m,
+            };
+            (m, format!("{what} {}", path.display()))
+        }
+    };
+    if let Some(p) = &args.layout {
+        source.push_str(&format!(" + layout {}", p.display()));
+    }
+    let template = spec.to_ascii_lowercase().starts_with("builtin");
+    Ok(Loaded {
+        model,
+        source,
+        template,
+    })
+}
+
+fn load_urdf(path: &Path, floating: FloatingBase) -> CliResult<Model> {
+    let opts = |floating_base| UrdfOptions {
+        floating_base,
+        fuse: true,
+    };
+    let m = Model::from_urdf_file(path, &opts(floating == FloatingBase::Yes))?;
+    let has_floating = m
+        .joints
+        .iter()
+        .any(|j| matches!(j.kind, JointKind::Floating));
+    if floating == FloatingBase::Auto && !has_floating {
+        return Ok(Model::from_urdf_file(path, &opts(true))?);
+    }
+    Ok(m)
+}
+
+/// `dof` split by joint kind, e.g. `32 dof: SE(3) base, 6 × SO(3), 8 × SO(2)`.
+pub fn describe(m: &Model) -> String {
+    let count = |k: &str| m.joints.iter().filter(|j| j.kind.name() == k).count();
+    let mut parts = Vec::new();
+    if count("floating") > 0 {
+        parts.push(format!("{} × SE(3)", count("floating")));
+    }
+    for (k, g) in [
+        ("spherical", "SO(3)"),
+        ("revolute", "SO(2)"),
+        ("prismatic", "R"),
+    ] {
+        if count(k) > 0 {
+            parts.push(format!("{} × {g}", count(k)));
+        }
+    }
+    format!(
+        "'{}': {} dof ({}), {} links, {} markers, {} IMUs",
+        m.name,
+        m.dof,
+        parts.join(", "),
+        m.links.len(),
+        m.markers.len(),
+        m.imus.len()
+    )
+}

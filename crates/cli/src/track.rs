@@ -1,0 +1,576 @@
+//! `lgekf track`: a marker recording (and optional IMU samples) through the LG-EKF, the Euler EKF
+//! or the UKF; writes joint angles, rotations, marker residuals (CSV), the motion (BVH) and a
+//! residual plot (SVG), and prints a summary.
+//!
+//! Steps:
+//! 1. the model (`--model`, `--layout`), in Lie form, or its Euler form for `euler`/`ukf`;
+//! 2. the markers (`.c3d`, `.trc`; samples exactly at (0, 0, 0) count as occluded, as some
+//!    writers store gaps that way), mapped to the model's markers by name (exact, else ignoring
+//!    case): model markers the file lacks are occluded throughout, file labels the model lacks
+//!    are ignored; both are reported;
+//! 3. the vertical axis (`--up`, or detected from the model: the direction from its lowest to its
+//!    highest markers at the zero pose, matched on the first frame where they are seen) rotated
+//!    to +z; resampling to `--rate`;
+//! 4. initialisation ([`Filter::initialize_from_markers`]) on the first frame where at least 60 %
+//!    of the matched markers are seen (the best of the first 30 such frames if none fits within
+//!    5 cm RMS); frames before it are skipped;
+//! 5. per frame: predict, IMU updates at their sample times (`--imu`), marker update; a filter
+//!    error re-initialises from that frame (counted in the summary);
+//! 6. residuals `‖measured − estimated‖` after the update, over every seen marker (used or
+//!    rejected by the gate).
+
+use std::io::BufWriter;
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Instant;
+
+use indicatif::{ProgressBar, ProgressStyle};
+use lgekf_core::filter::{Filter, FilterConfig, MarkerStatus, MarkerUpdate};
+use lgekf_io::bvh::{BvhOptions, BvhWriter};
+use lgekf_io::csv::{
+    marker_residual_mm, read_imu_csv, JointAngleCsv, MarkerFrame, MarkerResidualCsv, RotationCsv,
+};
+use lgekf_io::{read_c3d, read_trc, MarkerTrajectory};
+use lgekf_core::kinematics::{forward_kinematics, marker_positions, Data};
+use lgekf_core::lie::{Mat3, Vec3, SO3};
+use lgekf_core::model::Model;
+
+use super::models::{describe, load};
+use super::plot::{self, Panel, Series};
+use super::stats::{fmt, mean, quantile, table};
+use super::{create_dir, CliResult, FilterKind, TrackArgs, Up};
+
+/// Reads a marker file by extension.
+fn read_markers(path: &Path) -> CliResult<MarkerTrajectory> {
+    let lower = path.to_string_lossy().to_ascii_lowercase();
+    if lower.ends_with(".c3d") {
+        Ok(read_c3d(path)?)
+    } else if lower.ends_with(".trc") {
+        Ok(read_trc(path)?)
+    } else {
+        Err(format!(
+            "cannot tell the format of {}: expected .c3d or .trc",
+            path.display()
+        )
+        .into())
+    }
+}
+
+/// The model's marker names matched to file labels: `(model marker, file label)` per model
+/// marker, `None` when the file has no such label.
+fn match_labels(model: &Model, traj: &MarkerTrajectory) -> Vec<Option<String>> {
+    model
+        .markers
+        .iter()
+        .map(|mk| {
+            if traj.label_index(&mk.name).is_some() {
+                return Some(mk.name.clone());
+            }
+            traj.labels
+                .iter()
+                .find(|l| l.eq_ignore_ascii_case(&mk.name))
+                .cloned()
+        })
+        .collect()
+}
+
+/// Rotation taking the unit axis `up` to +z (the shortest one; 180° about x for −z).
+fn rotation_to_z(up: Vec3) -> Mat3 {
+    let z = Vec3::z();
+    let c = up.dot(&z);
+    if c < -1.0 + 1e-12 {
+        return *SO3::from_axis_angle(&Vec3::x(), std::f64::consts::PI).matrix();
+    }
+    let axis = up.cross(&z);
+    match axis.try_normalize(1e-12) {
+        Some(a) => *SO3::from_axis_angle(&a, axis.norm().atan2(c)).matrix(),
+        None => Mat3::identity(),
+    }
+}
+
+/// The recording's up axis as a signed unit axis, from the model: markers in the top and bottom
+/// quarters of the model's zero pose, their centroids on the first frame seeing most of them.
+fn detect_up(model: &Model, traj: &MarkerTrajectory) -> Option<(Vec3, usize)> {
+    let mut data = Data::new(model);
+    forward_kinematics(model, &mut data, &model.zero_configuration());
+    marker_positions(model, &mut data);
+    let mut order: Vec<usize> = (0..model.markers.len()).collect();
+    order.sort_by(|&a, &b| data.marker_world[a].z.total_cmp(&data.marker_world[b].z));
+    let q = (order.len() / 4).max(1);
+    let (low, high) = (&order[..q], &order[order.len() - q..]);
+    for k in 0..traj.frames {
+        let centroid = |set: &[usize]| {
+            let pts: Vec<Vec3> = set
+                .iter()
+                .filter_map(|&i| traj.point(k, i))
+                .filter(|p| p.iter().all(|v| v.is_finite()))
+                .map(Vec3::from)
+                .collect();
+            (2 * pts.len() >= set.len() && !pts.is_empty())
+                .then(|| pts.iter().sum::<Vec3>() / pts.len() as f64)
+        };
+        if let (Some(lo), Some(hi)) = (centroid(low), centroid(high)) {
+            let d = hi - lo;
+            let i = d.iamax();
+            if d[i].abs() < 0.2 {
+                continue;
+            }
+            let mut axis = Vec3::zeros();
+            axis[i] = d[i].signum();
+            return Some((axis, k));
+        }
+    }
+    None
+}
+
+fn axis_name(v: &Vec3) -> String {
+    let i = v.iamax();
+    format!(
+        "{}{}",
+        if v[i] > 0.0 { "+" } else { "-" },
+        ["x", "y", "z"][i]
+    )
+}
+
+pub fn run(a: &TrackArgs) -> CliResult<()> {
+    let started = Instant::now();
+    let loaded = load(&a.model)?;
+    let marker_std_mm = a
+        .marker_std_mm
+        .unwrap_or(if loaded.template { 20.0 } else { 5.0 });
+    if !(marker_std_mm.is_finite() && marker_std_mm > 0.0) {
+        return Err(format!("--marker-std-mm must be > 0, got {marker_std_mm}").into());
+    }
+    let lie = Arc::new(loaded.model);
+    if lie.markers.is_empty() {
+        return Err("the model has no markers: give a sensor layout with --layout".into());
+    }
+    let order = a.euler_order.euler();
+    let model = match a.filter {
+        FilterKind::Lie => lie.clone(),
+        FilterKind::Euler | FilterKind::Ukf => Arc::new(lie.euler(order)),
+    };
+    outln!("model: {} — {}", loaded.source, describe(&lie));
+
+    // Markers: read, map, orient, resample.
+    let mut traj = read_markers(&a.markers)?;
+    let zeros = traj.occlude_exact_zeros();
+    outln!(
+        "markers: {} — {} labels, {} frames at {} Hz ({:.2} s){}",
+        a.markers.display(),
+        traj.labels.len(),
+        traj.frames,
+        traj.rate,
+        traj.duration(),
+        if zeros > 0 {
+            format!(", {zeros} samples at exactly (0, 0, 0) taken as occluded")
+        } else {
+            String::new()
+        }
+    );
+    let matched = match_labels(&lie, &traj);
+    let names: Vec<&str> = matched
+        .iter()
+        .zip(&lie.markers)
+        .map(|(m, mk)| m.as_deref().unwrap_or(mk.name.as_str()))
+        .collect();
+    let missing: Vec<&str> = lie
+        .markers
+        .iter()
+        .zip(&matched)
+        .filter(|(_, m)| m.is_none())
+        .map(|(mk, _)| mk.name.as_str())
+        .collect();
+    let ignored: Vec<&str> = traj
+        .labels
+        .iter()
+        .filter(|l| !matched.iter().any(|m| m.as_deref() == Some(l.as_str())))
+        .map(String::as_str)
+        .collect();
+    let n_matched = lie.markers.len() - missing.len();
+    outln!(
+        "labels: {n_matched} of the model's {} markers found in the file",
+        lie.markers.len()
+    );
+    if !missing.is_empty() {
+        outln!(
+            "  not in the file (occluded throughout): {}",
+            missing.join(" ")
+        );
+    }
+    if !ignored.is_empty() {
+        outln!(
+            "  file labels the model does not have (ignored): {}",
+            ignored.join(" ")
+        );
+    }
+    if n_matched < 3 {
+        return Err(format!(
+            "only {n_matched} of the model's markers are in the file: wrong model or layout?"
+        )
+        .into());
+    }
+    let mut traj = traj.select(&names);
+    traj.labels = lie.markers.iter().map(|m| m.name.clone()).collect();
+    let up = match a.up {
+        Up::Auto => match detect_up(&lie, &traj) {
+            Some((u, k)) => {
+                outln!("up axis: {} (detected on frame {k})", axis_name(&u));
+                u
+            }
+            None => {
+                outln!("up axis: +z (not detected: too few markers seen)");
+                Vec3::z()
+            }
+        },
+        fixed => {
+            let u = match fixed {
+                Up::PosX => Vec3::x(),
+                Up::NegX => -Vec3::x(),
+                Up::PosY => Vec3::y(),
+                Up::NegY => -Vec3::y(),
+                Up::NegZ => -Vec3::z(),
+                _ => Vec3::z(),
+            };
+            outln!("up axis: {} (given)", axis_name(&u));
+            u
+        }
+    };
+    let r_up = rotation_to_z(up);
+    if (r_up - Mat3::identity()).amax() > 0.0 {
+        for p in traj.xyz.chunks_exact_mut(3) {
+            let v = r_up * Vec3::new(p[0], p[1], p[2]);
+            p.copy_from_slice(v.as_slice());
+        }
+    }
+    if let Some(rate) = a.rate {
+        if !(rate.is_finite() && rate > 0.0) {
+            return Err(format!("--rate must be > 0 Hz, got {rate}").into());
+        }
+        if (rate - traj.rate).abs() > 1e-9 * rate {
+            let from = traj.rate;
+            traj = traj.resample(rate);
+            outln!("resampled {from} Hz → {rate} Hz: {} frames", traj.frames);
+        }
+    }
+    let frames = a.max_frames.map_or(traj.frames, |m| m.min(traj.frames));
+    if frames == 0 {
+        return Err("the recording has no frames".into());
+    }
+    let dt = 1.0 / traj.rate;
+
+    // IMU samples.
+    let imu = match &a.imu {
+        Some(p) => {
+            let names: Vec<&str> = model.imus.iter().map(|i| i.name.as_str()).collect();
+            let s = read_imu_csv(p, &names)?;
+            outln!(
+                "IMUs: {} — {} samples for {} of the model's {} IMUs",
+                p.display(),
+                s.time.len(),
+                names.len() - s.missing.len(),
+                names.len()
+            );
+            if !s.missing.is_empty() {
+                outln!("  not in the file: {}", s.missing.join(" "));
+            }
+            Some(s)
+        }
+        None => None,
+    };
+
+    // Filter and initialisation.
+    let config = FilterConfig {
+        marker_std: marker_std_mm * 1e-3,
+        marker_update: if a.filter == FilterKind::Ukf {
+            MarkerUpdate::Ukf
+        } else {
+            MarkerUpdate::Ekf
+        },
+        marker_iterations: a.iterations,
+        jerk_rotation: a.jerk_rotation,
+        jerk_translation: a.jerk_translation,
+        gate_chi2: a.gate_chi2,
+        ..FilterConfig::default()
+    };
+    let mut filter = Filter::new(model.clone(), config)?;
+    let need = (n_matched * 3).div_ceil(5).max(3);
+    let visible = |k: usize| {
+        (0..lie.markers.len())
+            .filter(|&i| traj.is_visible(k, i))
+            .count()
+    };
+    let mut start = None;
+    let mut best: Option<(usize, f64)> = None;
+    let mut tried = 0;
+    for k in 0..frames {
+        if visible(k) < need {
+            continue;
+        }
+        tried += 1;
+        if let Ok(r) = filter.initialize_from_markers(traj.frame(k)) {
+            if r.rms < 0.05 {
+                start = Some((k, r.rms));
+                break;
+            }
+            if best.map_or(true, |b| r.rms < b.1) {
+                best = Some((k, r.rms));
+            }
+        }
+        if tried >= 30 {
+            break;
+        }
+    }
+    let (k0, init_rms) = match (start, best) {
+        (Some(s), _) => s,
+        (None, Some(b)) => {
+            filter.initialize_from_markers(traj.frame(b.0))?;
+            b
+        }
+        (None, None) => {
+            return Err(format!(
+                "no frame has {need} of the {n_matched} matched markers seen: cannot initialise"
+            )
+            .into())
+        }
+    };
+    outln!(
+        "filter: {} with marker σ {marker_std_mm} mm — initialised on frame {k0} (t = {:.3} s), \
+         RMS marker fit {:.1} mm",
+        match a.filter {
+            FilterKind::Lie => "LG-EKF (Lie form)",
+            FilterKind::Euler => "EKF on the Euler form",
+            FilterKind::Ukf => "UKF on the Euler form",
+        },
+        k0 as f64 * dt,
+        init_rms * 1e3
+    );
+
+    // Outputs.
+    create_dir(&a.out)?;
+    let file = |name: &str| -> CliResult<BufWriter<std::fs::File>> {
+        let p = a.out.join(name);
+        Ok(BufWriter::new(std::fs::File::create(&p).map_err(|e| {
+            format!("cannot create {}: {e}", p.display())
+        })?))
+    };
+    let mut angles = JointAngleCsv::new(file("joint_angles.csv")?, &model, order)?;
+    let mut rotations = RotationCsv::new(file("joint_rotations.csv")?, &model)?;
+    let mut residuals_csv = MarkerResidualCsv::new(file("marker_residuals.csv")?, &model)?;
+    let mut bvh = BvhWriter::new(&model, BvhOptions::default())?;
+
+    let nm = lie.markers.len();
+    let mut est = vec![0.0; 3 * nm];
+    let mut all_res: Vec<f64> = Vec::new();
+    let mut per_marker: Vec<Vec<f64>> = vec![Vec::new(); nm];
+    let (mut occluded, mut rejected, mut seen, mut suspended, mut reinit) = (0, 0, 0, 0, 0);
+    let mut curve_mean = Vec::with_capacity(frames);
+    let mut curve_p95 = Vec::with_capacity(frames);
+    let mut curve_rejected = Vec::with_capacity(frames);
+    let mut imu_next = 0usize;
+    let mut t_filter = k0 as f64 * dt;
+    if let Some(s) = &imu {
+        while imu_next < s.time.len() && s.time[imu_next] < t_filter {
+            imu_next += 1;
+        }
+    }
+    let bar = (frames - k0 > 2000 && !a.no_progress).then(|| {
+        let b = ProgressBar::new((frames - k0) as u64);
+        if let Ok(style) =
+            ProgressStyle::with_template("{bar:40} {pos}/{len} frames {elapsed}/{eta}")
+        {
+            b.set_style(style);
+        }
+        b
+    });
+    let mut filter_time = 0.0;
+    let mut first_error: Option<String> = None;
+    for k in k0..frames {
+        let z = traj.frame(k);
+        let t = k as f64 * dt;
+        let t0 = Instant::now();
+        let step = (|| -> Result<(), lgekf_core::filter::FilterError> {
+            if let Some(s) = &imu {
+                while imu_next < s.time.len() && s.time[imu_next] <= t {
+                    let ts = s.time[imu_next];
+                    if ts - t_filter > 1e-9 {
+                        filter.predict(ts - t_filter)?;
+                        t_filter = ts;
+                    }
+                    if let Some((g, acc)) = s.row(imu_next) {
+                        filter.update_imu(g, acc)?;
+                    }
+                    imu_next += 1;
+                }
+            }
+            if t - t_filter > 1e-9 {
+                filter.predict(t - t_filter)?;
+                t_filter = t;
+            }
+            // The initialisation frame is updated too, so that its statistics (NIS, flags) are
+            // those of any frame; its information then counts twice, a small overconfidence that
+            // the first predictions wash out.
+            filter.update_markers(z)?;
+            Ok(())
+        })();
+        filter_time += t0.elapsed().as_secs_f64();
+        if let Err(e) = step {
+            // A failed call leaves the filter as it was; start again from this frame when it
+            // has enough markers, else carry on from the old state.
+            reinit += 1;
+            first_error.get_or_insert_with(|| format!("frame {k}: {e}"));
+            if filter.initialize_from_markers(z).is_ok() {
+                t_filter = t;
+                let _ = filter.update_markers(z);
+            }
+        }
+        filter.predicted_markers(&mut est)?;
+        let status = filter.marker_status();
+        let mut frame_res = Vec::with_capacity(nm);
+        let mut frame_rejected = 0;
+        for i in 0..nm {
+            match status[i] {
+                MarkerStatus::Occluded => occluded += 1,
+                MarkerStatus::Rejected => {
+                    rejected += 1;
+                    frame_rejected += 1;
+                }
+                MarkerStatus::Used => {}
+            }
+            let r = marker_residual_mm(z, &est, i);
+            if r.is_finite() {
+                seen += 1;
+                all_res.push(r);
+                per_marker[i].push(r);
+                frame_res.push(r);
+            }
+        }
+        if filter.gate_suspended() {
+            suspended += 1;
+        }
+        curve_mean.push((t, mean(&frame_res)));
+        curve_p95.push((t, quantile(&frame_res, 0.95)));
+        curve_rejected.push((t, frame_rejected as f64));
+        residuals_csv.write_frame(&MarkerFrame {
+            time: t,
+            measured: z,
+            estimated: &est,
+            nis: filter.marker_nis(),
+            status,
+            gate_suspended: filter.gate_suspended(),
+        })?;
+        angles.write_frame(t, filter.configuration())?;
+        rotations.write_frame(t, filter.configuration())?;
+        bvh.push_frame(filter.configuration())?;
+        if let Some(b) = &bar {
+            b.inc(1);
+        }
+    }
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    angles.finish()?;
+    rotations.finish()?;
+    residuals_csv.finish()?;
+    bvh.write_file(a.out.join("motion.bvh"), dt)?;
+    let tracked = frames - k0;
+    let samples = tracked * nm;
+    let pct = |n: usize| 100.0 * n as f64 / samples.max(1) as f64;
+    plot::write_svg(
+        &a.out.join("residuals.svg"),
+        "time (s)",
+        &[
+            Panel {
+                title: "marker residual after the update (all seen markers)".into(),
+                y_label: "mm".into(),
+                log_y: false,
+                series: vec![
+                    Series {
+                        name: "mean".into(),
+                        color: plot::C_BLUE,
+                        dashed: false,
+                        points: curve_mean,
+                    },
+                    Series {
+                        name: "95th percentile".into(),
+                        color: plot::C_ORANGE,
+                        dashed: true,
+                        points: curve_p95,
+                    },
+                ],
+                bands: Vec::new(),
+            },
+            Panel {
+                title: "markers rejected by the gate".into(),
+                y_label: "markers".into(),
+                log_y: false,
+                series: vec![Series {
+                    name: "rejected".into(),
+                    color: plot::C_RED,
+                    dashed: false,
+                    points: curve_rejected,
+                }],
+                bands: Vec::new(),
+            },
+        ],
+    )?;
+
+    // Summary.
+    let mut s = String::new();
+    s.push_str(&format!(
+        "\nframes: {tracked} tracked of {} (from frame {k0}), {:.1} µs per frame\n",
+        traj.frames,
+        1e6 * filter_time / tracked.max(1) as f64
+    ));
+    s.push_str(&format!(
+        "occlusions: {occluded} of {samples} marker samples ({:.1} %), {} markers never in the file\n",
+        pct(occluded),
+        missing.len()
+    ));
+    s.push_str(&format!(
+        "rejected markers: {rejected} samples ({:.2} %), gate suspended on {suspended} frames, \
+         {reinit} re-initialisations\n",
+        pct(rejected)
+    ));
+    if let Some(e) = &first_error {
+        s.push_str(&format!("first filter error (re-initialised): {e}\n"));
+    }
+    s.push_str(&format!(
+        "marker residual (mm, {seen} seen samples): mean {}, median {}, 95th percentile {}, max {}\n",
+        fmt(mean(&all_res), 1),
+        fmt(quantile(&all_res, 0.5), 1),
+        fmt(quantile(&all_res, 0.95), 1),
+        fmt(quantile(&all_res, 1.0), 1)
+    ));
+    let mut worst: Vec<(usize, f64)> = per_marker
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| !v.is_empty())
+        .map(|(i, v)| (i, mean(v)))
+        .collect();
+    worst.sort_by(|x, y| y.1.total_cmp(&x.1));
+    let rows: Vec<Vec<String>> = worst
+        .iter()
+        .take(8)
+        .map(|&(i, m)| {
+            vec![
+                lie.markers[i].name.clone(),
+                lie.links[lie.markers[i].link].name.clone(),
+                fmt(m, 1),
+                fmt(quantile(&per_marker[i], 0.95), 1),
+            ]
+        })
+        .collect();
+    s.push_str("largest mean residuals:\n");
+    s.push_str(&table(&["marker", "link", "mean mm", "95th mm"], &rows));
+    s.push_str(&format!(
+        "wrote {}/: joint_angles.csv, joint_rotations.csv, marker_residuals.csv, motion.bvh, \
+         residuals.svg, summary.txt ({:.2} s)\n",
+        a.out.display(),
+        started.elapsed().as_secs_f64()
+    ));
+    out!("{s}");
+    std::fs::write(a.out.join("summary.txt"), &s)
+        .map_err(|e| format!("cannot write the summary: {e}"))?;
+    Ok(())
+}

@@ -1,0 +1,175 @@
+//! Per-frame cost of the filter (predict, marker update, IMU update, a whole marker frame) for
+//! chains of growing size and for full-body models. `scripts/bench_table.py` prints the scaling
+//! table from criterion's results.
+
+use std::sync::Arc;
+
+use lgekf_experiments::support;
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use lgekf_core::filter::{Filter, FilterConfig};
+use lgekf_core::model::{Model, SensorLayout, UrdfOptions};
+
+/// A chain of `dof` degrees of freedom: spherical joints (plus one revolute for the remainder),
+/// links 0.1 m, two markers and one IMU per link.
+fn chain(dof: usize) -> Model {
+    let (spherical, revolute) = (dof / 3, dof % 3);
+    let mut urdf = String::from(r#"<robot name="chain"><link name="l0"/>"#);
+    let mut layout = Vec::new();
+    let mut imus = Vec::new();
+    for j in 0..spherical + revolute {
+        let (kind, axis) = if j < spherical {
+            ("spherical", "")
+        } else {
+            ("continuous", r#"<axis xyz="0 1 0"/>"#)
+        };
+        urdf.push_str(&format!(
+            r#"<link name="l{c}"/><joint name="j{j}" type="{kind}">{axis}<origin xyz="0 0 0.1"/><parent link="l{j}"/><child link="l{c}"/></joint>"#,
+            c = j + 1
+        ));
+        layout.push(format!(
+            r#"{{"name": "a{j}", "link": "l{c}", "position": [0.03, 0.0, 0.05]}}"#,
+            c = j + 1
+        ));
+        layout.push(format!(
+            r#"{{"name": "b{j}", "link": "l{c}", "position": [0.0, 0.03, 0.08]}}"#,
+            c = j + 1
+        ));
+        imus.push(format!(
+            r#"{{"name": "i{j}", "link": "l{c}", "position": [0.02, 0.0, 0.05]}}"#,
+            c = j + 1
+        ));
+    }
+    urdf.push_str("</robot>");
+    let model = Model::from_urdf_str(&urdf, &UrdfOptions::default()).expect("chain URDF");
+    let layout = SensorLayout::from_json_str(&format!(
+        r#"{{"markers": [{}], "imus": [{}]}}"#,
+        layout.join(","),
+        imus.join(",")
+    ))
+    .unwrap();
+    model.with_layout(&layout).unwrap()
+}
+
+/// The 48-dof robotology human with a floating base (54 dof), its 17 IMUs, two markers per link.
+fn human48() -> Model {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../../shared/data/human_urdf_robotology/humanSubject01_48dof.urdf"
+    );
+    let model = Model::from_urdf_file(
+        path,
+        &UrdfOptions {
+            floating_base: true,
+            fuse: true,
+        },
+    )
+    .expect("48-dof URDF");
+    let markers: Vec<String> = model
+        .links
+        .iter()
+        .skip(1)
+        .flat_map(|l| {
+            [
+                format!(
+                    r#"{{"name": "{0}_a", "link": "{0}", "position": [0.05, 0.0, 0.03]}}"#,
+                    l.name
+                ),
+                format!(
+                    r#"{{"name": "{0}_b", "link": "{0}", "position": [0.0, 0.05, 0.06]}}"#,
+                    l.name
+                ),
+            ]
+        })
+        .collect();
+    let layout =
+        SensorLayout::from_json_str(&format!(r#"{{"markers": [{}]}}"#, markers.join(","))).unwrap();
+    model.with_layout(&layout).unwrap()
+}
+
+/// A filter at a steady state with a marker frame and an IMU sample to feed it.
+fn setup(model: &Arc<Model>) -> (Filter, Vec<f64>, Vec<f64>, Vec<f64>) {
+    let (z, gyro, accel) = support::steady_frame(model);
+    let mut f = Filter::new(model.clone(), FilterConfig::default()).unwrap();
+    for _ in 0..20 {
+        f.predict(0.01).unwrap();
+        f.update_markers(&z).unwrap();
+    }
+    (f, z, gyro, accel)
+}
+
+fn bench_model(c: &mut Criterion, group: &str, label: &str, model: Model) {
+    let model = Arc::new(model);
+    let mut g = c.benchmark_group(group);
+    let id = |op: &str| BenchmarkId::new(op, label);
+    let (mut f, z, gyro, accel) = setup(&model);
+    g.bench_function(id("predict"), |b| b.iter(|| f.predict(0.01).unwrap()));
+    let (mut f, ..) = setup(&model);
+    g.bench_function(id("update_markers"), |b| {
+        b.iter(|| f.update_markers(&z).unwrap())
+    });
+    if !model.imus.is_empty() {
+        let (mut f, ..) = setup(&model);
+        g.bench_function(id("update_imu"), |b| {
+            b.iter(|| f.update_imu(&gyro, &accel).unwrap())
+        });
+    }
+    let (mut f, ..) = setup(&model);
+    g.bench_function(id("frame"), |b| {
+        b.iter(|| {
+            f.predict(0.01).unwrap();
+            f.update_markers(&z).unwrap()
+        })
+    });
+    g.finish();
+}
+
+fn chains(c: &mut Criterion) {
+    for dof in [3, 10, 30, 60, 100] {
+        bench_model(c, "chain", &format!("{dof:03}dof"), chain(dof));
+    }
+}
+
+/// biorbd's fullbody3d (34 dof, 52 markers, 13 IMUs), read from its .bioMod.
+fn fullbody3d() -> lgekf_io::BioMod {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../../shared/peers/biorbd/models/fullbody3d.bioMod"
+    );
+    lgekf_io::read_biomod(path).expect("fullbody3d.bioMod")
+}
+
+fn full_body(c: &mut Criterion) {
+    bench_model(
+        c,
+        "fullbody",
+        "fullbody3d_lie",
+        fullbody3d().lie_model().unwrap(),
+    );
+    bench_model(
+        c,
+        "fullbody",
+        "fullbody3d_euler",
+        fullbody3d().euler_model().unwrap(),
+    );
+    bench_model(
+        c,
+        "fullbody",
+        "builtin_lie",
+        lgekf_core::model::builtin::full_body(),
+    );
+    bench_model(c, "fullbody", "human48_lie", human48());
+    bench_model(
+        c,
+        "fullbody",
+        "human48_euler",
+        human48().euler(lgekf_core::model::EulerOrder::XYZ),
+    );
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(30).measurement_time(std::time::Duration::from_secs(2)).warm_up_time(std::time::Duration::from_millis(500));
+    targets = chains, full_body
+}
+criterion_main!(benches);

@@ -1,8 +1,0 @@
-//! Observability of a marker set (paper III.C–D, eq. 24) and error metrics (eq. 33).
-
-pub mod cmu;
-mod metrics;
-mod observability;
-
-pub use metrics::{frobenius_rotation_error, marker_mae_mm};
-pub use observability::{observability, ObservabilityReport};

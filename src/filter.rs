@@ -1,0 +1,681 @@
+//! `lgekf_config_default`, `lgekf_create`, `lgekf_destroy`, predict/update and the state getters.
+
+use std::cell::RefCell;
+use std::ops::{Deref, DerefMut};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+use nalgebra::DMatrix;
+
+use super::error::{lgekf_status, lgekf_status::*, Error, Result};
+use super::model::{
+    configuration_from_log, configuration_to_log, lgekf_model, lgekf_representation,
+};
+use super::ptr;
+use lgekf_core::filter::{Filter, FilterConfig, MarkerStatus, MarkerUpdate};
+use lgekf_core::lie::{Mat3, Vec3};
+use lgekf_core::model::{EulerOrder, Representation};
+
+/// Axis order of the three revolute joints an SO(3) joint becomes in the Euler representation:
+/// `LGEKF_EULER_XYZ` means R = Rx(a)·Ry(b)·Rz(c) (joints declared as revolute triples in the URDF
+/// keep their own axes).
+#[repr(i32)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum lgekf_euler_order {
+    LGEKF_EULER_XYZ = 0,
+    LGEKF_EULER_XZY = 1,
+    LGEKF_EULER_YXZ = 2,
+    LGEKF_EULER_YZX = 3,
+    LGEKF_EULER_ZXY = 4,
+    LGEKF_EULER_ZYX = 5,
+}
+
+/// How the marker update linearises.
+#[repr(i32)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum lgekf_marker_update {
+    /// Extended Kalman filter (analytic Jacobian; iterated when `marker_iterations` > 1).
+    LGEKF_MARKER_UPDATE_EKF = 0,
+    /// Unscented transform over sigma points (the paper's UKF baseline).
+    LGEKF_MARKER_UPDATE_UKF = 1,
+}
+
+/// What the last marker update did with one marker (`lgekf_get_marker_status`).
+#[repr(i32)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum lgekf_marker_status {
+    /// Used in the update (accepted).
+    LGEKF_MARKER_USED = 0,
+    /// Occluded (a NaN in its triple) or not measured yet.
+    LGEKF_MARKER_OCCLUDED = 1,
+    /// Rejected by the chi-square gate.
+    LGEKF_MARKER_REJECTED = 2,
+}
+
+/// Filter settings, SI units. Fill it with `lgekf_config_default`, then change fields.
+/// Enum-valued fields are `int32_t` holding the enum's value; an unknown value is
+/// `LGEKF_INVALID_CONFIG`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct lgekf_config {
+    /// An `lgekf_representation`: LIE (LG-EKF, default) or EULER (Euler-angle EKF baseline).
+    pub representation: i32,
+    /// An `lgekf_euler_order`, used when `representation` is EULER and the model is in Lie form
+    /// (a model already in Euler form keeps its axes). Default XYZ.
+    pub euler_order: i32,
+    /// An `lgekf_marker_update`. Default EKF.
+    pub marker_update: i32,
+    /// Gauss–Newton iterations of the EKF marker update, 1..=50 (1 = plain EKF, default).
+    pub marker_iterations: u32,
+    /// Marker noise standard deviation, m (> 0). Default 0.005.
+    pub marker_std: f64,
+    /// Gyroscope noise standard deviation, rad/s (> 0). Default 0.01.
+    pub gyro_std: f64,
+    /// Accelerometer noise standard deviation, m/s² (> 0). Default 0.1.
+    pub accel_std: f64,
+    /// White-jerk intensity of rotational dofs, (rad/s³)²·s (≥ 0). Default 1e4.
+    pub jerk_rotation: f64,
+    /// White-jerk intensity of translational dofs, (m/s³)²·s (≥ 0). Default 1e3.
+    pub jerk_translation: f64,
+    /// Initial standard deviation of every position coordinate, rad or m (> 0). Default 1.
+    pub initial_position_std: f64,
+    /// Initial standard deviation of every velocity coordinate (> 0). Default 1.
+    pub initial_velocity_std: f64,
+    /// Initial standard deviation of every acceleration coordinate (> 0). Default 10.
+    pub initial_acceleration_std: f64,
+    /// Chi-square gate on a marker's normalised innovation squared (3 dof), > 0; INFINITY
+    /// disables gating. Default 16.27 (99.9 %).
+    pub gate_chi2: f64,
+    /// Gravity in the world frame, m/s². Default (0, 0, −9.81).
+    pub gravity: [f64; 3],
+    /// 1 (default): adapt the jerk intensities and the marker σ online (innovation whiteness and
+    /// consistency, see `FilterConfig::adapt_noise`); 0: keep the configured noise fixed.
+    pub adapt_noise: u32,
+}
+
+impl lgekf_config {
+    fn from_rust(c: &FilterConfig) -> lgekf_config {
+        lgekf_config {
+            representation: lgekf_representation::LGEKF_REPRESENTATION_LIE as i32,
+            euler_order: lgekf_euler_order::LGEKF_EULER_XYZ as i32,
+            marker_update: match c.marker_update {
+                MarkerUpdate::Ekf => lgekf_marker_update::LGEKF_MARKER_UPDATE_EKF as i32,
+                MarkerUpdate::Ukf => lgekf_marker_update::LGEKF_MARKER_UPDATE_UKF as i32,
+            },
+            marker_iterations: u32::try_from(c.marker_iterations).unwrap_or(1),
+            marker_std: c.marker_std,
+            gyro_std: c.gyro_std,
+            accel_std: c.accel_std,
+            jerk_rotation: c.jerk_rotation,
+            jerk_translation: c.jerk_translation,
+            initial_position_std: c.initial_position_std,
+            initial_velocity_std: c.initial_velocity_std,
+            initial_acceleration_std: c.initial_acceleration_std,
+            gate_chi2: c.gate_chi2,
+            gravity: [c.gravity.x, c.gravity.y, c.gravity.z],
+            adapt_noise: u32::from(c.adapt_noise),
+        }
+    }
+
+    /// The Rust settings and the representation (with its Euler order) they ask for.
+    fn to_rust(self) -> Result<(FilterConfig, Representation, EulerOrder)> {
+        let bad = |field: &str, v: i32| {
+            Error::new(
+                LGEKF_INVALID_CONFIG,
+                format!("invalid filter configuration: {field} has no value {v}"),
+            )
+        };
+        let representation = match self.representation {
+            0 => Representation::Lie,
+            1 => Representation::Euler,
+            v => return Err(bad("representation", v)),
+        };
+        use EulerOrder::*;
+        let order = *[XYZ, XZY, YXZ, YZX, ZXY, ZYX]
+            .get(usize::try_from(self.euler_order).unwrap_or(usize::MAX))
+            .ok_or_else(|| bad("euler_order", self.euler_order))?;
+        let marker_update = match self.marker_update {
+            0 => MarkerUpdate::Ekf,
+            1 => MarkerUpdate::Ukf,
+            v => return Err(bad("marker_update", v)),
+        };
+        let adapt_noise = match self.adapt_noise {
+            0 => false,
+            1 => true,
+            v => {
+                return Err(Error::new(
+                    LGEKF_INVALID_CONFIG,
+                    format!("invalid filter configuration: adapt_noise must be 0 or 1, got {v}"),
+                ))
+            }
+        };
+        let config = FilterConfig {
+            marker_std: self.marker_std,
+            gyro_std: self.gyro_std,
+            accel_std: self.accel_std,
+            jerk_rotation: self.jerk_rotation,
+            jerk_translation: self.jerk_translation,
+            joint_jerk: Vec::new(),
+            initial_position_std: self.initial_position_std,
+            initial_velocity_std: self.initial_velocity_std,
+            initial_acceleration_std: self.initial_acceleration_std,
+            gate_chi2: self.gate_chi2,
+            gravity: Vec3::from(self.gravity),
+            marker_update,
+            marker_iterations: self.marker_iterations as usize,
+            adapt_noise,
+        };
+        Ok((config, representation, order))
+    }
+}
+
+/// One filter over a model. Opaque. Created by `lgekf_create`, freed by `lgekf_destroy`.
+///
+/// Not thread-safe: use one filter from one thread at a time (it may move between threads).
+/// After a call returned `LGEKF_PANIC` the handle is poisoned: every later call returns
+/// `LGEKF_POISONED` except `lgekf_destroy`.
+pub struct lgekf_filter {
+    filter: Filter,
+    poisoned: AtomicBool,
+    /// Scratch for the rotation and quaternion getters (no allocation per call).
+    rotations: RefCell<Vec<Mat3>>,
+    quaternions: RefCell<Vec<[f64; 4]>>,
+}
+
+/// A checked filter reference that poisons the handle if a panic unwinds past it.
+pub(crate) struct Checked<R: Deref<Target = lgekf_filter>>(R);
+
+impl<R: Deref<Target = lgekf_filter>> Drop for Checked<R> {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            self.0.poisoned.store(true, Ordering::Relaxed);
+        }
+    }
+}
+
+impl<R: Deref<Target = lgekf_filter>> Deref for Checked<R> {
+    type Target = lgekf_filter;
+    fn deref(&self) -> &lgekf_filter {
+        &self.0
+    }
+}
+
+impl<R: DerefMut<Target = lgekf_filter>> DerefMut for Checked<R> {
+    fn deref_mut(&mut self) -> &mut lgekf_filter {
+        &mut self.0
+    }
+}
+
+fn not_poisoned(f: &lgekf_filter) -> Result<()> {
+    if f.poisoned.load(Ordering::Relaxed) {
+        Err(Error::new(
+            LGEKF_POISONED,
+            "the filter is poisoned by an earlier internal error; destroy it",
+        ))
+    } else {
+        Ok(())
+    }
+}
+
+/// The filter behind `p`, for reading.
+///
+/// Safety: `p` is NULL or a live handle from `lgekf_create`.
+pub(crate) unsafe fn filter_ref<'a>(p: *const lgekf_filter) -> Result<Checked<&'a lgekf_filter>> {
+    let f = unsafe { ptr::as_ref(p, "filter") }?;
+    not_poisoned(f)?;
+    Ok(Checked(f))
+}
+
+/// The filter behind `p`, for changing.
+///
+/// Safety: `p` is NULL or a live handle from `lgekf_create`, used by this thread only.
+pub(crate) unsafe fn filter_mut<'a>(p: *mut lgekf_filter) -> Result<Checked<&'a mut lgekf_filter>> {
+    let f = unsafe { ptr::as_mut(p, "filter") }?;
+    not_poisoned(f)?;
+    Ok(Checked(f))
+}
+
+/// Fills `*out_config` with the defaults (human motion at 30–120 Hz; see each field).
+#[no_mangle]
+pub extern "C" fn lgekf_config_default(out_config: *mut lgekf_config) -> lgekf_status {
+    ffi_guard!({
+        let out = unsafe { ptr::out(out_config, "out_config") }?;
+        *out = lgekf_config::from_rust(&FilterConfig::default());
+        Ok(())
+    })
+}
+
+/// Creates a filter over `model` at the zero pose with zero velocity and acceleration and the
+/// configured initial covariance.
+///
+/// `config` may be NULL for the defaults. With `representation` EULER the filter runs on the
+/// Euler form of the model (see `lgekf_filter_model` for its joints). On success `*out_filter`
+/// receives a new filter owned by the caller, to be freed with `lgekf_destroy`. The filter keeps
+/// its own reference to the model: `lgekf_model_destroy(model)` may follow at once.
+///
+/// Errors: `LGEKF_NULL_POINTER`, `LGEKF_INVALID_CONFIG` (the message names the field).
+#[no_mangle]
+pub extern "C" fn lgekf_create(
+    model: *const lgekf_model,
+    config: *const lgekf_config,
+    out_filter: *mut *mut lgekf_filter,
+) -> lgekf_status {
+    ffi_guard!({
+        let m = unsafe { ptr::as_ref(model, "model") }?;
+        let out = unsafe { ptr::out(out_filter, "out_filter") }?;
+        let c = match unsafe { config.as_ref() } {
+            Some(c) => *c,
+            None => lgekf_config::from_rust(&FilterConfig::default()),
+        };
+        let (config, representation, order) = c.to_rust()?;
+        let model =
+            if m.model.representation == representation {
+                m.model.clone()
+            } else {
+                let converted = match representation {
+                    Representation::Lie => m.model.try_lie(),
+                    Representation::Euler => m.model.try_euler(order),
+                };
+                Arc::new(converted.map_err(|e| {
+                    Error::new(LGEKF_INVALID_CONFIG, format!("representation: {e}"))
+                })?)
+            };
+        let nl = model.lie_joint_names.len();
+        let filter = Filter::new(model, config)?;
+        *out = Box::into_raw(Box::new(lgekf_filter {
+            filter,
+            poisoned: AtomicBool::new(false),
+            rotations: RefCell::new(vec![Mat3::identity(); nl]),
+            quaternions: RefCell::new(vec![[1.0, 0.0, 0.0, 0.0]; nl]),
+        }));
+        Ok(())
+    })
+}
+
+/// Frees a filter. NULL is a no-op. Allowed on a poisoned filter.
+#[no_mangle]
+pub extern "C" fn lgekf_destroy(filter: *mut lgekf_filter) {
+    ffi_guard!(or () => {
+        if !filter.is_null() {
+            // SAFETY: created by Box::into_raw in `lgekf_create`; the caller gives up the handle.
+            drop(unsafe { Box::from_raw(filter) });
+        }
+    })
+}
+
+/// The model the filter runs on (the Euler form for an EULER filter): a new handle owned by the
+/// caller, freed with `lgekf_model_destroy`. Its joints define the state layout.
+#[no_mangle]
+pub extern "C" fn lgekf_filter_model(
+    filter: *const lgekf_filter,
+    out_model: *mut *mut lgekf_model,
+) -> lgekf_status {
+    ffi_guard!({
+        let f = unsafe { filter_ref(filter) }?;
+        let out = unsafe { ptr::out(out_model, "out_model") }?;
+        let handle = lgekf_model::new(f.filter.model().clone())?;
+        *out = Box::into_raw(Box::new(handle));
+        Ok(())
+    })
+}
+
+/// Number of position coordinates `p` of the filter's model (length of the position, velocity
+/// and acceleration arrays).
+#[no_mangle]
+pub extern "C" fn lgekf_filter_dof(
+    filter: *const lgekf_filter,
+    out_dof: *mut usize,
+) -> lgekf_status {
+    ffi_guard!({
+        let f = unsafe { filter_ref(filter) }?;
+        *unsafe { ptr::out(out_dof, "out_dof") }? = f.filter.model().dof;
+        Ok(())
+    })
+}
+
+/// State dimension `n = 3·p` (the covariance is `n × n`).
+#[no_mangle]
+pub extern "C" fn lgekf_filter_state_dim(
+    filter: *const lgekf_filter,
+    out_dim: *mut usize,
+) -> lgekf_status {
+    ffi_guard!({
+        let f = unsafe { filter_ref(filter) }?;
+        *unsafe { ptr::out(out_dim, "out_dim") }? = f.filter.state_dim();
+        Ok(())
+    })
+}
+
+/// Propagates the state by `dt` seconds with the constant-acceleration model (paper eqs. 6–8).
+/// Errors: `LGEKF_INVALID_DT` unless `dt` is finite and > 0.
+#[no_mangle]
+pub extern "C" fn lgekf_predict(filter: *mut lgekf_filter, dt: f64) -> lgekf_status {
+    ffi_guard!({
+        let mut f = unsafe { filter_mut(filter) }?;
+        f.filter.predict(dt)?;
+        Ok(())
+    })
+}
+
+/// Updates with one frame of markers: `xyz` holds `3 · markers` world coordinates (m), x, y, z
+/// per marker in model order; a marker with a NaN coordinate is occluded and skipped. Infinity
+/// is `LGEKF_NON_FINITE`. `out_used` (may be NULL) receives the number of markers used (not
+/// occluded, not rejected by the gate).
+#[no_mangle]
+pub extern "C" fn lgekf_update_markers(
+    filter: *mut lgekf_filter,
+    xyz: *const f64,
+    xyz_len: usize,
+    out_used: *mut usize,
+) -> lgekf_status {
+    ffi_guard!({
+        let mut f = unsafe { filter_mut(filter) }?;
+        let z = unsafe { ptr::slice(xyz, xyz_len, "xyz") }?;
+        let used = f.filter.update_markers(z)?;
+        // SAFETY: optional out-parameter, written only on success.
+        if let Some(u) = unsafe { out_used.as_mut() } {
+            *u = used;
+        }
+        Ok(())
+    })
+}
+
+/// Updates with one sample of every IMU: `gyro` (rad/s) and `accel` (m/s², specific force:
+/// acceleration minus gravity) hold `3 · imus` values each, in the sensor frames, IMU order of the
+/// model. An IMU with a NaN in either triple is skipped (dropout); infinity is
+/// `LGEKF_NON_FINITE`. `out_used` (may be NULL) receives the number of IMUs used.
+#[no_mangle]
+pub extern "C" fn lgekf_update_imu(
+    filter: *mut lgekf_filter,
+    gyro: *const f64,
+    gyro_len: usize,
+    accel: *const f64,
+    accel_len: usize,
+    out_used: *mut usize,
+) -> lgekf_status {
+    ffi_guard!({
+        let mut f = unsafe { filter_mut(filter) }?;
+        let g = unsafe { ptr::slice(gyro, gyro_len, "gyro") }?;
+        let a = unsafe { ptr::slice(accel, accel_len, "accel") }?;
+        let used = f.filter.update_imu(g, a)?;
+        // SAFETY: optional out-parameter, written only on success.
+        if let Some(u) = unsafe { out_used.as_mut() } {
+            *u = used;
+        }
+        Ok(())
+    })
+}
+
+/// Resets the state to the pose that best explains one marker frame (layout as
+/// `lgekf_update_markers`), with zero velocity and acceleration; the position covariance is the
+/// solve's posterior. Errors: `LGEKF_SIZE_MISMATCH`, `LGEKF_NON_FINITE`,
+/// `LGEKF_NOT_ENOUGH_MARKERS` (fewer than 3 visible).
+#[no_mangle]
+pub extern "C" fn lgekf_initialize_from_markers(
+    filter: *mut lgekf_filter,
+    xyz: *const f64,
+    xyz_len: usize,
+) -> lgekf_status {
+    ffi_guard!({
+        let mut f = unsafe { filter_mut(filter) }?;
+        let z = unsafe { ptr::slice(xyz, xyz_len, "xyz") }?;
+        f.filter.initialize_from_markers(z)?;
+        Ok(())
+    })
+}
+
+/// The state mean `X = (θ, ω, α)` as three arrays of `dof` doubles each, joints in the order of
+/// the filter's model (`lgekf_filter_model`) at their offsets (`lgekf_model_joint_offset`).
+///
+/// `q`: the per-joint tangent log of θ, so that joint j's element is `Exp(q[offset..offset+dof])`:
+/// revolute angle (rad), prismatic displacement (m), spherical rotation vector (rad, axis·angle),
+/// floating SE(3) log `[rho; phi]` (rho is not the translation; read link poses with
+/// `lgekf_model_forward_kinematics`). `omega`, `alpha`: body-frame (right-trivialised) joint
+/// velocities and accelerations, the same order and units per second (squared).
+#[no_mangle]
+pub extern "C" fn lgekf_get_state(
+    filter: *const lgekf_filter,
+    q: *mut f64,
+    q_len: usize,
+    omega: *mut f64,
+    omega_len: usize,
+    alpha: *mut f64,
+    alpha_len: usize,
+) -> lgekf_status {
+    ffi_guard!({
+        let f = unsafe { filter_ref(filter) }?;
+        let p = f.filter.model().dof;
+        let q = unsafe { ptr::out_slice(q, q_len, p, "q") }?;
+        let omega = unsafe { ptr::out_slice(omega, omega_len, p, "omega") }?;
+        let alpha = unsafe { ptr::out_slice(alpha, alpha_len, p, "alpha") }?;
+        configuration_to_log(f.filter.model(), f.filter.configuration(), q);
+        omega.copy_from_slice(f.filter.velocities().as_slice());
+        alpha.copy_from_slice(f.filter.accelerations().as_slice());
+        Ok(())
+    })
+}
+
+/// Replaces the state mean (layout as `lgekf_get_state`) and, when `covariance` is not NULL,
+/// the covariance (`n × n` row-major, `n = 3·dof`, order `[θ; ω; α]`, symmetric positive
+/// definite; NULL with length 0 keeps the current one). Every value must be finite. Nothing
+/// changes on error (`LGEKF_SIZE_MISMATCH`, `LGEKF_NON_FINITE`, `LGEKF_NOT_POSITIVE_DEFINITE`).
+#[no_mangle]
+pub extern "C" fn lgekf_set_state(
+    filter: *mut lgekf_filter,
+    q: *const f64,
+    q_len: usize,
+    omega: *const f64,
+    omega_len: usize,
+    alpha: *const f64,
+    alpha_len: usize,
+    covariance: *const f64,
+    covariance_len: usize,
+) -> lgekf_status {
+    ffi_guard!({
+        let mut f = unsafe { filter_mut(filter) }?;
+        let q = unsafe { ptr::slice(q, q_len, "q") }?;
+        let omega = unsafe { ptr::slice(omega, omega_len, "omega") }?;
+        let alpha = unsafe { ptr::slice(alpha, alpha_len, "alpha") }?;
+        let cov = unsafe { ptr::slice(covariance, covariance_len, "covariance") }?;
+        let config = configuration_from_log(f.filter.model(), q, "q")?;
+        let n = f.filter.state_dim();
+        let P = if covariance.is_null() {
+            None
+        } else {
+            ptr::expect_len(cov.len(), n * n, "covariance")?;
+            Some(DMatrix::from_row_slice(n, n, cov))
+        };
+        f.filter.set_state(&config, omega, alpha, P.as_ref())?;
+        Ok(())
+    })
+}
+
+/// Copies a per-dof vector of the filter into a checked output array.
+fn get_vector(
+    filter: *const lgekf_filter,
+    out: *mut f64,
+    len: usize,
+    what: &str,
+    get: impl FnOnce(&Filter) -> &[f64],
+) -> lgekf_status {
+    ffi_guard!({
+        let f = unsafe { filter_ref(filter) }?;
+        let v = get(&f.filter);
+        let out = unsafe { ptr::out_slice(out, len, v.len(), what) }?;
+        out.copy_from_slice(v);
+        Ok(())
+    })
+}
+
+/// Body-frame joint velocities ω, `dof` doubles (rad/s, m/s), layout as `lgekf_get_state`.
+#[no_mangle]
+pub extern "C" fn lgekf_get_velocities(
+    filter: *const lgekf_filter,
+    omega: *mut f64,
+    omega_len: usize,
+) -> lgekf_status {
+    get_vector(filter, omega, omega_len, "omega", |f| {
+        f.velocities().as_slice()
+    })
+}
+
+/// Body-frame joint accelerations α, `dof` doubles (rad/s², m/s²), layout as `lgekf_get_state`.
+#[no_mangle]
+pub extern "C" fn lgekf_get_accelerations(
+    filter: *const lgekf_filter,
+    alpha: *mut f64,
+    alpha_len: usize,
+) -> lgekf_status {
+    get_vector(filter, alpha, alpha_len, "alpha", |f| {
+        f.accelerations().as_slice()
+    })
+}
+
+/// Normalised innovation squared of each marker in the last marker update, `markers` doubles
+/// (NaN for an occluded marker). Compare with χ²(3): 7.81 at 95 %.
+#[no_mangle]
+pub extern "C" fn lgekf_get_marker_nis(
+    filter: *const lgekf_filter,
+    nis: *mut f64,
+    nis_len: usize,
+) -> lgekf_status {
+    get_vector(filter, nis, nis_len, "nis", Filter::marker_nis)
+}
+
+/// The covariance `P` in the tangent space at the mean: `n × n` doubles, row-major, `n = 3·dof`,
+/// order `[θ; ω; α]` (each block in the joint layout of `lgekf_get_state`).
+#[no_mangle]
+pub extern "C" fn lgekf_get_covariance(
+    filter: *const lgekf_filter,
+    covariance: *mut f64,
+    covariance_len: usize,
+) -> lgekf_status {
+    ffi_guard!({
+        let f = unsafe { filter_ref(filter) }?;
+        let n = f.filter.state_dim();
+        let out = unsafe { ptr::out_slice(covariance, covariance_len, n * n, "covariance") }?;
+        // P is symmetric: its column-major storage is also its row-major layout.
+        f.filter.covariance_into(out).map_err(Into::into)
+    })
+}
+
+/// The rotation of every joint of the Lie form (`lgekf_model_lie_joint_count`/`_name`): 9
+/// doubles per joint, row-major 3×3 `joint_R_moving` (the joint's own motion, after its URDF
+/// origin). An Euler filter reports the product of an expanded joint's three rotations, so both
+/// representations answer in the same terms; fixed and prismatic joints report the identity.
+#[no_mangle]
+pub extern "C" fn lgekf_get_joint_rotations(
+    filter: *const lgekf_filter,
+    rotations: *mut f64,
+    rotations_len: usize,
+) -> lgekf_status {
+    ffi_guard!({
+        let f = unsafe { filter_ref(filter) }?;
+        let mut scratch = f.rotations.borrow_mut();
+        let out =
+            unsafe { ptr::out_slice(rotations, rotations_len, 9 * scratch.len(), "rotations") }?;
+        f.filter.joint_rotations(&mut scratch)?;
+        for (o, r) in out.chunks_exact_mut(9).zip(scratch.iter()) {
+            for i in 0..3 {
+                for j in 0..3 {
+                    o[3 * i + j] = r[(i, j)];
+                }
+            }
+        }
+        Ok(())
+    })
+}
+
+/// The joint rotations of `lgekf_get_joint_rotations` as unit quaternions, 4 doubles per joint
+/// in the order (w, x, y, z).
+#[no_mangle]
+pub extern "C" fn lgekf_get_joint_quaternions(
+    filter: *const lgekf_filter,
+    quaternions: *mut f64,
+    quaternions_len: usize,
+) -> lgekf_status {
+    ffi_guard!({
+        let f = unsafe { filter_ref(filter) }?;
+        let mut scratch = f.quaternions.borrow_mut();
+        let out = unsafe {
+            ptr::out_slice(
+                quaternions,
+                quaternions_len,
+                4 * scratch.len(),
+                "quaternions",
+            )
+        }?;
+        f.filter.joint_quaternions(&mut scratch)?;
+        for (o, q) in out.chunks_exact_mut(4).zip(scratch.iter()) {
+            o.copy_from_slice(q);
+        }
+        Ok(())
+    })
+}
+
+/// World positions of every marker at the current mean, `3 · markers` doubles (m).
+#[no_mangle]
+pub extern "C" fn lgekf_get_predicted_markers(
+    filter: *mut lgekf_filter,
+    xyz: *mut f64,
+    xyz_len: usize,
+) -> lgekf_status {
+    ffi_guard!({
+        let mut f = unsafe { filter_mut(filter) }?;
+        let m = f.filter.model().markers.len();
+        let out = unsafe { ptr::out_slice(xyz, xyz_len, 3 * m, "xyz") }?;
+        f.filter.predicted_markers(out)?;
+        Ok(())
+    })
+}
+
+/// What the last marker update did with each marker: `markers` values of
+/// `lgekf_marker_status` (USED = accepted, OCCLUDED, REJECTED by the gate).
+#[no_mangle]
+pub extern "C" fn lgekf_get_marker_status(
+    filter: *const lgekf_filter,
+    status: *mut i32,
+    status_len: usize,
+) -> lgekf_status {
+    use lgekf_marker_status::*;
+    ffi_guard!({
+        let f = unsafe { filter_ref(filter) }?;
+        let s = f.filter.marker_status();
+        let out = unsafe { ptr::out_slice(status, status_len, s.len(), "status") }?;
+        for (o, s) in out.iter_mut().zip(s) {
+            *o = match s {
+                MarkerStatus::Used => LGEKF_MARKER_USED,
+                MarkerStatus::Occluded => LGEKF_MARKER_OCCLUDED,
+                MarkerStatus::Rejected => LGEKF_MARKER_REJECTED,
+            } as i32;
+        }
+        Ok(())
+    })
+}
+
+/// 1 if the last marker update suspended the gate (it would have rejected half of the visible
+/// markers or more: then the filter, not the markers, is likely wrong), else 0.
+#[no_mangle]
+pub extern "C" fn lgekf_get_gate_suspended(
+    filter: *const lgekf_filter,
+    out_suspended: *mut u8,
+) -> lgekf_status {
+    ffi_guard!({
+        let f = unsafe { filter_ref(filter) }?;
+        *unsafe { ptr::out(out_suspended, "out_suspended") }? = u8::from(f.filter.gate_suspended());
+        Ok(())
+    })
+}
+
+/// Normalised innovation squared of the last IMU update (all used channels together).
+#[no_mangle]
+pub extern "C" fn lgekf_get_imu_nis(
+    filter: *const lgekf_filter,
+    out_nis: *mut f64,
+) -> lgekf_status {
+    ffi_guard!({
+        let f = unsafe { filter_ref(filter) }?;
+        *unsafe { ptr::out(out_nis, "out_nis") }? = f.filter.imu_nis();
+        Ok(())
+    })
+}

@@ -1,0 +1,650 @@
+//! `lgekf_model_*`: loading a skeleton with its sensors, queries by index and name, forward
+//! kinematics and the observability test at a given configuration.
+
+use std::ffi::{c_char, CString};
+use std::sync::Arc;
+
+use super::error::{lgekf_status, lgekf_status::*, Error, Result};
+use super::ptr;
+use lgekf_core::analysis::observability;
+use lgekf_core::kinematics::{forward_kinematics, marker_positions, Data};
+use lgekf_core::lie::Element;
+use lgekf_core::model::{JointKind, Model, ModelError, Representation, SensorLayout, UrdfOptions};
+
+/// Loading flag: put a virtual root link `world` and a floating (SE(3)) joint
+/// `world_to_<root>` above the URDF root (human URDFs start at a fixed pelvis).
+pub const LGEKF_MODEL_FLOATING_BASE: u32 = 1;
+/// Loading flag: do not fuse revolute triples into spherical (SO(3)) joints; every URDF joint
+/// stays as written (use it to compare joint by joint with another library, e.g. KDL).
+pub const LGEKF_MODEL_NO_FUSION: u32 = 2;
+
+/// What a joint does (`lgekf_model_joint_kind`).
+#[repr(i32)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum lgekf_joint_kind {
+    /// No motion, 0 dof.
+    LGEKF_JOINT_FIXED = 0,
+    /// Rotation about an axis, SO(2), 1 dof (rad).
+    LGEKF_JOINT_REVOLUTE = 1,
+    /// Translation along an axis, R, 1 dof (m).
+    LGEKF_JOINT_PRISMATIC = 2,
+    /// Free rotation, SO(3), 3 dof (rotation vector, rad).
+    LGEKF_JOINT_SPHERICAL = 3,
+    /// Free pose, SE(3), 6 dof, tangent [rho; phi].
+    LGEKF_JOINT_FLOATING = 4,
+}
+
+/// How a model parametrises its joints (`lgekf_model_representation`, `lgekf_config`).
+#[repr(i32)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum lgekf_representation {
+    /// Lie groups: SE(3) base, SO(3) spherical joints, SO(2) revolute, R prismatic (LG-EKF).
+    LGEKF_REPRESENTATION_LIE = 0,
+    /// Euler angles: every SO(3) joint as three revolute joints, the SE(3) base as three
+    /// prismatic and three revolute joints (the classic EKF baseline).
+    LGEKF_REPRESENTATION_EULER = 1,
+}
+
+/// An immutable skeleton (links, joints) with its markers and IMUs. Opaque.
+///
+/// Created by `lgekf_model_from_urdf_string`, `lgekf_model_from_urdf_file` or
+/// `lgekf_filter_model`; freed by `lgekf_model_destroy`. Never changes after creation, so one
+/// model may be used from any number of threads at once and shared by any number of filters
+/// (each filter keeps its own reference: a model may be destroyed while its filters live).
+pub struct lgekf_model {
+    pub(crate) model: Arc<Model>,
+    joint_names: Vec<CString>,
+    link_names: Vec<CString>,
+    marker_names: Vec<CString>,
+    imu_names: Vec<CString>,
+    lie_joint_names: Vec<CString>,
+}
+
+fn c_names<'a>(names: impl Iterator<Item = &'a String>, what: &str) -> Result<Vec<CString>> {
+    names
+        .map(|n| {
+            CString::new(n.as_str()).map_err(|_| {
+                Error::new(
+                    LGEKF_INVALID_LAYOUT,
+                    format!("{what} name {n:?} contains a NUL character"),
+                )
+            })
+        })
+        .collect()
+}
+
+impl lgekf_model {
+    /// A handle over `model`, with the C copies of every name.
+    pub(crate) fn new(model: Arc<Model>) -> Result<lgekf_model> {
+        Ok(lgekf_model {
+            joint_names: c_names(model.joints.iter().map(|j| &j.name), "joint")?,
+            link_names: c_names(model.links.iter().map(|l| &l.name), "link")?,
+            marker_names: c_names(model.markers.iter().map(|m| &m.name), "marker")?,
+            imu_names: c_names(model.imus.iter().map(|m| &m.name), "IMU")?,
+            lie_joint_names: c_names(model.lie_joint_names.iter(), "joint")?,
+            model,
+        })
+    }
+}
+
+/// The configuration (one element per joint) whose per-joint tangent logs are `q` (length
+/// `dof`, joints in model order at their offsets; fixed joints take no entries).
+pub(crate) fn configuration_from_log(model: &Model, q: &[f64], what: &str) -> Result<Vec<Element>> {
+    ptr::expect_len(q.len(), model.dof, what)?;
+    ptr::finite(q, what)?;
+    Ok(model
+        .joints
+        .iter()
+        .map(|j| match j.kind.factor() {
+            Some(k) => Element::exp(k, &q[j.offset..j.offset + j.dof()]),
+            None => Element::R(0.0),
+        })
+        .collect())
+}
+
+/// Writes the per-joint tangent logs of `config` into `out` (length `dof`).
+pub(crate) fn configuration_to_log(model: &Model, config: &[Element], out: &mut [f64]) {
+    for (j, e) in model.joints.iter().zip(config) {
+        if j.dof() > 0 {
+            e.log(&mut out[j.offset..j.offset + j.dof()]);
+        }
+    }
+}
+
+fn load(
+    urdf: std::result::Result<Model, ModelError>,
+    layout: Option<std::result::Result<SensorLayout, ModelError>>,
+) -> Result<Box<lgekf_model>> {
+    let mut model = urdf.map_err(Error::urdf)?;
+    if let Some(layout) = layout {
+        let layout = layout.map_err(Error::layout)?;
+        model = model.with_layout(&layout).map_err(Error::layout)?;
+    }
+    Ok(Box::new(lgekf_model::new(Arc::new(model))?))
+}
+
+fn options(flags: u32) -> Result<UrdfOptions> {
+    let known = LGEKF_MODEL_FLOATING_BASE | LGEKF_MODEL_NO_FUSION;
+    if flags & !known != 0 {
+        return Err(Error::new(
+            LGEKF_INVALID_ARGUMENT,
+            format!("unknown model flag bits 0x{:x}", flags & !known),
+        ));
+    }
+    Ok(UrdfOptions {
+        floating_base: flags & LGEKF_MODEL_FLOATING_BASE != 0,
+        fuse: flags & LGEKF_MODEL_NO_FUSION == 0,
+    })
+}
+
+/// Loads a model from URDF text and an optional JSON sensor layout.
+///
+/// `urdf`: the URDF document (NUL-terminated UTF-8). `layout_json`: a sensor layout
+/// (`{"markers": [{"name", "link", "position"}], "imus": [{"name", "link", "position", "rpy" |
+/// "quaternion_wxyz"}]}`, metres in the link frame), or NULL for none (IMUs may also come from
+/// URDF `<sensor>` elements). `flags`: 0, or `LGEKF_MODEL_FLOATING_BASE` and/or
+/// `LGEKF_MODEL_NO_FUSION`. On success `*out_model` receives a new model owned by the caller,
+/// to be freed with `lgekf_model_destroy`.
+///
+/// Errors: `LGEKF_NULL_POINTER`, `LGEKF_INVALID_ARGUMENT` (not UTF-8, unknown flags),
+/// `LGEKF_INVALID_URDF`, `LGEKF_INVALID_LAYOUT`.
+#[no_mangle]
+pub extern "C" fn lgekf_model_from_urdf_string(
+    urdf: *const c_char,
+    layout_json: *const c_char,
+    flags: u32,
+    out_model: *mut *mut lgekf_model,
+) -> lgekf_status {
+    ffi_guard!({
+        let out = unsafe { ptr::out(out_model, "out_model") }?;
+        let urdf = unsafe { ptr::string(urdf, "urdf") }?;
+        let layout = unsafe { ptr::opt_string(layout_json, "layout_json") }?;
+        let opts = options(flags)?;
+        let model = load(
+            Model::from_urdf_str(urdf, &opts),
+            layout.map(SensorLayout::from_json_str),
+        )?;
+        *out = Box::into_raw(model);
+        Ok(())
+    })
+}
+
+/// Loads a model from a URDF file and an optional JSON sensor-layout file (paths are
+/// NUL-terminated UTF-8; `layout_path` may be NULL). Same flags, ownership and errors as
+/// `lgekf_model_from_urdf_string`, plus `LGEKF_IO_ERROR` for a file that cannot be read.
+#[no_mangle]
+pub extern "C" fn lgekf_model_from_urdf_file(
+    urdf_path: *const c_char,
+    layout_path: *const c_char,
+    flags: u32,
+    out_model: *mut *mut lgekf_model,
+) -> lgekf_status {
+    ffi_guard!({
+        let out = unsafe { ptr::out(out_model, "out_model") }?;
+        let path = unsafe { ptr::string(urdf_path, "urdf_path") }?;
+        let layout = unsafe { ptr::opt_string(layout_path, "layout_path") }?;
+        let opts = options(flags)?;
+        let model = load(
+            Model::from_urdf_file(path, &opts),
+            layout.map(SensorLayout::from_json_file),
+        )?;
+        *out = Box::into_raw(model);
+        Ok(())
+    })
+}
+
+/// Frees a model handle. NULL is a no-op. Filters created from it are not affected (each
+/// keeps its own reference); names obtained from it become invalid.
+#[no_mangle]
+pub extern "C" fn lgekf_model_destroy(model: *mut lgekf_model) {
+    ffi_guard!(or () => {
+        if !model.is_null() {
+            // SAFETY: created by Box::into_raw in this module; the caller gives up the handle.
+            drop(unsafe { Box::from_raw(model) });
+        }
+    })
+}
+
+/// Runs `f` on the model behind `model`, writing its result to `out` on success.
+fn query<T>(
+    model: *const lgekf_model,
+    out: *mut T,
+    f: impl FnOnce(&lgekf_model) -> Result<T>,
+) -> lgekf_status {
+    ffi_guard!({
+        let m = unsafe { ptr::as_ref(model, "model") }?;
+        let out = unsafe { ptr::out(out, "out") }?;
+        *out = f(m)?;
+        Ok(())
+    })
+}
+
+fn at<'a, T>(items: &'a [T], index: usize, what: &str) -> Result<&'a T> {
+    items.get(index).ok_or_else(|| {
+        Error::new(
+            LGEKF_INDEX_OUT_OF_RANGE,
+            format!("{what} index {index} out of range (count {})", items.len()),
+        )
+    })
+}
+
+fn index_by_name(
+    model: *const lgekf_model,
+    name: *const c_char,
+    out: *mut usize,
+    what: &'static str,
+    find: impl FnOnce(&Model, &str) -> Option<usize>,
+) -> lgekf_status {
+    query(model, out, |m| {
+        let n = unsafe { ptr::string(name, "name") }?;
+        find(&m.model, n)
+            .ok_or_else(|| Error::new(LGEKF_UNKNOWN_NAME, format!("no {what} named '{n}'")))
+    })
+}
+
+/// Number of position coordinates `dof` (the tangent dimension p of all joints together).
+#[no_mangle]
+pub extern "C" fn lgekf_model_dof(model: *const lgekf_model, out_dof: *mut usize) -> lgekf_status {
+    query(model, out_dof, |m| Ok(m.model.dof))
+}
+
+/// The model's representation (an `lgekf_representation` value).
+#[no_mangle]
+pub extern "C" fn lgekf_model_representation(
+    model: *const lgekf_model,
+    out_representation: *mut i32,
+) -> lgekf_status {
+    query(model, out_representation, |m| {
+        Ok(match m.model.representation {
+            Representation::Lie => lgekf_representation::LGEKF_REPRESENTATION_LIE,
+            Representation::Euler => lgekf_representation::LGEKF_REPRESENTATION_EULER,
+        } as i32)
+    })
+}
+
+/// Number of joints (fixed joints included), in model (depth-first) order.
+#[no_mangle]
+pub extern "C" fn lgekf_model_joint_count(
+    model: *const lgekf_model,
+    out_count: *mut usize,
+) -> lgekf_status {
+    query(model, out_count, |m| Ok(m.model.joints.len()))
+}
+
+/// Name of joint `index`. The string is owned by the model and valid until
+/// `lgekf_model_destroy`.
+#[no_mangle]
+pub extern "C" fn lgekf_model_joint_name(
+    model: *const lgekf_model,
+    index: usize,
+    out_name: *mut *const c_char,
+) -> lgekf_status {
+    query(model, out_name, |m| {
+        Ok(at(&m.joint_names, index, "joint")?.as_ptr())
+    })
+}
+
+/// Kind of joint `index` (an `lgekf_joint_kind` value).
+#[no_mangle]
+pub extern "C" fn lgekf_model_joint_kind(
+    model: *const lgekf_model,
+    index: usize,
+    out_kind: *mut i32,
+) -> lgekf_status {
+    use lgekf_joint_kind::*;
+    query(model, out_kind, |m| {
+        Ok(match at(&m.model.joints, index, "joint")?.kind {
+            JointKind::Fixed => LGEKF_JOINT_FIXED,
+            JointKind::Revolute { .. } => LGEKF_JOINT_REVOLUTE,
+            JointKind::Prismatic { .. } => LGEKF_JOINT_PRISMATIC,
+            JointKind::Spherical => LGEKF_JOINT_SPHERICAL,
+            JointKind::Floating => LGEKF_JOINT_FLOATING,
+        } as i32)
+    })
+}
+
+/// Degrees of freedom of joint `index` (0, 1, 3 or 6).
+#[no_mangle]
+pub extern "C" fn lgekf_model_joint_dof(
+    model: *const lgekf_model,
+    index: usize,
+    out_dof: *mut usize,
+) -> lgekf_status {
+    query(model, out_dof, |m| {
+        Ok(at(&m.model.joints, index, "joint")?.dof())
+    })
+}
+
+/// Offset of joint `index`'s coordinates in every flat per-dof array (positions, velocities,
+/// accelerations): they occupy `[offset, offset + dof)`.
+#[no_mangle]
+pub extern "C" fn lgekf_model_joint_offset(
+    model: *const lgekf_model,
+    index: usize,
+    out_offset: *mut usize,
+) -> lgekf_status {
+    query(model, out_offset, |m| {
+        Ok(at(&m.model.joints, index, "joint")?.offset)
+    })
+}
+
+/// Parent and child link indices of joint `index`.
+#[no_mangle]
+pub extern "C" fn lgekf_model_joint_links(
+    model: *const lgekf_model,
+    index: usize,
+    out_parent: *mut usize,
+    out_child: *mut usize,
+) -> lgekf_status {
+    ffi_guard!({
+        let m = unsafe { ptr::as_ref(model, "model") }?;
+        let parent = unsafe { ptr::out(out_parent, "out_parent") }?;
+        let child = unsafe { ptr::out(out_child, "out_child") }?;
+        let j = at(&m.model.joints, index, "joint")?;
+        (*parent, *child) = (j.parent, j.child);
+        Ok(())
+    })
+}
+
+/// Index of the joint called `name`; `LGEKF_UNKNOWN_NAME` if there is none.
+#[no_mangle]
+pub extern "C" fn lgekf_model_joint_index(
+    model: *const lgekf_model,
+    name: *const c_char,
+    out_index: *mut usize,
+) -> lgekf_status {
+    index_by_name(model, name, out_index, "joint", Model::joint_index)
+}
+
+/// Number of links; link 0 is the root, fixed to the world.
+#[no_mangle]
+pub extern "C" fn lgekf_model_link_count(
+    model: *const lgekf_model,
+    out_count: *mut usize,
+) -> lgekf_status {
+    query(model, out_count, |m| Ok(m.model.links.len()))
+}
+
+/// Name of link `index` (owned by the model, valid until `lgekf_model_destroy`).
+#[no_mangle]
+pub extern "C" fn lgekf_model_link_name(
+    model: *const lgekf_model,
+    index: usize,
+    out_name: *mut *const c_char,
+) -> lgekf_status {
+    query(model, out_name, |m| {
+        Ok(at(&m.link_names, index, "link")?.as_ptr())
+    })
+}
+
+/// Index of the link called `name`; `LGEKF_UNKNOWN_NAME` if there is none.
+#[no_mangle]
+pub extern "C" fn lgekf_model_link_index(
+    model: *const lgekf_model,
+    name: *const c_char,
+    out_index: *mut usize,
+) -> lgekf_status {
+    index_by_name(model, name, out_index, "link", Model::link_index)
+}
+
+/// Number of markers; marker arrays hold them in this order.
+#[no_mangle]
+pub extern "C" fn lgekf_model_marker_count(
+    model: *const lgekf_model,
+    out_count: *mut usize,
+) -> lgekf_status {
+    query(model, out_count, |m| Ok(m.model.markers.len()))
+}
+
+/// Name of marker `index` (owned by the model, valid until `lgekf_model_destroy`).
+#[no_mangle]
+pub extern "C" fn lgekf_model_marker_name(
+    model: *const lgekf_model,
+    index: usize,
+    out_name: *mut *const c_char,
+) -> lgekf_status {
+    query(model, out_name, |m| {
+        Ok(at(&m.marker_names, index, "marker")?.as_ptr())
+    })
+}
+
+/// Index of the marker called `name`; `LGEKF_UNKNOWN_NAME` if there is none.
+#[no_mangle]
+pub extern "C" fn lgekf_model_marker_index(
+    model: *const lgekf_model,
+    name: *const c_char,
+    out_index: *mut usize,
+) -> lgekf_status {
+    index_by_name(model, name, out_index, "marker", Model::marker_index)
+}
+
+/// Placement of marker `index`: the link it is fixed to and its position in that link's frame
+/// (`xyz`, `xyz_len` = 3, metres).
+#[no_mangle]
+pub extern "C" fn lgekf_model_marker_position(
+    model: *const lgekf_model,
+    index: usize,
+    out_link: *mut usize,
+    xyz: *mut f64,
+    xyz_len: usize,
+) -> lgekf_status {
+    ffi_guard!({
+        let m = unsafe { ptr::as_ref(model, "model") }?;
+        let link = unsafe { ptr::out(out_link, "out_link") }?;
+        let xyz = unsafe { ptr::out_slice(xyz, xyz_len, 3, "xyz") }?;
+        let mk = at(&m.model.markers, index, "marker")?;
+        *link = mk.link;
+        xyz.copy_from_slice(mk.position.as_slice());
+        Ok(())
+    })
+}
+
+/// Number of IMUs; IMU arrays hold them in this order.
+#[no_mangle]
+pub extern "C" fn lgekf_model_imu_count(
+    model: *const lgekf_model,
+    out_count: *mut usize,
+) -> lgekf_status {
+    query(model, out_count, |m| Ok(m.model.imus.len()))
+}
+
+/// Name of IMU `index` (owned by the model, valid until `lgekf_model_destroy`).
+#[no_mangle]
+pub extern "C" fn lgekf_model_imu_name(
+    model: *const lgekf_model,
+    index: usize,
+    out_name: *mut *const c_char,
+) -> lgekf_status {
+    query(model, out_name, |m| {
+        Ok(at(&m.imu_names, index, "IMU")?.as_ptr())
+    })
+}
+
+/// Index of the IMU called `name`; `LGEKF_UNKNOWN_NAME` if there is none.
+#[no_mangle]
+pub extern "C" fn lgekf_model_imu_index(
+    model: *const lgekf_model,
+    name: *const c_char,
+    out_index: *mut usize,
+) -> lgekf_status {
+    index_by_name(model, name, out_index, "IMU", Model::imu_index)
+}
+
+/// Number of joints of the Lie form of the skeleton: the index space of joint rotations and
+/// quaternions (`lgekf_get_joint_rotations`). Equal to the joint count for a Lie model; for an
+/// Euler model the three parts of an expanded joint count once.
+#[no_mangle]
+pub extern "C" fn lgekf_model_lie_joint_count(
+    model: *const lgekf_model,
+    out_count: *mut usize,
+) -> lgekf_status {
+    query(model, out_count, |m| Ok(m.model.lie_joint_names.len()))
+}
+
+/// Name of Lie-form joint `index` (owned by the model, valid until `lgekf_model_destroy`).
+#[no_mangle]
+pub extern "C" fn lgekf_model_lie_joint_name(
+    model: *const lgekf_model,
+    index: usize,
+    out_name: *mut *const c_char,
+) -> lgekf_status {
+    query(model, out_name, |m| {
+        Ok(at(&m.lie_joint_names, index, "Lie joint")?.as_ptr())
+    })
+}
+
+/// Forward kinematics: the world pose of every link at configuration `q`.
+///
+/// `q`: `dof` position coordinates, the per-joint tangent logs in joint order (revolute: angle
+/// in rad; prismatic: metres; spherical: rotation vector; floating: SE(3) log `[rho; phi]`;
+/// see `lgekf_get_state`). `world_T_link`: `16 · links` doubles, one row-major 4×4 homogeneous
+/// matrix per link (`p_world = world_T_link · p_link`).
+#[no_mangle]
+pub extern "C" fn lgekf_model_forward_kinematics(
+    model: *const lgekf_model,
+    q: *const f64,
+    q_len: usize,
+    world_T_link: *mut f64,
+    world_T_link_len: usize,
+) -> lgekf_status {
+    ffi_guard!({
+        let m = &unsafe { ptr::as_ref(model, "model") }?.model;
+        let q = unsafe { ptr::slice(q, q_len, "q") }?;
+        let nl = m.links.len();
+        let out =
+            unsafe { ptr::out_slice(world_T_link, world_T_link_len, 16 * nl, "world_T_link") }?;
+        let config = configuration_from_log(m, q, "q")?;
+        let mut data = Data::new(m);
+        forward_kinematics(m, &mut data, &config);
+        for (l, t) in out.chunks_exact_mut(16).enumerate() {
+            let (r, p) = (data.world_R_link[l], data.world_p_link[l]);
+            for i in 0..3 {
+                t[4 * i..4 * i + 3].copy_from_slice(&[r[(i, 0)], r[(i, 1)], r[(i, 2)]]);
+                t[4 * i + 3] = p[i];
+            }
+            t[12..].copy_from_slice(&[0.0, 0.0, 0.0, 1.0]);
+        }
+        Ok(())
+    })
+}
+
+/// World positions of every marker at configuration `q` (layout as in
+/// `lgekf_model_forward_kinematics`): `xyz` holds `3 · markers` doubles, x, y, z per marker.
+#[no_mangle]
+pub extern "C" fn lgekf_model_marker_positions(
+    model: *const lgekf_model,
+    q: *const f64,
+    q_len: usize,
+    xyz: *mut f64,
+    xyz_len: usize,
+) -> lgekf_status {
+    ffi_guard!({
+        let m = &unsafe { ptr::as_ref(model, "model") }?.model;
+        let q = unsafe { ptr::slice(q, q_len, "q") }?;
+        let out = unsafe { ptr::out_slice(xyz, xyz_len, 3 * m.markers.len(), "xyz") }?;
+        let config = configuration_from_log(m, q, "q")?;
+        let mut data = Data::new(m);
+        forward_kinematics(m, &mut data, &config);
+        marker_positions(m, &mut data);
+        for (o, p) in out.chunks_exact_mut(3).zip(&data.marker_world) {
+            o.copy_from_slice(p.as_slice());
+        }
+        Ok(())
+    })
+}
+
+/// Observability of the marker set at configuration `q` (paper eq. 24): the rank of the stacked
+/// marker Jacobian (full rank = `dof`; a singular value below 1e-9·σ_max counts as zero).
+///
+/// `use_markers`: one byte per marker, non-zero = use it, or NULL (with length 0) for all.
+/// Outputs: `*out_rank`; optional arrays (NULL with length 0 to skip): `singular_values`
+/// (`dof`, descending), `joint_unobservable` (one byte per joint: 1 if the null space moves it),
+/// `marker_on_axis` (one byte per marker: 1 if it lies on the axis from its joint to a child
+/// joint, which hides that joint's rotation about the axis, paper III.D).
+#[no_mangle]
+pub extern "C" fn lgekf_model_observability(
+    model: *const lgekf_model,
+    q: *const f64,
+    q_len: usize,
+    use_markers: *const u8,
+    use_markers_len: usize,
+    out_rank: *mut usize,
+    singular_values: *mut f64,
+    singular_values_len: usize,
+    joint_unobservable: *mut u8,
+    joint_unobservable_len: usize,
+    marker_on_axis: *mut u8,
+    marker_on_axis_len: usize,
+) -> lgekf_status {
+    ffi_guard!({
+        let m = &unsafe { ptr::as_ref(model, "model") }?.model;
+        let q = unsafe { ptr::slice(q, q_len, "q") }?;
+        let rank = unsafe { ptr::out(out_rank, "out_rank") }?;
+        let (p, nj, nm) = (m.dof, m.joints.len(), m.markers.len());
+        let use_markers: Option<Vec<bool>> = if use_markers.is_null() && use_markers_len == 0 {
+            None
+        } else if use_markers.is_null() {
+            return Err(ptr::null("use_markers"));
+        } else {
+            ptr::expect_len(use_markers_len, nm, "use_markers")?;
+            // SAFETY: non-NULL, `nm` readable bytes by contract.
+            let bytes = unsafe { std::slice::from_raw_parts(use_markers, nm) };
+            Some(bytes.iter().map(|&b| b != 0).collect())
+        };
+        let optional = |len: usize, expected: usize, what: &str| {
+            if len == 0 {
+                Ok(())
+            } else {
+                ptr::expect_len(len, expected, what)
+            }
+        };
+        optional(singular_values_len, p, "singular_values")?;
+        optional(joint_unobservable_len, nj, "joint_unobservable")?;
+        optional(marker_on_axis_len, nm, "marker_on_axis")?;
+        let sv = unsafe {
+            ptr::out_slice(
+                singular_values,
+                singular_values_len,
+                singular_values_len,
+                "singular_values",
+            )
+        }?;
+        let ju = unsafe {
+            ptr::out_slice(
+                joint_unobservable,
+                joint_unobservable_len,
+                joint_unobservable_len,
+                "joint_unobservable",
+            )
+        }?;
+        let ma = unsafe {
+            ptr::out_slice(
+                marker_on_axis,
+                marker_on_axis_len,
+                marker_on_axis_len,
+                "marker_on_axis",
+            )
+        }?;
+        let config = configuration_from_log(m, q, "q")?;
+        let report = observability(m, &config, use_markers.as_deref());
+        *rank = report.rank;
+        for (o, s) in sv
+            .iter_mut()
+            .zip(report.singular_values.iter().chain(std::iter::repeat(&0.0)))
+        {
+            *o = *s;
+        }
+        for (o, j) in ju.iter_mut().zip(&m.joints) {
+            *o = u8::from(report.unobservable_joints.contains(&j.name));
+        }
+        for (o, mk) in ma.iter_mut().zip(&m.markers) {
+            *o = u8::from(
+                report
+                    .markers_on_axes
+                    .iter()
+                    .any(|(name, _)| name == &mk.name),
+            );
+        }
+        Ok(())
+    })
+}
