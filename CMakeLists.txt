@@ -215,6 +215,12 @@ if(_lgekf_python_ok)
     WORKING_DIRECTORY "${CMAKE_CURRENT_SOURCE_DIR}/bindings/python")
   set_tests_properties(python.pytest PROPERTIES ENVIRONMENT
     "LGEKF_LIBRARY=${LGEKF_LIBRARY};PYTHONPATH=${CMAKE_CURRENT_SOURCE_DIR}/bindings/python")
+  # The README's C, Python and shell snippets as written (the Rust one is a doc test).
+  add_test(NAME readme.snippets
+    COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/scripts/readme_snippets.sh" "${LGEKF_LIB_DIR}" "${LGEKF_PYTHON}"
+    WORKING_DIRECTORY "${CMAKE_CURRENT_SOURCE_DIR}")
+  set_tests_properties(readme.snippets PROPERTIES TIMEOUT 1800
+    ENVIRONMENT "PYTHONPATH=${CMAKE_CURRENT_SOURCE_DIR}/bindings/python")
 else()
   lgekf_missing("a Python with numpy and pytest (LGEKF_PYTHON)")
 endif()

@@ -49,3 +49,9 @@ const VERSION: &CStr =
 pub extern "C" fn lgekf_version() -> *const c_char {
     ffi_guard!(or c"".as_ptr() => { VERSION.as_ptr() })
 }
+
+/// The README's Rust snippet, run as a doc test (the C, Python and shell ones run in
+/// `scripts/readme_snippets.sh`).
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeSnippets;

@@ -73,8 +73,9 @@ impl Model {
     ///   fuse the first three. Three prismatic then three revolute joints hanging from the root
     ///   become one floating joint. Pairs stay revolute pairs. The removed links are listed in
     ///   [`Model::fused_links`].
-    /// - [`UrdfOptions::floating_base`] adds the link `world` above the URDF root; a URDF that
-    ///   already has a link of that name is then a duplicate-name error.
+    /// - [`UrdfOptions::floating_base`] adds the link `world` above the URDF root, unless the
+    ///   root's only joint is already floating (the base floats: nothing to add); otherwise a
+    ///   URDF that already has a link of that name is a duplicate-name error.
     pub fn from_urdf_str(text: &str, opts: &UrdfOptions) -> Result<Model, ModelError> {
         let scan = scan_xml(text)?;
         let links: Vec<Link> = scan
@@ -635,8 +636,15 @@ fn pair_sensors(
     Ok(imus)
 }
 
-/// Adds the virtual root `world` and the floating joint `world_to_<root>`.
+/// Adds the virtual root `world` and the floating joint `world_to_<root>`; a model whose root
+/// hangs its only joint on a floating one already has its floating base and is returned as is.
 fn add_floating_base(m: Model) -> Result<Model, ModelError> {
+    let mut root_joints = m.joints.iter().filter(|j| j.parent == 0);
+    if let (Some(j), None) = (root_joints.next(), root_joints.next()) {
+        if j.kind == JointKind::Floating {
+            return Ok(m);
+        }
+    }
     let root = m.links[0].name.clone();
     let world = m.links.len();
     let mut links = m.links;
