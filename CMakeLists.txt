@@ -1,9 +1,13 @@
-# Top-level CMake project: builds liblgekf with cargo, the C tests of the C API and cpp-example/,
-# and registers every language's tests in ctest (cargo test, C, C as C++, C++ beside KDL, Python,
-# C#, packaging). It also installs and exports the library for C/C++ users.
+# Top-level CMake project: builds liblgekf and the `lgekf` command-line tool with cargo, installs
+# and exports them for C/C++ users. With -DLGEKF_BUILD_TESTS=ON (scripts/test.sh sets it) it also
+# builds the C tests of the C API and cpp-example/, and registers every language's tests in ctest
+# (cargo test, rustfmt and clippy, C, C as C++, C++ beside KDL, Python, C#, packaging).
 #
-#   cmake -S . -B build -DLGEKF_PYTHON=$PWD/.venv/bin/python && cmake --build build && ctest --test-dir build
-#   cmake --install build --prefix /usr/local      # lgekf.h, liblgekf.so/.a, CMake package, lgekf.pc
+#   cmake -S . -B build && cmake --build build        # the library and the CLI only
+#   cmake --install build --prefix /usr/local         # lgekf.h, liblgekf.so/.a, bin/lgekf, the
+#                                                     # built-in model in share/lgekf, CMake package, lgekf.pc
+#   cmake -S . -B build -DLGEKF_BUILD_TESTS=ON -DLGEKF_PYTHON=$PWD/.venv/bin/python &&
+#     cmake --build build && ctest --test-dir build  # everything, as scripts/test.sh
 #
 # Downstream C/C++ projects link `lgekf::lgekf` (shared) or `lgekf::lgekf_static`: in this tree
 # directly, elsewhere through find_package(lgekf CONFIG) on the installed package or on this build
@@ -15,13 +19,15 @@ file(STRINGS "${CMAKE_CURRENT_SOURCE_DIR}/Cargo.toml" _lgekf_version_line REGEX 
 string(REGEX MATCH "[0-9]+\\.[0-9]+\\.[0-9]+" LGEKF_CARGO_VERSION "${_lgekf_version_line}")
 project(lgekf VERSION ${LGEKF_CARGO_VERSION} LANGUAGES C CXX)
 
-option(LGEKF_CARGO_BUILD "Run cargo to build liblgekf before the tests" ON)
-set(LGEKF_CARGO_PROFILE "debug" CACHE STRING "Cargo profile of the library: debug or release")
+option(LGEKF_CARGO_BUILD "Run cargo to build liblgekf (and the CLI)" ON)
+set(LGEKF_CARGO_PROFILE "debug" CACHE STRING "Cargo profile of the library and the CLI: debug or release")
+option(LGEKF_CLI "Build and install the lgekf command-line tool (crates/cli)" ON)
+option(LGEKF_BUILD_TESTS "Build the tests and examples (C tests, cpp-example, bindings) and register them in ctest" OFF)
 option(LGEKF_REQUIRE_ALL "Fail instead of skipping when Python, mono or valgrind is missing" OFF)
 option(LGEKF_SANITIZE "Build the C tests with AddressSanitizer + UndefinedBehaviorSanitizer" ON)
-option(LGEKF_CPP_EXAMPLE "Build cpp-example/ when it exists" ON)
-option(LGEKF_CARGO_TEST "Register `cargo test` as the ctest cargo.test" ON)
-option(LGEKF_PACKAGING_TEST "Register the ctest that installs lgekf and builds against the installed package" ON)
+option(LGEKF_CPP_EXAMPLE "Build cpp-example/ when it exists (with LGEKF_BUILD_TESTS)" ON)
+option(LGEKF_CARGO_TEST "Register `cargo test`, rustfmt and clippy as ctests (with LGEKF_BUILD_TESTS)" ON)
+option(LGEKF_PACKAGING_TEST "Register the ctest that installs lgekf and builds against the installed package (with LGEKF_BUILD_TESTS)" ON)
 set(LGEKF_PYTHON "" CACHE FILEPATH "Python interpreter with numpy and pytest (default: .venv/bin/python)")
 
 if(DEFINED ENV{CARGO_TARGET_DIR})
@@ -38,7 +44,10 @@ if(NOT LGEKF_LIB_DIR OR LGEKF_LIB_DIR STREQUAL "${_lgekf_target_dir}/debug"
 endif()
 set(LGEKF_LIBRARY "${LGEKF_LIB_DIR}/${CMAKE_SHARED_LIBRARY_PREFIX}lgekf${CMAKE_SHARED_LIBRARY_SUFFIX}")
 set(LGEKF_STATIC_LIBRARY "${LGEKF_LIB_DIR}/${CMAKE_STATIC_LIBRARY_PREFIX}lgekf${CMAKE_STATIC_LIBRARY_SUFFIX}")
+set(LGEKF_CLI_PROGRAM "${LGEKF_LIB_DIR}/lgekf${CMAKE_EXECUTABLE_SUFFIX}")
 set(LGEKF_INCLUDE_DIR "${CMAKE_CURRENT_SOURCE_DIR}/include")
+# The built-in full-body model (URDF and marker layouts) the CLI and lgekf-core embed.
+set(LGEKF_ASSETS_DIR "${CMAKE_CURRENT_SOURCE_DIR}/crates/core/assets")
 
 function(lgekf_missing what)
   if(LGEKF_REQUIRE_ALL)
@@ -58,11 +67,20 @@ if(LGEKF_CARGO_BUILD)
   if(LGEKF_CARGO_PROFILE STREQUAL "release")
     set(_lgekf_profile_flag "--release")
   endif()
+  set(_lgekf_cli_command "")
+  set(_lgekf_cli_byproduct "")
+  set(_lgekf_cli_comment "")
+  if(LGEKF_CLI)
+    set(_lgekf_cli_command COMMAND "${CARGO}" build -p lgekf-cli --bin lgekf --locked ${_lgekf_profile_flag})
+    set(_lgekf_cli_byproduct "${LGEKF_CLI_PROGRAM}")
+    set(_lgekf_cli_comment " and -p lgekf-cli (the lgekf CLI)")
+  endif()
   add_custom_target(lgekf_cargo ALL
     COMMAND "${CARGO}" build -p lgekf --lib --locked ${_lgekf_profile_flag}
+    ${_lgekf_cli_command}
     WORKING_DIRECTORY "${CMAKE_CURRENT_SOURCE_DIR}"
-    BYPRODUCTS "${LGEKF_LIBRARY}" "${LGEKF_STATIC_LIBRARY}"
-    COMMENT "cargo build -p lgekf --lib (liblgekf, ${LGEKF_CARGO_PROFILE})"
+    BYPRODUCTS "${LGEKF_LIBRARY}" "${LGEKF_STATIC_LIBRARY}" ${_lgekf_cli_byproduct}
+    COMMENT "cargo build -p lgekf --lib${_lgekf_cli_comment} (${LGEKF_CARGO_PROFILE})"
     USES_TERMINAL)
 else()
   add_custom_target(lgekf_cargo)
@@ -132,8 +150,17 @@ install(FILES "${CMAKE_CURRENT_BINARY_DIR}/install/lgekfConfig.cmake"
   "${CMAKE_CURRENT_BINARY_DIR}/lgekfConfigVersion.cmake" DESTINATION "${_lgekf_cmake_dir}")
 install(FILES "${CMAKE_CURRENT_BINARY_DIR}/install/lgekf.pc"
   "${CMAKE_CURRENT_BINARY_DIR}/install/lgekf-static.pc" DESTINATION "${_lgekf_pc_dir}")
+if(LGEKF_CLI)
+  install(PROGRAMS "${LGEKF_CLI_PROGRAM}" DESTINATION "${CMAKE_INSTALL_BINDIR}")
+endif()
+# share/lgekf: fullbody.urdf and its marker layouts (the `builtin` model of the CLI), for C,
+# Python and C# users to load with lgekf_model_from_urdf_file.
+install(DIRECTORY "${LGEKF_ASSETS_DIR}/" DESTINATION "${CMAKE_INSTALL_DATADIR}/lgekf")
 
 enable_testing()
+if(NOT LGEKF_BUILD_TESTS)
+  return()
+endif()
 
 # --- Rust: cargo test (unit, integration, doc and header tests) --------------------------------
 # Its output goes to cargo-test.log as well, so scripts/test.sh can count the Rust tests inside.
@@ -142,6 +169,13 @@ if(LGEKF_CARGO_TEST AND CARGO)
     COMMAND sh "${CMAKE_CURRENT_SOURCE_DIR}/scripts/cargo_test.sh" "${CARGO}" "${CMAKE_CURRENT_BINARY_DIR}/cargo-test.log"
     WORKING_DIRECTORY "${CMAKE_CURRENT_SOURCE_DIR}")
   set_tests_properties(cargo.test PROPERTIES TIMEOUT 3600)
+  # Formatting and lints of every crate and target: any rustfmt difference or clippy warning fails.
+  add_test(NAME rust.fmt COMMAND "${CARGO}" fmt --all --check
+    WORKING_DIRECTORY "${CMAKE_CURRENT_SOURCE_DIR}")
+  add_test(NAME rust.clippy
+    COMMAND "${CARGO}" clippy --workspace --all-targets --locked -- -D warnings
+    WORKING_DIRECTORY "${CMAKE_CURRENT_SOURCE_DIR}")
+  set_tests_properties(rust.clippy PROPERTIES TIMEOUT 3600)
 elseif(LGEKF_CARGO_TEST)
   lgekf_missing("cargo (for the cargo.test)")
 endif()
@@ -257,7 +291,8 @@ if(LGEKF_PACKAGING_TEST)
     add_test(NAME packaging.install
       COMMAND sh "${CMAKE_CURRENT_SOURCE_DIR}/tests/packaging/check_install.sh"
         "${CMAKE_CURRENT_SOURCE_DIR}" "${CMAKE_CURRENT_BINARY_DIR}" "${CMAKE_CURRENT_BINARY_DIR}/packaging"
-        "${CMAKE_COMMAND}" "${CMAKE_C_COMPILER}" "${PKG_CONFIG_EXECUTABLE}" ${_lgekf_with_example})
+        "${CMAKE_COMMAND}" "${CMAKE_C_COMPILER}" "${PKG_CONFIG_EXECUTABLE}" ${_lgekf_with_example}
+        $<BOOL:${LGEKF_CLI}>)
     set_tests_properties(packaging.install PROPERTIES TIMEOUT 900)
   else()
     lgekf_missing("pkg-config and readelf (for packaging.install)")

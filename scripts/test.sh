@@ -5,12 +5,15 @@
 # 1. system packages (cmake, C/C++ compilers, valgrind, mono, python3 venv, pkg-config, Eigen,
 #    orocos KDL, kdl_parser, urdfdom): installed with apt-get when running as root, otherwise the
 #    exact command is printed and the script stops;
-# 2. the pinned cbindgen (cbindgen.toml), for the header check in tests/header.rs;
+# 2. the pinned cbindgen (cbindgen.toml), for the header check in tests/header.rs, and the
+#    rustfmt and clippy components;
 # 3. a local venv (.venv) with numpy, pytest and the Python bindings (editable);
 # 4. cargo test --all-targets --no-run (compiles every Rust target in the test profile, so that
 #    cargo.test below only runs them);
-# 5. CMake builds liblgekf (release), the C tests and cpp-example/, then ctest runs everything:
-#    cargo test (cargo.test), the C API tests as C11 and C++17 under ASan+UBSan and valgrind, the
+# 5. CMake (-DLGEKF_BUILD_TESTS=ON) builds liblgekf and the CLI (release), the C tests and
+#    cpp-example/, then ctest runs everything: cargo test (cargo.test), `cargo fmt --all --check`
+#    (rust.fmt), `cargo clippy --workspace --all-targets --locked -- -D warnings` (rust.clippy),
+#    the C API tests as C11 and C++17 under ASan+UBSan and valgrind, the
 #    exported-symbol check, the C++ programs beside KDL (cpp_example.*), the Python pytest, the C#
 #    mono test and the packaging test (install, find_package, pkg-config, cpp-example standalone).
 # The last line sums every test that ran, counting each Rust test inside cargo.test:
@@ -19,10 +22,15 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 export PATH="$HOME/.cargo/bin:$PATH"
 
-# The real recordings the tests read live beside the checkout in ../shared/data.
-if [ ! -d ../shared/data ]; then
-  echo "error: ../shared/data (the recordings the tests read) is missing next to the checkout" >&2
-  exit 1
+# The real recordings the tests read live beside the checkout in ../shared/data (and the biorbd
+# models in ../shared/peers). Without them the tests that read them print "skipped: ..." and
+# pass, except on CI (CI set), where every test must run.
+if [ ! -d ../shared/data ] || [ ! -d ../shared/peers ]; then
+  if [ -n "${CI:-}" ] && [ "${CI}" != false ] && [ "${CI}" != 0 ]; then
+    echo "error: ../shared/data or ../shared/peers (what the tests read) is missing next to the checkout, and CI is set" >&2
+    exit 1
+  fi
+  echo "lgekf: warning: ../shared/data or ../shared/peers is missing; the tests that read them are skipped" >&2
 fi
 
 # --- 1. system packages ------------------------------------------------------------------------
@@ -63,6 +71,12 @@ if [ "$(cbindgen --version 2>/dev/null || true)" != "cbindgen $cbindgen_version"
   echo "lgekf: installing cbindgen $cbindgen_version"
   cargo install cbindgen --version "$cbindgen_version" --locked
 fi
+for component in rustfmt clippy; do
+  if ! cargo "${component/rustfmt/fmt}" --version >/dev/null 2>&1; then
+    echo "lgekf: installing the $component component"
+    rustup component add "$component"
+  fi
+done
 
 # --- 3. the Python venv ------------------------------------------------------------------------
 if [ ! -x .venv/bin/python ]; then
@@ -85,7 +99,7 @@ cargo_log=build/cargo-test.log
 rm -f "$cargo_log"
 status=0
 {
-  cmake -S . -B build -DLGEKF_REQUIRE_ALL=ON -DLGEKF_CARGO_PROFILE=release \
+  cmake -S . -B build -DLGEKF_BUILD_TESTS=ON -DLGEKF_REQUIRE_ALL=ON -DLGEKF_CARGO_PROFILE=release \
     -DLGEKF_PYTHON="$PWD/.venv/bin/python" &&
     cmake --build build -j2 &&
     ctest --test-dir build --output-on-failure -j2

@@ -2,8 +2,10 @@
 
 use std::any::Any;
 use std::cell::RefCell;
-use std::ffi::{c_char, CStr, CString};
+use std::ffi::{CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
+
+use libc::c_char;
 
 use lgekf_core::filter::FilterError;
 use lgekf_core::model::ModelError;
@@ -48,7 +50,8 @@ pub enum lgekf_status {
     /// allowed on it.
     LGEKF_POISONED = 14,
     /// An internal error (a Rust panic) was caught at the boundary; please report it. A filter
-    /// handle involved in the call is poisoned.
+    /// the call was changing (passed as `lgekf_filter *`) is poisoned; a `const` getter changes
+    /// nothing and poisons nothing.
     LGEKF_PANIC = 15,
 }
 
@@ -147,7 +150,7 @@ pub(crate) fn guard(body: impl FnOnce() -> Result<()>) -> lgekf_status {
         }
         Err(payload) => {
             set_last_error(&format!(
-                "internal error (caught panic: {}); a filter involved is poisoned",
+                "internal error (caught panic: {}); a filter the call was changing is poisoned",
                 panic_text(payload.as_ref())
             ));
             LGEKF_PANIC

@@ -1,10 +1,9 @@
 //! `lgekf_config_default`, `lgekf_create`, `lgekf_destroy`, predict/update and the state getters.
 
-use std::cell::RefCell;
 use std::ops::{Deref, DerefMut};
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
+use libc::{c_double, size_t};
 use nalgebra::DMatrix;
 
 use super::error::{lgekf_status, lgekf_status::*, Error, Result};
@@ -13,7 +12,7 @@ use super::model::{
 };
 use super::ptr;
 use lgekf_core::filter::{Filter, FilterConfig, MarkerStatus, MarkerUpdate};
-use lgekf_core::lie::{Mat3, Vec3};
+use lgekf_core::lie::{Vec3, SO3};
 use lgekf_core::model::{EulerOrder, Representation};
 
 /// Axis order of the three revolute joints an SO(3) joint becomes in the Euler representation:
@@ -68,26 +67,26 @@ pub struct lgekf_config {
     /// Gauss–Newton iterations of the EKF marker update, 1..=50 (1 = plain EKF, default).
     pub marker_iterations: u32,
     /// Marker noise standard deviation, m (> 0). Default 0.005.
-    pub marker_std: f64,
+    pub marker_std: c_double,
     /// Gyroscope noise standard deviation, rad/s (> 0). Default 0.01.
-    pub gyro_std: f64,
+    pub gyro_std: c_double,
     /// Accelerometer noise standard deviation, m/s² (> 0). Default 0.1.
-    pub accel_std: f64,
+    pub accel_std: c_double,
     /// White-jerk intensity of rotational dofs, (rad/s³)²·s (≥ 0). Default 1e4.
-    pub jerk_rotation: f64,
+    pub jerk_rotation: c_double,
     /// White-jerk intensity of translational dofs, (m/s³)²·s (≥ 0). Default 1e3.
-    pub jerk_translation: f64,
+    pub jerk_translation: c_double,
     /// Initial standard deviation of every position coordinate, rad or m (> 0). Default 1.
-    pub initial_position_std: f64,
+    pub initial_position_std: c_double,
     /// Initial standard deviation of every velocity coordinate (> 0). Default 1.
-    pub initial_velocity_std: f64,
+    pub initial_velocity_std: c_double,
     /// Initial standard deviation of every acceleration coordinate (> 0). Default 10.
-    pub initial_acceleration_std: f64,
+    pub initial_acceleration_std: c_double,
     /// Chi-square gate on a marker's normalised innovation squared (3 dof), > 0; INFINITY
     /// disables gating. Default 16.27 (99.9 %).
-    pub gate_chi2: f64,
+    pub gate_chi2: c_double,
     /// Gravity in the world frame, m/s². Default (0, 0, −9.81).
-    pub gravity: [f64; 3],
+    pub gravity: [c_double; 3],
     /// 1 (default): adapt the jerk intensities and the marker σ online (innovation whiteness and
     /// consistency, see `FilterConfig::adapt_noise`); 0: keep the configured noise fixed.
     pub adapt_noise: u32,
@@ -172,42 +171,44 @@ impl lgekf_config {
 /// One filter over a model. Opaque. Created by `lgekf_create`, freed by `lgekf_destroy`.
 ///
 /// Not thread-safe: use one filter from one thread at a time (it may move between threads).
-/// After a call returned `LGEKF_PANIC` the handle is poisoned: every later call returns
-/// `LGEKF_POISONED` except `lgekf_destroy`.
+/// After a call that changes the filter returned `LGEKF_PANIC` the handle is poisoned: every
+/// later call returns `LGEKF_POISONED` except `lgekf_destroy`.
+///
+/// No interior mutability: the getters that take `const lgekf_filter *` read it through `&`
+/// and change nothing, not even scratch space (they write straight into the caller's arrays).
 pub struct lgekf_filter {
     filter: Filter,
-    poisoned: AtomicBool,
-    /// Scratch for the rotation and quaternion getters (no allocation per call).
-    rotations: RefCell<Vec<Mat3>>,
-    quaternions: RefCell<Vec<[f64; 4]>>,
+    /// Set when a panic unwound through a call holding the filter for changing.
+    poisoned: bool,
 }
 
-/// A checked filter reference that poisons the handle if a panic unwinds past it.
-pub(crate) struct Checked<R: Deref<Target = lgekf_filter>>(R);
+/// A filter held for changing, which poisons the handle if a panic unwinds past it (the filter
+/// may be half-way through an update). Read-only access needs no such guard: it changes nothing.
+pub(crate) struct Checked<'a>(&'a mut lgekf_filter);
 
-impl<R: Deref<Target = lgekf_filter>> Drop for Checked<R> {
+impl Drop for Checked<'_> {
     fn drop(&mut self) {
         if std::thread::panicking() {
-            self.0.poisoned.store(true, Ordering::Relaxed);
+            self.0.poisoned = true;
         }
     }
 }
 
-impl<R: Deref<Target = lgekf_filter>> Deref for Checked<R> {
+impl Deref for Checked<'_> {
     type Target = lgekf_filter;
     fn deref(&self) -> &lgekf_filter {
-        &self.0
+        self.0
     }
 }
 
-impl<R: DerefMut<Target = lgekf_filter>> DerefMut for Checked<R> {
+impl DerefMut for Checked<'_> {
     fn deref_mut(&mut self) -> &mut lgekf_filter {
-        &mut self.0
+        self.0
     }
 }
 
 fn not_poisoned(f: &lgekf_filter) -> Result<()> {
-    if f.poisoned.load(Ordering::Relaxed) {
+    if f.poisoned {
         Err(Error::new(
             LGEKF_POISONED,
             "the filter is poisoned by an earlier internal error; destroy it",
@@ -217,20 +218,15 @@ fn not_poisoned(f: &lgekf_filter) -> Result<()> {
     }
 }
 
-/// The filter behind `p`, for reading.
-///
-/// Safety: `p` is NULL or a live handle from `lgekf_create`.
-pub(crate) unsafe fn filter_ref<'a>(p: *const lgekf_filter) -> Result<Checked<&'a lgekf_filter>> {
-    let f = unsafe { ptr::as_ref(p, "filter") }?;
+/// The filter `f` (from `c_arg!(ref filter, …)`), for reading: `LGEKF_POISONED` if poisoned.
+pub(crate) fn filter_ref(f: &lgekf_filter) -> Result<&lgekf_filter> {
     not_poisoned(f)?;
-    Ok(Checked(f))
+    Ok(f)
 }
 
-/// The filter behind `p`, for changing.
-///
-/// Safety: `p` is NULL or a live handle from `lgekf_create`, used by this thread only.
-pub(crate) unsafe fn filter_mut<'a>(p: *mut lgekf_filter) -> Result<Checked<&'a mut lgekf_filter>> {
-    let f = unsafe { ptr::as_mut(p, "filter") }?;
+/// The filter `f` (from `c_arg!(mut filter, …)`), for changing: `LGEKF_POISONED` if poisoned,
+/// else a guard that poisons it if the call panics.
+pub(crate) fn filter_mut(f: &mut lgekf_filter) -> Result<Checked<'_>> {
     not_poisoned(f)?;
     Ok(Checked(f))
 }
@@ -239,7 +235,7 @@ pub(crate) unsafe fn filter_mut<'a>(p: *mut lgekf_filter) -> Result<Checked<&'a 
 #[no_mangle]
 pub extern "C" fn lgekf_config_default(out_config: *mut lgekf_config) -> lgekf_status {
     ffi_guard!({
-        let out = unsafe { ptr::out(out_config, "out_config") }?;
+        let out = c_arg!(mut out_config, "out_config")?;
         *out = lgekf_config::from_rust(&FilterConfig::default());
         Ok(())
     })
@@ -261,9 +257,9 @@ pub extern "C" fn lgekf_create(
     out_filter: *mut *mut lgekf_filter,
 ) -> lgekf_status {
     ffi_guard!({
-        let m = unsafe { ptr::as_ref(model, "model") }?;
-        let out = unsafe { ptr::out(out_filter, "out_filter") }?;
-        let c = match unsafe { config.as_ref() } {
+        let m = c_arg!(ref model, "model")?;
+        let out = c_arg!(mut out_filter, "out_filter")?;
+        let c = match c_arg!(opt_ref config) {
             Some(c) => *c,
             None => lgekf_config::from_rust(&FilterConfig::default()),
         };
@@ -280,13 +276,10 @@ pub extern "C" fn lgekf_create(
                     Error::new(LGEKF_INVALID_CONFIG, format!("representation: {e}"))
                 })?)
             };
-        let nl = model.lie_joint_names.len();
         let filter = Filter::new(model, config)?;
         *out = Box::into_raw(Box::new(lgekf_filter {
             filter,
-            poisoned: AtomicBool::new(false),
-            rotations: RefCell::new(vec![Mat3::identity(); nl]),
-            quaternions: RefCell::new(vec![[1.0, 0.0, 0.0, 0.0]; nl]),
+            poisoned: false,
         }));
         Ok(())
     })
@@ -295,12 +288,7 @@ pub extern "C" fn lgekf_create(
 /// Frees a filter. NULL is a no-op. Allowed on a poisoned filter.
 #[no_mangle]
 pub extern "C" fn lgekf_destroy(filter: *mut lgekf_filter) {
-    ffi_guard!(or () => {
-        if !filter.is_null() {
-            // SAFETY: created by Box::into_raw in `lgekf_create`; the caller gives up the handle.
-            drop(unsafe { Box::from_raw(filter) });
-        }
-    })
+    ffi_guard!(or () => { drop(c_arg!(take filter)) })
 }
 
 /// The model the filter runs on (the Euler form for an EULER filter): a new handle owned by the
@@ -311,8 +299,8 @@ pub extern "C" fn lgekf_filter_model(
     out_model: *mut *mut lgekf_model,
 ) -> lgekf_status {
     ffi_guard!({
-        let f = unsafe { filter_ref(filter) }?;
-        let out = unsafe { ptr::out(out_model, "out_model") }?;
+        let f = filter_ref(c_arg!(ref filter, "filter")?)?;
+        let out = c_arg!(mut out_model, "out_model")?;
         let handle = lgekf_model::new(f.filter.model().clone())?;
         *out = Box::into_raw(Box::new(handle));
         Ok(())
@@ -324,11 +312,11 @@ pub extern "C" fn lgekf_filter_model(
 #[no_mangle]
 pub extern "C" fn lgekf_filter_dof(
     filter: *const lgekf_filter,
-    out_dof: *mut usize,
+    out_dof: *mut size_t,
 ) -> lgekf_status {
     ffi_guard!({
-        let f = unsafe { filter_ref(filter) }?;
-        *unsafe { ptr::out(out_dof, "out_dof") }? = f.filter.model().dof;
+        let f = filter_ref(c_arg!(ref filter, "filter")?)?;
+        *c_arg!(mut out_dof, "out_dof")? = f.filter.model().dof;
         Ok(())
     })
 }
@@ -337,11 +325,11 @@ pub extern "C" fn lgekf_filter_dof(
 #[no_mangle]
 pub extern "C" fn lgekf_filter_state_dim(
     filter: *const lgekf_filter,
-    out_dim: *mut usize,
+    out_dim: *mut size_t,
 ) -> lgekf_status {
     ffi_guard!({
-        let f = unsafe { filter_ref(filter) }?;
-        *unsafe { ptr::out(out_dim, "out_dim") }? = f.filter.state_dim();
+        let f = filter_ref(c_arg!(ref filter, "filter")?)?;
+        *c_arg!(mut out_dim, "out_dim")? = f.filter.state_dim();
         Ok(())
     })
 }
@@ -349,9 +337,9 @@ pub extern "C" fn lgekf_filter_state_dim(
 /// Propagates the state by `dt` seconds with the constant-acceleration model (paper eqs. 6–8).
 /// Errors: `LGEKF_INVALID_DT` unless `dt` is finite and > 0.
 #[no_mangle]
-pub extern "C" fn lgekf_predict(filter: *mut lgekf_filter, dt: f64) -> lgekf_status {
+pub extern "C" fn lgekf_predict(filter: *mut lgekf_filter, dt: c_double) -> lgekf_status {
     ffi_guard!({
-        let mut f = unsafe { filter_mut(filter) }?;
+        let mut f = filter_mut(c_arg!(mut filter, "filter")?)?;
         f.filter.predict(dt)?;
         Ok(())
     })
@@ -364,17 +352,16 @@ pub extern "C" fn lgekf_predict(filter: *mut lgekf_filter, dt: f64) -> lgekf_sta
 #[no_mangle]
 pub extern "C" fn lgekf_update_markers(
     filter: *mut lgekf_filter,
-    xyz: *const f64,
-    xyz_len: usize,
-    out_used: *mut usize,
+    xyz: *const c_double,
+    xyz_len: size_t,
+    out_used: *mut size_t,
 ) -> lgekf_status {
     ffi_guard!({
-        let mut f = unsafe { filter_mut(filter) }?;
-        let z = unsafe { ptr::slice(xyz, xyz_len, "xyz") }?;
+        let mut f = filter_mut(c_arg!(mut filter, "filter")?)?;
+        let z = c_arg!(slice xyz, xyz_len, "xyz")?;
         let used = f.filter.update_markers(z)?;
-        // SAFETY: optional out-parameter, written only on success.
-        if let Some(u) = unsafe { out_used.as_mut() } {
-            *u = used;
+        if let Some(u) = c_arg!(opt_mut out_used) {
+            *u = used; // optional out-parameter, written only on success
         }
         Ok(())
     })
@@ -387,20 +374,19 @@ pub extern "C" fn lgekf_update_markers(
 #[no_mangle]
 pub extern "C" fn lgekf_update_imu(
     filter: *mut lgekf_filter,
-    gyro: *const f64,
-    gyro_len: usize,
-    accel: *const f64,
-    accel_len: usize,
-    out_used: *mut usize,
+    gyro: *const c_double,
+    gyro_len: size_t,
+    accel: *const c_double,
+    accel_len: size_t,
+    out_used: *mut size_t,
 ) -> lgekf_status {
     ffi_guard!({
-        let mut f = unsafe { filter_mut(filter) }?;
-        let g = unsafe { ptr::slice(gyro, gyro_len, "gyro") }?;
-        let a = unsafe { ptr::slice(accel, accel_len, "accel") }?;
+        let mut f = filter_mut(c_arg!(mut filter, "filter")?)?;
+        let g = c_arg!(slice gyro, gyro_len, "gyro")?;
+        let a = c_arg!(slice accel, accel_len, "accel")?;
         let used = f.filter.update_imu(g, a)?;
-        // SAFETY: optional out-parameter, written only on success.
-        if let Some(u) = unsafe { out_used.as_mut() } {
-            *u = used;
+        if let Some(u) = c_arg!(opt_mut out_used) {
+            *u = used; // optional out-parameter, written only on success
         }
         Ok(())
     })
@@ -413,12 +399,12 @@ pub extern "C" fn lgekf_update_imu(
 #[no_mangle]
 pub extern "C" fn lgekf_initialize_from_markers(
     filter: *mut lgekf_filter,
-    xyz: *const f64,
-    xyz_len: usize,
+    xyz: *const c_double,
+    xyz_len: size_t,
 ) -> lgekf_status {
     ffi_guard!({
-        let mut f = unsafe { filter_mut(filter) }?;
-        let z = unsafe { ptr::slice(xyz, xyz_len, "xyz") }?;
+        let mut f = filter_mut(c_arg!(mut filter, "filter")?)?;
+        let z = c_arg!(slice xyz, xyz_len, "xyz")?;
         f.filter.initialize_from_markers(z)?;
         Ok(())
     })
@@ -435,19 +421,19 @@ pub extern "C" fn lgekf_initialize_from_markers(
 #[no_mangle]
 pub extern "C" fn lgekf_get_state(
     filter: *const lgekf_filter,
-    q: *mut f64,
-    q_len: usize,
-    omega: *mut f64,
-    omega_len: usize,
-    alpha: *mut f64,
-    alpha_len: usize,
+    q: *mut c_double,
+    q_len: size_t,
+    omega: *mut c_double,
+    omega_len: size_t,
+    alpha: *mut c_double,
+    alpha_len: size_t,
 ) -> lgekf_status {
     ffi_guard!({
-        let f = unsafe { filter_ref(filter) }?;
+        let f = filter_ref(c_arg!(ref filter, "filter")?)?;
         let p = f.filter.model().dof;
-        let q = unsafe { ptr::out_slice(q, q_len, p, "q") }?;
-        let omega = unsafe { ptr::out_slice(omega, omega_len, p, "omega") }?;
-        let alpha = unsafe { ptr::out_slice(alpha, alpha_len, p, "alpha") }?;
+        let q = c_arg!(out_slice q, q_len, p, "q")?;
+        let omega = c_arg!(out_slice omega, omega_len, p, "omega")?;
+        let alpha = c_arg!(out_slice alpha, alpha_len, p, "alpha")?;
         configuration_to_log(f.filter.model(), f.filter.configuration(), q);
         omega.copy_from_slice(f.filter.velocities().as_slice());
         alpha.copy_from_slice(f.filter.accelerations().as_slice());
@@ -462,21 +448,21 @@ pub extern "C" fn lgekf_get_state(
 #[no_mangle]
 pub extern "C" fn lgekf_set_state(
     filter: *mut lgekf_filter,
-    q: *const f64,
-    q_len: usize,
-    omega: *const f64,
-    omega_len: usize,
-    alpha: *const f64,
-    alpha_len: usize,
-    covariance: *const f64,
-    covariance_len: usize,
+    q: *const c_double,
+    q_len: size_t,
+    omega: *const c_double,
+    omega_len: size_t,
+    alpha: *const c_double,
+    alpha_len: size_t,
+    covariance: *const c_double,
+    covariance_len: size_t,
 ) -> lgekf_status {
     ffi_guard!({
-        let mut f = unsafe { filter_mut(filter) }?;
-        let q = unsafe { ptr::slice(q, q_len, "q") }?;
-        let omega = unsafe { ptr::slice(omega, omega_len, "omega") }?;
-        let alpha = unsafe { ptr::slice(alpha, alpha_len, "alpha") }?;
-        let cov = unsafe { ptr::slice(covariance, covariance_len, "covariance") }?;
+        let mut f = filter_mut(c_arg!(mut filter, "filter")?)?;
+        let q = c_arg!(slice q, q_len, "q")?;
+        let omega = c_arg!(slice omega, omega_len, "omega")?;
+        let alpha = c_arg!(slice alpha, alpha_len, "alpha")?;
+        let cov = c_arg!(slice covariance, covariance_len, "covariance")?;
         let config = configuration_from_log(f.filter.model(), q, "q")?;
         let n = f.filter.state_dim();
         let P = if covariance.is_null() {
@@ -493,15 +479,15 @@ pub extern "C" fn lgekf_set_state(
 /// Copies a per-dof vector of the filter into a checked output array.
 fn get_vector(
     filter: *const lgekf_filter,
-    out: *mut f64,
-    len: usize,
+    out: *mut c_double,
+    len: size_t,
     what: &str,
     get: impl FnOnce(&Filter) -> &[f64],
 ) -> lgekf_status {
     ffi_guard!({
-        let f = unsafe { filter_ref(filter) }?;
+        let f = filter_ref(c_arg!(ref filter, "filter")?)?;
         let v = get(&f.filter);
-        let out = unsafe { ptr::out_slice(out, len, v.len(), what) }?;
+        let out = c_arg!(out_slice out, len, v.len(), what)?;
         out.copy_from_slice(v);
         Ok(())
     })
@@ -511,8 +497,8 @@ fn get_vector(
 #[no_mangle]
 pub extern "C" fn lgekf_get_velocities(
     filter: *const lgekf_filter,
-    omega: *mut f64,
-    omega_len: usize,
+    omega: *mut c_double,
+    omega_len: size_t,
 ) -> lgekf_status {
     get_vector(filter, omega, omega_len, "omega", |f| {
         f.velocities().as_slice()
@@ -523,8 +509,8 @@ pub extern "C" fn lgekf_get_velocities(
 #[no_mangle]
 pub extern "C" fn lgekf_get_accelerations(
     filter: *const lgekf_filter,
-    alpha: *mut f64,
-    alpha_len: usize,
+    alpha: *mut c_double,
+    alpha_len: size_t,
 ) -> lgekf_status {
     get_vector(filter, alpha, alpha_len, "alpha", |f| {
         f.accelerations().as_slice()
@@ -536,8 +522,8 @@ pub extern "C" fn lgekf_get_accelerations(
 #[no_mangle]
 pub extern "C" fn lgekf_get_marker_nis(
     filter: *const lgekf_filter,
-    nis: *mut f64,
-    nis_len: usize,
+    nis: *mut c_double,
+    nis_len: size_t,
 ) -> lgekf_status {
     get_vector(filter, nis, nis_len, "nis", Filter::marker_nis)
 }
@@ -547,13 +533,13 @@ pub extern "C" fn lgekf_get_marker_nis(
 #[no_mangle]
 pub extern "C" fn lgekf_get_covariance(
     filter: *const lgekf_filter,
-    covariance: *mut f64,
-    covariance_len: usize,
+    covariance: *mut c_double,
+    covariance_len: size_t,
 ) -> lgekf_status {
     ffi_guard!({
-        let f = unsafe { filter_ref(filter) }?;
+        let f = filter_ref(c_arg!(ref filter, "filter")?)?;
         let n = f.filter.state_dim();
-        let out = unsafe { ptr::out_slice(covariance, covariance_len, n * n, "covariance") }?;
+        let out = c_arg!(out_slice covariance, covariance_len, n * n, "covariance")?;
         // P is symmetric: its column-major storage is also its row-major layout.
         f.filter.covariance_into(out).map_err(Into::into)
     })
@@ -566,22 +552,21 @@ pub extern "C" fn lgekf_get_covariance(
 #[no_mangle]
 pub extern "C" fn lgekf_get_joint_rotations(
     filter: *const lgekf_filter,
-    rotations: *mut f64,
-    rotations_len: usize,
+    rotations: *mut c_double,
+    rotations_len: size_t,
 ) -> lgekf_status {
     ffi_guard!({
-        let f = unsafe { filter_ref(filter) }?;
-        let mut scratch = f.rotations.borrow_mut();
-        let out =
-            unsafe { ptr::out_slice(rotations, rotations_len, 9 * scratch.len(), "rotations") }?;
-        f.filter.joint_rotations(&mut scratch)?;
-        for (o, r) in out.chunks_exact_mut(9).zip(scratch.iter()) {
-            for i in 0..3 {
-                for j in 0..3 {
-                    o[3 * i + j] = r[(i, j)];
-                }
-            }
+        let f = filter_ref(c_arg!(ref filter, "filter")?)?;
+        let nl = f.filter.model().lie_joint_names.len();
+        let out = c_arg!(out_slice rotations, rotations_len, 9 * nl, "rotations")?;
+        for o in out.chunks_exact_mut(9) {
+            o.copy_from_slice(&[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]);
         }
+        f.filter.for_each_lie_rotation(|i, r| {
+            for (k, o) in out[9 * i..9 * i + 9].iter_mut().enumerate() {
+                *o = r[(k / 3, k % 3)];
+            }
+        });
         Ok(())
     })
 }
@@ -591,39 +576,37 @@ pub extern "C" fn lgekf_get_joint_rotations(
 #[no_mangle]
 pub extern "C" fn lgekf_get_joint_quaternions(
     filter: *const lgekf_filter,
-    quaternions: *mut f64,
-    quaternions_len: usize,
+    quaternions: *mut c_double,
+    quaternions_len: size_t,
 ) -> lgekf_status {
     ffi_guard!({
-        let f = unsafe { filter_ref(filter) }?;
-        let mut scratch = f.quaternions.borrow_mut();
-        let out = unsafe {
-            ptr::out_slice(
-                quaternions,
-                quaternions_len,
-                4 * scratch.len(),
-                "quaternions",
-            )
-        }?;
-        f.filter.joint_quaternions(&mut scratch)?;
-        for (o, q) in out.chunks_exact_mut(4).zip(scratch.iter()) {
-            o.copy_from_slice(q);
+        let f = filter_ref(c_arg!(ref filter, "filter")?)?;
+        let nl = f.filter.model().lie_joint_names.len();
+        let out = c_arg!(out_slice quaternions, quaternions_len, 4 * nl, "quaternions")?;
+        for o in out.chunks_exact_mut(4) {
+            o.copy_from_slice(&[1.0, 0.0, 0.0, 0.0]);
         }
+        f.filter.for_each_lie_rotation(|i, r| {
+            out[4 * i..4 * i + 4]
+                .copy_from_slice(&SO3::from_matrix_unchecked(*r).to_quaternion_wxyz());
+        });
         Ok(())
     })
 }
 
-/// World positions of every marker at the current mean, `3 · markers` doubles (m).
+/// World positions of every marker at the current mean, `3 · markers` doubles (m). The filter is
+/// not `const` here: the forward kinematics runs in the filter's own buffers (no allocation); the
+/// state does not change.
 #[no_mangle]
 pub extern "C" fn lgekf_get_predicted_markers(
     filter: *mut lgekf_filter,
-    xyz: *mut f64,
-    xyz_len: usize,
+    xyz: *mut c_double,
+    xyz_len: size_t,
 ) -> lgekf_status {
     ffi_guard!({
-        let mut f = unsafe { filter_mut(filter) }?;
+        let mut f = filter_mut(c_arg!(mut filter, "filter")?)?;
         let m = f.filter.model().markers.len();
-        let out = unsafe { ptr::out_slice(xyz, xyz_len, 3 * m, "xyz") }?;
+        let out = c_arg!(out_slice xyz, xyz_len, 3 * m, "xyz")?;
         f.filter.predicted_markers(out)?;
         Ok(())
     })
@@ -635,13 +618,13 @@ pub extern "C" fn lgekf_get_predicted_markers(
 pub extern "C" fn lgekf_get_marker_status(
     filter: *const lgekf_filter,
     status: *mut i32,
-    status_len: usize,
+    status_len: size_t,
 ) -> lgekf_status {
     use lgekf_marker_status::*;
     ffi_guard!({
-        let f = unsafe { filter_ref(filter) }?;
+        let f = filter_ref(c_arg!(ref filter, "filter")?)?;
         let s = f.filter.marker_status();
-        let out = unsafe { ptr::out_slice(status, status_len, s.len(), "status") }?;
+        let out = c_arg!(out_slice status, status_len, s.len(), "status")?;
         for (o, s) in out.iter_mut().zip(s) {
             *o = match s {
                 MarkerStatus::Used => LGEKF_MARKER_USED,
@@ -661,8 +644,8 @@ pub extern "C" fn lgekf_get_gate_suspended(
     out_suspended: *mut u8,
 ) -> lgekf_status {
     ffi_guard!({
-        let f = unsafe { filter_ref(filter) }?;
-        *unsafe { ptr::out(out_suspended, "out_suspended") }? = u8::from(f.filter.gate_suspended());
+        let f = filter_ref(c_arg!(ref filter, "filter")?)?;
+        *c_arg!(mut out_suspended, "out_suspended")? = u8::from(f.filter.gate_suspended());
         Ok(())
     })
 }
@@ -671,11 +654,11 @@ pub extern "C" fn lgekf_get_gate_suspended(
 #[no_mangle]
 pub extern "C" fn lgekf_get_imu_nis(
     filter: *const lgekf_filter,
-    out_nis: *mut f64,
+    out_nis: *mut c_double,
 ) -> lgekf_status {
     ffi_guard!({
-        let f = unsafe { filter_ref(filter) }?;
-        *unsafe { ptr::out(out_nis, "out_nis") }? = f.filter.imu_nis();
+        let f = filter_ref(c_arg!(ref filter, "filter")?)?;
+        *c_arg!(mut out_nis, "out_nis")? = f.filter.imu_nis();
         Ok(())
     })
 }

@@ -5,9 +5,12 @@
 //! cbindgen (pinned version, see `cbindgen.toml`) and committed; `tests/header.rs` fails when it
 //! is stale. Item docs are copied into the header, so they speak C.
 //!
-//! Layout: `error` (status codes, last error, the `ffi_guard!` macro), `ptr` (checked
-//! pointer and slice access), `model` (`lgekf_model_*`), `filter` (`lgekf_config_default`,
-//! `lgekf_create`, … ).
+//! Layout: `error` (status codes, last error, the `ffi_guard!` macro), `ptr` (the `c_arg!`
+//! macro: checked pointer and slice access, with the one SAFETY argument of every pointer
+//! access), `model` (`lgekf_model_*`), `filter` (`lgekf_config_default`, `lgekf_create`, … ).
+//!
+//! C types come from `libc` (`size_t`, `c_char`, `c_double`); the fixed-width integers are Rust's
+//! own (`i32` = `int32_t`, `u32`, `u8`: libc deprecates its aliases of them).
 #![allow(unsafe_code)]
 #![allow(non_camel_case_types)]
 #![allow(non_snake_case)] // frame and matrix names: world_T_link, P
@@ -16,9 +19,10 @@
 
 #[macro_use]
 mod error;
+#[macro_use]
+mod ptr;
 mod filter;
 mod model;
-mod ptr;
 #[cfg(test)]
 mod tests;
 
@@ -26,7 +30,9 @@ pub use error::{lgekf_last_error_message, lgekf_status, lgekf_status_string};
 pub use filter::*;
 pub use model::*;
 
-use std::ffi::{c_char, CStr};
+use std::ffi::CStr;
+
+use libc::c_char;
 
 /// Major version of the library (semantic versioning; equals Cargo.toml's version).
 pub const LGEKF_VERSION_MAJOR: u32 = 0;
@@ -48,4 +54,12 @@ const VERSION: &CStr =
 #[no_mangle]
 pub extern "C" fn lgekf_version() -> *const c_char {
     ffi_guard!(or c"".as_ptr() => { VERSION.as_ptr() })
+}
+
+/// The C ABI version of the loaded library: the `LGEKF_ABI_VERSION` of the header it was built
+/// with. A program or binding compares it with the `LGEKF_ABI_VERSION` it was written against when
+/// it loads the library, and stops on a mismatch (the Python and C# bindings do).
+#[no_mangle]
+pub extern "C" fn lgekf_abi_version() -> u32 {
+    LGEKF_ABI_VERSION
 }

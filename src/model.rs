@@ -1,8 +1,10 @@
 //! `lgekf_model_*`: loading a skeleton with its sensors, queries by index and name, forward
 //! kinematics and the observability test at a given configuration.
 
-use std::ffi::{c_char, CString};
+use std::ffi::CString;
 use std::sync::Arc;
+
+use libc::{c_char, c_double, size_t};
 
 use super::error::{lgekf_status, lgekf_status::*, Error, Result};
 use super::ptr;
@@ -156,9 +158,9 @@ pub extern "C" fn lgekf_model_from_urdf_string(
     out_model: *mut *mut lgekf_model,
 ) -> lgekf_status {
     ffi_guard!({
-        let out = unsafe { ptr::out(out_model, "out_model") }?;
-        let urdf = unsafe { ptr::string(urdf, "urdf") }?;
-        let layout = unsafe { ptr::opt_string(layout_json, "layout_json") }?;
+        let out = c_arg!(mut out_model, "out_model")?;
+        let urdf = c_arg!(str urdf, "urdf")?;
+        let layout = c_arg!(opt_str layout_json, "layout_json")?;
         let opts = options(flags)?;
         let model = load(
             Model::from_urdf_str(urdf, &opts),
@@ -180,9 +182,9 @@ pub extern "C" fn lgekf_model_from_urdf_file(
     out_model: *mut *mut lgekf_model,
 ) -> lgekf_status {
     ffi_guard!({
-        let out = unsafe { ptr::out(out_model, "out_model") }?;
-        let path = unsafe { ptr::string(urdf_path, "urdf_path") }?;
-        let layout = unsafe { ptr::opt_string(layout_path, "layout_path") }?;
+        let out = c_arg!(mut out_model, "out_model")?;
+        let path = c_arg!(str urdf_path, "urdf_path")?;
+        let layout = c_arg!(opt_str layout_path, "layout_path")?;
         let opts = options(flags)?;
         let model = load(
             Model::from_urdf_file(path, &opts),
@@ -197,12 +199,7 @@ pub extern "C" fn lgekf_model_from_urdf_file(
 /// keeps its own reference); names obtained from it become invalid.
 #[no_mangle]
 pub extern "C" fn lgekf_model_destroy(model: *mut lgekf_model) {
-    ffi_guard!(or () => {
-        if !model.is_null() {
-            // SAFETY: created by Box::into_raw in this module; the caller gives up the handle.
-            drop(unsafe { Box::from_raw(model) });
-        }
-    })
+    ffi_guard!(or () => { drop(c_arg!(take model)) })
 }
 
 /// Runs `f` on the model behind `model`, writing its result to `out` on success.
@@ -212,8 +209,8 @@ fn query<T>(
     f: impl FnOnce(&lgekf_model) -> Result<T>,
 ) -> lgekf_status {
     ffi_guard!({
-        let m = unsafe { ptr::as_ref(model, "model") }?;
-        let out = unsafe { ptr::out(out, "out") }?;
+        let m = c_arg!(ref model, "model")?;
+        let out = c_arg!(mut out, "out")?;
         *out = f(m)?;
         Ok(())
     })
@@ -231,12 +228,12 @@ fn at<'a, T>(items: &'a [T], index: usize, what: &str) -> Result<&'a T> {
 fn index_by_name(
     model: *const lgekf_model,
     name: *const c_char,
-    out: *mut usize,
+    out: *mut size_t,
     what: &'static str,
     find: impl FnOnce(&Model, &str) -> Option<usize>,
 ) -> lgekf_status {
     query(model, out, |m| {
-        let n = unsafe { ptr::string(name, "name") }?;
+        let n = c_arg!(str name, "name")?;
         find(&m.model, n)
             .ok_or_else(|| Error::new(LGEKF_UNKNOWN_NAME, format!("no {what} named '{n}'")))
     })
@@ -244,7 +241,7 @@ fn index_by_name(
 
 /// Number of position coordinates `dof` (the tangent dimension p of all joints together).
 #[no_mangle]
-pub extern "C" fn lgekf_model_dof(model: *const lgekf_model, out_dof: *mut usize) -> lgekf_status {
+pub extern "C" fn lgekf_model_dof(model: *const lgekf_model, out_dof: *mut size_t) -> lgekf_status {
     query(model, out_dof, |m| Ok(m.model.dof))
 }
 
@@ -266,7 +263,7 @@ pub extern "C" fn lgekf_model_representation(
 #[no_mangle]
 pub extern "C" fn lgekf_model_joint_count(
     model: *const lgekf_model,
-    out_count: *mut usize,
+    out_count: *mut size_t,
 ) -> lgekf_status {
     query(model, out_count, |m| Ok(m.model.joints.len()))
 }
@@ -276,7 +273,7 @@ pub extern "C" fn lgekf_model_joint_count(
 #[no_mangle]
 pub extern "C" fn lgekf_model_joint_name(
     model: *const lgekf_model,
-    index: usize,
+    index: size_t,
     out_name: *mut *const c_char,
 ) -> lgekf_status {
     query(model, out_name, |m| {
@@ -288,7 +285,7 @@ pub extern "C" fn lgekf_model_joint_name(
 #[no_mangle]
 pub extern "C" fn lgekf_model_joint_kind(
     model: *const lgekf_model,
-    index: usize,
+    index: size_t,
     out_kind: *mut i32,
 ) -> lgekf_status {
     use lgekf_joint_kind::*;
@@ -307,8 +304,8 @@ pub extern "C" fn lgekf_model_joint_kind(
 #[no_mangle]
 pub extern "C" fn lgekf_model_joint_dof(
     model: *const lgekf_model,
-    index: usize,
-    out_dof: *mut usize,
+    index: size_t,
+    out_dof: *mut size_t,
 ) -> lgekf_status {
     query(model, out_dof, |m| {
         Ok(at(&m.model.joints, index, "joint")?.dof())
@@ -320,8 +317,8 @@ pub extern "C" fn lgekf_model_joint_dof(
 #[no_mangle]
 pub extern "C" fn lgekf_model_joint_offset(
     model: *const lgekf_model,
-    index: usize,
-    out_offset: *mut usize,
+    index: size_t,
+    out_offset: *mut size_t,
 ) -> lgekf_status {
     query(model, out_offset, |m| {
         Ok(at(&m.model.joints, index, "joint")?.offset)
@@ -332,14 +329,14 @@ pub extern "C" fn lgekf_model_joint_offset(
 #[no_mangle]
 pub extern "C" fn lgekf_model_joint_links(
     model: *const lgekf_model,
-    index: usize,
-    out_parent: *mut usize,
-    out_child: *mut usize,
+    index: size_t,
+    out_parent: *mut size_t,
+    out_child: *mut size_t,
 ) -> lgekf_status {
     ffi_guard!({
-        let m = unsafe { ptr::as_ref(model, "model") }?;
-        let parent = unsafe { ptr::out(out_parent, "out_parent") }?;
-        let child = unsafe { ptr::out(out_child, "out_child") }?;
+        let m = c_arg!(ref model, "model")?;
+        let parent = c_arg!(mut out_parent, "out_parent")?;
+        let child = c_arg!(mut out_child, "out_child")?;
         let j = at(&m.model.joints, index, "joint")?;
         (*parent, *child) = (j.parent, j.child);
         Ok(())
@@ -351,7 +348,7 @@ pub extern "C" fn lgekf_model_joint_links(
 pub extern "C" fn lgekf_model_joint_index(
     model: *const lgekf_model,
     name: *const c_char,
-    out_index: *mut usize,
+    out_index: *mut size_t,
 ) -> lgekf_status {
     index_by_name(model, name, out_index, "joint", Model::joint_index)
 }
@@ -360,7 +357,7 @@ pub extern "C" fn lgekf_model_joint_index(
 #[no_mangle]
 pub extern "C" fn lgekf_model_link_count(
     model: *const lgekf_model,
-    out_count: *mut usize,
+    out_count: *mut size_t,
 ) -> lgekf_status {
     query(model, out_count, |m| Ok(m.model.links.len()))
 }
@@ -369,7 +366,7 @@ pub extern "C" fn lgekf_model_link_count(
 #[no_mangle]
 pub extern "C" fn lgekf_model_link_name(
     model: *const lgekf_model,
-    index: usize,
+    index: size_t,
     out_name: *mut *const c_char,
 ) -> lgekf_status {
     query(model, out_name, |m| {
@@ -382,7 +379,7 @@ pub extern "C" fn lgekf_model_link_name(
 pub extern "C" fn lgekf_model_link_index(
     model: *const lgekf_model,
     name: *const c_char,
-    out_index: *mut usize,
+    out_index: *mut size_t,
 ) -> lgekf_status {
     index_by_name(model, name, out_index, "link", Model::link_index)
 }
@@ -391,7 +388,7 @@ pub extern "C" fn lgekf_model_link_index(
 #[no_mangle]
 pub extern "C" fn lgekf_model_marker_count(
     model: *const lgekf_model,
-    out_count: *mut usize,
+    out_count: *mut size_t,
 ) -> lgekf_status {
     query(model, out_count, |m| Ok(m.model.markers.len()))
 }
@@ -400,7 +397,7 @@ pub extern "C" fn lgekf_model_marker_count(
 #[no_mangle]
 pub extern "C" fn lgekf_model_marker_name(
     model: *const lgekf_model,
-    index: usize,
+    index: size_t,
     out_name: *mut *const c_char,
 ) -> lgekf_status {
     query(model, out_name, |m| {
@@ -413,7 +410,7 @@ pub extern "C" fn lgekf_model_marker_name(
 pub extern "C" fn lgekf_model_marker_index(
     model: *const lgekf_model,
     name: *const c_char,
-    out_index: *mut usize,
+    out_index: *mut size_t,
 ) -> lgekf_status {
     index_by_name(model, name, out_index, "marker", Model::marker_index)
 }
@@ -423,15 +420,15 @@ pub extern "C" fn lgekf_model_marker_index(
 #[no_mangle]
 pub extern "C" fn lgekf_model_marker_position(
     model: *const lgekf_model,
-    index: usize,
-    out_link: *mut usize,
-    xyz: *mut f64,
-    xyz_len: usize,
+    index: size_t,
+    out_link: *mut size_t,
+    xyz: *mut c_double,
+    xyz_len: size_t,
 ) -> lgekf_status {
     ffi_guard!({
-        let m = unsafe { ptr::as_ref(model, "model") }?;
-        let link = unsafe { ptr::out(out_link, "out_link") }?;
-        let xyz = unsafe { ptr::out_slice(xyz, xyz_len, 3, "xyz") }?;
+        let m = c_arg!(ref model, "model")?;
+        let link = c_arg!(mut out_link, "out_link")?;
+        let xyz = c_arg!(out_slice xyz, xyz_len, 3, "xyz")?;
         let mk = at(&m.model.markers, index, "marker")?;
         *link = mk.link;
         xyz.copy_from_slice(mk.position.as_slice());
@@ -443,7 +440,7 @@ pub extern "C" fn lgekf_model_marker_position(
 #[no_mangle]
 pub extern "C" fn lgekf_model_imu_count(
     model: *const lgekf_model,
-    out_count: *mut usize,
+    out_count: *mut size_t,
 ) -> lgekf_status {
     query(model, out_count, |m| Ok(m.model.imus.len()))
 }
@@ -452,7 +449,7 @@ pub extern "C" fn lgekf_model_imu_count(
 #[no_mangle]
 pub extern "C" fn lgekf_model_imu_name(
     model: *const lgekf_model,
-    index: usize,
+    index: size_t,
     out_name: *mut *const c_char,
 ) -> lgekf_status {
     query(model, out_name, |m| {
@@ -465,7 +462,7 @@ pub extern "C" fn lgekf_model_imu_name(
 pub extern "C" fn lgekf_model_imu_index(
     model: *const lgekf_model,
     name: *const c_char,
-    out_index: *mut usize,
+    out_index: *mut size_t,
 ) -> lgekf_status {
     index_by_name(model, name, out_index, "IMU", Model::imu_index)
 }
@@ -476,7 +473,7 @@ pub extern "C" fn lgekf_model_imu_index(
 #[no_mangle]
 pub extern "C" fn lgekf_model_lie_joint_count(
     model: *const lgekf_model,
-    out_count: *mut usize,
+    out_count: *mut size_t,
 ) -> lgekf_status {
     query(model, out_count, |m| Ok(m.model.lie_joint_names.len()))
 }
@@ -485,7 +482,7 @@ pub extern "C" fn lgekf_model_lie_joint_count(
 #[no_mangle]
 pub extern "C" fn lgekf_model_lie_joint_name(
     model: *const lgekf_model,
-    index: usize,
+    index: size_t,
     out_name: *mut *const c_char,
 ) -> lgekf_status {
     query(model, out_name, |m| {
@@ -502,17 +499,16 @@ pub extern "C" fn lgekf_model_lie_joint_name(
 #[no_mangle]
 pub extern "C" fn lgekf_model_forward_kinematics(
     model: *const lgekf_model,
-    q: *const f64,
-    q_len: usize,
-    world_T_link: *mut f64,
-    world_T_link_len: usize,
+    q: *const c_double,
+    q_len: size_t,
+    world_T_link: *mut c_double,
+    world_T_link_len: size_t,
 ) -> lgekf_status {
     ffi_guard!({
-        let m = &unsafe { ptr::as_ref(model, "model") }?.model;
-        let q = unsafe { ptr::slice(q, q_len, "q") }?;
+        let m = &c_arg!(ref model, "model")?.model;
+        let q = c_arg!(slice q, q_len, "q")?;
         let nl = m.links.len();
-        let out =
-            unsafe { ptr::out_slice(world_T_link, world_T_link_len, 16 * nl, "world_T_link") }?;
+        let out = c_arg!(out_slice world_T_link, world_T_link_len, 16 * nl, "world_T_link")?;
         let config = configuration_from_log(m, q, "q")?;
         let mut data = Data::new(m);
         forward_kinematics(m, &mut data, &config);
@@ -533,15 +529,15 @@ pub extern "C" fn lgekf_model_forward_kinematics(
 #[no_mangle]
 pub extern "C" fn lgekf_model_marker_positions(
     model: *const lgekf_model,
-    q: *const f64,
-    q_len: usize,
-    xyz: *mut f64,
-    xyz_len: usize,
+    q: *const c_double,
+    q_len: size_t,
+    xyz: *mut c_double,
+    xyz_len: size_t,
 ) -> lgekf_status {
     ffi_guard!({
-        let m = &unsafe { ptr::as_ref(model, "model") }?.model;
-        let q = unsafe { ptr::slice(q, q_len, "q") }?;
-        let out = unsafe { ptr::out_slice(xyz, xyz_len, 3 * m.markers.len(), "xyz") }?;
+        let m = &c_arg!(ref model, "model")?.model;
+        let q = c_arg!(slice q, q_len, "q")?;
+        let out = c_arg!(out_slice xyz, xyz_len, 3 * m.markers.len(), "xyz")?;
         let config = configuration_from_log(m, q, "q")?;
         let mut data = Data::new(m);
         forward_kinematics(m, &mut data, &config);
@@ -564,31 +560,28 @@ pub extern "C" fn lgekf_model_marker_positions(
 #[no_mangle]
 pub extern "C" fn lgekf_model_observability(
     model: *const lgekf_model,
-    q: *const f64,
-    q_len: usize,
+    q: *const c_double,
+    q_len: size_t,
     use_markers: *const u8,
-    use_markers_len: usize,
-    out_rank: *mut usize,
-    singular_values: *mut f64,
-    singular_values_len: usize,
+    use_markers_len: size_t,
+    out_rank: *mut size_t,
+    singular_values: *mut c_double,
+    singular_values_len: size_t,
     joint_unobservable: *mut u8,
-    joint_unobservable_len: usize,
+    joint_unobservable_len: size_t,
     marker_on_axis: *mut u8,
-    marker_on_axis_len: usize,
+    marker_on_axis_len: size_t,
 ) -> lgekf_status {
     ffi_guard!({
-        let m = &unsafe { ptr::as_ref(model, "model") }?.model;
-        let q = unsafe { ptr::slice(q, q_len, "q") }?;
-        let rank = unsafe { ptr::out(out_rank, "out_rank") }?;
+        let m = &c_arg!(ref model, "model")?.model;
+        let q = c_arg!(slice q, q_len, "q")?;
+        let rank = c_arg!(mut out_rank, "out_rank")?;
         let (p, nj, nm) = (m.dof, m.joints.len(), m.markers.len());
-        let use_markers: Option<Vec<bool>> = if use_markers.is_null() && use_markers_len == 0 {
+        let bytes = c_arg!(slice use_markers, use_markers_len, "use_markers")?;
+        let use_markers: Option<Vec<bool>> = if use_markers.is_null() {
             None
-        } else if use_markers.is_null() {
-            return Err(ptr::null("use_markers"));
         } else {
-            ptr::expect_len(use_markers_len, nm, "use_markers")?;
-            // SAFETY: non-NULL, `nm` readable bytes by contract.
-            let bytes = unsafe { std::slice::from_raw_parts(use_markers, nm) };
+            ptr::expect_len(bytes.len(), nm, "use_markers")?;
             Some(bytes.iter().map(|&b| b != 0).collect())
         };
         let optional = |len: usize, expected: usize, what: &str| {
@@ -601,30 +594,9 @@ pub extern "C" fn lgekf_model_observability(
         optional(singular_values_len, p, "singular_values")?;
         optional(joint_unobservable_len, nj, "joint_unobservable")?;
         optional(marker_on_axis_len, nm, "marker_on_axis")?;
-        let sv = unsafe {
-            ptr::out_slice(
-                singular_values,
-                singular_values_len,
-                singular_values_len,
-                "singular_values",
-            )
-        }?;
-        let ju = unsafe {
-            ptr::out_slice(
-                joint_unobservable,
-                joint_unobservable_len,
-                joint_unobservable_len,
-                "joint_unobservable",
-            )
-        }?;
-        let ma = unsafe {
-            ptr::out_slice(
-                marker_on_axis,
-                marker_on_axis_len,
-                marker_on_axis_len,
-                "marker_on_axis",
-            )
-        }?;
+        let sv = c_arg!(out_slice singular_values, singular_values_len, singular_values_len, "singular_values")?;
+        let ju = c_arg!(out_slice joint_unobservable, joint_unobservable_len, joint_unobservable_len, "joint_unobservable")?;
+        let ma = c_arg!(out_slice marker_on_axis, marker_on_axis_len, marker_on_axis_len, "marker_on_axis")?;
         let config = configuration_from_log(m, q, "q")?;
         let report = observability(m, &config, use_markers.as_deref());
         *rank = report.rank;

@@ -1,7 +1,6 @@
 //! What C cannot provoke: a panic inside an extern body must come back as `LGEKF_PANIC` and
-//! poison the filter it held; the version constants match Cargo.toml.
+//! poison the filter it was changing (and only that); the version constants match Cargo.toml.
 
-use std::ffi::CStr;
 use std::ptr::null_mut;
 
 use super::error::lgekf_status::*;
@@ -15,10 +14,9 @@ const LAYOUT: &std::ffi::CStr = c"{\"markers\": [
   {\"name\": \"b\", \"link\": \"body\", \"position\": [0.0, 0.2, 0.25]}]}";
 
 fn last_error() -> String {
-    // SAFETY: the library returns a valid NUL-terminated string.
-    unsafe { CStr::from_ptr(lgekf_last_error_message()) }
-        .to_string_lossy()
-        .into_owned()
+    c_arg!(str lgekf_last_error_message(), "message")
+        .unwrap()
+        .to_owned()
 }
 
 #[test]
@@ -31,7 +29,7 @@ fn a_caught_panic_returns_lgekf_panic_and_poisons_the_filter() {
     assert_eq!(lgekf_predict(filter, 0.01), LGEKF_OK);
 
     let status = ffi_guard!({
-        let _f = unsafe { filter_mut(filter) }?;
+        let _f = filter_mut(c_arg!(mut filter, "filter")?)?;
         panic!("deliberate test panic");
     });
     assert_eq!(status, LGEKF_PANIC);
@@ -62,9 +60,82 @@ fn version_constants_match_cargo_toml() {
         format!("{LGEKF_VERSION_MAJOR}.{LGEKF_VERSION_MINOR}.{LGEKF_VERSION_PATCH}"),
         env!("CARGO_PKG_VERSION")
     );
-    // SAFETY: static NUL-terminated string.
-    let v = unsafe { CStr::from_ptr(lgekf_version()) };
-    assert_eq!(v.to_str().unwrap(), env!("CARGO_PKG_VERSION"));
+    let v = c_arg!(str lgekf_version(), "version").unwrap();
+    assert_eq!(v, env!("CARGO_PKG_VERSION"));
+    assert_eq!(lgekf_abi_version(), LGEKF_ABI_VERSION);
+}
+
+#[test]
+fn a_panic_in_a_const_getter_changes_nothing_and_poisons_nothing() {
+    let mut model = null_mut();
+    let s = lgekf_model_from_urdf_string(URDF.as_ptr(), LAYOUT.as_ptr(), 0, &mut model);
+    assert_eq!(s, LGEKF_OK);
+    let mut filter = null_mut();
+    assert_eq!(lgekf_create(model, std::ptr::null(), &mut filter), LGEKF_OK);
+    let const_filter: *const lgekf_filter = filter;
+    let status = ffi_guard!({
+        let _f = filter_ref(c_arg!(ref const_filter, "filter")?)?;
+        panic!("deliberate test panic");
+    });
+    assert_eq!(status, LGEKF_PANIC);
+    assert_eq!(lgekf_predict(filter, 0.01), LGEKF_OK, "{}", last_error());
+    lgekf_destroy(filter);
+    lgekf_model_destroy(model);
+}
+
+#[test]
+fn rotation_getters_fill_every_joint_and_agree() {
+    let mut model = null_mut();
+    let s = lgekf_model_from_urdf_string(URDF.as_ptr(), LAYOUT.as_ptr(), 0, &mut model);
+    assert_eq!(s, LGEKF_OK);
+    let mut filter = null_mut();
+    assert_eq!(lgekf_create(model, std::ptr::null(), &mut filter), LGEKF_OK);
+    let mut n = 0usize;
+    assert_eq!(lgekf_model_lie_joint_count(model, &mut n), LGEKF_OK);
+    // A rotation of 0.5 rad about z at the ball joint.
+    let q = [0.0, 0.0, 0.5];
+    let zeros = [0.0; 3];
+    let s = lgekf_set_state(
+        filter,
+        q.as_ptr(),
+        3,
+        zeros.as_ptr(),
+        3,
+        zeros.as_ptr(),
+        3,
+        std::ptr::null(),
+        0,
+    );
+    assert_eq!(s, LGEKF_OK);
+    let mut r = vec![f64::NAN; 9 * n];
+    let mut w = vec![f64::NAN; 4 * n];
+    let f: *const lgekf_filter = filter;
+    assert_eq!(
+        lgekf_get_joint_rotations(f, r.as_mut_ptr(), r.len()),
+        LGEKF_OK
+    );
+    assert_eq!(
+        lgekf_get_joint_quaternions(f, w.as_mut_ptr(), w.len()),
+        LGEKF_OK
+    );
+    let (c, s) = (0.5f64.cos(), 0.5f64.sin());
+    let expected = [c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0];
+    for (a, b) in r.iter().zip(&expected) {
+        assert!((a - b).abs() < 1e-12, "{r:?}");
+    }
+    let half = [0.25f64.cos(), 0.0, 0.0, 0.25f64.sin()];
+    for (a, b) in w.iter().zip(&half) {
+        assert!((a - b).abs() < 1e-12, "{w:?}");
+    }
+    // A wrong length is refused and leaves the array untouched.
+    let mut short = vec![7.0; 9 * n - 1];
+    assert_eq!(
+        lgekf_get_joint_rotations(f, short.as_mut_ptr(), short.len()),
+        LGEKF_SIZE_MISMATCH
+    );
+    assert!(short.iter().all(|&v| v == 7.0));
+    lgekf_destroy(filter);
+    lgekf_model_destroy(model);
 }
 
 #[test]

@@ -48,6 +48,9 @@ fn human() -> Model {
 
 #[test]
 fn kinematics_and_filter_steps_allocate_nothing() {
+    let Some(_) = common::shared_or_skip("data/human_urdf_robotology") else {
+        return;
+    };
     for model in [human(), human().euler(EulerOrder::XYZ)] {
         let model = Arc::new(model);
         let mut data = Data::new(&model);

@@ -29,6 +29,8 @@
 //!
 //! CMU data: data obtained from mocap.cs.cmu.edu, created with funding from NSF EIA-0196217.
 
+mod common;
+
 use std::sync::{Arc, OnceLock};
 
 use lgekf_experiments::cmu::{
@@ -91,6 +93,9 @@ fn reports() -> &'static [SequenceReport] {
 
 #[test]
 fn prior_and_comparison_follow_the_rank_test() {
+    let Some(_) = common::shared_or_skip("data/cmu_asf_amc") else {
+        return;
+    };
     let mut prior = vec![
         "lowerback",
         "upperback",
@@ -122,6 +127,9 @@ fn prior_and_comparison_follow_the_rank_test() {
 
 #[test]
 fn both_filters_track_every_sequence_at_120_hz() {
+    let Some(_) = common::shared_or_skip("data/cmu_asf_amc") else {
+        return;
+    };
     for r in reports() {
         let (lie, euler) = r.at(1).unwrap();
         for run in [lie, euler] {
@@ -139,6 +147,9 @@ fn both_filters_track_every_sequence_at_120_hz() {
 
 #[test]
 fn lg_ekf_diverges_at_the_same_or_a_lower_rate_on_5_of_6_sequences() {
+    let Some(_) = common::shared_or_skip("data/cmu_asf_amc") else {
+        return;
+    };
     let mut holds = 0;
     for r in reports() {
         let (lie, _) = r.lowest_rate_before_divergence(true);
@@ -157,6 +168,9 @@ fn lg_ekf_diverges_at_the_same_or_a_lower_rate_on_5_of_6_sequences() {
 
 #[test]
 fn lg_ekf_is_more_accurate_inside_gimbal_lock_regions() {
+    let Some(_) = common::shared_or_skip("data/cmu_asf_amc") else {
+        return;
+    };
     let mut with_regions = Vec::new();
     for r in reports() {
         for step in [1, TABLE_STEP] {

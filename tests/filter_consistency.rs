@@ -127,6 +127,7 @@ fn average_nees(adapt_noise: bool) -> (f64, f64, (f64, f64)) {
         let mut a: Vec<f64> = (0..p)
             .map(|i| p0[2 * p + i] * r.sample::<f64, _>(StandardNormal))
             .collect();
+        #[allow(clippy::needless_range_loop)] // k is the step, anees[k] its statistic
         for k in 0..steps {
             truth_step(&model, &mut q, &mut w, &mut a, dt, jerk, &mut r);
             let mut z = markers_at(&model, &q);

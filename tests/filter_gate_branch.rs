@@ -62,6 +62,9 @@ fn run(gate_chi2: f64) -> (f64, f64) {
 
 #[test]
 fn the_gate_does_not_lock_out_a_limb_during_a_kick() {
+    let Some(_) = common::shared_or_skip("data/cmu_asf_amc") else {
+        return;
+    };
     let (gated_worst, gated_mean) = run(FilterConfig::default().gate_chi2);
     let (free_worst, free_mean) = run(f64::INFINITY);
     println!(

@@ -18,6 +18,9 @@ fn human_three_markers_per_link() -> Model {
 
 #[test]
 fn first_frame_initialisation_recovers_a_random_full_body_pose() {
+    let Some(_) = common::shared_or_skip("data/human_urdf_robotology") else {
+        return;
+    };
     let model = Arc::new(human_three_markers_per_link());
     let mut r = rng(8);
     for trial in 0..3 {

@@ -15,6 +15,9 @@ const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/cmu_asf_
 
 #[test]
 fn first_frame_initialisation_finds_real_cmu_poses() {
+    let Some(_) = common::shared_or_skip("data/cmu_asf_amc") else {
+        return;
+    };
     let sets = [
         (
             "taiyoshoe_motioncapturepy/02.asf",

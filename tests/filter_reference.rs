@@ -97,6 +97,7 @@ fn dense_update(
 }
 
 /// Compares the filter's state with the reference `(q ⊕ ν, ω + ν_ω, α + ν_α, P)`.
+#[allow(clippy::too_many_arguments)] // the reference state, part by part
 fn assert_state(
     f: &Filter,
     model: &Model,
@@ -345,10 +346,16 @@ fn check_model(model: Model, label: &str) {
 
 #[test]
 fn structured_filter_equals_the_dense_textbook_ekf_in_lie_form() {
+    let Some(_) = common::shared_or_skip("peers/biorbd/models") else {
+        return;
+    };
     check_model(fullbody3d().lie_model().unwrap(), "fullbody3d Lie");
 }
 
 #[test]
 fn structured_filter_equals_the_dense_textbook_ekf_in_euler_form() {
+    let Some(_) = common::shared_or_skip("peers/biorbd/models") else {
+        return;
+    };
     check_model(fullbody3d().euler_model().unwrap(), "fullbody3d Euler");
 }

@@ -1,6 +1,8 @@
 //! The committed C header is exactly what the pinned cbindgen generates from src/ (the C ABI), and its
 //! version macros are Cargo.toml's version (STYLE: "The header is generated … and committed").
 
+mod common;
+
 use std::path::Path;
 use std::process::Command;
 
@@ -24,23 +26,26 @@ fn header() -> String {
 fn committed_header_equals_what_the_pinned_cbindgen_generates() {
     let pinned = pinned_cbindgen();
     let install = format!("cargo install cbindgen --version {pinned} --locked");
-    let version = Command::new("cbindgen")
-        .arg("--version")
-        .output()
-        .unwrap_or_else(|e| panic!("cbindgen not found ({e}); install it: {install}"));
-    let version = String::from_utf8_lossy(&version.stdout);
-    assert_eq!(
-        version.trim(),
-        format!("cbindgen {pinned}"),
-        "wrong cbindgen; install the pinned one: {install}"
-    );
+    let version = match Command::new("cbindgen").arg("--version").output() {
+        Ok(out) => String::from_utf8_lossy(&out.stdout).trim().to_string(),
+        Err(e) => format!("no cbindgen ({e})"),
+    };
+    if version != format!("cbindgen {pinned}") {
+        // A lone clone without the generator skips; CI (which installs it) must run the check.
+        assert!(
+            !common::on_ci(),
+            "{version} instead of cbindgen {pinned}, and CI is set; install it: {install}"
+        );
+        eprintln!(
+            "skipped: committed_header_equals_what_the_pinned_cbindgen_generates: \
+             cbindgen {pinned} not installed (found: {version}); install it: {install}"
+        );
+        return;
+    }
     let committed = header();
     // From src/lib.rs (the documented command) and from the whole crate (what a plain
     // `cbindgen --config cbindgen.toml` in the repo root does): both must give the committed file.
-    for (label, input) in [
-        ("src/lib.rs", Some("src/lib.rs")),
-        ("the crate", None),
-    ] {
+    for (label, input) in [("src/lib.rs", Some("src/lib.rs")), ("the crate", None)] {
         let out = std::env::temp_dir().join(format!("lgekf-header-{}.h", std::process::id()));
         let mut cmd = Command::new("cbindgen");
         cmd.current_dir(ROOT)
@@ -108,4 +113,26 @@ fn header_version_macros_equal_the_cargo_version() {
     );
     assert!(define(&h, "LGEKF_ABI_VERSION").parse::<u32>().is_ok());
     println!("header version {numeric} = Cargo.toml {version}");
+}
+
+/// The ABI version each binding checks at load time is the header's `LGEKF_ABI_VERSION`.
+#[test]
+fn bindings_expect_the_header_abi_version() {
+    let abi = define(&header(), "LGEKF_ABI_VERSION");
+    for (file, prefix) in [
+        ("bindings/python/lgekf/_native.py", "ABI_VERSION = "),
+        (
+            "bindings/csharp/Lgekf.cs",
+            "public const uint AbiVersion = ",
+        ),
+    ] {
+        let text = std::fs::read_to_string(Path::new(ROOT).join(file)).unwrap();
+        let value = text
+            .lines()
+            .find_map(|l| l.trim().strip_prefix(prefix))
+            .unwrap_or_else(|| panic!("{file} has no line starting with {prefix:?}"))
+            .trim_end_matches(';')
+            .trim();
+        assert_eq!(value, abi, "{file}: the ABI version it expects");
+    }
 }

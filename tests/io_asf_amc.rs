@@ -3,12 +3,14 @@
 //!
 //! CMU data: data obtained from mocap.cs.cmu.edu, created with funding from NSF EIA-0196217.
 
+mod common;
+
 use lgekf_core::analysis::observability;
-use lgekf_io::asf::{joint_name, world_R_asf, AsfDof, CMU_MARKERS};
-use lgekf_io::{cmu_marker_layout, read_amc, read_amc_str, read_asf, read_asf_str, AsfSkeleton};
 use lgekf_core::kinematics::{forward_kinematics, marker_positions, Data};
 use lgekf_core::lie::{Element, Mat3, Vec3, SO3};
 use lgekf_core::model::{JointKind, Model, Representation};
+use lgekf_io::asf::{joint_name, world_R_asf, AsfDof, CMU_MARKERS};
+use lgekf_io::{cmu_marker_layout, read_amc, read_amc_str, read_asf, read_asf_str, AsfSkeleton};
 
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/cmu_asf_amc");
 
@@ -59,6 +61,9 @@ fn link_positions(model: &Model, q: &[Element]) -> Vec<(String, Vec3)> {
 
 #[test]
 fn every_cmu_skeleton_loads_with_62_dofs() {
+    let Some(_) = common::shared_or_skip("data/cmu_asf_amc") else {
+        return;
+    };
     for (asf, _) in SETS {
         let s = skeleton(asf);
         assert_eq!(s.bones.len(), 30, "{asf}: bones");
@@ -95,6 +100,9 @@ fn every_cmu_skeleton_loads_with_62_dofs() {
 
 #[test]
 fn units_are_inches_over_length_unit() {
+    let Some(_) = common::shared_or_skip("data/cmu_asf_amc") else {
+        return;
+    };
     // terryum 10.asf: lfemur length 7.14567 → × (1/0.45) × 0.0254 m.
     let s = skeleton("terryum_athletic/10.asf");
     let lfemur = &s.bones[s.bone_index("lfemur").unwrap()];
@@ -104,6 +112,9 @@ fn units_are_inches_over_length_unit() {
 
 #[test]
 fn euler_and_lie_models_have_the_expected_joints() {
+    let Some(_) = common::shared_or_skip("data/cmu_asf_amc") else {
+        return;
+    };
     let s = skeleton("terryum_athletic/10.asf");
     let euler = s.euler_model().unwrap();
     let lie = s.lie_model().unwrap();
@@ -186,6 +197,9 @@ fn bone_rotation_is_c_m_c_inverse() {
 
 #[test]
 fn every_cmu_motion_loads() {
+    let Some(_) = common::shared_or_skip("data/cmu_asf_amc") else {
+        return;
+    };
     for (asf, motions) in SETS {
         let s = skeleton(asf);
         for &(amc, frames) in motions {
@@ -203,6 +217,9 @@ fn every_cmu_motion_loads() {
 
 #[test]
 fn amc_values_are_converted() {
+    let Some(_) = common::shared_or_skip("data/cmu_asf_amc") else {
+        return;
+    };
     // 10_01.amc frame 1: `root 9.5234 17.7534 -14.1142 3.52634 -37.477 -5.55485`,
     // `lfemur -7.02189 -0.137161 -17.2171`.
     let s = skeleton("terryum_athletic/10.asf");
@@ -218,6 +235,9 @@ fn amc_values_are_converted() {
 /// motion), within 1e-9 m.
 #[test]
 fn euler_and_lie_forms_agree_on_real_motion() {
+    let Some(_) = common::shared_or_skip("data/cmu_asf_amc") else {
+        return;
+    };
     for (asf, motions) in SETS {
         let s = skeleton(asf);
         let euler = s.euler_model().unwrap();
@@ -242,6 +262,9 @@ fn euler_and_lie_forms_agree_on_real_motion() {
 /// reproduces the same poses even though AMC angles wind past ±180°.
 #[test]
 fn lie_configuration_converts_back_to_euler() {
+    let Some(_) = common::shared_or_skip("data/cmu_asf_amc") else {
+        return;
+    };
     let s = skeleton("gsimchoni_mocap/pirouette.asf");
     let euler = s.euler_model().unwrap();
     let lie = s.lie_model().unwrap();
@@ -262,6 +285,9 @@ fn lie_configuration_converts_back_to_euler() {
 /// above the lowest toe), upright in the z-up world.
 #[test]
 fn walking_subject_has_human_height() {
+    let Some(_) = common::shared_or_skip("data/cmu_asf_amc") else {
+        return;
+    };
     let s = skeleton("taiyoshoe_motioncapturepy/02.asf");
     let model = s.lie_model().unwrap();
     let m = read_amc(data("taiyoshoe_motioncapturepy/02_01.amc"), &s).unwrap();
@@ -293,6 +319,9 @@ fn walking_subject_has_human_height() {
 
 #[test]
 fn cmu_marker_set_observes_48_of_62_dofs() {
+    let Some(_) = common::shared_or_skip("data/cmu_asf_amc") else {
+        return;
+    };
     // What the data README says: fingers, thumbs and toes unseen, the 3-bone spine and neck
     // seen only as a whole (3 of their 9 dofs each lost) — 62 − 8 − 3 − 3 = 48.
     let unseen = [
@@ -343,6 +372,9 @@ fn cmu_marker_set_observes_48_of_62_dofs() {
 
 #[test]
 fn cmu_markers_sit_near_their_bones() {
+    let Some(_) = common::shared_or_skip("data/cmu_asf_amc") else {
+        return;
+    };
     let s = skeleton("terryum_athletic/10.asf");
     let layout = cmu_marker_layout(&s).unwrap();
     let model = s.lie_model().unwrap().with_layout(&layout).unwrap();
@@ -409,6 +441,9 @@ fn cmu_asf_text() -> String {
 
 #[test]
 fn truncated_or_malformed_asf_is_an_error() {
+    let Some(_) = common::shared_or_skip("data/cmu_asf_amc") else {
+        return;
+    };
     let text = cmu_asf_text();
     // Cut anywhere inside the bone data or the hierarchy.
     let bonedata = text.find(":bonedata").unwrap();
@@ -448,6 +483,9 @@ fn truncated_or_malformed_asf_is_an_error() {
 
 #[test]
 fn truncated_or_malformed_amc_is_an_error() {
+    let Some(_) = common::shared_or_skip("data/cmu_asf_amc") else {
+        return;
+    };
     let s = skeleton("taiyoshoe_motioncapturepy/02.asf");
     let text = std::fs::read_to_string(data("taiyoshoe_motioncapturepy/02_01.amc")).unwrap();
     // Cut mid-frame (not on a frame boundary).

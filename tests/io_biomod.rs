@@ -3,11 +3,13 @@
 //!
 //! pyomecaman*.bioMod and arm26.bioMod come from biorbd's test models (MIT).
 
-use lgekf_io::biomod::BioMod;
-use lgekf_io::{read_biomod, read_biomod_str};
+mod common;
+
 use lgekf_core::kinematics::{forward_kinematics, marker_positions, Data};
 use lgekf_core::lie::{Element, Vec3, SO2, SO3};
 use lgekf_core::model::{JointKind, Model, Representation};
+use lgekf_io::biomod::BioMod;
+use lgekf_io::{read_biomod, read_biomod_str};
 
 const MODELS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/peers/biorbd/models");
 
@@ -27,6 +29,9 @@ const COUNTS: [(&str, usize, usize, usize, usize, usize, usize); 6] = [
 
 #[test]
 fn every_peer_model_loads_with_its_counts() {
+    let Some(_) = common::shared_or_skip("peers/biorbd/models") else {
+        return;
+    };
     let mut seen = std::fs::read_dir(MODELS)
         .unwrap()
         .filter_map(|e| e.ok())
@@ -62,6 +67,9 @@ fn every_peer_model_loads_with_its_counts() {
 
 #[test]
 fn fullbody3d_structure() {
+    let Some(_) = common::shared_or_skip("peers/biorbd/models") else {
+        return;
+    };
     let b = load("fullbody3d");
     assert_eq!(b.version, 4);
     assert_eq!(b.gravity, Some(Vec3::new(0.0, 0.0, -9.81)));
@@ -119,6 +127,9 @@ fn marker_world(model: &Model, q: &[Element]) -> Vec<Vec3> {
 /// plus the marker's position (the fullbody3d model stands with the pelvis at 1 m).
 #[test]
 fn fullbody3d_markers_at_zero_pose() {
+    let Some(_) = common::shared_or_skip("peers/biorbd/models") else {
+        return;
+    };
     let b = load("fullbody3d");
     let model = b.euler_model().unwrap();
     let p = marker_world(&model, &model.zero_configuration());
@@ -138,6 +149,9 @@ fn fullbody3d_markers_at_zero_pose() {
 /// reach of the pelvis, and the real RT offsets composed (the hand is below the shoulder).
 #[test]
 fn pyomecaman_markers_at_zero_pose_are_plausible() {
+    let Some(_) = common::shared_or_skip("peers/biorbd/models") else {
+        return;
+    };
     let b = load("pyomecaman_withIMUs");
     let model = b.lie_model().unwrap();
     let p = marker_world(&model, &model.zero_configuration());
@@ -173,6 +187,9 @@ fn pyomecaman_markers_at_zero_pose_are_plausible() {
 /// the Euler and Lie forms agree and the elbow moves the hand marker but not the humerus's.
 #[test]
 fn arm26_kinematics() {
+    let Some(_) = common::shared_or_skip("peers/biorbd/models") else {
+        return;
+    };
     let b = load("arm26");
     let model = b.euler_model().unwrap();
     assert_eq!(model.dof, 2);
@@ -199,6 +216,9 @@ fn arm26_kinematics() {
 /// Euler and Lie forms place every marker identically at random poses.
 #[test]
 fn euler_and_lie_forms_agree() {
+    let Some(_) = common::shared_or_skip("peers/biorbd/models") else {
+        return;
+    };
     for (name, ..) in COUNTS {
         let b = load(name);
         let euler = b.euler_model().unwrap();
@@ -281,6 +301,9 @@ fn variables_expressions_comments_and_skipped_blocks() {
 
 #[test]
 fn malformed_biomod_is_an_error() {
+    let Some(_) = common::shared_or_skip("peers/biorbd/models") else {
+        return;
+    };
     let good = std::fs::read_to_string(format!("{MODELS}/fullbody3d.bioMod")).unwrap();
     assert!(read_biomod_str(&good).is_ok());
     // Truncations anywhere inside a block.

@@ -3,6 +3,8 @@
 //! CMU data: data obtained from mocap.cs.cmu.edu, created with funding from NSF EIA-0196217.
 //! OpenSim data: opensim-models (Gait2392 and Hamner pipelines).
 
+mod common;
+
 use lgekf_io::{
     read_c3d, read_c3d_bytes, read_mot, read_mot_str, read_trc, read_trc_str, write_trc,
     write_trc_string, IoError, Location, MarkerTrajectory,
@@ -49,6 +51,9 @@ fn assert_close(a: f64, b: f64, tol: f64, what: &str) {
 
 #[test]
 fn c3d_cmu_01_01_jumps() {
+    let Some(_) = common::shared_or_skip("data/cmu_c3d") else {
+        return;
+    };
     let t = read_c3d(data("cmu_c3d/01_01.c3d")).unwrap();
     t.check().unwrap();
     assert_eq!(t.rate, 120.0);
@@ -105,6 +110,9 @@ fn c3d_cmu_01_01_jumps() {
 
 #[test]
 fn c3d_cmu_85_02_flips() {
+    let Some(_) = common::shared_or_skip("data/cmu_c3d") else {
+        return;
+    };
     let t = read_c3d(data("cmu_c3d/85_02.c3d")).unwrap();
     assert_eq!(t.rate, 120.0);
     assert_eq!(t.frames, 810);
@@ -137,6 +145,9 @@ fn c3d_cmu_85_02_flips() {
 
 #[test]
 fn c3d_from_bytes_matches_file() {
+    let Some(_) = common::shared_or_skip("data/cmu_c3d") else {
+        return;
+    };
     let path = data("cmu_c3d/85_02.c3d");
     let bytes = std::fs::read(&path).unwrap();
     assert_eq!(read_c3d_bytes(&bytes).unwrap(), read_c3d(&path).unwrap());
@@ -158,6 +169,9 @@ fn expect_err<T: std::fmt::Debug>(r: Result<T, IoError>, what: &str) -> IoError 
 
 #[test]
 fn c3d_truncated_is_an_error() {
+    let Some(_) = common::shared_or_skip("data/cmu_c3d") else {
+        return;
+    };
     let bytes = std::fs::read(data("cmu_c3d/01_01.c3d")).unwrap();
     for n in [
         0,
@@ -209,6 +223,9 @@ impl Rng {
 
 #[test]
 fn c3d_garbage_is_an_error() {
+    let Some(_) = common::shared_or_skip("data/cmu_c3d") else {
+        return;
+    };
     let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
     for n in [10, 512, 513, 1024, 4096, 20_000] {
         for _ in 0..20 {
@@ -228,6 +245,9 @@ fn c3d_garbage_is_an_error() {
 
 #[test]
 fn c3d_mutated_real_file_never_panics() {
+    let Some(_) = common::shared_or_skip("data/cmu_c3d") else {
+        return;
+    };
     let real = std::fs::read(data("cmu_c3d/85_02.c3d")).unwrap();
     let mut rng = Rng(42);
     let param_end = 18 * 512;
@@ -339,6 +359,9 @@ fn check_static(t: &MarkerTrajectory) {
 
 #[test]
 fn trc_hamner_running() {
+    let Some(_) = common::shared_or_skip("data/opensim_hamner_run") else {
+        return;
+    };
     let t = read_trc(data("opensim_hamner_run/subject02_running.trc")).unwrap();
     assert_eq!(t.rate, 60.0);
     assert_eq!(t.frames, 600);
@@ -364,6 +387,9 @@ fn trc_hamner_running() {
 
 #[test]
 fn trc_hamner_static() {
+    let Some(_) = common::shared_or_skip("data/opensim_hamner_run") else {
+        return;
+    };
     let t = read_trc(data("opensim_hamner_run/subject02_static.trc")).unwrap();
     check_static(&t);
     assert_close(t.point(0, 0).unwrap()[0], 0.62399579, 1e-12, "R.ASIS x");
@@ -371,6 +397,9 @@ fn trc_hamner_static() {
 
 #[test]
 fn trc_gait2392_walk() {
+    let Some(_) = common::shared_or_skip("data/opensim_gait2392_walk") else {
+        return;
+    };
     let t = read_trc(data("opensim_gait2392_walk/subject01_walk1.trc")).unwrap();
     assert_eq!(t.rate, 60.0);
     assert_eq!(t.frames, 151);
@@ -390,6 +419,9 @@ fn trc_gait2392_walk() {
 
 #[test]
 fn trc_gait2392_static() {
+    let Some(_) = common::shared_or_skip("data/opensim_gait2392_walk") else {
+        return;
+    };
     let t = read_trc(data("opensim_gait2392_walk/subject01_static.trc")).unwrap();
     check_static(&t);
     assert_close(t.point(0, 0).unwrap()[0], 0.60866431, 1e-12, "R.ASIS x");
@@ -397,6 +429,9 @@ fn trc_gait2392_static() {
 
 #[test]
 fn trc_round_trip() {
+    let Some(_) = common::shared_or_skip("data/opensim_gait2392_walk") else {
+        return;
+    };
     let t = read_trc(data("opensim_gait2392_walk/subject01_walk1.trc")).unwrap();
     let mut t = t.select(&["R.ASIS", "L.ASIS", "Top.Head"]);
     t.xyz[4] = f64::NAN; // occlude L.ASIS at frame 0
@@ -466,6 +501,9 @@ fn trc_small_synthetic() {
 
 #[test]
 fn trc_malformed_is_an_error() {
+    let Some(_) = common::shared_or_skip("data/opensim_gait2392_walk") else {
+        return;
+    };
     let cases: Vec<(String, &str)> = vec![
         (String::new(), "empty"),
         ("hello\nworld\n".into(), "not a TRC"),
@@ -536,6 +574,9 @@ fn trc_malformed_is_an_error() {
 
 #[test]
 fn mot_gait2392_walk_ik() {
+    let Some(_) = common::shared_or_skip("data/opensim_gait2392_walk") else {
+        return;
+    };
     let m = read_mot(data("opensim_gait2392_walk/subject01_walk1_ik.mot")).unwrap();
     assert!(m.in_degrees);
     assert_eq!(m.columns.len(), 23); // nColumns=24 with time
@@ -574,6 +615,9 @@ fn mot_gait2392_walk_ik() {
 
 #[test]
 fn mot_hamner_running_ik() {
+    let Some(_) = common::shared_or_skip("data/opensim_hamner_run") else {
+        return;
+    };
     let m = read_mot(data("opensim_hamner_run/subject02_running_ik.mot")).unwrap();
     assert!(m.in_degrees);
     assert_eq!(m.columns.len(), 37);
@@ -593,6 +637,9 @@ time\ta_tx\tknee\n0.0\t0.5\t90\n0.1\t0.6\t-180\n";
 
 #[test]
 fn mot_malformed_is_an_error() {
+    let Some(_) = common::shared_or_skip("data/opensim_gait2392_walk") else {
+        return;
+    };
     let m = read_mot_str(SMALL_MOT).unwrap();
     assert_eq!(m.columns, ["a_tx", "knee"]);
     let r = m.to_radians();
@@ -648,6 +695,9 @@ fn mot_malformed_is_an_error() {
 
 #[test]
 fn resample_120_to_40_takes_every_third_frame() {
+    let Some(_) = common::shared_or_skip("data/cmu_c3d") else {
+        return;
+    };
     let t = read_c3d(data("cmu_c3d/01_01.c3d")).unwrap();
     let r = t.resample(40.0);
     assert_eq!(r.rate, 40.0);
@@ -703,6 +753,9 @@ fn resample_interpolates_and_spreads_occlusion() {
 
 #[test]
 fn select_reorders_and_fills_missing() {
+    let Some(_) = common::shared_or_skip("data/cmu_c3d") else {
+        return;
+    };
     let t = read_c3d(data("cmu_c3d/85_02.c3d")).unwrap();
     let s = t.select(&["RFHD", "NOPE", "LFHD", "RFHD"]);
     assert_eq!(s.labels, ["RFHD", "NOPE", "LFHD", "RFHD"]);

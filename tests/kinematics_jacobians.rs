@@ -208,6 +208,9 @@ fn check_all_states(model: &Model, name: &str) {
 
 #[test]
 fn jacobians_match_central_differences_on_the_lie_form() {
+    let Some(_) = common::shared_or_skip("data/human_urdf_robotology") else {
+        return;
+    };
     let model = human_lie();
     assert_eq!(model.imus.len(), 17);
     check_all_states(&model, "48-dof Lie");
@@ -215,6 +218,9 @@ fn jacobians_match_central_differences_on_the_lie_form() {
 
 #[test]
 fn jacobians_match_central_differences_on_the_euler_form() {
+    let Some(_) = common::shared_or_skip("data/human_urdf_robotology") else {
+        return;
+    };
     let model = human_lie().euler(EulerOrder::XYZ);
     check_all_states(&model, "48-dof Euler");
 }
@@ -272,6 +278,9 @@ fn lie_state_from_euler(lie: &Model, euler: &Model, s: &State) -> State {
 
 #[test]
 fn lie_and_euler_forms_predict_the_same_markers_and_imus() {
+    let Some(_) = common::shared_or_skip("data/human_urdf_robotology") else {
+        return;
+    };
     let lie = human_lie();
     let euler = lie.euler(EulerOrder::XYZ);
     for seed in 0..5 {

@@ -1,5 +1,7 @@
 //! Every malformed input is an error whose message names the problem and the element.
 
+mod common;
+
 use lgekf_core::lie::{Mat3, Vec3, SE3};
 use lgekf_core::model::{
     ImuSpec, Joint, JointKind, Link, MarkerSpec, Model, ModelError, Representation, SensorLayout,
@@ -443,6 +445,9 @@ fn layout_on_unknown_link() {
 
 #[test]
 fn layout_on_link_removed_by_fusion() {
+    let Some(_) = common::shared_or_skip("data/human_urdf_robotology") else {
+        return;
+    };
     let m = Model::from_urdf_file(URDF_48, &UrdfOptions::default()).unwrap();
     let layout = SensorLayout::from_json_str(
         r#"{"markers": [{"name": "RSHO", "link": "RightUpperArm_f1", "position": [0, 0, 0]}]}"#,
@@ -611,6 +616,9 @@ fn euler_model_with_inconsistent_lie_mapping() {
 
 #[test]
 fn edited_model_is_reported_not_panicked_on() {
+    let Some(_) = common::shared_or_skip("data/human_urdf_robotology") else {
+        return;
+    };
     let mut m = Model::from_urdf_file(URDF_48, &UrdfOptions::default()).unwrap();
     m.joints[3].parent = 999;
     let e = m.try_euler(lgekf_core::model::EulerOrder::XYZ).unwrap_err();

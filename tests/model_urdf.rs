@@ -1,6 +1,8 @@
 //! Loading the robotology human URDFs (Xsens-style, 48 and 66 dof), revolute-triple fusion, the
 //! floating base, the Euler ↔ Lie round trips and sensor layouts.
 
+mod common;
+
 use std::collections::HashMap;
 
 use lgekf_core::lie::{Element, Mat3, Vec3, SE3, SO2, SO3};
@@ -144,6 +146,9 @@ fn models_equal(a: &Model, b: &Model) {
 
 #[test]
 fn human_48dof_fused() {
+    let Some(_) = common::shared_or_skip("data/human_urdf_robotology") else {
+        return;
+    };
     let m = load(URDF_48, true, false);
     print_joints("humanSubject01_48dof, fused", &m);
     assert_eq!(m.representation, Representation::Lie);
@@ -242,6 +247,9 @@ fn human_48dof_fused() {
 
 #[test]
 fn human_48dof_unfused() {
+    let Some(_) = common::shared_or_skip("data/human_urdf_robotology") else {
+        return;
+    };
     let m = load(URDF_48, false, false);
     assert_eq!(m.joints.len(), 50);
     assert_eq!(m.links.len(), 51);
@@ -257,6 +265,9 @@ fn human_48dof_unfused() {
 
 #[test]
 fn human_66dof_fused_and_unfused() {
+    let Some(_) = common::shared_or_skip("data/human_urdf_robotology") else {
+        return;
+    };
     let m = load(URDF_66, true, false);
     print_joints("humanSubject01_66dof, fused", &m);
     assert_eq!(m.joints.len(), 24);
@@ -274,6 +285,9 @@ fn human_66dof_fused_and_unfused() {
 
 #[test]
 fn floating_base() {
+    let Some(_) = common::shared_or_skip("data/human_urdf_robotology") else {
+        return;
+    };
     let m = load(URDF_48, true, true);
     assert_eq!(m.links[0].name, "world");
     assert_eq!(m.joints[0].name, "world_to_Pelvis");
@@ -296,6 +310,9 @@ fn floating_base() {
 
 #[test]
 fn euler_round_trip_48dof() {
+    let Some(_) = common::shared_or_skip("data/human_urdf_robotology") else {
+        return;
+    };
     let m = load(URDF_48, true, false);
     let u = load(URDF_48, false, false);
     for order in EulerOrder::ALL {
@@ -328,6 +345,9 @@ fn euler_round_trip_48dof() {
 
 #[test]
 fn euler_expansion_without_spec_uses_order() {
+    let Some(_) = common::shared_or_skip("data/human_urdf_robotology") else {
+        return;
+    };
     let mut m = load(URDF_66, true, false);
     let k = m.require_joint("jRightShoulder").unwrap();
     m.joints[k].euler = None;
@@ -362,6 +382,9 @@ fn euler_expansion_without_spec_uses_order() {
 /// The fused model moves exactly like the URDF: same link poses for the same joint angles.
 #[test]
 fn fused_model_matches_urdf_kinematics() {
+    let Some(_) = common::shared_or_skip("data/human_urdf_robotology") else {
+        return;
+    };
     let mut rng = StdRng::seed_from_u64(7);
     for (path, floating) in [(URDF_48, false), (URDF_66, false), (URDF_48, true)] {
         let u = load(path, false, floating);
@@ -403,6 +426,9 @@ fn fused_model_matches_urdf_kinematics() {
 
 #[test]
 fn configuration_round_trip() {
+    let Some(_) = common::shared_or_skip("data/human_urdf_robotology") else {
+        return;
+    };
     let mut rng = StdRng::seed_from_u64(11);
     let m = load(URDF_48, true, true);
     let e = m.euler(EulerOrder::YZX);
@@ -529,6 +555,9 @@ fn euler_spec_angle_round_trip() {
 
 #[test]
 fn layout_on_fused_model() {
+    let Some(_) = common::shared_or_skip("data/human_urdf_robotology") else {
+        return;
+    };
     let json = r#"{
         "markers": [
             {"name": "RSHO", "link": "RightUpperArm", "position": [0.0, -0.02, 0.05]},

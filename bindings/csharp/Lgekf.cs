@@ -8,6 +8,11 @@
 // matrices row-major, quaternions (w, x, y, z), SI units, z-up world (see the header).
 //
 // Threads: a Model is immutable and may be shared; a Filter is used by one thread at a time.
+//
+// At load (the first call into the library) the native lgekf_abi_version() must equal
+// Library.AbiVersion, the header's LGEKF_ABI_VERSION these declarations follow; otherwise that
+// first call throws AbiMismatchException (wrapped in the TypeInitializationException of the
+// runtime's type initialiser; see its InnerException).
 using System;
 using System.Runtime.InteropServices;
 using System.Text;
@@ -54,6 +59,12 @@ namespace Lgekf
         {
             Status = status;
         }
+    }
+
+    /// <summary>The native library does not implement the C ABI this binding was written for.</summary>
+    public class AbiMismatchException : Exception
+    {
+        public AbiMismatchException(string message) : base(message) { }
     }
 
     /// <summary>lgekf_config: filter settings in SI units. Start from Config.Default().</summary>
@@ -140,6 +151,23 @@ namespace Lgekf
         private const string Lib = "lgekf";
         private const CallingConvention C = CallingConvention.Cdecl;
 
+        /// <summary>Runs before the first call into the library: checks its C ABI version.</summary>
+        static Native()
+        {
+            uint found;
+            try
+            {
+                found = lgekf_abi_version();
+            }
+            catch (EntryPointNotFoundException)
+            {
+                throw new AbiMismatchException("lgekf: the native library has no lgekf_abi_version(): it is a "
+                    + "liblgekf older than this binding, which needs C ABI version " + Library.AbiVersion
+                    + "; use the library built from the same lgekf release as the binding");
+            }
+            Library.CheckAbi(found);
+        }
+
         internal static void Check(int status)
         {
             if (status != 0)
@@ -172,6 +200,7 @@ namespace Lgekf
         internal static UIntPtr Len(Array a) { return new UIntPtr(a == null ? 0u : (uint)a.Length); }
 
         [DllImport(Lib, CallingConvention = C)] internal static extern IntPtr lgekf_version();
+        [DllImport(Lib, CallingConvention = C)] internal static extern uint lgekf_abi_version();
         [DllImport(Lib, CallingConvention = C)] internal static extern IntPtr lgekf_last_error_message();
         [DllImport(Lib, CallingConvention = C)] internal static extern IntPtr lgekf_status_string(int status);
 
@@ -502,8 +531,25 @@ namespace Lgekf
 
     public static class Library
     {
+        /// <summary>The C ABI these declarations follow: LGEKF_ABI_VERSION of include/lgekf.h.</summary>
+        public const uint AbiVersion = 1;
+
         /// <summary>Version of the loaded native library, e.g. "0.1.0".</summary>
         public static string Version { get { return Native.Utf8(Native.lgekf_version()); } }
+
+        /// <summary>C ABI version of the loaded native library (checked equal to AbiVersion at load).</summary>
+        public static uint NativeAbiVersion { get { return Native.lgekf_abi_version(); } }
+
+        /// <summary>Throws AbiMismatchException unless a library's C ABI version equals AbiVersion.</summary>
+        public static void CheckAbi(uint found)
+        {
+            if (found != AbiVersion)
+            {
+                throw new AbiMismatchException("lgekf: the native library has C ABI version " + found
+                    + ", but this binding needs version " + AbiVersion
+                    + "; use the library built from the same lgekf release as the binding");
+            }
+        }
 
         public static string StatusName(Status s) { return Native.Utf8(Native.lgekf_status_string((int)s)); }
     }

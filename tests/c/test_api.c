@@ -188,6 +188,7 @@ static void test_flow(void) {
   uint8_t unobs[MAXN], on_axis[MAXN], suspended = 9;
 
   CHECK(strcmp(lgekf_version(), LGEKF_VERSION_STRING) == 0);
+  CHECK(lgekf_abi_version() == LGEKF_ABI_VERSION);
   CHECK(strcmp(lgekf_status_string(LGEKF_OK), "LGEKF_OK") == 0);
   CHECK(model != NULL);
   if (!model) return;

@@ -19,9 +19,47 @@ pub fn workspace_root() -> std::path::PathBuf {
         .to_path_buf()
 }
 
-/// Path of a file in ../shared/data (beside the checkout).
+/// Path of a file in ../shared/data (beside the checkout). Tests call [`shared_data_or_skip`]
+/// first, so that a lone clone skips them instead of failing.
 pub fn data_path(rel: &str) -> String {
     format!("{}/../shared/data/{rel}", workspace_root().display())
+}
+
+/// True on the CI machine (the environment variable `CI` is set, and not to `false` or `0`):
+/// there a missing input of a test is a failure, never a skip, so CI runs every test.
+pub fn on_ci() -> bool {
+    std::env::var("CI").is_ok_and(|v| !v.is_empty() && v != "false" && v != "0")
+}
+
+/// `../shared/<rel>` beside the checkout (`rel` under `data/` or `peers/`), if it exists.
+/// Otherwise prints `skipped: <test>: ../shared/<rel> missing` to stderr and returns `None` (the
+/// test then returns early: `let Some(p) = common::shared_or_skip("data/x") else { return };`),
+/// or panics when [`on_ci`].
+#[track_caller]
+pub fn shared_or_skip(rel: &str) -> Option<std::path::PathBuf> {
+    let path = workspace_root().join("../shared").join(rel);
+    if path.exists() {
+        return Some(path);
+    }
+    let caller = std::panic::Location::caller();
+    let thread = std::thread::current();
+    let test = match thread.name() {
+        Some(name) if name != "main" => name.to_string(),
+        _ => format!("{}:{}", caller.file(), caller.line()),
+    };
+    assert!(
+        !on_ci(),
+        "{test}: ../shared/{rel} missing ({}), and CI is set: on CI every test must run",
+        path.display()
+    );
+    eprintln!("skipped: {test}: ../shared/{rel} missing");
+    None
+}
+
+/// [`shared_or_skip`] for `../shared/data/<rel>` (the recordings and URDFs).
+#[track_caller]
+pub fn shared_data_or_skip(rel: &str) -> Option<std::path::PathBuf> {
+    shared_or_skip(&format!("data/{rel}"))
 }
 
 /// A model from URDF text and a JSON sensor layout, with fusion on.
@@ -152,6 +190,7 @@ pub fn chi2_quantile(dof: f64, z: f64) -> f64 {
 
 /// The 48-dof robotology human, fused, with a floating base, its 17 IMUs, and one marker per
 /// link at each of `offsets` (link frame, m), named `<link>_<k>`.
+/// Call [`shared_data_or_skip`] on `human_urdf_robotology` first.
 pub fn human48_with_markers(offsets: &[[f64; 3]]) -> Model {
     let path = data_path("human_urdf_robotology/humanSubject01_48dof.urdf");
     let model = Model::from_urdf_file(

@@ -1,6 +1,7 @@
 #!/usr/bin/env sh
 # Packaging test (ctest packaging.install): what a C/C++ user does with lgekf, end to end.
-#   1. `cmake --install` the build tree into a temporary prefix;
+#   1. `cmake --install` the build tree into a temporary prefix: the header, the libraries, the
+#      `lgekf` CLI in bin/ (when built) and the built-in model in share/lgekf, which the CLI loads;
 #   2. find_package(lgekf) on that prefix: a C program linked with lgekf::lgekf and one with
 #      lgekf::lgekf_static (which must not need liblgekf.so at run time);
 #   3. the same on the build tree itself (CMAKE_PREFIX_PATH=<build dir>);
@@ -8,8 +9,9 @@
 #   5. cpp-example/ configured and built standalone against the prefix (when its dependencies are
 #      there), and its fk_compare run on its own small model.
 # Usage: check_install.sh SOURCE_DIR BUILD_DIR WORK_DIR CMAKE CC PKG_CONFIG WITH_CPP_EXAMPLE(0|1)
+#        [WITH_CLI(0|1)]
 set -eu
-src=$1 build=$2 work=$3 cmake=$4 cc=$5 pkgconfig=$6 cpp_example=$7
+src=$1 build=$2 work=$3 cmake=$4 cc=$5 pkgconfig=$6 cpp_example=$7 cli=${8:-0}
 rm -rf "$work"
 mkdir -p "$work"
 prefix="$work/prefix"
@@ -18,6 +20,19 @@ step() { printf '\n== %s\n' "$*"; }
 
 step "install into $prefix"
 "$cmake" --install "$build" --prefix "$prefix"
+
+step "the built-in model in share/lgekf"
+for f in fullbody.urdf fullbody_layout.json fullbody_opensim_layout.json; do
+  cmp "$src/crates/core/assets/$f" "$prefix/share/lgekf/$f"
+done
+echo "share/lgekf: $(ls "$prefix/share/lgekf" | tr '\n' ' ')"
+if [ "$cli" = 1 ]; then
+  step "the installed CLI on the installed model"
+  [ -x "$prefix/bin/lgekf" ] || { echo "error: $prefix/bin/lgekf is not installed" >&2; exit 1; }
+  "$prefix/bin/lgekf" --version
+  "$prefix/bin/lgekf" observability --model "$prefix/share/lgekf/fullbody.urdf" \
+    --layout "$prefix/share/lgekf/fullbody_layout.json" --random 2
+fi
 
 step "find_package(lgekf) on the installed prefix: shared and static"
 "$cmake" -S "$consumer" -B "$work/consumer" -DCMAKE_PREFIX_PATH="$prefix" -DCMAKE_C_COMPILER="$cc"
@@ -59,5 +74,5 @@ if [ "$cpp_example" = 1 ]; then
 else
   step "cpp-example skipped (its dependencies are missing)"
 fi
-printf '\npackaging: install, find_package (shared, static, build tree), pkg-config%s: OK\n' \
-  "$([ "$cpp_example" = 1 ] && echo ', cpp-example standalone' || true)"
+printf '\npackaging: install (library, assets%s), find_package (shared, static, build tree), pkg-config%s: OK\n' \
+  "$([ "$cli" = 1 ] && echo ', CLI' || true)" "$([ "$cpp_example" = 1 ] && echo ', cpp-example standalone' || true)"

@@ -160,6 +160,20 @@ public static class LgekfTest
     public static int Main()
     {
         Run("version", () => Check(Library.Version == "0.1.0" && Library.StatusName(Status.SizeMismatch) == "LGEKF_SIZE_MISMATCH", "version"));
+        Run("abi version", () =>
+        {
+            Check(Library.NativeAbiVersion == Library.AbiVersion, "library ABI = binding ABI");
+            Library.CheckAbi(Library.AbiVersion);
+            try
+            {
+                Library.CheckAbi(Library.AbiVersion + 1);
+                Check(false, "a different ABI version is refused");
+            }
+            catch (AbiMismatchException e)
+            {
+                Check(e.Message.Contains("C ABI version " + (Library.AbiVersion + 1)) && e.Message.Contains("needs version 1"), "mismatch message: " + e.Message);
+            }
+        });
 
         Run("model queries", () =>
         {

@@ -24,6 +24,7 @@ from ctypes import byref, c_char_p, c_double, c_int32, c_size_t, c_uint8, c_void
 import numpy as np
 
 from . import _native
+from ._native import ABI_VERSION, AbiMismatchError
 from ._native import Config as _ConfigStruct
 
 __version__ = "0.1.0"
@@ -31,6 +32,8 @@ __version__ = "0.1.0"
 _lib = _native.lib
 
 __all__ = [
+    "ABI_VERSION",
+    "AbiMismatchError",
     "Config",
     "EulerOrder",
     "Filter",
@@ -43,6 +46,7 @@ __all__ = [
     "Observability",
     "Representation",
     "Status",
+    "abi_version",
     "library_version",
 ]
 
@@ -124,6 +128,11 @@ def _check(status):
 def library_version():
     """Version of the loaded shared library, e.g. ``"0.1.0"``."""
     return _lib.lgekf_version().decode()
+
+
+def abi_version():
+    """C ABI version of the loaded shared library (checked equal to :data:`ABI_VERSION` at import)."""
+    return _lib.lgekf_abi_version()
 
 
 def _text(s, what):

@@ -4,6 +4,10 @@ The library is looked up in this order:
 1. the path in the environment variable ``LGEKF_LIBRARY``;
 2. ``liblgekf.so`` / ``liblgekf.dylib`` / ``lgekf.dll`` next to this package;
 3. the system loader (``ctypes.util.find_library("lgekf")``, e.g. via ``LD_LIBRARY_PATH``).
+
+At load the library's ``lgekf_abi_version()`` must equal :data:`ABI_VERSION` (the header's
+``LGEKF_ABI_VERSION`` these declarations follow); otherwise importing ``lgekf`` raises
+:class:`AbiMismatchError` before any other call.
 """
 
 import ctypes
@@ -12,6 +16,35 @@ import os
 from ctypes import POINTER, c_char_p, c_double, c_int32, c_size_t, c_uint8, c_uint32, c_void_p
 
 _NAMES = ("liblgekf.so", "liblgekf.dylib", "lgekf.dll")
+
+#: The C ABI these declarations follow: ``LGEKF_ABI_VERSION`` of include/lgekf.h.
+ABI_VERSION = 1
+
+
+class AbiMismatchError(ImportError):
+    """The shared library does not implement the C ABI this binding was written for."""
+
+
+def check_abi(library, path):
+    """Returns ``library``'s ``lgekf_abi_version()``; raises :class:`AbiMismatchError` unless it
+    exists and equals :data:`ABI_VERSION`."""
+    try:
+        fn = library.lgekf_abi_version
+    except AttributeError:
+        raise AbiMismatchError(
+            f"lgekf: {path} has no lgekf_abi_version(): it is not liblgekf, or a liblgekf older "
+            f"than this binding (which needs C ABI version {ABI_VERSION}); use the library built "
+            "from the same lgekf release as the binding"
+        ) from None
+    fn.argtypes = []
+    fn.restype = c_uint32
+    found = fn()
+    if found != ABI_VERSION:
+        raise AbiMismatchError(
+            f"lgekf: {path} has C ABI version {found}, but this binding needs version "
+            f"{ABI_VERSION}; use the library built from the same lgekf release as the binding"
+        )
+    return found
 
 
 def _library_path():
@@ -54,7 +87,9 @@ class Config(ctypes.Structure):
     ]
 
 
-lib = ctypes.CDLL(_library_path())
+_PATH = _library_path()
+lib = ctypes.CDLL(_PATH)
+check_abi(lib, _PATH)
 
 _D = POINTER(c_double)
 _U8 = POINTER(c_uint8)
@@ -66,6 +101,7 @@ _FILTER = c_void_p
 # name: (argtypes, restype); restype None means lgekf_status (c_int32).
 _SIGNATURES = {
     "lgekf_version": ([], c_char_p),
+    "lgekf_abi_version": ([], c_uint32),
     "lgekf_last_error_message": ([], c_char_p),
     "lgekf_status_string": ([c_int32], c_char_p),
     "lgekf_model_from_urdf_string": ([c_char_p, c_char_p, c_uint32, POINTER(_MODEL)], None),

@@ -273,3 +273,53 @@ def test_library_is_found_next_to_the_package(tmp_path):
     assert run.returncode == 0, run.stderr
     out = run.stdout.split()
     assert out[0].startswith(str(tmp_path)) and out[1] == lgekf.__version__
+
+
+def _header_abi_version():
+    import os
+    import re
+
+    header = os.path.join(os.path.dirname(__file__), "..", "..", "..", "include", "lgekf.h")
+    with open(header) as f:
+        return int(re.search(r"^#define LGEKF_ABI_VERSION (\d+)$", f.read(), re.M).group(1))
+
+
+def test_abi_version_of_library_binding_and_header_agree():
+    assert lgekf.abi_version() == lgekf.ABI_VERSION == _header_abi_version()
+
+
+def test_abi_check_refuses_another_version_and_a_library_without_it():
+    class FakeFunction:
+        def __init__(self, value):
+            self.value = value
+
+        def __call__(self):
+            return self.value
+
+    class FakeLibrary:
+        def __init__(self, value):
+            self.lgekf_abi_version = FakeFunction(value)
+
+    assert lgekf._native.check_abi(FakeLibrary(lgekf.ABI_VERSION), "x") == lgekf.ABI_VERSION
+    with pytest.raises(lgekf.AbiMismatchError, match=r"libfake.so has C ABI version 99, but this binding needs version 1"):
+        lgekf._native.check_abi(FakeLibrary(99), "libfake.so")
+    with pytest.raises(lgekf.AbiMismatchError, match="has no lgekf_abi_version"):
+        lgekf._native.check_abi(object(), "libother.so")
+
+
+def test_import_fails_clearly_on_a_library_that_is_not_lgekf():
+    """LGEKF_LIBRARY pointing at another shared library (libm): the import stops with the reason."""
+    import ctypes.util
+    import os
+    import subprocess
+    import sys
+
+    libm = ctypes.util.find_library("m")
+    if libm is None:
+        pytest.skip("no libm to load in place of liblgekf")
+    env = dict(os.environ, LGEKF_LIBRARY=libm)
+    run = subprocess.run(
+        [sys.executable, "-c", "import lgekf"], env=env, capture_output=True, text=True,
+    )
+    assert run.returncode != 0
+    assert "AbiMismatchError" in run.stderr and "has no lgekf_abi_version()" in run.stderr, run.stderr

@@ -12,11 +12,11 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use lgekf_io::csv::ImuCsv;
-use lgekf_io::{write_trc, MarkerTrajectory};
 use lgekf_core::kinematics::{forward_kinematics, marker_positions, Data};
 use lgekf_core::lie::{Element, Vec3, SE3, SO3};
 use lgekf_core::model::{builtin, Model, SensorLayout, UrdfOptions};
+use lgekf_io::csv::ImuCsv;
+use lgekf_io::{write_trc, MarkerTrajectory};
 
 const BIN: &str = env!("CARGO_BIN_EXE_lgekf");
 
@@ -222,6 +222,9 @@ fn observability_of_the_builtin_sets() {
 
 #[test]
 fn track_cmu_85_02_flips() {
+    let Some(_) = common::shared_or_skip("data/cmu_c3d") else {
+        return;
+    };
     let c3d = common::data_path("cmu_c3d/85_02.c3d");
     let (dir, out) = track("track_85_02", "builtin", &c3d, &[]);
     print_summary("85_02 (flips), built-in template", &out);
@@ -241,6 +244,9 @@ fn track_cmu_85_02_flips() {
 
 #[test]
 fn track_cmu_01_01_with_occlusions() {
+    let Some(_) = common::shared_or_skip("data/cmu_c3d") else {
+        return;
+    };
     let c3d = common::data_path("cmu_c3d/01_01.c3d");
     let (dir, out) = track("track_01_01", "builtin", &c3d, &[]);
     print_summary("01_01 (jumps, 2.4 % occluded), built-in template", &out);
@@ -267,6 +273,9 @@ fn track_cmu_01_01_with_occlusions() {
 
 #[test]
 fn track_opensim_running_trc() {
+    let Some(_) = common::shared_or_skip("data/opensim_hamner_run") else {
+        return;
+    };
     let trc = common::data_path("opensim_hamner_run/subject02_running.trc");
     let (dir, out) = track("track_hamner", "builtin:opensim", &trc, &[]);
     print_summary(
@@ -287,6 +296,9 @@ fn track_opensim_running_trc() {
 
 #[test]
 fn track_with_the_euler_ekf_ukf_and_resampling() {
+    let Some(_) = common::shared_or_skip("data/cmu_c3d") else {
+        return;
+    };
     let c3d = common::data_path("cmu_c3d/85_02.c3d");
     let (dir, out) = track(
         "track_euler",
@@ -427,12 +439,12 @@ fn convert_round_trips() {
     assert!(out.contains("zero pose: rank 32/32 (full)"), "{out}");
 
     // bioMod and ASF (with the CMU markers placed), each checked by the command itself.
-    let biomod = format!(
-        "{}/../../../shared/peers/biorbd/models/pyomecaman_withIMUs.bioMod",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    let asf = common::data_path("cmu_asf_amc/taiyoshoe_motioncapturepy/02.asf");
+    let biomod = common::shared_or_skip("peers/biorbd/models")
+        .map(|d| d.join("pyomecaman_withIMUs.bioMod").display().to_string());
+    let asf = common::shared_or_skip("data/cmu_asf_amc")
+        .map(|_| common::data_path("cmu_asf_amc/taiyoshoe_motioncapturepy/02.asf"));
     for (what, path) in [("bioMod", biomod), ("ASF", asf)] {
+        let Some(path) = path else { continue };
         let d = scratch(&format!("convert_{what}"));
         let out = run_ok(&["convert", "--model", &path, "--out", d.to_str().unwrap()]);
         println!(

@@ -354,7 +354,7 @@ impl Run {
         mean(self.marker_err.iter().flat_map(|e| {
             e.iter()
                 .enumerate()
-                .filter(|(i, _)| use_marker.map_or(true, |u| u[*i]))
+                .filter(|(i, _)| use_marker.is_none_or(|u| u[*i]))
                 .map(|(_, &v)| v)
         }))
     }

@@ -38,6 +38,10 @@ int main(void) {
     fprintf(stderr, "header %s, library %s\n", LGEKF_VERSION_STRING, lgekf_version());
     return 1;
   }
+  if (lgekf_abi_version() != LGEKF_ABI_VERSION) {
+    fprintf(stderr, "header ABI %d, library ABI %u\n", LGEKF_ABI_VERSION, (unsigned)lgekf_abi_version());
+    return 1;
+  }
   TRY(lgekf_model_from_urdf_string(URDF, LAYOUT, 0, &model));
   TRY(lgekf_config_default(&cfg));
   TRY(lgekf_create(model, &cfg, &filter));

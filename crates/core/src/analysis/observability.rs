@@ -46,7 +46,7 @@ pub fn observability(
     let p = model.dof;
     let m = model.markers.len();
     let used: Vec<usize> = (0..m)
-        .filter(|&i| use_marker.map_or(true, |u| u.get(i).copied().unwrap_or(false)))
+        .filter(|&i| use_marker.is_none_or(|u| u.get(i).copied().unwrap_or(false)))
         .collect();
     // Rows of used markers, padded to at least p rows so the SVD yields all p right vectors.
     let rows = (3 * used.len()).max(p);

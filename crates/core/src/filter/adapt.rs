@@ -48,7 +48,7 @@ const TAU_C: f64 = 1.0;
 /// Range of `a` (jerk factor `e^a` at a fixed σ): ×1/100 (noise up to 10× the configured σ,
 /// or motion much smoother than the configured jerk) to ×10 (motion faster than the configured
 /// jerk); the default jerk is chosen for fast motion, so more room below than above.
-const GAIN_RANGE: (f64, f64) = (-4.605170185988091, 2.302585092994046);
+const GAIN_RANGE: (f64, f64) = (-4.605170185988091, std::f64::consts::LN_10);
 /// Range of `c` (σ² factor): σ from 1/10 to 10 times the configured one.
 const SCALE_RANGE: (f64, f64) = (-4.605170185988091, 4.605170185988091);
 /// Smallest change of `c` applied (`P` is rescaled then, O(n²), so not every frame).
@@ -147,6 +147,7 @@ impl Adapt {
             return;
         }
         let (mut num, mut den, mut pairs, mut nis_sum, mut count) = (0.0, 0.0, 0, 0.0, 0);
+        #[allow(clippy::needless_range_loop)] // the index runs over several arrays at once
         for i in 0..self.cur.len() {
             self.cur_ok[i] = ok(i) && nis[i].is_finite();
             if !self.cur_ok[i] {
@@ -167,9 +168,7 @@ impl Adapt {
     /// must be scaled when the applied noise scale moved (`R`, `Q` and `P` move together, so the
     /// gain does not jump).
     pub fn commit(&mut self) -> Option<f64> {
-        let Some((num, den, pairs, nis_sum, count)) = self.staged.take() else {
-            return None;
-        };
+        let (num, den, pairs, nis_sum, count) = self.staged.take()?;
         let dt = std::mem::take(&mut self.elapsed);
         if den > 0.0 {
             let weight = (pairs as f64 / FULL_SET).min(1.0);

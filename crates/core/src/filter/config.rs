@@ -122,7 +122,7 @@ impl FilterConfig {
                 self.marker_iterations
             ));
         }
-        if !(self.gate_chi2 > 0.0) {
+        if self.gate_chi2.is_nan() || self.gate_chi2 <= 0.0 {
             return Err(format!(
                 "gate_chi2 must be > 0 (or infinity), got {}",
                 self.gate_chi2

@@ -263,6 +263,7 @@ impl Whitening<'_> {
             *xe = load(&u[e * n + r0..]);
         }
         for (s, ds) in self.d.iter().enumerate() {
+            #[allow(clippy::needless_range_loop)] // the index runs over several arrays at once
             for f in 0..6 {
                 let vf = load(&self.v[(6 * s + f) * n + r0..]);
                 for e in 0..6 {

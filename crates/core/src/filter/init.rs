@@ -85,7 +85,7 @@ impl Filter {
                     qs[j] = start;
                     let (c, it) = self.levenberg_marquardt(&mut qs, z, &below, Some(j), 15);
                     iterations += it;
-                    if best.as_ref().map_or(true, |(bc, _)| c < *bc) {
+                    if best.as_ref().is_none_or(|(bc, _)| c < *bc) {
                         best = Some((c, qs[j]));
                     }
                 }
@@ -146,7 +146,7 @@ impl Filter {
         let model = self.model.clone();
         let p = model.dof;
         let free = |c: usize| {
-            only.map_or(true, |j| {
+            only.is_none_or(|j| {
                 (model.joints[j].offset..model.joints[j].offset + model.joints[j].dof())
                     .contains(&c)
             })

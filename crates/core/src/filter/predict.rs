@@ -25,6 +25,7 @@ impl Filter {
             };
             let (o, d) = (joint.offset, joint.dof());
             let mut tau = [0.0; 6];
+            #[allow(clippy::needless_range_loop)] // the index runs over several arrays at once
             for k in 0..d {
                 tau[k] = self.omega[o + k] * dt + 0.5 * self.alpha[o + k] * dt * dt;
                 self.ws.step[o + k] = tau[k];

@@ -163,7 +163,7 @@ impl Filter {
 
     /// Calls `f(lie_joint, R)` with the motion rotation (`joint_R_moving`) of every joint of the
     /// Lie form; the pieces of an expanded joint are consecutive in model order and multiplied.
-    fn for_each_lie_rotation(&self, mut f: impl FnMut(usize, &Mat3)) {
+    pub fn for_each_lie_rotation(&self, mut f: impl FnMut(usize, &Mat3)) {
         let mut current: Option<(usize, Mat3)> = None;
         for (joint, e) in self.model.joints.iter().zip(&self.q) {
             let r = match (&joint.kind, e) {

@@ -33,6 +33,7 @@ impl Filter {
                     continue;
                 }
                 let mut tau = [0.0; 6];
+                #[allow(clippy::needless_range_loop)] // the index runs over several arrays at once
                 for e in 0..d {
                     tau[e] = sign * scale * self.ws.nn[(o + e, k)];
                 }
@@ -40,6 +41,7 @@ impl Filter {
             }
             forward_kinematics(&model, &mut self.data, &qs);
             marker_positions(&model, &mut self.data);
+            #[allow(clippy::needless_range_loop)] // the index runs over several arrays at once
             for i in 0..m {
                 let pm = self.data.marker_world[i];
                 self.ws.Zs.fixed_view_mut::<3, 1>(3 * i, s).copy_from(&pm);
@@ -47,6 +49,7 @@ impl Filter {
             }
         }
         for s in 0..2 * n {
+            #[allow(clippy::needless_range_loop)] // the index runs over several arrays at once
             for i in 0..m {
                 let c = self.ws.Zs.fixed_view::<3, 1>(3 * i, s) - mean[i];
                 self.ws.Zs.fixed_view_mut::<3, 1>(3 * i, s).copy_from(&c);

@@ -704,7 +704,7 @@ pub(crate) fn common_prefix_name(names: &[&str]) -> Option<String> {
     let prefix = &first[..len];
     let at_boundary = names
         .iter()
-        .all(|n| n[len..].chars().next().map_or(true, is_sep));
+        .all(|n| n[len..].chars().next().is_none_or(is_sep));
     let cut = if at_boundary {
         prefix
     } else {
