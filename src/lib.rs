@@ -1,7 +1,8 @@
 //! The C ABI (DESIGN §6): opaque handles, one status enum, thread-local error text, a panic guard.
 //!
-//! This is the only module with `unsafe`; the layers it wraps (lie → model → kinematics →
-//! filter) never see a raw pointer. The header `include/lgekf.h` is generated from this module by
+//! This is the only crate with `unsafe`, and in it every pointer access goes through one macro,
+//! `c_arg!` (src/ptr.rs), whose definition states the safety contract once; the layers it wraps
+//! (lie → model → kinematics → filter) never see a raw pointer. The header `include/lgekf.h` is generated from this module by
 //! cbindgen (pinned version, see `cbindgen.toml`) and committed; `tests/header.rs` fails when it
 //! is stale. Item docs are copied into the header, so they speak C.
 //!
@@ -13,9 +14,10 @@
 //! own (`i32` = `int32_t`, `u32`, `u8`: libc deprecates its aliases of them).
 #![allow(unsafe_code)]
 #![allow(non_camel_case_types)]
-#![allow(non_snake_case)] // frame and matrix names: world_T_link, P
+#![allow(non_snake_case)]
+// frame and matrix names: world_T_link, P
+// The extern functions are safe to call from C under the header's contract (see `c_arg!`).
 #![allow(clippy::not_unsafe_ptr_arg_deref)]
-#![allow(clippy::missing_safety_doc)]
 
 #[macro_use]
 mod error;

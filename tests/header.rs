@@ -36,10 +36,10 @@ fn committed_header_equals_what_the_pinned_cbindgen_generates() {
             !common::on_ci(),
             "{version} instead of cbindgen {pinned}, and CI is set; install it: {install}"
         );
-        eprintln!(
-            "skipped: committed_header_equals_what_the_pinned_cbindgen_generates: \
+        common::skipped(&format!(
+            "committed_header_equals_what_the_pinned_cbindgen_generates: \
              cbindgen {pinned} not installed (found: {version}); install it: {install}"
-        );
+        ));
         return;
     }
     let committed = header();

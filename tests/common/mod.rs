@@ -32,7 +32,7 @@ pub fn on_ci() -> bool {
 }
 
 /// `../shared/<rel>` beside the checkout (`rel` under `data/` or `peers/`), if it exists.
-/// Otherwise prints `skipped: <test>: ../shared/<rel> missing` to stderr and returns `None` (the
+/// Otherwise prints `skipped: <test>: ../shared/<rel> missing` ([`skipped`]) and returns `None` (the
 /// test then returns early: `let Some(p) = common::shared_or_skip("data/x") else { return };`),
 /// or panics when [`on_ci`].
 #[track_caller]
@@ -52,8 +52,15 @@ pub fn shared_or_skip(rel: &str) -> Option<std::path::PathBuf> {
         "{test}: ../shared/{rel} missing ({}), and CI is set: on CI every test must run",
         path.display()
     );
-    eprintln!("skipped: {test}: ../shared/{rel} missing");
+    skipped(&format!("{test}: ../shared/{rel} missing"));
     None
+}
+
+/// Prints `skipped: <what>` to stderr past the test harness's output capture (which holds back
+/// `eprintln!` of passing tests), so a plain `cargo test` lists every skip.
+pub fn skipped(what: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "skipped: {what}");
 }
 
 /// [`shared_or_skip`] for `../shared/data/<rel>` (the recordings and URDFs).
