@@ -14,7 +14,10 @@
  *    no-op.
  *  - Threads: a model is immutable and may be used from any number of threads at once; a filter
  *    is used by one thread at a time. No panic crosses the boundary: an internal error returns
- *    LGEKF_PANIC and poisons the filter involved (later calls: LGEKF_POISONED).
+ *    LGEKF_PANIC and poisons the filter the call was changing (later calls: LGEKF_POISONED).
+ *  - const: a function taking `const lgekf_filter *` or `const lgekf_model *` does not change
+ *    the object in any way (no hidden scratch, no cache); the ones that do take a non-const
+ *    pointer (e.g. lgekf_get_predicted_markers, which reuses the filter's kinematics buffers).
  *  - Units: metre, second, radian. World frame z-up, gravity (0, 0, -9.81) m/s^2 by default.
  *  - Frames are named a_T_b, a_R_b with p_a = a_T_b * p_b. Matrices are row-major;
  *    quaternions are (w, x, y, z).
@@ -36,7 +39,8 @@
 
 #include <stddef.h>
 #include <stdint.h>
-/* Version of this header; compare with lgekf_version() at run time. */
+/* Version of this header; compare with lgekf_version() at run time (and LGEKF_ABI_VERSION with
+ * lgekf_abi_version()). */
 #define LGEKF_VERSION_STRING "0.1.0"
 
 
@@ -147,7 +151,8 @@ enum lgekf_status
   LGEKF_POISONED = 14,
   /**
    * An internal error (a Rust panic) was caught at the boundary; please report it. A filter
-   * handle involved in the call is poisoned.
+   * the call was changing (passed as `lgekf_filter *`) is poisoned; a `const` getter changes
+   * nothing and poisons nothing.
    */
   LGEKF_PANIC = 15,
 };
@@ -305,8 +310,11 @@ typedef int32_t lgekf_marker_status;
  * One filter over a model. Opaque. Created by `lgekf_create`, freed by `lgekf_destroy`.
  *
  * Not thread-safe: use one filter from one thread at a time (it may move between threads).
- * After a call returned `LGEKF_PANIC` the handle is poisoned: every later call returns
- * `LGEKF_POISONED` except `lgekf_destroy`.
+ * After a call that changes the filter returned `LGEKF_PANIC` the handle is poisoned: every
+ * later call returns `LGEKF_POISONED` except `lgekf_destroy`.
+ *
+ * No interior mutability: the getters that take `const lgekf_filter *` read it through `&`
+ * and change nothing, not even scratch space (they write straight into the caller's arrays).
  */
 typedef struct lgekf_filter lgekf_filter;
 
@@ -400,6 +408,13 @@ extern "C" {
  * `LGEKF_VERSION_MAJOR/MINOR/PATCH` to detect a header/library mismatch.
  */
 const char *lgekf_version(void);
+
+/**
+ * The C ABI version of the loaded library: the `LGEKF_ABI_VERSION` of the header it was built
+ * with. A program or binding compares it with the `LGEKF_ABI_VERSION` it was written against when
+ * it loads the library, and stops on a mismatch (the Python and C# bindings do).
+ */
+uint32_t lgekf_abi_version(void);
 
 /**
  * The message of the last failed call on this thread, in English, UTF-8, NUL-terminated; the
@@ -577,7 +592,9 @@ lgekf_status lgekf_get_joint_quaternions(const struct lgekf_filter *filter,
                                          size_t quaternions_len);
 
 /**
- * World positions of every marker at the current mean, `3 · markers` doubles (m).
+ * World positions of every marker at the current mean, `3 · markers` doubles (m). The filter is
+ * not `const` here: the forward kinematics runs in the filter's own buffers (no allocation); the
+ * state does not change.
  */
 lgekf_status lgekf_get_predicted_markers(struct lgekf_filter *filter, double *xyz, size_t xyz_len);
 
