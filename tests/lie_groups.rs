@@ -1,381 +1,140 @@
 //! Property and Jacobian tests for `lgekf_core::lie`: SO(2), SO(3), SE(3), Rⁿ and the product group.
 //!
-//! Every analytic Jacobian is compared with a central-difference Jacobian taken on the group
-//! (inputs perturbed as `X·Exp(±h·eᵢ)`, outputs differenced as `f(X⊕hεᵢ) ⊖ f(X⊕−hεᵢ)`), by one
-//! generic helper [`fd_jacobian`], at the identity, at angles ~1e-8, within 1e-6 of π and at
-//! random states. The group checks themselves are written once in [`check_group`].
+//! One generic check, [`check_group`], runs through the [`LieGroup`] trait for every group: the
+//! group laws, then the Jacobian output of every operation (`exp`, `log`, `compose`, `inverse`,
+//! `act`, `rplus`, `rminus`, and `adjoint`, `rjac`, `rjacinv` as Jacobians) against a
+//! central-difference Jacobian taken on the group (inputs perturbed as `X·Exp(±h·eᵢ)`, outputs
+//! differenced as `f(X⊕hεᵢ) ⊖ f(X⊕−hεᵢ)`), plus the first-order check
+//! `f(X ⊕ w) ≈ f(X) ⊕ J·w`; at the identity, at angles ~1e-8, within 1e-6 of π, at π, and at
+//! random states. Euclidean inputs (a tangent, a point) are differenced as elements of [`Rn`].
 
 use std::f64::consts::PI;
-use std::fmt::Debug;
 
 use lgekf_core::lie::product::{self, ProductGroup};
-use lgekf_core::lie::{rn, se3, so2, so3, Element, FactorKind, Mat3, Mat6, Vec3, Vec6, SE3, SO2, SO3};
-use nalgebra::{DMatrix, DVector, Matrix4, Vector2};
+use lgekf_core::lie::{
+    se3, so3, Element, FactorKind, LieGroup, Mat3, Mat6, Rn, Vec3, Vec6, SE3, SO2, SO3,
+};
+use nalgebra::{DMatrix, Matrix4, SMatrix, SVector, Vector1, Vector2};
 use proptest::prelude::*;
 
 // ---------------------------------------------------------------------------------------------
-// Generic manifold / group interface used by the checks
+// The groups under test: `LieGroup` with tangent R^N acting on R^P, plus what the checks print
 // ---------------------------------------------------------------------------------------------
 
-/// A manifold with right plus and right minus, as seen by the finite-difference helper.
-trait Manifold: Clone + Debug {
-    /// Tangent dimension.
-    fn dim(&self) -> usize;
-    /// `self ⊕ d`.
-    fn plus(&self, d: &DVector<f64>) -> Self;
-    /// `self ⊖ other`.
-    fn minus(&self, other: &Self) -> DVector<f64>;
-}
-
-impl Manifold for DVector<f64> {
-    fn dim(&self) -> usize {
-        self.len()
-    }
-    fn plus(&self, d: &DVector<f64>) -> Self {
-        self + d
-    }
-    fn minus(&self, other: &Self) -> DVector<f64> {
-        self - other
-    }
-}
-
-impl Manifold for Vec3 {
-    fn dim(&self) -> usize {
-        3
-    }
-    fn plus(&self, d: &DVector<f64>) -> Self {
-        self + Vec3::new(d[0], d[1], d[2])
-    }
-    fn minus(&self, other: &Self) -> DVector<f64> {
-        DVector::from_column_slice((self - other).as_slice())
-    }
-}
-
-impl Manifold for Vector2<f64> {
-    fn dim(&self) -> usize {
-        2
-    }
-    fn plus(&self, d: &DVector<f64>) -> Self {
-        self + Vector2::new(d[0], d[1])
-    }
-    fn minus(&self, other: &Self) -> DVector<f64> {
-        DVector::from_column_slice((self - other).as_slice())
-    }
-}
-
-/// The operations of one Lie group, wrapped so the checks are written once for all groups.
-trait Group: Manifold + Copy {
-    /// The space the group acts on.
-    type Point: Manifold;
+/// A [`LieGroup`] with tangent `R^N` acting on `R^P`, and the two things the checks need beyond
+/// the trait: a matrix representation and the rotation angle of a tangent.
+trait Group<const N: usize, const P: usize>:
+    LieGroup<
+    Tangent = SVector<f64, N>,
+    Jac = SMatrix<f64, N, N>,
+    Point = SVector<f64, P>,
+    ActJacSelf = SMatrix<f64, P, N>,
+    ActJacPoint = SMatrix<f64, P, P>,
+>
+{
     const NAME: &'static str;
-    const DIM: usize;
-    fn identity() -> Self;
-    fn compose(&self, o: &Self) -> Self;
-    fn inverse(&self) -> Self;
-    fn exp(t: &DVector<f64>) -> Self;
-    fn log(&self) -> DVector<f64>;
-    fn adj(&self) -> DMatrix<f64>;
-    fn rjac(t: &DVector<f64>) -> DMatrix<f64>;
-    fn rjacinv(t: &DVector<f64>) -> DMatrix<f64>;
-    fn ljac(t: &DVector<f64>) -> DMatrix<f64>;
-    fn ljacinv(t: &DVector<f64>) -> DMatrix<f64>;
-    fn compose_jac(&self, o: &Self) -> (Self, DMatrix<f64>, DMatrix<f64>);
-    fn inverse_jac(&self) -> (Self, DMatrix<f64>);
-    fn act(&self, p: &Self::Point) -> Self::Point;
-    fn act_jac(&self, p: &Self::Point) -> (Self::Point, DMatrix<f64>, DMatrix<f64>);
-    /// The action computed from the matrix representation.
-    fn act_by_matrix(&self, p: &Self::Point) -> Self::Point;
-    /// Homogeneous matrix representation.
+    /// The (homogeneous) matrix representation.
     fn mat(&self) -> DMatrix<f64>;
-    /// Rotation angle of a tangent (distance to the cut locus is `π − angle`).
-    fn angle(t: &DVector<f64>) -> f64;
-    /// A point from three numbers.
-    fn point(v: &[f64; 3]) -> Self::Point;
+    /// The action computed from the matrix representation.
+    fn act_by_matrix(&self, p: &SVector<f64, P>) -> SVector<f64, P>;
+    /// Rotation angle of a tangent (distance to the cut locus is `π − angle`; ∞ never reached).
+    fn angle(t: &SVector<f64, N>) -> f64;
 }
 
-fn dv(s: &[f64]) -> DVector<f64> {
-    DVector::from_column_slice(s)
-}
-
-fn dm3(m: &Mat3) -> DMatrix<f64> {
-    DMatrix::from_column_slice(3, 3, m.as_slice())
-}
-
-fn dm6(m: &Mat6) -> DMatrix<f64> {
-    DMatrix::from_column_slice(6, 6, m.as_slice())
-}
-
-fn v3(t: &DVector<f64>) -> Vec3 {
-    Vec3::new(t[0], t[1], t[2])
-}
-
-fn v6(t: &DVector<f64>) -> Vec6 {
-    Vec6::from_column_slice(t.as_slice())
-}
-
-impl Manifold for SO3 {
-    fn dim(&self) -> usize {
-        3
-    }
-    fn plus(&self, d: &DVector<f64>) -> Self {
-        self.rplus(&v3(d))
-    }
-    fn minus(&self, o: &Self) -> DVector<f64> {
-        dv(self.rminus(o).as_slice())
-    }
-}
-
-impl Group for SO3 {
-    type Point = Vec3;
+impl Group<3, 3> for SO3 {
     const NAME: &'static str = "SO3";
-    const DIM: usize = 3;
-    fn identity() -> Self {
-        SO3::identity()
-    }
-    fn compose(&self, o: &Self) -> Self {
-        SO3::compose(self, o)
-    }
-    fn inverse(&self) -> Self {
-        SO3::inverse(self)
-    }
-    fn exp(t: &DVector<f64>) -> Self {
-        SO3::exp(&v3(t))
-    }
-    fn log(&self) -> DVector<f64> {
-        dv(SO3::log(self).as_slice())
-    }
-    fn adj(&self) -> DMatrix<f64> {
-        dm3(&SO3::adj(self))
-    }
-    fn rjac(t: &DVector<f64>) -> DMatrix<f64> {
-        dm3(&so3::rjac(&v3(t)))
-    }
-    fn rjacinv(t: &DVector<f64>) -> DMatrix<f64> {
-        dm3(&so3::rjacinv(&v3(t)))
-    }
-    fn ljac(t: &DVector<f64>) -> DMatrix<f64> {
-        dm3(&so3::ljac(&v3(t)))
-    }
-    fn ljacinv(t: &DVector<f64>) -> DMatrix<f64> {
-        dm3(&so3::ljacinv(&v3(t)))
-    }
-    fn compose_jac(&self, o: &Self) -> (Self, DMatrix<f64>, DMatrix<f64>) {
-        let (z, a, b) = SO3::compose_jac(self, o);
-        (z, dm3(&a), dm3(&b))
-    }
-    fn inverse_jac(&self) -> (Self, DMatrix<f64>) {
-        let (z, a) = SO3::inverse_jac(self);
-        (z, dm3(&a))
-    }
-    fn act(&self, p: &Vec3) -> Vec3 {
-        SO3::act(self, p)
-    }
-    fn act_jac(&self, p: &Vec3) -> (Vec3, DMatrix<f64>, DMatrix<f64>) {
-        let (q, a, b) = SO3::act_jac(self, p);
-        (q, dm3(&a), dm3(&b))
+    fn mat(&self) -> DMatrix<f64> {
+        DMatrix::from_column_slice(3, 3, self.matrix().as_slice())
     }
     fn act_by_matrix(&self, p: &Vec3) -> Vec3 {
         self.matrix() * p
     }
-    fn mat(&self) -> DMatrix<f64> {
-        dm3(self.matrix())
-    }
-    fn angle(t: &DVector<f64>) -> f64 {
+    fn angle(t: &Vec3) -> f64 {
         t.norm()
     }
-    fn point(v: &[f64; 3]) -> Vec3 {
-        Vec3::from(*v)
-    }
 }
 
-impl Manifold for SE3 {
-    fn dim(&self) -> usize {
-        6
-    }
-    fn plus(&self, d: &DVector<f64>) -> Self {
-        self.rplus(&v6(d))
-    }
-    fn minus(&self, o: &Self) -> DVector<f64> {
-        dv(self.rminus(o).as_slice())
-    }
-}
-
-impl Group for SE3 {
-    type Point = Vec3;
+impl Group<6, 3> for SE3 {
     const NAME: &'static str = "SE3";
-    const DIM: usize = 6;
-    fn identity() -> Self {
-        SE3::identity()
-    }
-    fn compose(&self, o: &Self) -> Self {
-        SE3::compose(self, o)
-    }
-    fn inverse(&self) -> Self {
-        SE3::inverse(self)
-    }
-    fn exp(t: &DVector<f64>) -> Self {
-        SE3::exp(&v6(t))
-    }
-    fn log(&self) -> DVector<f64> {
-        dv(SE3::log(self).as_slice())
-    }
-    fn adj(&self) -> DMatrix<f64> {
-        dm6(&SE3::adj(self))
-    }
-    fn rjac(t: &DVector<f64>) -> DMatrix<f64> {
-        dm6(&se3::rjac(&v6(t)))
-    }
-    fn rjacinv(t: &DVector<f64>) -> DMatrix<f64> {
-        dm6(&se3::rjacinv(&v6(t)))
-    }
-    fn ljac(t: &DVector<f64>) -> DMatrix<f64> {
-        dm6(&se3::ljac(&v6(t)))
-    }
-    fn ljacinv(t: &DVector<f64>) -> DMatrix<f64> {
-        dm6(&se3::ljacinv(&v6(t)))
-    }
-    fn compose_jac(&self, o: &Self) -> (Self, DMatrix<f64>, DMatrix<f64>) {
-        let (z, a, b) = SE3::compose_jac(self, o);
-        (z, dm6(&a), dm6(&b))
-    }
-    fn inverse_jac(&self) -> (Self, DMatrix<f64>) {
-        let (z, a) = SE3::inverse_jac(self);
-        (z, dm6(&a))
-    }
-    fn act(&self, p: &Vec3) -> Vec3 {
-        SE3::act(self, p)
-    }
-    fn act_jac(&self, p: &Vec3) -> (Vec3, DMatrix<f64>, DMatrix<f64>) {
-        let (q, a, b) = SE3::act_jac(self, p);
-        (q, DMatrix::from_column_slice(3, 6, a.as_slice()), dm3(&b))
-    }
-    fn act_by_matrix(&self, p: &Vec3) -> Vec3 {
-        let h = self.matrix() * nalgebra::Vector4::new(p.x, p.y, p.z, 1.0);
-        Vec3::new(h.x, h.y, h.z)
-    }
     fn mat(&self) -> DMatrix<f64> {
         DMatrix::from_column_slice(4, 4, self.matrix().as_slice())
     }
-    fn angle(t: &DVector<f64>) -> f64 {
-        t.rows(3, 3).norm()
+    fn act_by_matrix(&self, p: &Vec3) -> Vec3 {
+        (self.matrix() * p.push(1.0)).xyz()
     }
-    fn point(v: &[f64; 3]) -> Vec3 {
-        Vec3::from(*v)
-    }
-}
-
-impl Manifold for SO2 {
-    fn dim(&self) -> usize {
-        1
-    }
-    fn plus(&self, d: &DVector<f64>) -> Self {
-        self.rplus(d[0])
-    }
-    fn minus(&self, o: &Self) -> DVector<f64> {
-        dv(&[self.rminus(o)])
+    fn angle(t: &Vec6) -> f64 {
+        t.fixed_rows::<3>(3).norm()
     }
 }
 
-impl Group for SO2 {
-    type Point = Vector2<f64>;
+impl Group<1, 2> for SO2 {
     const NAME: &'static str = "SO2";
-    const DIM: usize = 1;
-    fn identity() -> Self {
-        SO2::identity()
-    }
-    fn compose(&self, o: &Self) -> Self {
-        SO2::compose(self, o)
-    }
-    fn inverse(&self) -> Self {
-        SO2::inverse(self)
-    }
-    fn exp(t: &DVector<f64>) -> Self {
-        SO2::exp(t[0])
-    }
-    fn log(&self) -> DVector<f64> {
-        dv(&[SO2::log(self)])
-    }
-    fn adj(&self) -> DMatrix<f64> {
-        DMatrix::from_element(1, 1, SO2::adj(self))
-    }
-    fn rjac(t: &DVector<f64>) -> DMatrix<f64> {
-        DMatrix::from_element(1, 1, so2::rjac(t[0]))
-    }
-    fn rjacinv(t: &DVector<f64>) -> DMatrix<f64> {
-        DMatrix::from_element(1, 1, so2::rjacinv(t[0]))
-    }
-    fn ljac(t: &DVector<f64>) -> DMatrix<f64> {
-        Self::rjac(t)
-    }
-    fn ljacinv(t: &DVector<f64>) -> DMatrix<f64> {
-        Self::rjacinv(t)
-    }
-    fn compose_jac(&self, o: &Self) -> (Self, DMatrix<f64>, DMatrix<f64>) {
-        // SO(2) is abelian: both Jacobians are 1.
-        (
-            SO2::compose(self, o),
-            DMatrix::identity(1, 1),
-            DMatrix::identity(1, 1),
-        )
-    }
-    fn inverse_jac(&self) -> (Self, DMatrix<f64>) {
-        (SO2::inverse(self), -DMatrix::identity(1, 1))
-    }
-    fn act(&self, p: &Vector2<f64>) -> Vector2<f64> {
-        SO2::act(self, p)
-    }
-    fn act_jac(&self, p: &Vector2<f64>) -> (Vector2<f64>, DMatrix<f64>, DMatrix<f64>) {
-        // d(R(θ+ε)p)/dε = R·[0 −1; 1 0]·p.
-        let q = SO2::act(self, p);
-        let r = self.matrix();
-        let j_self = r * Vector2::new(-p.y, p.x);
-        (
-            q,
-            DMatrix::from_column_slice(2, 1, j_self.as_slice()),
-            DMatrix::from_column_slice(2, 2, r.as_slice()),
-        )
+    fn mat(&self) -> DMatrix<f64> {
+        DMatrix::from_column_slice(2, 2, self.matrix().as_slice())
     }
     fn act_by_matrix(&self, p: &Vector2<f64>) -> Vector2<f64> {
         self.matrix() * p
     }
+    fn angle(t: &Vector1<f64>) -> f64 {
+        t.x.abs()
+    }
+}
+
+impl<const N: usize> Group<N, N> for Rn<N> {
+    const NAME: &'static str = "Rn";
     fn mat(&self) -> DMatrix<f64> {
-        DMatrix::from_column_slice(2, 2, self.matrix().as_slice())
+        // [[I, x], [0, 1]]: translation by x.
+        let mut m = DMatrix::identity(N + 1, N + 1);
+        m.view_mut((0, N), (N, 1)).copy_from(&self.0);
+        m
     }
-    fn angle(t: &DVector<f64>) -> f64 {
-        t[0].abs()
+    fn act_by_matrix(&self, p: &SVector<f64, N>) -> SVector<f64, N> {
+        let h = self.mat() * DMatrix::from_fn(N + 1, 1, |i, _| if i < N { p[i] } else { 1.0 });
+        SVector::from_fn(|i, _| h[i])
     }
-    fn point(v: &[f64; 3]) -> Vector2<f64> {
-        Vector2::new(v[0], v[1])
+    fn angle(_t: &SVector<f64, N>) -> f64 {
+        0.0
     }
+}
+
+/// A Euclidean vector as an element of the group Rⁿ (so differences are plain differences).
+fn rn<const N: usize>(v: &SVector<f64, N>) -> Rn<N> {
+    Rn(*v)
 }
 
 // ---------------------------------------------------------------------------------------------
 // The generic helpers
 // ---------------------------------------------------------------------------------------------
 
-/// Central-difference Jacobian of `f` at `x`, on the manifolds: column `i` is
+/// Central-difference Jacobian of `f` at `x` on the groups: column `i` is
 /// `(f(x ⊕ h·eᵢ) ⊖ f(x ⊕ −h·eᵢ)) / (2h)`.
-fn fd_jacobian<X: Manifold, Y: Manifold>(x: &X, f: impl Fn(&X) -> Y, h: f64) -> DMatrix<f64> {
-    let n = x.dim();
-    let y0 = f(x);
-    let m = y0.dim();
-    let mut j = DMatrix::zeros(m, n);
-    for i in 0..n {
-        let mut e = DVector::zeros(n);
-        e[i] = h;
-        let yp = f(&x.plus(&e));
-        e[i] = -h;
-        let ym = f(&x.plus(&e));
-        let d = yp.minus(&ym) / (2.0 * h);
-        j.set_column(i, &d);
+fn fd_jacobian<X, Y, const NX: usize, const NY: usize>(
+    x: &X,
+    f: impl Fn(&X) -> Y,
+    h: f64,
+) -> SMatrix<f64, NY, NX>
+where
+    X: LieGroup<Tangent = SVector<f64, NX>>,
+    Y: LieGroup<Tangent = SVector<f64, NY>>,
+{
+    let mut j = SMatrix::<f64, NY, NX>::zeros();
+    for i in 0..NX {
+        let e = SVector::<f64, NX>::from_fn(|k, _| if k == i { h } else { 0.0 });
+        let yp = f(&x.rplus(&e, None, None));
+        let ym = f(&x.rplus(&-e, None, None));
+        j.set_column(i, &(yp.rminus(&ym, None, None) / (2.0 * h)));
     }
     j
 }
 
 /// Asserts `‖a − b‖ ≤ tol·max(1, ‖a‖)` (Frobenius norms).
 #[track_caller]
-fn assert_mat_close(ctx: &str, a: &DMatrix<f64>, b: &DMatrix<f64>, tol: f64) {
-    assert_eq!(a.shape(), b.shape(), "{ctx}: shape");
+fn assert_close<const R: usize, const C: usize>(
+    ctx: &str,
+    a: &SMatrix<f64, R, C>,
+    b: &SMatrix<f64, R, C>,
+    tol: f64,
+) {
     let err = (a - b).norm();
     let scale = a.norm().max(1.0);
     assert!(
@@ -384,25 +143,37 @@ fn assert_mat_close(ctx: &str, a: &DMatrix<f64>, b: &DMatrix<f64>, tol: f64) {
     );
 }
 
-/// Asserts that the analytic Jacobian `j` matches the central-difference one, and that the
-/// first-order expansion `f(x ⊕ w) ≈ f(x) ⊕ J·w` holds for a small `w` (|w| ≈ `w_size`, 1e-4 unless
-/// the point is near a discontinuity of `f`).
+/// Asserts that two group elements have the same matrix, to `tol`.
 #[track_caller]
-fn check_jacobian<X: Manifold, Y: Manifold>(
+fn assert_same<G: Group<N, P>, const N: usize, const P: usize>(ctx: &str, a: &G, b: &G, tol: f64) {
+    let err = (a.mat() - b.mat()).norm();
+    assert!(
+        err <= tol,
+        "{ctx}: ‖A − B‖ = {err:e} > {tol:e}\n A = {a:?}\n B = {b:?}"
+    );
+}
+
+/// Asserts that the analytic Jacobian `j` of `f` at `x` matches the central-difference one, and
+/// that the first-order expansion `f(x ⊕ w) ≈ f(x) ⊕ J·w` holds for a small `w` (|w| ≈ `w_size`,
+/// 1e-4 unless the point is near a discontinuity of `f`).
+#[track_caller]
+fn check_jacobian<X, Y, const NX: usize, const NY: usize>(
     ctx: &str,
     x: &X,
     f: impl Fn(&X) -> Y,
-    j: &DMatrix<f64>,
+    j: &SMatrix<f64, NY, NX>,
     h: f64,
     w_size: f64,
-) {
+) where
+    X: LieGroup<Tangent = SVector<f64, NX>>,
+    Y: LieGroup<Tangent = SVector<f64, NY>>,
+{
     let fd = fd_jacobian(x, &f, h);
-    assert_mat_close(ctx, j, &fd, 1e-6);
-    let n = x.dim();
-    let w = DVector::from_fn(n, |i, _| w_size * (0.3 + 0.7 * ((i as f64) * 1.7).sin()));
-    let lhs = f(&x.plus(&w));
-    let rhs = f(x).plus(&(j * &w));
-    let err = lhs.minus(&rhs).norm();
+    assert_close(ctx, j, &fd, 1e-6);
+    let w = SVector::<f64, NX>::from_fn(|i, _| w_size * (0.3 + 0.7 * ((i as f64) * 1.7).sin()));
+    let lhs = f(&x.rplus(&w, None, None));
+    let rhs = f(x).rplus(&(j * w), None, None);
+    let err = lhs.rminus(&rhs, None, None).norm();
     let bound = 1e-6 * j.norm().max(1.0);
     assert!(
         err <= bound,
@@ -421,188 +192,208 @@ fn log_step(angle: f64) -> Option<f64> {
     }
 }
 
-/// Every group check, written once: exp/log, inverse, Ad, act, and all Jacobians at `x`, `y`, `tau`, `p`.
-fn check_group<G: Group>(x: &G, y: &G, tau: &DVector<f64>, p: &G::Point) {
+/// Every group check, written once: the group laws, then the Jacobian output of every operation
+/// at `x`, `y`, `tau`, `p`.
+fn check_group<G: Group<N, P>, const N: usize, const P: usize>(
+    x: &G,
+    y: &G,
+    tau: &SVector<f64, N>,
+    p: &SVector<f64, P>,
+) {
     let name = G::NAME;
-    let n = G::DIM;
-    let eye = DMatrix::<f64>::identity(n, n);
-    let h = 1e-6;
-    let w = 1e-4;
+    let eye = SMatrix::<f64, N, N>::identity();
+    let (h, w) = (1e-6, 1e-4);
+    let ctx = |what: &str| format!("{name} {what} at x = {x:?}, y = {y:?}, τ = {tau}");
 
+    // --- Group laws ------------------------------------------------------------------------
     // exp(log X) = X.
-    assert_mat_close(
-        &format!("{name} exp(log X)"),
-        &G::exp(&x.log()).mat(),
-        &x.mat(),
-        1e-12,
-    );
+    assert_same(&ctx("exp(log X)"), &G::exp(&x.log(None), None), x, 1e-12);
     // log(exp τ) = τ inside the injectivity radius.
     if G::angle(tau) < PI - 1e-9 {
-        let back = G::exp(tau).log();
-        let err = (&back - tau).norm();
+        let back = G::exp(tau, None).log(None);
         assert!(
-            err <= 1e-9 * tau.norm().max(1.0),
-            "{name} log(exp τ) = {back} ≠ {tau}"
+            (back - tau).norm() <= 1e-9 * tau.norm().max(1.0),
+            "{}: {back}",
+            ctx("log(exp τ) = τ")
         );
     }
     // X·X⁻¹ = X⁻¹·X = I.
-    let id = G::identity().mat();
-    assert_mat_close(
-        &format!("{name} X·X⁻¹"),
-        &x.compose(&x.inverse()).mat(),
+    let id = G::identity();
+    assert_same(
+        &ctx("X·X⁻¹"),
+        &x.compose(&x.inverse(None), None, None),
         &id,
         1e-12,
     );
-    assert_mat_close(
-        &format!("{name} X⁻¹·X"),
-        &x.inverse().compose(x).mat(),
+    assert_same(
+        &ctx("X⁻¹·X"),
+        &x.inverse(None).compose(x, None, None),
         &id,
         1e-12,
     );
     // Ad consistent with compose: X·Exp(τ) = Exp(Ad_X τ)·X.
-    let lhs = x.compose(&G::exp(tau));
-    let rhs = G::exp(&(x.adj() * tau)).compose(x);
-    assert_mat_close(
-        &format!("{name} X·Exp(τ) = Exp(Ad τ)·X"),
-        &lhs.mat(),
-        &rhs.mat(),
+    assert_same(
+        &ctx("X·Exp(τ) = Exp(Ad τ)·X"),
+        &x.compose(&G::exp(tau, None), None, None),
+        &G::exp(&(x.adjoint() * tau), None).compose(x, None, None),
         1e-10,
     );
     // rplus / rminus round trips.
-    assert_mat_close(
-        &format!("{name} Y ⊕ (X ⊖ Y)"),
-        &y.plus(&x.minus(y)).mat(),
-        &x.mat(),
-        1e-10,
-    );
+    let d = x.rminus(y, None, None);
+    assert_same(&ctx("Y ⊕ (X ⊖ Y)"), &y.rplus(&d, None, None), x, 1e-10);
     if G::angle(tau) < PI - 1e-9 {
-        let back = x.plus(tau).minus(x);
+        let back = x.rplus(tau, None, None).rminus(x, None, None);
         assert!(
-            (&back - tau).norm() <= 1e-9 * tau.norm().max(1.0),
-            "{name} (X ⊕ τ) ⊖ X"
+            (back - tau).norm() <= 1e-9 * tau.norm().max(1.0),
+            "{}",
+            ctx("(X ⊕ τ) ⊖ X")
         );
     }
     // act consistent with the matrix.
-    let q = x.act(p);
-    let qm = x.act_by_matrix(p);
-    let origin = G::point(&[0.0; 3]);
-    let q_norm = q.minus(&origin).norm();
+    let q = x.act(p, None, None);
     assert!(
-        q.minus(&qm).norm() <= 1e-12 * (1.0 + q_norm),
-        "{name} act vs matrix"
+        (q - x.act_by_matrix(p)).norm() <= 1e-12 * (1.0 + q.norm()),
+        "{}",
+        ctx("act vs matrix")
     );
 
-    // J_r: Exp(τ + δ) ≈ Exp(τ)·Exp(J_r δ); τ is a Euclidean input, the output is on the group.
+    // --- rjac, rjacinv, ljac, ljacinv, adjoint -----------------------------------------------
     let jr = G::rjac(tau);
+    let jri = G::rjacinv(tau);
+    assert_close(&ctx("J_r·J_r⁻¹"), &(jr * jri), &eye, 1e-10);
+    // J_l = Ad(Exp τ)·J_r, J_l·J_l⁻¹ = I.
+    let jl = G::ljac(tau);
+    assert_close(
+        &ctx("J_l = Ad(Exp τ)·J_r"),
+        &jl,
+        &(G::exp(tau, None).adjoint() * jr),
+        1e-10,
+    );
+    assert_close(&ctx("J_l·J_l⁻¹"), &(jl * G::ljacinv(tau)), &eye, 1e-10);
+    // Ad as a Jacobian: d(X·Exp(ε)·X⁻¹)/dε at ε = 0 (output at the identity).
+    let conj = |e: &Rn<N>| {
+        x.compose(&G::exp(&e.0, None), None, None)
+            .compose(&x.inverse(None), None, None)
+    };
+    check_jacobian(&ctx("Ad"), &Rn::<N>::identity(), conj, &x.adjoint(), h, w);
+
+    // --- exp: J_out_t = J_r(τ) ---------------------------------------------------------------
+    let mut j = SMatrix::<f64, N, N>::zeros();
+    assert_same(
+        &ctx("exp value"),
+        &G::exp(tau, Some(&mut j)),
+        &G::exp(tau, None),
+        0.0,
+    );
+    assert_close(&ctx("exp J = J_r"), &j, &jr, 1e-15);
     check_jacobian(
-        &format!("{name} J_r at {tau}"),
-        tau,
-        |t: &DVector<f64>| G::exp(t),
-        &jr,
+        &ctx("J exp/τ"),
+        &rn(tau),
+        |t: &Rn<N>| G::exp(&t.0, None),
+        &j,
         h,
         w,
     );
-    // J_r⁻¹: J_r·J_r⁻¹ = I, and d Log(X·Exp(δ))/dδ = J_r⁻¹(Log X).
-    let jri = G::rjacinv(tau);
-    assert_mat_close(
-        &format!("{name} J_r·J_r⁻¹ at {tau}"),
-        &(&jr * &jri),
-        &eye,
-        1e-10,
-    );
-    let lx = x.log();
+
+    // --- log: J_out_self = J_r⁻¹(Log X) ------------------------------------------------------
+    let mut j = SMatrix::<f64, N, N>::zeros();
+    let lx = x.log(Some(&mut j));
+    assert_eq!(lx, x.log(None), "{}", ctx("log value"));
     if let Some(hl) = log_step(G::angle(&lx)) {
+        check_jacobian(&ctx("J log/self"), x, |z: &G| rn(&z.log(None)), &j, hl, hl);
+    }
+
+    // --- compose: J_out_self = Ad(Y)⁻¹, J_out_other = I --------------------------------------
+    let (mut ja, mut jb) = (SMatrix::<f64, N, N>::zeros(), SMatrix::<f64, N, N>::zeros());
+    let z = x.compose(y, Some(&mut ja), Some(&mut jb));
+    assert_same(&ctx("compose value"), &z, &x.compose(y, None, None), 0.0);
+    check_jacobian(
+        &ctx("J compose/self"),
+        x,
+        |a: &G| a.compose(y, None, None),
+        &ja,
+        h,
+        w,
+    );
+    check_jacobian(
+        &ctx("J compose/other"),
+        y,
+        |b: &G| x.compose(b, None, None),
+        &jb,
+        h,
+        w,
+    );
+
+    // --- inverse: J_out_self = −Ad(X) ---------------------------------------------------------
+    let mut j = SMatrix::<f64, N, N>::zeros();
+    let xi = x.inverse(Some(&mut j));
+    assert_same(&ctx("inverse value"), &xi, &x.inverse(None), 0.0);
+    check_jacobian(&ctx("J inverse/self"), x, |a: &G| a.inverse(None), &j, h, w);
+
+    // --- act: J_out_self, J_out_p = R ---------------------------------------------------------
+    let (mut js, mut jp) = (SMatrix::<f64, P, N>::zeros(), SMatrix::<f64, P, P>::zeros());
+    let q2 = x.act(p, Some(&mut js), Some(&mut jp));
+    assert_eq!(q2, q, "{}", ctx("act value"));
+    check_jacobian(
+        &ctx("J act/self"),
+        x,
+        |a: &G| rn(&a.act(p, None, None)),
+        &js,
+        h,
+        w,
+    );
+    check_jacobian(
+        &ctx("J act/p"),
+        &rn(p),
+        |b: &Rn<P>| rn(&x.act(&b.0, None, None)),
+        &jp,
+        h,
+        w,
+    );
+
+    // --- rplus: J_out_self = Ad(Exp τ)⁻¹, J_out_t = J_r(τ) ----------------------------------
+    let (mut ja, mut jt) = (SMatrix::<f64, N, N>::zeros(), SMatrix::<f64, N, N>::zeros());
+    let xp = x.rplus(tau, Some(&mut ja), Some(&mut jt));
+    assert_same(&ctx("rplus value"), &xp, &x.rplus(tau, None, None), 0.0);
+    check_jacobian(
+        &ctx("J rplus/self"),
+        x,
+        |a: &G| a.rplus(tau, None, None),
+        &ja,
+        h,
+        w,
+    );
+    check_jacobian(
+        &ctx("J rplus/τ"),
+        &rn(tau),
+        |t: &Rn<N>| x.rplus(&t.0, None, None),
+        &jt,
+        h,
+        w,
+    );
+
+    // --- rminus: J_out_self = J_r⁻¹(τ), J_out_other = −J_l⁻¹(τ), τ = X ⊖ Y ------------------
+    let (mut ja, mut jb) = (SMatrix::<f64, N, N>::zeros(), SMatrix::<f64, N, N>::zeros());
+    let d2 = x.rminus(y, Some(&mut ja), Some(&mut jb));
+    assert_eq!(d2, d, "{}", ctx("rminus value"));
+    if let Some(hl) = log_step(G::angle(&d)) {
         check_jacobian(
-            &format!("{name} J_r⁻¹ via Log at {lx}"),
+            &ctx("J rminus/self"),
             x,
-            |z: &G| z.log(),
-            &G::rjacinv(&lx),
+            |a: &G| rn(&a.rminus(y, None, None)),
+            &ja,
+            hl,
+            hl,
+        );
+        check_jacobian(
+            &ctx("J rminus/other"),
+            y,
+            |b: &G| rn(&x.rminus(b, None, None)),
+            &jb,
             hl,
             hl,
         );
     }
-    // J_l: Exp(τ + δ) ≈ Exp(J_l δ)·Exp(τ), i.e. J_l = Ad(Exp τ)·J_r, and J_l·J_l⁻¹ = I.
-    let jl = G::ljac(tau);
-    assert_mat_close(
-        &format!("{name} J_l = Ad(Exp τ)·J_r"),
-        &jl,
-        &(G::exp(tau).adj() * &jr),
-        1e-10,
-    );
-    assert_mat_close(
-        &format!("{name} J_l·J_l⁻¹"),
-        &(&jl * G::ljacinv(tau)),
-        &eye,
-        1e-10,
-    );
-
-    // Ad as a Jacobian: d(X·Exp(ε)·X⁻¹)/dε at ε = 0 (left-trivialised output at the identity).
-    let ad = x.adj();
-    let conj = |e: &DVector<f64>| x.compose(&G::exp(e)).compose(&x.inverse());
-    check_jacobian(&format!("{name} Ad"), &DVector::zeros(n), conj, &ad, h, w);
-
-    // compose, both arguments.
-    let (z, j_x, j_y) = x.compose_jac(y);
-    assert_mat_close(
-        &format!("{name} compose_jac value"),
-        &z.mat(),
-        &x.compose(y).mat(),
-        1e-14,
-    );
-    check_jacobian(
-        &format!("{name} J compose/self"),
-        x,
-        |a: &G| a.compose(y),
-        &j_x,
-        h,
-        w,
-    );
-    check_jacobian(
-        &format!("{name} J compose/other"),
-        y,
-        |b: &G| x.compose(b),
-        &j_y,
-        h,
-        w,
-    );
-    // inverse.
-    let (xi, j_inv) = x.inverse_jac();
-    assert_mat_close(
-        &format!("{name} inverse_jac value"),
-        &xi.mat(),
-        &x.inverse().mat(),
-        1e-14,
-    );
-    check_jacobian(
-        &format!("{name} J inverse"),
-        x,
-        |a: &G| a.inverse(),
-        &j_inv,
-        h,
-        w,
-    );
-    // act, both arguments.
-    let (q2, j_s, j_p) = x.act_jac(p);
-    assert!(
-        q2.minus(&q).norm() <= 1e-14 * (1.0 + q_norm),
-        "{name} act_jac value"
-    );
-    check_jacobian(
-        &format!("{name} J act/self"),
-        x,
-        |a: &G| a.act(p),
-        &j_s,
-        h,
-        w,
-    );
-    check_jacobian(
-        &format!("{name} J act/point"),
-        p,
-        |b: &G::Point| x.act(b),
-        &j_p,
-        h,
-        w,
-    );
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -650,8 +441,8 @@ fn special_translations() -> Vec<Vec3> {
     ]
 }
 
-fn se3_tangent(rho: &Vec3, phi: &Vec3) -> DVector<f64> {
-    dv(&[rho.x, rho.y, rho.z, phi.x, phi.y, phi.z])
+fn se3_tangent(rho: &Vec3, phi: &Vec3) -> Vec6 {
+    Vec6::new(rho.x, rho.y, rho.z, phi.x, phi.y, phi.z)
 }
 
 #[test]
@@ -662,10 +453,10 @@ fn so3_special_states() {
         let b = &rv[(i * 7 + 3) % rv.len()];
         let x = SO3::exp(a);
         let y = SO3::exp(b);
-        check_group::<SO3>(&x, &y, &dv(a.as_slice()), &p);
+        check_group(&x, &y, a, &p);
         // Also with the tangent at the other special place and at the identity.
-        check_group::<SO3>(&y, &x, &dv(b.as_slice()), &p);
-        check_group::<SO3>(&SO3::identity(), &x, &dv(a.as_slice()), &Vec3::zeros());
+        check_group(&y, &x, b, &p);
+        check_group(&SO3::identity(), &x, a, &Vec3::zeros());
     }
 }
 
@@ -678,12 +469,12 @@ fn se3_special_states() {
         for (k, rho) in ts.iter().enumerate() {
             let tau = se3_tangent(rho, phi);
             let x = SE3::new(SO3::exp(phi), ts[(k + 1) % ts.len()]);
-            let y = SE3::exp(&v6(&se3_tangent(
+            let y = SE3::exp(&se3_tangent(
                 &ts[(k + 2) % ts.len()],
                 &rv[(i * 5 + 1) % rv.len()],
-            )));
-            check_group::<SE3>(&x, &y, &tau, &p);
-            check_group::<SE3>(&SE3::identity(), &x, &tau, &Vec3::zeros());
+            ));
+            check_group(&x, &y, &tau, &p);
+            check_group(&SE3::identity(), &x, &tau, &Vec3::zeros());
         }
     }
 }
@@ -694,7 +485,27 @@ fn so2_special_states() {
     let p = Vector2::new(0.7, -1.3);
     for (i, &a) in angles.iter().enumerate() {
         let b = angles[(i + 3) % angles.len()];
-        check_group::<SO2>(&SO2::exp(a), &SO2::exp(b), &dv(&[a]), &p);
+        check_group(&SO2::exp(a), &SO2::exp(b), &Vector1::new(a), &p);
+    }
+}
+
+#[test]
+fn rn_special_states() {
+    let vs = special_translations();
+    for (i, a) in vs.iter().enumerate() {
+        let b = vs[(i + 1) % vs.len()];
+        check_group(
+            &Rn(*a),
+            &Rn(b),
+            &vs[(i + 2) % vs.len()],
+            &vs[(i + 3) % vs.len()],
+        );
+        check_group(
+            &Rn(Vector1::new(a.x)),
+            &Rn(Vector1::new(b.y)),
+            &Vector1::new(a.z),
+            &Vector1::new(b.x),
+        );
     }
 }
 
@@ -726,7 +537,7 @@ proptest! {
 
     #[test]
     fn so3_random(a in rotvec_any(), b in rotvec_any(), t in rotvec_any(), p in vec3(3.0)) {
-        check_group::<SO3>(&SO3::exp(&a), &SO3::exp(&b), &dv(t.as_slice()), &p);
+        check_group(&SO3::exp(&a), &SO3::exp(&b), &t, &p);
     }
 
     #[test]
@@ -734,12 +545,17 @@ proptest! {
                   ta in vec3(3.0), tb in vec3(3.0), rho in vec3(3.0), p in vec3(3.0)) {
         let x = SE3::new(SO3::exp(&a), ta);
         let y = SE3::new(SO3::exp(&b), tb);
-        check_group::<SE3>(&x, &y, &se3_tangent(&rho, &t), &p);
+        check_group(&x, &y, &se3_tangent(&rho, &t), &p);
     }
 
     #[test]
     fn so2_random(a in -PI..PI, b in -PI..PI, t in -3.0..3.0f64, px in -3.0..3.0f64, py in -3.0..3.0f64) {
-        check_group::<SO2>(&SO2::exp(a), &SO2::exp(b), &dv(&[t]), &Vector2::new(px, py));
+        check_group(&SO2::exp(a), &SO2::exp(b), &Vector1::new(t), &Vector2::new(px, py));
+    }
+
+    #[test]
+    fn rn_random(a in vec3(5.0), b in vec3(5.0), t in vec3(5.0), p in vec3(5.0)) {
+        check_group(&Rn(a), &Rn(b), &t, &p);
     }
 
     #[test]
@@ -1062,16 +878,6 @@ fn so2_wraps_into_minus_pi_pi() {
     let r = SO2::exp(0.7);
     assert_eq!(r.angle(), r.log());
     assert!((r.cos() - 0.7f64.cos()).abs() < 1e-16 && (r.sin() - 0.7f64.sin()).abs() < 1e-16);
-}
-
-#[test]
-fn rn_plus_minus() {
-    let mut x = [1.0, 2.0, 3.0];
-    rn::rplus(&mut x, &[0.5, -1.0, 2.0]);
-    assert_eq!(x, [1.5, 1.0, 5.0]);
-    let mut out = [0.0; 3];
-    rn::rminus(&x, &[1.0, 1.0, 1.0], &mut out);
-    assert_eq!(out, [0.5, 0.0, 4.0]);
 }
 
 #[test]

@@ -1,15 +1,20 @@
 //! Matrix Lie groups used by the state: SO(2), SO(3), SE(3), Rⁿ, and their product.
 //!
-//! Vocabulary (as in manif): `exp`, `log`, `compose`, `inverse`, `act`, `rplus` (X·Exp(τ)),
-//! `rminus` (Log(Y⁻¹X)), `adj`, `rjac`, `rjacinv`. All Jacobians are right Jacobians.
+//! Vocabulary (as in manif), stated once by the [`LieGroup`] trait: `exp`, `log`, `compose`,
+//! `inverse`, `act`, `adjoint`, `rplus` (X·Exp(τ)), `rminus` (Log(Y⁻¹X)), `rjac`, `rjacinv`, each
+//! with optional right-Jacobian outputs. The types also keep Jacobian-free inherent methods of the
+//! same names (`SO3::exp(&φ)`, `x.compose(&y)`, `x.adj()`), which call the trait.
 
+pub mod group;
 pub mod product;
 pub mod rn;
 pub mod se3;
 pub mod so2;
 pub mod so3;
 
+pub use group::LieGroup;
 pub use product::{Element, FactorKind};
+pub use rn::Rn;
 pub use se3::SE3;
 pub use so2::SO2;
 pub use so3::SO3;

@@ -4,7 +4,9 @@
 //! concatenated in order (offsets from [`ProductGroup::offsets`]). Per-factor matrices are returned
 //! as a [`Mat6`] whose top-left `dim × dim` block is meaningful and whose rest is zero.
 
-use super::{se3, so3, Mat3, Mat6, Vec3, Vec6, SE3, SO2, SO3};
+use nalgebra::{SMatrix, SVector};
+
+use super::{LieGroup, Mat6, Rn, SE3, SO2, SO3};
 
 /// The kind of one factor of the product group.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -61,20 +63,73 @@ fn put(src: &[f64], out: &mut [f64]) {
     }
 }
 
-/// A `Mat6` with `m` in its top-left 3×3 block.
+/// The tangent made of the first `N` entries of `tau`.
 #[inline]
-fn embed3(m: &Mat3) -> Mat6 {
+fn tangent<const N: usize>(tau: &[f64]) -> SVector<f64, N> {
+    SVector::from(take::<N>(tau))
+}
+
+/// A `Mat6` with `m` in its top-left `N × N` block and zeros elsewhere.
+#[inline]
+fn embed<const N: usize>(m: &SMatrix<f64, N, N>) -> Mat6 {
     let mut out = Mat6::zeros();
-    out.fixed_view_mut::<3, 3>(0, 0).copy_from(m);
+    out.fixed_view_mut::<N, N>(0, 0).copy_from(m);
     out
 }
 
-/// A `Mat6` with `x` at (0, 0).
+/// A factor group `G` with tangent `R^N`: the per-factor operations, written once for every kind.
+trait Factor<const N: usize>: LieGroup<Tangent = SVector<f64, N>, Jac = SMatrix<f64, N, N>> {
+    /// `Exp(τ)` with `τ` the first `N` entries of `tau`.
+    #[inline]
+    fn exp_slice(tau: &[f64]) -> Self {
+        Self::exp(&tangent::<N>(tau), None)
+    }
+    /// `X·Exp(τ)` with `τ` the first `N` entries of `tau`.
+    #[inline]
+    fn rplus_slice(&self, tau: &[f64]) -> Self {
+        self.rplus(&tangent::<N>(tau), None, None)
+    }
+    /// `self ⊖ other` into the front of `out`.
+    #[inline]
+    fn rminus_slice(&self, other: &Self, out: &mut [f64]) {
+        put(self.rminus(other, None, None).as_slice(), out);
+    }
+    /// `Log(self)` into the front of `out`.
+    #[inline]
+    fn log_slice(&self, out: &mut [f64]) {
+        put(self.log(None).as_slice(), out);
+    }
+    /// `Ad(self)`, embedded in a `Mat6`.
+    #[inline]
+    fn adjoint6(&self) -> Mat6 {
+        embed(&self.adjoint())
+    }
+    /// `J_r(τ)`, embedded in a `Mat6`.
+    #[inline]
+    fn rjac6(tau: &[f64]) -> Mat6 {
+        embed(&Self::rjac(&tangent::<N>(tau)))
+    }
+    /// `J_r⁻¹(τ)`, embedded in a `Mat6`.
+    #[inline]
+    fn rjacinv6(tau: &[f64]) -> Mat6 {
+        embed(&Self::rjacinv(&tangent::<N>(tau)))
+    }
+    /// `Ad(Exp(−τ))`, embedded in a `Mat6`.
+    #[inline]
+    fn adj_exp_neg6(tau: &[f64]) -> Mat6 {
+        embed(&Self::exp(&-tangent::<N>(tau), None).adjoint())
+    }
+}
+
+impl<G, const N: usize> Factor<N> for G where
+    G: LieGroup<Tangent = SVector<f64, N>, Jac = SMatrix<f64, N, N>>
+{
+}
+
+/// `R` as the one-dimensional group [`Rn<1>`].
 #[inline]
-fn embed1(x: f64) -> Mat6 {
-    let mut out = Mat6::zeros();
-    out[(0, 0)] = x;
-    out
+fn r1(x: f64) -> Rn<1> {
+    Rn(SVector::from([x]))
 }
 
 /// One factor of a product-group element.
@@ -123,10 +178,10 @@ impl Element {
     #[inline]
     pub fn exp(kind: FactorKind, tau: &[f64]) -> Element {
         match kind {
-            FactorKind::SE3 => Element::SE3(SE3::exp(&Vec6::from(take::<6>(tau)))),
-            FactorKind::SO3 => Element::SO3(SO3::exp(&Vec3::from(take::<3>(tau)))),
-            FactorKind::SO2 => Element::SO2(SO2::exp(take::<1>(tau)[0])),
-            FactorKind::R => Element::R(take::<1>(tau)[0]),
+            FactorKind::SE3 => Element::SE3(SE3::exp_slice(tau)),
+            FactorKind::SO3 => Element::SO3(SO3::exp_slice(tau)),
+            FactorKind::SO2 => Element::SO2(SO2::exp_slice(tau)),
+            FactorKind::R => Element::R(Rn::<1>::exp_slice(tau).0.x),
         }
     }
 
@@ -134,10 +189,10 @@ impl Element {
     #[inline]
     pub fn rplus(&self, tau: &[f64]) -> Element {
         match self {
-            Element::SE3(x) => Element::SE3(x.rplus(&Vec6::from(take::<6>(tau)))),
-            Element::SO3(x) => Element::SO3(x.rplus(&Vec3::from(take::<3>(tau)))),
-            Element::SO2(x) => Element::SO2(x.rplus(take::<1>(tau)[0])),
-            Element::R(x) => Element::R(x + take::<1>(tau)[0]),
+            Element::SE3(x) => Element::SE3(x.rplus_slice(tau)),
+            Element::SO3(x) => Element::SO3(x.rplus_slice(tau)),
+            Element::SO2(x) => Element::SO2(x.rplus_slice(tau)),
+            Element::R(x) => Element::R(r1(*x).rplus_slice(tau).0.x),
         }
     }
 
@@ -153,10 +208,10 @@ impl Element {
     #[inline]
     pub fn rminus(&self, other: &Element, out: &mut [f64]) {
         match (self, other) {
-            (Element::SE3(x), Element::SE3(y)) => put(x.rminus(y).as_slice(), out),
-            (Element::SO3(x), Element::SO3(y)) => put(x.rminus(y).as_slice(), out),
-            (Element::SO2(x), Element::SO2(y)) => put(&[x.rminus(y)], out),
-            (Element::R(x), Element::R(y)) => put(&[x - y], out),
+            (Element::SE3(x), Element::SE3(y)) => x.rminus_slice(y, out),
+            (Element::SO3(x), Element::SO3(y)) => x.rminus_slice(y, out),
+            (Element::SO2(x), Element::SO2(y)) => x.rminus_slice(y, out),
+            (Element::R(x), Element::R(y)) => r1(*x).rminus_slice(&r1(*y), out),
             _ => {
                 debug_assert!(
                     false,
@@ -174,10 +229,10 @@ impl Element {
     #[inline]
     pub fn log(&self, out: &mut [f64]) {
         match self {
-            Element::SE3(x) => put(x.log().as_slice(), out),
-            Element::SO3(x) => put(x.log().as_slice(), out),
-            Element::SO2(x) => put(&[x.log()], out),
-            Element::R(x) => put(&[*x], out),
+            Element::SE3(x) => x.log_slice(out),
+            Element::SO3(x) => x.log_slice(out),
+            Element::SO2(x) => x.log_slice(out),
+            Element::R(x) => r1(*x).log_slice(out),
         }
     }
 
@@ -185,9 +240,10 @@ impl Element {
     #[inline]
     pub fn adj(&self) -> Mat6 {
         match self {
-            Element::SE3(x) => x.adj(),
-            Element::SO3(x) => embed3(&x.adj()),
-            Element::SO2(_) | Element::R(_) => embed1(1.0),
+            Element::SE3(x) => x.adjoint6(),
+            Element::SO3(x) => x.adjoint6(),
+            Element::SO2(x) => x.adjoint6(),
+            Element::R(x) => r1(*x).adjoint6(),
         }
     }
 }
@@ -196,9 +252,10 @@ impl Element {
 #[inline]
 pub fn rjac(kind: FactorKind, tau: &[f64]) -> Mat6 {
     match kind {
-        FactorKind::SE3 => se3::rjac(&Vec6::from(take::<6>(tau))),
-        FactorKind::SO3 => embed3(&so3::rjac(&Vec3::from(take::<3>(tau)))),
-        FactorKind::SO2 | FactorKind::R => embed1(1.0),
+        FactorKind::SE3 => SE3::rjac6(tau),
+        FactorKind::SO3 => SO3::rjac6(tau),
+        FactorKind::SO2 => SO2::rjac6(tau),
+        FactorKind::R => Rn::<1>::rjac6(tau),
     }
 }
 
@@ -206,9 +263,10 @@ pub fn rjac(kind: FactorKind, tau: &[f64]) -> Mat6 {
 #[inline]
 pub fn rjacinv(kind: FactorKind, tau: &[f64]) -> Mat6 {
     match kind {
-        FactorKind::SE3 => se3::rjacinv(&Vec6::from(take::<6>(tau))),
-        FactorKind::SO3 => embed3(&so3::rjacinv(&Vec3::from(take::<3>(tau)))),
-        FactorKind::SO2 | FactorKind::R => embed1(1.0),
+        FactorKind::SE3 => SE3::rjacinv6(tau),
+        FactorKind::SO3 => SO3::rjacinv6(tau),
+        FactorKind::SO2 => SO2::rjacinv6(tau),
+        FactorKind::R => Rn::<1>::rjacinv6(tau),
     }
 }
 
@@ -216,9 +274,10 @@ pub fn rjacinv(kind: FactorKind, tau: &[f64]) -> Mat6 {
 #[inline]
 pub fn adj_exp_neg(kind: FactorKind, tau: &[f64]) -> Mat6 {
     match kind {
-        FactorKind::SE3 => SE3::exp(&-Vec6::from(take::<6>(tau))).adj(),
-        FactorKind::SO3 => embed3(SO3::exp(&-Vec3::from(take::<3>(tau))).matrix()),
-        FactorKind::SO2 | FactorKind::R => embed1(1.0),
+        FactorKind::SE3 => SE3::adj_exp_neg6(tau),
+        FactorKind::SO3 => SO3::adj_exp_neg6(tau),
+        FactorKind::SO2 => SO2::adj_exp_neg6(tau),
+        FactorKind::R => Rn::<1>::adj_exp_neg6(tau),
     }
 }
 

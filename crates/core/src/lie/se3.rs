@@ -7,7 +7,7 @@
 use nalgebra::{Matrix3x6, Matrix4};
 
 use super::so3::{self, SO3};
-use super::{Mat3, Mat6, Vec3, Vec6};
+use super::{LieGroup, Mat3, Mat6, Vec3, Vec6};
 
 /// Splits a tangent `[ρ; φ]` into `(ρ, φ)`.
 #[inline]
@@ -113,21 +113,16 @@ pub fn rjacinv(tau: &Vec6) -> Mat6 {
     upper_blocks(&ji, &(-ji * q * ji), &ji)
 }
 
-/// Left Jacobian of SE(3): `[[J_l(φ), Q_l(ρ,φ)], [0, J_l(φ)]]` (Barfoot & Furgale 2014, eq. 100).
+/// Left Jacobian of SE(3): `J_l(τ) = J_r(−τ) = [[J_l(φ), Q_l(ρ,φ)], [0, J_l(φ)]]` (Barfoot & Furgale 2014, eq. 100).
 #[inline]
 pub fn ljac(tau: &Vec6) -> Mat6 {
-    let (rho, phi) = split(tau);
-    let j = so3::ljac(&phi);
-    upper_blocks(&j, &q_left(&rho, &phi), &j)
+    rjac(&-tau)
 }
 
-/// Inverse left Jacobian of SE(3): `[[J_l⁻¹, −J_l⁻¹·Q_l·J_l⁻¹], [0, J_l⁻¹]]` (Barfoot & Furgale 2014, eq. 103).
+/// Inverse left Jacobian of SE(3): `J_l⁻¹(τ) = J_r⁻¹(−τ)` (Barfoot & Furgale 2014, eq. 103).
 #[inline]
 pub fn ljacinv(tau: &Vec6) -> Mat6 {
-    let (rho, phi) = split(tau);
-    let ji = so3::ljacinv(&phi);
-    let q = q_left(&rho, &phi);
-    upper_blocks(&ji, &(-ji * q * ji), &ji)
+    rjacinv(&-tau)
 }
 
 /// A rigid transform `p ↦ rot·p + t`.
@@ -192,9 +187,74 @@ impl SE3 {
         m
     }
 
-    /// Exponential map `Exp([ρ; φ]) = (Exp(φ), J_l(φ)·ρ)` (Solà eq. 172).
+    /// Exponential map `Exp([ρ; φ]) = (Exp(φ), J_l(φ)·ρ)` (see [`LieGroup::exp`]).
     #[inline]
     pub fn exp(tau: &Vec6) -> SE3 {
+        LieGroup::exp(tau, None)
+    }
+
+    /// Logarithmic map `[ρ; φ]` with `|φ| ∈ [0, π]` (see [`LieGroup::log`]).
+    #[inline]
+    pub fn log(&self) -> Vec6 {
+        LieGroup::log(self, None)
+    }
+
+    /// Group composition `self·other = (R₁R₂, R₁t₂ + t₁)`.
+    #[inline]
+    pub fn compose(&self, other: &SE3) -> SE3 {
+        LieGroup::compose(self, other, None, None)
+    }
+
+    /// Inverse transform `(Rᵀ, −Rᵀt)`.
+    #[inline]
+    pub fn inverse(&self) -> SE3 {
+        LieGroup::inverse(self, None)
+    }
+
+    /// Transforms a point: `R·p + t`.
+    #[inline]
+    pub fn act(&self, p: &Vec3) -> Vec3 {
+        LieGroup::act(self, p, None, None)
+    }
+
+    /// Adjoint matrix `Ad_T = [[R, [t]×R], [0, R]]` for tangents `[ρ; φ]` (Solà eq. 178).
+    #[inline]
+    pub fn adj(&self) -> Mat6 {
+        self.adjoint()
+    }
+
+    /// Right plus `T ⊕ τ = T·Exp(τ)`.
+    #[inline]
+    pub fn rplus(&self, tau: &Vec6) -> SE3 {
+        LieGroup::rplus(self, tau, None, None)
+    }
+
+    /// Right minus `self ⊖ other = Log(other⁻¹·self)`.
+    #[inline]
+    pub fn rminus(&self, other: &SE3) -> Vec6 {
+        LieGroup::rminus(self, other, None, None)
+    }
+}
+
+impl LieGroup for SE3 {
+    const DOF: usize = 6;
+    type Tangent = Vec6;
+    type Jac = Mat6;
+    type Point = Vec3;
+    type ActJacSelf = Matrix3x6<f64>;
+    type ActJacPoint = Mat3;
+
+    #[inline]
+    fn identity() -> SE3 {
+        SE3::identity()
+    }
+
+    /// `Exp([ρ; φ]) = (Exp(φ), J_l(φ)·ρ)` (Solà eq. 172); `j_out_t = J_r(τ)`.
+    #[inline]
+    fn exp(tau: &Vec6, j_out_t: Option<&mut Mat6>) -> SE3 {
+        if let Some(j) = j_out_t {
+            *j = rjac(tau);
+        }
         let (rho, phi) = split(tau);
         SE3 {
             rot: SO3::exp(&phi),
@@ -202,26 +262,44 @@ impl SE3 {
         }
     }
 
-    /// Logarithmic map `Log(T) = [J_l⁻¹(φ)·t; φ]` with `φ = Log(R)`, `|φ| ∈ [0, π]` (Solà eq. 173).
+    /// `Log(T) = [J_l⁻¹(φ)·t; φ]` with `φ = Log(R)` (Solà eq. 173); `j_out_self = J_r⁻¹(Log T)`.
     #[inline]
-    pub fn log(&self) -> Vec6 {
+    fn log(&self, j_out_self: Option<&mut Mat6>) -> Vec6 {
         let phi = self.rot.log();
         let rho = so3::ljacinv(&phi) * self.t;
-        Vec6::new(rho.x, rho.y, rho.z, phi.x, phi.y, phi.z)
+        let tau = Vec6::new(rho.x, rho.y, rho.z, phi.x, phi.y, phi.z);
+        if let Some(j) = j_out_self {
+            *j = rjacinv(&tau);
+        }
+        tau
     }
 
-    /// Group composition `self·other = (R₁R₂, R₁t₂ + t₁)`.
+    /// `(R₁R₂, R₁t₂ + t₁)`; `j_out_self = Ad(T₂)⁻¹ = Ad(T₂⁻¹)`, `j_out_other = I`.
     #[inline]
-    pub fn compose(&self, other: &SE3) -> SE3 {
+    fn compose(
+        &self,
+        other: &SE3,
+        j_out_self: Option<&mut Mat6>,
+        j_out_other: Option<&mut Mat6>,
+    ) -> SE3 {
+        if let Some(j) = j_out_self {
+            *j = other.inverse().adjoint();
+        }
+        if let Some(j) = j_out_other {
+            *j = Mat6::identity();
+        }
         SE3 {
             rot: self.rot.compose(&other.rot),
             t: self.rot.act(&other.t) + self.t,
         }
     }
 
-    /// Inverse transform `(Rᵀ, −Rᵀt)`.
+    /// `(Rᵀ, −Rᵀt)`; `j_out_self = −Ad_T` (Solà eq. 161).
     #[inline]
-    pub fn inverse(&self) -> SE3 {
+    fn inverse(&self, j_out_self: Option<&mut Mat6>) -> SE3 {
+        if let Some(j) = j_out_self {
+            *j = -self.adjoint();
+        }
         let ri = self.rot.inverse();
         SE3 {
             rot: ri,
@@ -229,51 +307,40 @@ impl SE3 {
         }
     }
 
-    /// Transforms a point: `R·p + t`.
+    /// `R·p + t`; `j_out_self = [R, −R[p]×]`, `j_out_p = R` (Solà eqs. 180–181).
     #[inline]
-    pub fn act(&self, p: &Vec3) -> Vec3 {
-        self.rot.act(p) + self.t
+    fn act(
+        &self,
+        p: &Vec3,
+        j_out_self: Option<&mut Matrix3x6<f64>>,
+        j_out_p: Option<&mut Mat3>,
+    ) -> Vec3 {
+        let r = self.rot.matrix();
+        if let Some(j) = j_out_self {
+            j.fixed_view_mut::<3, 3>(0, 0).copy_from(r);
+            j.fixed_view_mut::<3, 3>(0, 3)
+                .copy_from(&(-r * so3::hat(p)));
+        }
+        if let Some(j) = j_out_p {
+            *j = *r;
+        }
+        r * p + self.t
     }
 
-    /// Adjoint matrix `Ad_T = [[R, [t]×R], [0, R]]` for tangents `[ρ; φ]` (Solà eq. 178).
+    /// `Ad_T = [[R, [t]×R], [0, R]]` for tangents `[ρ; φ]` (Solà eq. 178).
     #[inline]
-    pub fn adj(&self) -> Mat6 {
+    fn adjoint(&self) -> Mat6 {
         let r = self.rot.matrix();
         upper_blocks(r, &(so3::hat(&self.t) * r), r)
     }
 
-    /// Right plus `T ⊕ τ = T·Exp(τ)`.
     #[inline]
-    pub fn rplus(&self, tau: &Vec6) -> SE3 {
-        self.compose(&SE3::exp(tau))
+    fn rjac(tau: &Vec6) -> Mat6 {
+        rjac(tau)
     }
 
-    /// Right minus `self ⊖ other = Log(other⁻¹·self)`.
     #[inline]
-    pub fn rminus(&self, other: &SE3) -> Vec6 {
-        other.inverse().compose(self).log()
-    }
-
-    /// `(X·Y, J_out_self = Ad(Y⁻¹), J_out_other = I)` for right perturbations (Solà eqs. 170–171).
-    #[inline]
-    pub fn compose_jac(&self, other: &SE3) -> (SE3, Mat6, Mat6) {
-        (self.compose(other), other.inverse().adj(), Mat6::identity())
-    }
-
-    /// `(T·p, J_out_self = [R, −R[p]×], J_out_p = R)` (Solà eqs. 180–181).
-    #[inline]
-    pub fn act_jac(&self, p: &Vec3) -> (Vec3, Matrix3x6<f64>, Mat3) {
-        let r = self.rot.matrix();
-        let mut j = Matrix3x6::zeros();
-        j.fixed_view_mut::<3, 3>(0, 0).copy_from(r);
-        j.fixed_view_mut::<3, 3>(0, 3)
-            .copy_from(&(-r * so3::hat(p)));
-        (self.act(p), j, *r)
-    }
-
-    /// `(T⁻¹, J_out_self = −Ad_T)` (Solà eq. 161).
-    #[inline]
-    pub fn inverse_jac(&self) -> (SE3, Mat6) {
-        (self.inverse(), -self.adj())
+    fn rjacinv(tau: &Vec6) -> Mat6 {
+        rjacinv(tau)
     }
 }

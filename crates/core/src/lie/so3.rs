@@ -4,7 +4,7 @@
 //! right (`R ⊕ φ = R·Exp(φ)`), and all Jacobians are right Jacobians
 //! (Solà, Deray, Atchuthan, *A micro Lie theory for state estimation in robotics*, 2018).
 
-use super::{Mat3, Vec3};
+use super::{LieGroup, Mat3, Vec3};
 
 /// Below this angle (rad) the trigonometric coefficients are evaluated by their Taylor series.
 ///
@@ -73,9 +73,7 @@ pub fn rjac(phi: &Vec3) -> Mat3 {
 /// Left Jacobian of SO(3): `J_l(φ) = J_r(−φ) = I + (1−cos θ)/θ² [φ]× + (θ−sin θ)/θ³ [φ]×²` (Solà eq. 145).
 #[inline]
 pub fn ljac(phi: &Vec3) -> Mat3 {
-    let (_, b, c) = rodrigues_coeffs(phi.norm());
-    let k = hat(phi);
-    Mat3::identity() + k * b + k * k * c
+    rjac(&-phi)
 }
 
 /// Inverse right Jacobian: `J_r⁻¹(φ) = I + ½[φ]× + (1/θ² − (1+cos θ)/(2θ sin θ)) [φ]×²` (Solà eq. 144).
@@ -86,12 +84,10 @@ pub fn rjacinv(phi: &Vec3) -> Mat3 {
     Mat3::identity() + k * 0.5 + k * k * d
 }
 
-/// Inverse left Jacobian: `J_l⁻¹(φ) = I − ½[φ]× + (1/θ² − (1+cos θ)/(2θ sin θ)) [φ]×²` (Solà eq. 146).
+/// Inverse left Jacobian: `J_l⁻¹(φ) = J_r⁻¹(−φ) = I − ½[φ]× + (1/θ² − (1+cos θ)/(2θ sin θ)) [φ]×²` (Solà eq. 146).
 #[inline]
 pub fn ljacinv(phi: &Vec3) -> Mat3 {
-    let d = jacinv_coeff(phi.norm());
-    let k = hat(phi);
-    Mat3::identity() - k * 0.5 + k * k * d
+    rjacinv(&-phi)
 }
 
 /// A rotation in SO(3), stored as an orthonormal 3×3 matrix with determinant +1.
@@ -153,75 +149,52 @@ impl SO3 {
         &self.r
     }
 
-    /// Exponential map, Rodrigues' formula `Exp(φ) = I + sin θ/θ [φ]× + (1−cos θ)/θ² [φ]×²` (Solà eq. 77).
+    /// Exponential map, Rodrigues' formula (see [`LieGroup::exp`] for the Jacobian).
     #[inline]
     pub fn exp(phi: &Vec3) -> SO3 {
-        let (a, b, _) = rodrigues_coeffs(phi.norm());
-        let k = hat(phi);
-        SO3 {
-            r: Mat3::identity() + k * a + k * k * b,
-        }
+        LieGroup::exp(phi, None)
     }
 
-    /// Logarithmic map to a rotation vector with angle in `[0, π]`, computed through the unit
-    /// quaternion so that it stays accurate near `θ = 0` and `θ = π` (Solà eq. 105 applied to the quaternion).
+    /// Logarithmic map, a rotation vector with angle in `[0, π]` (see [`LieGroup::log`]).
+    #[inline]
     pub fn log(&self) -> Vec3 {
-        let [w, x, y, z] = self.to_quaternion_wxyz();
-        let v = Vec3::new(x, y, z);
-        let n2 = v.norm_squared();
-        // θ = 2·atan2(|v|, w), φ = θ·v/|v|; w ≥ 0 so θ ∈ [0, π].
-        let scale = if n2 < 1e-12 {
-            // Small angle approximation: 2·atan2(n, w)/n = (2/w)·(1 − n²/(3w²) + n⁴/(5w⁴)),
-            // the series of atan(n/w); w ≈ 1 here.
-            let r2 = n2 / (w * w);
-            2.0 / w * (1.0 - r2 / 3.0 + r2 * r2 / 5.0)
-        } else {
-            // Near π, w → 0 and atan2 stays well conditioned; the axis v/|v| comes from the
-            // largest quaternion component chosen in `to_quaternion_wxyz` (Shepperd's method).
-            let n = n2.sqrt();
-            2.0 * n.atan2(w) / n
-        };
-        v * scale
+        LieGroup::log(self, None)
     }
 
     /// Group composition `self·other`.
     #[inline]
     pub fn compose(&self, other: &SO3) -> SO3 {
-        SO3 {
-            r: self.r * other.r,
-        }
+        LieGroup::compose(self, other, None, None)
     }
 
     /// Inverse rotation `Rᵀ`.
     #[inline]
     pub fn inverse(&self) -> SO3 {
-        SO3 {
-            r: self.r.transpose(),
-        }
+        LieGroup::inverse(self, None)
     }
 
     /// Rotates a vector: `R·v`.
     #[inline]
     pub fn act(&self, v: &Vec3) -> Vec3 {
-        self.r * v
+        LieGroup::act(self, v, None, None)
     }
 
     /// Adjoint matrix `Ad_R = R` (Solà eq. 141).
     #[inline]
     pub fn adj(&self) -> Mat3 {
-        self.r
+        self.adjoint()
     }
 
     /// Right plus `R ⊕ τ = R·Exp(τ)`.
     #[inline]
     pub fn rplus(&self, tau: &Vec3) -> SO3 {
-        self.compose(&SO3::exp(tau))
+        LieGroup::rplus(self, tau, None, None)
     }
 
     /// Right minus `self ⊖ other = Log(other⁻¹·self)`.
     #[inline]
     pub fn rminus(&self, other: &SO3) -> Vec3 {
-        other.inverse().compose(self).log()
+        LieGroup::rminus(self, other, None, None)
     }
 
     /// Rotation of `angle` radians about `axis` (normalised here; a zero axis gives the identity).
@@ -332,22 +305,115 @@ impl SO3 {
         let z = x.cross(&y);
         self.r = Mat3::from_columns(&[x, y, z]);
     }
+}
 
-    /// `(X·Y, J_out_self = Ad(Y⁻¹) = Yᵀ, J_out_other = I)` for right perturbations (Solà eqs. 170–171).
+impl LieGroup for SO3 {
+    const DOF: usize = 3;
+    type Tangent = Vec3;
+    type Jac = Mat3;
+    type Point = Vec3;
+    type ActJacSelf = Mat3;
+    type ActJacPoint = Mat3;
+
     #[inline]
-    pub fn compose_jac(&self, other: &SO3) -> (SO3, Mat3, Mat3) {
-        (self.compose(other), other.r.transpose(), Mat3::identity())
+    fn identity() -> SO3 {
+        SO3::identity()
     }
 
-    /// `(R·v, J_out_self = −R[v]×, J_out_v = R)` (Solà eqs. 174–175).
+    /// Rodrigues' formula `Exp(φ) = I + sin θ/θ [φ]× + (1−cos θ)/θ² [φ]×²` (Solà eq. 77);
+    /// `j_out_t = J_r(φ)`.
     #[inline]
-    pub fn act_jac(&self, v: &Vec3) -> (Vec3, Mat3, Mat3) {
-        (self.r * v, -self.r * hat(v), self.r)
+    fn exp(phi: &Vec3, j_out_t: Option<&mut Mat3>) -> SO3 {
+        if let Some(j) = j_out_t {
+            *j = rjac(phi);
+        }
+        let (a, b, _) = rodrigues_coeffs(phi.norm());
+        let k = hat(phi);
+        SO3 {
+            r: Mat3::identity() + k * a + k * k * b,
+        }
     }
 
-    /// `(R⁻¹, J_out_self = −Ad_R = −R)` (Solà eq. 161).
+    /// Through the unit quaternion, so that it stays accurate near `θ = 0` and `θ = π`
+    /// (Solà eq. 105 applied to the quaternion); `j_out_self = J_r⁻¹(φ)`.
+    fn log(&self, j_out_self: Option<&mut Mat3>) -> Vec3 {
+        let [w, x, y, z] = self.to_quaternion_wxyz();
+        let v = Vec3::new(x, y, z);
+        let n2 = v.norm_squared();
+        // θ = 2·atan2(|v|, w), φ = θ·v/|v|; w ≥ 0 so θ ∈ [0, π].
+        let scale = if n2 < 1e-12 {
+            // Small angle approximation: 2·atan2(n, w)/n = (2/w)·(1 − n²/(3w²) + n⁴/(5w⁴)),
+            // the series of atan(n/w); w ≈ 1 here.
+            let r2 = n2 / (w * w);
+            2.0 / w * (1.0 - r2 / 3.0 + r2 * r2 / 5.0)
+        } else {
+            // Near π, w → 0 and atan2 stays well conditioned; the axis v/|v| comes from the
+            // largest quaternion component chosen in `to_quaternion_wxyz` (Shepperd's method).
+            let n = n2.sqrt();
+            2.0 * n.atan2(w) / n
+        };
+        let phi = v * scale;
+        if let Some(j) = j_out_self {
+            *j = rjacinv(&phi);
+        }
+        phi
+    }
+
+    /// `R₁R₂`; `j_out_self = Ad(R₂)⁻¹ = R₂ᵀ`, `j_out_other = I`.
     #[inline]
-    pub fn inverse_jac(&self) -> (SO3, Mat3) {
-        (self.inverse(), -self.r)
+    fn compose(
+        &self,
+        other: &SO3,
+        j_out_self: Option<&mut Mat3>,
+        j_out_other: Option<&mut Mat3>,
+    ) -> SO3 {
+        if let Some(j) = j_out_self {
+            *j = other.r.transpose();
+        }
+        if let Some(j) = j_out_other {
+            *j = Mat3::identity();
+        }
+        SO3 {
+            r: self.r * other.r,
+        }
+    }
+
+    /// `Rᵀ`; `j_out_self = −Ad_R = −R` (Solà eq. 161).
+    #[inline]
+    fn inverse(&self, j_out_self: Option<&mut Mat3>) -> SO3 {
+        if let Some(j) = j_out_self {
+            *j = -self.r;
+        }
+        SO3 {
+            r: self.r.transpose(),
+        }
+    }
+
+    /// `R·v`; `j_out_self = −R[v]×`, `j_out_p = R` (Solà eqs. 174–175).
+    #[inline]
+    fn act(&self, v: &Vec3, j_out_self: Option<&mut Mat3>, j_out_p: Option<&mut Mat3>) -> Vec3 {
+        if let Some(j) = j_out_self {
+            *j = -self.r * hat(v);
+        }
+        if let Some(j) = j_out_p {
+            *j = self.r;
+        }
+        self.r * v
+    }
+
+    /// `Ad_R = R` (Solà eq. 141).
+    #[inline]
+    fn adjoint(&self) -> Mat3 {
+        self.r
+    }
+
+    #[inline]
+    fn rjac(phi: &Vec3) -> Mat3 {
+        rjac(phi)
+    }
+
+    #[inline]
+    fn rjacinv(phi: &Vec3) -> Mat3 {
+        rjacinv(phi)
     }
 }
