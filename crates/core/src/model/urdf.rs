@@ -1,5 +1,7 @@
-//! URDF loading: one `quick-xml` pass reads the links, joints and `<sensor>` elements and checks
-//! every number it reads, then revolute-triple → SO(3) fusion.
+//! URDF loading: links and joints through `urdf-rs`; a strict `quick-xml` pass before it checks
+//! the document and every number that `urdf-rs` reads for us (it drops unparsable tokens and
+//! accepts `NaN`), reads the `<limit>` bounds and the `<sensor>` elements `urdf-rs` does not read,
+//! and hands `urdf-rs` only the kinematic skeleton; then revolute-triple → SO(3) fusion.
 //!
 //! The reading rules are documented on [`Model::from_urdf_str`].
 
@@ -10,7 +12,8 @@ use quick_xml::events::{BytesStart, Event};
 use quick_xml::Reader;
 
 use super::build::{
-    build, common_prefix_name, fold_chain, orthogonal, unique_name, Parts, ZERO_TRANSLATION,
+    build, check_vec, common_prefix_name, fold_chain, orthogonal, unique_name, Parts,
+    ZERO_TRANSLATION,
 };
 use super::{
     EulerSpec, FusedLink, Imu, Joint, JointKind, Limits, Link, Marker, Model, ModelError,
@@ -57,6 +60,13 @@ impl Model {
     ///   `<axis>` means `1 0 0` (URDF default).
     /// - Every `xyz`/`rpy`/axis/limit attribute must hold exactly the expected count of finite
     ///   numbers (`NaN`, `inf` and unparsable text are errors, never dropped).
+    /// - Who reads what: `urdf-rs` reads the links (names) and the joints (name, type, parent,
+    ///   child, origin, axis; a `quat_xyzw` origin from URDF version 1.1 on). It is given the
+    ///   skeleton only (the `<robot>`, `<link>` and `<joint>` tags and the joint's `<parent>`,
+    ///   `<child>`, `<origin>` and `<axis>`): link geometry, inertia, materials and the joint's
+    ///   other elements are not read, so they cannot fail the load. The strict pass reads the
+    ///   `<limit>` bounds (`urdf-rs` cannot tell an absent bound from 0 and requires `effort` and
+    ///   `velocity`, which are not used here) and the sensors.
     /// - Sensors: top-level `<sensor name type>` with `<parent link>` and `<origin xyz rpy>`; only
     ///   the types `gyroscope` and `accelerometer` are read, others (cameras, …) are ignored, as are
     ///   `<sensor>` elements inside `<gazebo>`. A gyroscope and an accelerometer on the same link
@@ -77,27 +87,42 @@ impl Model {
     ///   already has a link of that name is then a duplicate-name error.
     pub fn from_urdf_str(text: &str, opts: &UrdfOptions) -> Result<Model, ModelError> {
         let scan = scan_xml(text)?;
-        let links: Vec<Link> = scan
+        for j in &scan.joints {
+            check_joint(j)?;
+        }
+        let robot =
+            urdf_rs::read_from_string(&scan.skeleton(text)).map_err(|e| ModelError::Xml {
+                message: format!("urdf-rs: {e}"),
+            })?;
+        if robot.joints.len() != scan.joints.len() {
+            return Err(xml_error(format!(
+                "urdf-rs read {} joints where the document has {}",
+                robot.joints.len(),
+                scan.joints.len()
+            )));
+        }
+        let links: Vec<Link> = robot
             .links
             .iter()
-            .map(|name| Link {
-                name: name.clone(),
+            .map(|l| Link {
+                name: l.name.clone(),
                 parent_joint: None,
             })
             .collect();
         let mut link_of: HashMap<&str, usize> = HashMap::new();
-        for (i, name) in scan.links.iter().enumerate() {
-            link_of.entry(name.as_str()).or_insert(i);
+        for (i, l) in robot.links.iter().enumerate() {
+            link_of.entry(l.name.as_str()).or_insert(i);
         }
-        let joints = scan
+        let joints = robot
             .joints
             .iter()
+            .zip(&scan.joints)
             .enumerate()
-            .map(|(i, j)| convert_joint(j, i, &link_of))
+            .map(|(i, (uj, j))| convert_joint(uj, j.limit, i, &link_of))
             .collect::<Result<Vec<_>, _>>()?;
         let imus = pair_sensors(&scan.sensors, &link_of)?;
         let mut model = build(Parts {
-            name: scan.robot,
+            name: robot.name,
             links,
             joints,
             markers: Vec::new(),
@@ -126,27 +151,61 @@ impl Model {
     }
 }
 
-/// The joint `index` of the document, with its links resolved and its type mapped to a kind.
+/// The checks of a joint that must come before `urdf-rs` sees it, so that their messages name the
+/// joint: a `<parent>` and a `<child>`, and a type this crate reads.
+fn check_joint(j: &JointScan) -> Result<(), ModelError> {
+    for (tag, seen) in [("parent", j.has_parent), ("child", j.has_child)] {
+        if !seen {
+            return Err(xml_error(format!(
+                "joint '{}' has no <{tag} link=\"...\"/> element",
+                j.name
+            )));
+        }
+    }
+    // The types `urdf_rs::JointType` has; `planar` is read but not supported (`convert_joint`).
+    const TYPES: [&str; 7] = [
+        "fixed",
+        "revolute",
+        "continuous",
+        "prismatic",
+        "floating",
+        "planar",
+        "spherical",
+    ];
+    if !TYPES.contains(&j.kind.as_str()) {
+        return Err(ModelError::UnsupportedJoint {
+            joint: j.name.clone(),
+            joint_type: j.kind.clone(),
+        });
+    }
+    Ok(())
+}
+
+/// The joint `index` as `urdf-rs` read it, with its links resolved, its type mapped to a kind and
+/// the `<limit>` bounds of the strict pass.
 fn convert_joint(
-    j: &JointScan,
+    uj: &urdf_rs::Joint,
+    limit: Option<[Option<f64>; 2]>,
     index: usize,
     link_of: &HashMap<&str, usize>,
 ) -> Result<Joint, ModelError> {
-    let name = &j.name;
-    let resolve = |link: &str, missing: fn(String, String) -> ModelError| {
-        link_of
-            .get(link)
-            .copied()
-            .ok_or_else(|| missing(name.clone(), link.to_string()))
-    };
-    let parent = resolve(link_element(name, "parent", &j.parent)?, |joint, link| {
-        ModelError::MissingParentLink { joint, link }
-    })?;
-    let child = resolve(link_element(name, "child", &j.child)?, |joint, link| {
-        ModelError::MissingChildLink { joint, link }
-    })?;
+    let name = &uj.name;
+    let parent =
+        *link_of
+            .get(uj.parent.link.as_str())
+            .ok_or_else(|| ModelError::MissingParentLink {
+                joint: name.clone(),
+                link: uj.parent.link.clone(),
+            })?;
+    let child =
+        *link_of
+            .get(uj.child.link.as_str())
+            .ok_or_else(|| ModelError::MissingChildLink {
+                joint: name.clone(),
+                link: uj.child.link.clone(),
+            })?;
     let axis = || -> Result<Vec3, ModelError> {
-        let a = Vec3::from(j.axis.unwrap_or([1.0, 0.0, 0.0]));
+        let a = Vec3::from(uj.axis.xyz.0);
         let n = a.norm();
         if n == 0.0 {
             return Err(ModelError::ZeroAxis {
@@ -155,28 +214,31 @@ fn convert_joint(
         }
         Ok(a / n)
     };
-    let limits = j
-        .limit
+    let limits = limit
         .filter(|[lower, upper]| lower.is_some() || upper.is_some())
         .map(|[lower, upper]| Limits {
             lower: lower.unwrap_or(0.0),
             upper: upper.unwrap_or(0.0),
         });
-    let (kind, limits) = match j.kind.as_str() {
-        "fixed" => (JointKind::Fixed, None),
-        "revolute" => (JointKind::Revolute { axis: axis()? }, limits),
-        "continuous" => (JointKind::Revolute { axis: axis()? }, None),
-        "prismatic" => (JointKind::Prismatic { axis: axis()? }, limits),
-        "floating" => (JointKind::Floating, None),
-        "spherical" => (JointKind::Spherical, None),
-        other => {
+    use urdf_rs::JointType as T;
+    let (kind, limits) = match uj.joint_type {
+        T::Fixed => (JointKind::Fixed, None),
+        T::Revolute => (JointKind::Revolute { axis: axis()? }, limits),
+        T::Continuous => (JointKind::Revolute { axis: axis()? }, None),
+        T::Prismatic => (JointKind::Prismatic { axis: axis()? }, limits),
+        T::Floating => (JointKind::Floating, None),
+        T::Spherical => (JointKind::Spherical, None),
+        T::Planar => {
             return Err(ModelError::UnsupportedJoint {
                 joint: name.clone(),
-                joint_type: other.to_string(),
+                joint_type: "planar".into(),
             })
         }
     };
-    let (xyz, rpy) = j.origin.unwrap_or_default();
+    // `urdf-rs` turns a URDF 1.1 `quat_xyzw` into `rpy`; the strict pass has checked both.
+    let (xyz, rpy) = (uj.origin.xyz.0, uj.origin.rpy.0);
+    check_vec("joint", name, "origin xyz", &Vec3::from(xyz))?;
+    check_vec("joint", name, "origin rpy", &Vec3::from(rpy))?;
     Ok(Joint {
         name: name.clone(),
         kind,
@@ -191,27 +253,14 @@ fn convert_joint(
     })
 }
 
-/// The link named by the joint's `<parent>` or `<child>` element (`tag`), which must be present.
-fn link_element<'a>(
-    joint: &str,
-    tag: &str,
-    link: &'a Option<String>,
-) -> Result<&'a str, ModelError> {
-    link.as_deref().ok_or_else(|| {
-        xml_error(format!(
-            "joint '{joint}' has no <{tag} link=\"...\"/> element"
-        ))
-    })
-}
-
-/// What the XML pass found, each list in document order.
+/// What the strict pass found, each list in document order.
 #[derive(Default)]
 struct Scan {
     /// Whether the root `<robot>` element has been seen.
     has_root: bool,
-    /// The `name` of `<robot>` (empty when absent).
-    robot: String,
-    /// The names of the top-level `<link>` elements.
+    /// The `<robot ...>` start tag as written.
+    robot_tag: String,
+    /// The top-level `<link ...>` start tags as written, made empty-element tags.
     links: Vec<String>,
     /// Top-level `<joint>` elements.
     joints: Vec<JointScan>,
@@ -219,21 +268,38 @@ struct Scan {
     sensors: Vec<SensorScan>,
 }
 
-/// One top-level `<joint>` element as written (its numbers already checked); `None` = absent.
+impl Scan {
+    /// The kinematic skeleton for `urdf-rs`: the tags it reads, as written in `text`, nothing else.
+    fn skeleton(&self, text: &str) -> String {
+        let mut out = String::with_capacity(text.len() / 2);
+        out.push_str(&self.robot_tag);
+        for l in &self.links {
+            out.push_str(l);
+        }
+        for j in &self.joints {
+            out.push_str(&j.tags);
+            out.push_str("</joint>");
+        }
+        out.push_str("</robot>");
+        out
+    }
+}
+
+/// One top-level `<joint>` element as the strict pass saw it (its numbers already checked).
 struct JointScan {
     name: String,
     /// The `type` attribute.
     kind: String,
-    /// `<parent link>`.
-    parent: Option<String>,
-    /// `<child link>`.
-    child: Option<String>,
-    /// `<origin>` xyz and rpy, each zero when its attribute is absent.
-    origin: Option<([f64; 3], [f64; 3])>,
-    /// `<axis xyz>`.
-    axis: Option<[f64; 3]>,
-    /// `<limit>` lower and upper.
+    /// Whether it has a `<parent link>` / `<child link>`.
+    has_parent: bool,
+    has_child: bool,
+    /// `<limit>` lower and upper (`None` = absent).
     limit: Option<[Option<f64>; 2]>,
+    /// Its start tag and the `<parent>`, `<child>`, `<origin>`, `<axis>` tags, as written (made
+    /// empty-element tags), for [`Scan::skeleton`].
+    tags: String,
+    /// Which of `origin`, `axis` it has (each may appear once).
+    seen: [bool; 2],
 }
 
 #[derive(Clone, Copy, PartialEq, Eq)]
@@ -260,8 +326,8 @@ enum Context {
     Other,
 }
 
-/// One pass over the document with quick-xml: reads links, joints and sensors, checking every
-/// number it reads.
+/// One pass over the document with quick-xml: checks its structure and every number of the joints
+/// and sensors, reads the sensors and the limit bounds, and keeps the skeleton's tags.
 fn scan_xml(text: &str) -> Result<Scan, ModelError> {
     let mut reader = Reader::from_str(text);
     let mut depth = 0usize;
@@ -272,14 +338,19 @@ fn scan_xml(text: &str) -> Result<Scan, ModelError> {
         let event = reader
             .read_event()
             .map_err(|e| xml_error(format!("at byte {}: {e}", reader.error_position())))?;
+        // The element's tag as written (a start or empty-element tag for the events visited).
+        let raw = text
+            .get(at as usize..reader.buffer_position() as usize)
+            .unwrap_or_default();
+        let tag = Tag { at, raw };
         match event {
             Event::Eof => break,
             Event::Start(e) => {
-                visit(&e, at, depth, &mut context, &mut scan)?;
+                visit(&e, tag, depth, &mut context, &mut scan)?;
                 depth += 1;
             }
             Event::Empty(e) => {
-                visit(&e, at, depth, &mut context, &mut scan)?;
+                visit(&e, tag, depth, &mut context, &mut scan)?;
                 if depth == 1 {
                     context = Context::Other;
                 }
@@ -309,22 +380,49 @@ fn scan_xml(text: &str) -> Result<Scan, ModelError> {
     Ok(scan)
 }
 
-/// Handles one element starting at byte `at`, at `depth` (0 = `<robot>`).
+/// Where an element starts in the document, and its tag as written.
+#[derive(Clone, Copy)]
+struct Tag<'a> {
+    /// Byte offset of the `<`.
+    at: u64,
+    /// `<name attr="...">` or `<name attr="..."/>`.
+    raw: &'a str,
+}
+
+impl Tag<'_> {
+    /// The tag as an empty-element tag `<name attr="..."/>` (its content is not for `urdf-rs`).
+    fn empty(&self) -> String {
+        match self.raw.strip_suffix("/>") {
+            Some(_) => self.raw.to_string(),
+            None => format!("{}/>", self.raw.strip_suffix('>').unwrap_or(self.raw)),
+        }
+    }
+
+    /// The tag as a start tag `<name attr="...">`.
+    fn start(&self) -> String {
+        match self.raw.strip_suffix("/>") {
+            Some(open) => format!("{open}>"),
+            None => self.raw.to_string(),
+        }
+    }
+}
+
+/// Handles one element, at `depth` (0 = `<robot>`).
 fn visit(
     e: &BytesStart<'_>,
-    at: u64,
+    tag: Tag<'_>,
     depth: usize,
     context: &mut Context,
     scan: &mut Scan,
 ) -> Result<(), ModelError> {
     match (depth, &*context) {
-        (0, _) => root(e, at, scan),
+        (0, _) => root(e, tag, scan),
         (1, _) => {
-            *context = top_level(e, at, scan)?;
+            *context = top_level(e, tag, scan)?;
             Ok(())
         }
         (2, Context::Joint) => match scan.joints.last_mut() {
-            Some(j) => joint_child(e, j),
+            Some(j) => joint_child(e, tag, j),
             None => Ok(()),
         },
         (2, Context::Sensor) => match scan.sensors.last_mut() {
@@ -335,8 +433,9 @@ fn visit(
     }
 }
 
-/// Checks that the root element is the one `<robot>`, and reads its name.
-fn root(e: &BytesStart<'_>, at: u64, scan: &mut Scan) -> Result<(), ModelError> {
+/// Checks that the root element is the one `<robot>`, and keeps its tag.
+fn root(e: &BytesStart<'_>, tag: Tag<'_>, scan: &mut Scan) -> Result<(), ModelError> {
+    let at = tag.at;
     if scan.has_root {
         return Err(xml_error(format!(
             "at byte {at}: a second root element after <robot>"
@@ -349,16 +448,18 @@ fn root(e: &BytesStart<'_>, at: u64, scan: &mut Scan) -> Result<(), ModelError> 
         )));
     }
     scan.has_root = true;
-    scan.robot = attr(e, "name")?.unwrap_or_default();
+    attr(e, "name")?;
+    scan.robot_tag = tag.start();
     Ok(())
 }
 
 /// Reads a child element of `<robot>` and says what its children are.
-fn top_level(e: &BytesStart<'_>, at: u64, scan: &mut Scan) -> Result<Context, ModelError> {
+fn top_level(e: &BytesStart<'_>, tag: Tag<'_>, scan: &mut Scan) -> Result<Context, ModelError> {
+    let at = tag.at;
     match e.local_name().as_ref() {
         b"link" => {
-            let name = required(e, "name", &format!("the <link> at byte {at}"))?;
-            scan.links.push(name);
+            required(e, "name", &format!("the <link> at byte {at}"))?;
+            scan.links.push(tag.empty());
             Ok(Context::Other)
         }
         b"joint" => {
@@ -367,11 +468,11 @@ fn top_level(e: &BytesStart<'_>, at: u64, scan: &mut Scan) -> Result<Context, Mo
             scan.joints.push(JointScan {
                 name,
                 kind,
-                parent: None,
-                child: None,
-                origin: None,
-                axis: None,
+                has_parent: false,
+                has_child: false,
                 limit: None,
+                tags: tag.start(),
+                seen: [false; 2],
             });
             Ok(Context::Joint)
         }
@@ -404,12 +505,13 @@ fn sensor(e: &BytesStart<'_>, scan: &mut Scan) -> Result<Context, ModelError> {
     Ok(Context::Sensor)
 }
 
-/// Reads a child element of a `<joint>`; each kind may appear once.
-fn joint_child(e: &BytesStart<'_>, j: &mut JointScan) -> Result<(), ModelError> {
+/// Checks a child element of a `<joint>` (each kind may appear once), reads its limit bounds and
+/// keeps the tags `urdf-rs` reads.
+fn joint_child(e: &BytesStart<'_>, tag: Tag<'_>, j: &mut JointScan) -> Result<(), ModelError> {
     let name = j.name.clone();
     let owner = |tag: &str| format!("the <{tag}> of joint '{name}'");
-    let once = |tag: &str, seen: bool| {
-        if seen {
+    let once = |tag: &str, seen: &mut bool| {
+        if std::mem::replace(seen, true) {
             return Err(xml_error(format!(
                 "joint '{name}' has more than one <{tag}> element"
             )));
@@ -418,34 +520,40 @@ fn joint_child(e: &BytesStart<'_>, j: &mut JointScan) -> Result<(), ModelError> 
     };
     match e.local_name().as_ref() {
         b"parent" => {
-            once("parent", j.parent.is_some())?;
-            j.parent = Some(required(e, "link", &owner("parent"))?);
+            once("parent", &mut j.has_parent)?;
+            required(e, "link", &owner("parent"))?;
         }
         b"child" => {
-            once("child", j.child.is_some())?;
-            j.child = Some(required(e, "link", &owner("child"))?);
+            once("child", &mut j.has_child)?;
+            required(e, "link", &owner("child"))?;
         }
         b"origin" => {
-            once("origin", j.origin.is_some())?;
-            let xyz = numbers::<3>(e, "xyz", "joint", &name, "origin xyz")?;
-            let rpy = numbers::<3>(e, "rpy", "joint", &name, "origin rpy")?;
+            once("origin", &mut j.seen[0])?;
+            numbers::<3>(e, "xyz", "joint", &name, "origin xyz")?;
+            numbers::<3>(e, "rpy", "joint", &name, "origin rpy")?;
             numbers::<4>(e, "quat_xyzw", "joint", &name, "origin quat_xyzw")?;
-            j.origin = Some((xyz.unwrap_or_default(), rpy.unwrap_or_default()));
         }
         b"axis" => {
-            once("axis", j.axis.is_some())?;
+            once("axis", &mut j.seen[1])?;
             let xyz = numbers::<3>(e, "xyz", "joint", &name, "axis xyz")?;
-            let missing = || xml_error(format!("{} has no 'xyz' attribute", owner("axis")));
-            j.axis = Some(xyz.ok_or_else(missing)?);
+            if xyz.is_none() {
+                return Err(xml_error(format!(
+                    "{} has no 'xyz' attribute",
+                    owner("axis")
+                )));
+            }
         }
         b"limit" => {
-            once("limit", j.limit.is_some())?;
+            let mut seen = j.limit.is_some();
+            once("limit", &mut seen)?;
             let lower = numbers::<1>(e, "lower", "joint", &name, "limit lower")?;
             let upper = numbers::<1>(e, "upper", "joint", &name, "limit upper")?;
             j.limit = Some([lower.map(|[x]| x), upper.map(|[x]| x)]);
+            return Ok(());
         }
-        _ => {}
+        _ => return Ok(()),
     }
+    j.tags.push_str(&tag.empty());
     Ok(())
 }
 
