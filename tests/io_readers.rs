@@ -254,12 +254,21 @@ fn c3d_mutated_real_file_never_panics() {
     let e = expect_err(read_c3d_bytes(&b), "huge point count");
     assert!(e.problem().contains("truncated"), "{e}");
     let mut b = real.clone();
-    b[8] = 0xff; // last frame 65535
+    b[8] = 0xfe; // last frame 65534
     b[9] = 0xff;
     expect_err(read_c3d_bytes(&b), "huge frame count");
+    // 65535 is the header's "more frames than fit": TRIAL:ACTUAL_END_FIELD (810 here) is used.
+    b[8] = 0xff;
+    assert_eq!(read_c3d_bytes(&b).unwrap().frames, 810);
     let mut b = real;
-    b[6] = 0xff; // first frame after last
+    b[6] = 0xff; // first frame after last: the TRIAL fields are used, with a warning
     b[7] = 0xff;
+    let f = lgekf_io::C3dFile::from_bytes(&b).unwrap();
+    assert_eq!(f.frames(), 810);
+    assert!(f.warnings.iter().any(|w| w.contains("reversed")), "{:?}", f.warnings);
+    // Without the TRIAL fields, an error.
+    let trial = b.windows(18).position(|w| w == b"ACTUAL_START_FIELD").unwrap();
+    b[trial] = b'X';
     expect_err(read_c3d_bytes(&b), "first frame after last");
 }
 

@@ -7,7 +7,7 @@
 //!
 //! | module | format | result |
 //! |---|---|---|
-//! | [`c3d`] | C3D motion capture (points only; analog channels are skipped) | [`MarkerTrajectory`] |
+//! | [`c3d`] | C3D motion capture (points; parameters, analog and force-plate descriptions) | [`MarkerTrajectory`], [`C3dFile`] |
 //! | [`trc`] | OpenSim TRC marker trajectories (read and write) | [`MarkerTrajectory`] |
 //! | [`mot`] | OpenSim `.mot` / `.sto` tables (e.g. inverse-kinematics results) | [`JointAngleTable`] |
 //! | [`markers`] | the in-memory marker trajectory, resampling and label selection | |
@@ -29,7 +29,7 @@ pub mod trc;
 pub use amc::{read_amc, read_amc_str, AmcMotion};
 pub use asf::{cmu_marker_layout, read_asf, read_asf_str, AsfSkeleton};
 pub use biomod::{read_biomod, read_biomod_str, BioMod};
-pub use c3d::{read_c3d, read_c3d_bytes};
+pub use c3d::{read_c3d, read_c3d_bytes, read_c3d_file, C3dFile};
 pub use markers::MarkerTrajectory;
 pub use mot::{read_mot, read_mot_str, JointAngleTable};
 pub use trc::{read_trc, read_trc_str, write_trc, write_trc_string};
