@@ -1,8 +1,10 @@
-//! `lgekf`: the command line (demo, track, observability, convert).
+//! `lgekf`: the command line (demo, track, inspect, observability, convert).
 //!
 //! ```text
 //! lgekf [demo]                 built-in model and synthetic motion through gimbal lock: LG-EKF vs Euler EKF
 //! lgekf track --model M --markers trial.c3d|trc --out DIR
+//! lgekf track --model M --markers DIR|FILE… [--jobs N] --out DIR   batch: one summary table
+//! lgekf inspect FILE… [--json] labels, rates, frames, units, occlusion, analog, force plates
 //! lgekf observability --model M
 //! lgekf convert --model M --out DIR
 //! ```
@@ -39,8 +41,10 @@ macro_rules! out {
     }};
 }
 
+mod batch;
 mod convert;
 mod demo;
+mod inspect;
 mod models;
 mod observe;
 mod plot;
@@ -73,8 +77,11 @@ struct Cli {
 enum Command {
     /// Built-in model and synthetic motion through gimbal lock: LG-EKF vs Euler EKF (the default).
     Demo(DemoArgs),
-    /// Track a marker recording (C3D or TRC, optional IMU CSV) and write CSV, BVH and plots.
+    /// Track a marker recording (C3D or TRC, optional IMU CSV) and write CSV, BVH and plots;
+    /// several files or a folder run as a batch with one summary table.
     Track(TrackArgs),
+    /// What recordings hold: labels, rate, frames, units, occlusion, analog channels, force plates.
+    Inspect(InspectArgs),
     /// Rank test of a model's marker set (eq. 24) at the zero pose and at random poses.
     Observability(ObservabilityArgs),
     /// Write a model (built-in, URDF, bioMod or ASF) as URDF + sensor-layout JSON.
@@ -186,9 +193,16 @@ pub enum Up {
 pub struct TrackArgs {
     #[command(flatten)]
     pub model: ModelArgs,
-    /// Marker recording: `.c3d` or `.trc`.
-    #[arg(long, value_name = "FILE")]
-    pub markers: PathBuf,
+    /// Marker recording: `.c3d` or `.trc`; several files and/or folders (their `.c3d`/`.trc`
+    /// files) run as a batch, each trial into `OUT/<file stem>/`, with `OUT/batch_summary.csv`.
+    #[arg(long, value_name = "FILE", num_args = 1.., required = true)]
+    pub markers: Vec<PathBuf>,
+    /// Batch: trials run at the same time (default: the number of cores).
+    #[arg(long, value_name = "N")]
+    pub jobs: Option<usize>,
+    /// Run as a batch (`OUT/<trial>/`, `OUT/batch_summary.csv`) even for one file.
+    #[arg(long)]
+    pub batch: bool,
     /// IMU samples CSV (`time`, then `<imu>_gx,_gy,_gz,_ax,_ay,_az` per IMU; rad/s, m/s²).
     #[arg(long, value_name = "FILE")]
     pub imu: Option<PathBuf>,
@@ -232,6 +246,16 @@ pub struct TrackArgs {
 }
 
 #[derive(Args, Debug)]
+pub struct InspectArgs {
+    /// C3D or TRC files.
+    #[arg(required = true, value_name = "FILE")]
+    pub files: Vec<PathBuf>,
+    /// One JSON array (an object per file) instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
 pub struct ObservabilityArgs {
     #[command(flatten)]
     pub model: ModelArgs,
@@ -268,6 +292,7 @@ fn main() -> ExitCode {
         }),
         Some(Command::Demo(a)) => demo::run(&a),
         Some(Command::Track(a)) => track::run(&a),
+        Some(Command::Inspect(a)) => inspect::run(&a),
         Some(Command::Observability(a)) => observe::run(&a),
         Some(Command::Convert(a)) => convert::run(&a),
     };

@@ -1,10 +1,11 @@
 //! `lgekf track`: a marker recording (and optional IMU samples) through the LG-EKF, the Euler EKF
 //! or the UKF; writes joint angles, rotations, marker residuals (CSV), the motion (BVH) and a
-//! residual plot (SVG), and prints a summary.
+//! residual plot (SVG), and prints a summary. [`trial`] is one recording, used once here and
+//! per recording by the batch form ([`super::batch`]), which shares one [`Setup`].
 //!
 //! Steps:
 //! 1. the model (`--model`, `--layout`), in Lie form, or its Euler form for `euler`/`ukf`;
-//! 2. the markers (`.c3d`, `.trc`; samples exactly at (0, 0, 0) count as occluded, as some
+//! 2. the markers (`.c3d`, `.trc`; the C3D reader's warnings are printed; samples exactly at (0, 0, 0) count as occluded, as some
 //!    writers store gaps that way), mapped to the model's markers by name (exact, else ignoring
 //!    case): model markers the file lacks are occluded throughout, file labels the model lacks
 //!    are ignored; both are reported;
@@ -26,27 +27,28 @@ use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
 use lgekf_core::filter::{Filter, FilterConfig, MarkerStatus, MarkerUpdate};
+use lgekf_core::kinematics::{forward_kinematics, marker_positions, Data};
+use lgekf_core::lie::{Mat3, Vec3, SO3};
+use lgekf_core::model::Model;
 use lgekf_io::bvh::{BvhOptions, BvhWriter};
 use lgekf_io::csv::{
     marker_residual_mm, read_imu_csv, JointAngleCsv, MarkerFrame, MarkerResidualCsv, RotationCsv,
 };
-use lgekf_io::{read_c3d, read_trc, MarkerTrajectory};
-use lgekf_core::kinematics::{forward_kinematics, marker_positions, Data};
-use lgekf_core::lie::{Mat3, Vec3, SO3};
-use lgekf_core::model::Model;
+use lgekf_io::{read_c3d_file, read_trc, MarkerTrajectory};
 
 use super::models::{describe, load};
 use super::plot::{self, Panel, Series};
 use super::stats::{fmt, mean, quantile, table};
 use super::{create_dir, CliResult, FilterKind, TrackArgs, Up};
 
-/// Reads a marker file by extension.
-fn read_markers(path: &Path) -> CliResult<MarkerTrajectory> {
+/// Reads a marker file by extension, with the reader's warnings (C3D).
+pub fn read_markers(path: &Path) -> CliResult<(MarkerTrajectory, Vec<String>)> {
     let lower = path.to_string_lossy().to_ascii_lowercase();
     if lower.ends_with(".c3d") {
-        Ok(read_c3d(path)?)
+        let f = read_c3d_file(path)?;
+        Ok((f.markers, f.warnings))
     } else if lower.ends_with(".trc") {
-        Ok(read_trc(path)?)
+        Ok((read_trc(path)?, Vec::new()))
     } else {
         Err(format!(
             "cannot tell the format of {}: expected .c3d or .trc",
@@ -132,32 +134,149 @@ fn axis_name(v: &Vec3) -> String {
     )
 }
 
+/// Where a trial's report goes: standard output as it runs (one trial), or a buffer (a batch,
+/// whose trials run in parallel).
+pub enum Log {
+    /// Print each line at once.
+    Live,
+    /// Collect the lines.
+    Buffer(String),
+}
+
+impl Log {
+    /// One line of the report.
+    pub fn line(&mut self, s: &str) {
+        match self {
+            Log::Live => outln!("{s}"),
+            Log::Buffer(b) => {
+                b.push_str(s);
+                b.push('\n');
+            }
+        }
+    }
+}
+
+/// `outln!` into a [`Log`].
+macro_rules! logln {
+    ($log:expr, $($arg:tt)*) => { $log.line(&format!($($arg)*)) };
+}
+
+/// What every trial of a run shares: the arguments and the model in both forms.
+pub struct Setup<'a> {
+    /// The command's arguments.
+    pub args: &'a TrackArgs,
+    /// The model in Lie form (marker names, links, up-axis detection).
+    pub lie: Arc<Model>,
+    /// The model the filter runs on (Lie form, or its Euler form).
+    pub model: Arc<Model>,
+    /// Marker noise σ in mm.
+    pub marker_std_mm: f64,
+    /// Where the model came from and what it is (one line).
+    pub description: String,
+}
+
+impl<'a> Setup<'a> {
+    /// Loads `--model` and checks the options shared by all trials.
+    pub fn new(a: &'a TrackArgs) -> CliResult<Setup<'a>> {
+        let loaded = load(&a.model)?;
+        let marker_std_mm = a
+            .marker_std_mm
+            .unwrap_or(if loaded.template { 20.0 } else { 5.0 });
+        if !(marker_std_mm.is_finite() && marker_std_mm > 0.0) {
+            return Err(format!("--marker-std-mm must be > 0, got {marker_std_mm}").into());
+        }
+        if let Some(rate) = a.rate {
+            if !(rate.is_finite() && rate > 0.0) {
+                return Err(format!("--rate must be > 0 Hz, got {rate}").into());
+            }
+        }
+        let lie = Arc::new(loaded.model);
+        if lie.markers.is_empty() {
+            return Err("the model has no markers: give a sensor layout with --layout".into());
+        }
+        let model = match a.filter {
+            FilterKind::Lie => lie.clone(),
+            FilterKind::Euler | FilterKind::Ukf => Arc::new(lie.euler(a.euler_order.euler())),
+        };
+        let description = format!("{} — {}", loaded.source, describe(&lie));
+        Ok(Setup {
+            args: a,
+            lie,
+            model,
+            marker_std_mm,
+            description,
+        })
+    }
+}
+
+/// The figures of one tracked trial (a row of the batch summary).
+#[derive(Debug, Clone, Default)]
+pub struct TrialSummary {
+    /// Frames in the recording (after resampling).
+    pub frames: usize,
+    /// Frames tracked (from the initialisation frame on, at most `--max-frames`).
+    pub tracked: usize,
+    /// Initialisation frame.
+    pub first_frame: usize,
+    /// Frame rate (Hz) tracked at.
+    pub rate: f64,
+    /// Model markers found in the file.
+    pub matched: usize,
+    /// Model markers.
+    pub model_markers: usize,
+    /// Residual statistics over seen samples (mm): mean, median, 95th percentile, max.
+    pub residual_mm: [f64; 4],
+    /// Occluded model-marker samples over tracked frames, %.
+    pub occluded_pct: f64,
+    /// Samples rejected by the gate.
+    pub rejected: usize,
+    /// Rejected samples, % of tracked model-marker samples.
+    pub rejected_pct: f64,
+    /// Frames with the gate suspended.
+    pub gate_suspended: usize,
+    /// Re-initialisations of the command after a filter error (what `track` counts today).
+    pub reinit_after_error: usize,
+    /// Filter time per frame (µs).
+    pub us_per_frame: f64,
+    /// Warnings of the reader (C3D).
+    pub warnings: usize,
+}
+
+/// `lgekf track`: one trial into `--out`, or a batch when `--markers` names several files or a
+/// folder (see [`super::batch`]).
 pub fn run(a: &TrackArgs) -> CliResult<()> {
-    let started = Instant::now();
-    let loaded = load(&a.model)?;
-    let marker_std_mm = a
-        .marker_std_mm
-        .unwrap_or(if loaded.template { 20.0 } else { 5.0 });
-    if !(marker_std_mm.is_finite() && marker_std_mm > 0.0) {
-        return Err(format!("--marker-std-mm must be > 0, got {marker_std_mm}").into());
+    if a.markers.len() == 1 && !a.markers[0].is_dir() && !a.batch {
+        let started = Instant::now();
+        let setup = Setup::new(a)?;
+        outln!("model: {}", setup.description);
+        trial(&setup, &a.markers[0], &a.out, &mut Log::Live, started).map(|_| ())
+    } else {
+        super::batch::run(a)
     }
-    let lie = Arc::new(loaded.model);
-    if lie.markers.is_empty() {
-        return Err("the model has no markers: give a sensor layout with --layout".into());
-    }
+}
+
+/// Tracks the recording `path` into the directory `out`, reporting to `log`; returns the
+/// trial's figures.
+pub fn trial(
+    setup: &Setup,
+    path: &Path,
+    out: &Path,
+    log: &mut Log,
+    started: Instant,
+) -> CliResult<TrialSummary> {
+    let a = setup.args;
+    let lie = &setup.lie;
+    let model = &setup.model;
+    let marker_std_mm = setup.marker_std_mm;
     let order = a.euler_order.euler();
-    let model = match a.filter {
-        FilterKind::Lie => lie.clone(),
-        FilterKind::Euler | FilterKind::Ukf => Arc::new(lie.euler(order)),
-    };
-    outln!("model: {} — {}", loaded.source, describe(&lie));
 
     // Markers: read, map, orient, resample.
-    let mut traj = read_markers(&a.markers)?;
+    let (mut traj, warnings) = read_markers(path)?;
     let zeros = traj.occlude_exact_zeros();
-    outln!(
+    logln!(
+        log,
         "markers: {} — {} labels, {} frames at {} Hz ({:.2} s){}",
-        a.markers.display(),
+        path.display(),
         traj.labels.len(),
         traj.frames,
         traj.rate,
@@ -168,7 +287,10 @@ pub fn run(a: &TrackArgs) -> CliResult<()> {
             String::new()
         }
     );
-    let matched = match_labels(&lie, &traj);
+    for w in &warnings {
+        logln!(log, "  reader warning: {w}");
+    }
+    let matched = match_labels(lie, &traj);
     let names: Vec<&str> = matched
         .iter()
         .zip(&lie.markers)
@@ -188,18 +310,21 @@ pub fn run(a: &TrackArgs) -> CliResult<()> {
         .map(String::as_str)
         .collect();
     let n_matched = lie.markers.len() - missing.len();
-    outln!(
+    logln!(
+        log,
         "labels: {n_matched} of the model's {} markers found in the file",
         lie.markers.len()
     );
     if !missing.is_empty() {
-        outln!(
+        logln!(
+            log,
             "  not in the file (occluded throughout): {}",
             missing.join(" ")
         );
     }
     if !ignored.is_empty() {
-        outln!(
+        logln!(
+            log,
             "  file labels the model does not have (ignored): {}",
             ignored.join(" ")
         );
@@ -213,13 +338,13 @@ pub fn run(a: &TrackArgs) -> CliResult<()> {
     let mut traj = traj.select(&names);
     traj.labels = lie.markers.iter().map(|m| m.name.clone()).collect();
     let up = match a.up {
-        Up::Auto => match detect_up(&lie, &traj) {
+        Up::Auto => match detect_up(lie, &traj) {
             Some((u, k)) => {
-                outln!("up axis: {} (detected on frame {k})", axis_name(&u));
+                logln!(log, "up axis: {} (detected on frame {k})", axis_name(&u));
                 u
             }
             None => {
-                outln!("up axis: +z (not detected: too few markers seen)");
+                logln!(log, "up axis: +z (not detected: too few markers seen)");
                 Vec3::z()
             }
         },
@@ -232,7 +357,7 @@ pub fn run(a: &TrackArgs) -> CliResult<()> {
                 Up::NegZ => -Vec3::z(),
                 _ => Vec3::z(),
             };
-            outln!("up axis: {} (given)", axis_name(&u));
+            logln!(log, "up axis: {} (given)", axis_name(&u));
             u
         }
     };
@@ -244,13 +369,14 @@ pub fn run(a: &TrackArgs) -> CliResult<()> {
         }
     }
     if let Some(rate) = a.rate {
-        if !(rate.is_finite() && rate > 0.0) {
-            return Err(format!("--rate must be > 0 Hz, got {rate}").into());
-        }
         if (rate - traj.rate).abs() > 1e-9 * rate {
             let from = traj.rate;
             traj = traj.resample(rate);
-            outln!("resampled {from} Hz → {rate} Hz: {} frames", traj.frames);
+            logln!(
+                log,
+                "resampled {from} Hz → {rate} Hz: {} frames",
+                traj.frames
+            );
         }
     }
     let frames = a.max_frames.map_or(traj.frames, |m| m.min(traj.frames));
@@ -264,7 +390,8 @@ pub fn run(a: &TrackArgs) -> CliResult<()> {
         Some(p) => {
             let names: Vec<&str> = model.imus.iter().map(|i| i.name.as_str()).collect();
             let s = read_imu_csv(p, &names)?;
-            outln!(
+            logln!(
+                log,
                 "IMUs: {} — {} samples for {} of the model's {} IMUs",
                 p.display(),
                 s.time.len(),
@@ -272,7 +399,7 @@ pub fn run(a: &TrackArgs) -> CliResult<()> {
                 names.len()
             );
             if !s.missing.is_empty() {
-                outln!("  not in the file: {}", s.missing.join(" "));
+                logln!(log, "  not in the file: {}", s.missing.join(" "));
             }
             Some(s)
         }
@@ -313,7 +440,7 @@ pub fn run(a: &TrackArgs) -> CliResult<()> {
                 start = Some((k, r.rms));
                 break;
             }
-            if best.map_or(true, |b| r.rms < b.1) {
+            if best.is_none_or(|b| r.rms < b.1) {
                 best = Some((k, r.rms));
             }
         }
@@ -334,7 +461,8 @@ pub fn run(a: &TrackArgs) -> CliResult<()> {
             .into())
         }
     };
-    outln!(
+    logln!(
+        log,
         "filter: {} with marker σ {marker_std_mm} mm — initialised on frame {k0} (t = {:.3} s), \
          RMS marker fit {:.1} mm",
         match a.filter {
@@ -347,17 +475,17 @@ pub fn run(a: &TrackArgs) -> CliResult<()> {
     );
 
     // Outputs.
-    create_dir(&a.out)?;
+    create_dir(out)?;
     let file = |name: &str| -> CliResult<BufWriter<std::fs::File>> {
-        let p = a.out.join(name);
+        let p = out.join(name);
         Ok(BufWriter::new(std::fs::File::create(&p).map_err(|e| {
             format!("cannot create {}: {e}", p.display())
         })?))
     };
-    let mut angles = JointAngleCsv::new(file("joint_angles.csv")?, &model, order)?;
-    let mut rotations = RotationCsv::new(file("joint_rotations.csv")?, &model)?;
-    let mut residuals_csv = MarkerResidualCsv::new(file("marker_residuals.csv")?, &model)?;
-    let mut bvh = BvhWriter::new(&model, BvhOptions::default())?;
+    let mut angles = JointAngleCsv::new(file("joint_angles.csv")?, model, order)?;
+    let mut rotations = RotationCsv::new(file("joint_rotations.csv")?, model)?;
+    let mut residuals_csv = MarkerResidualCsv::new(file("marker_residuals.csv")?, model)?;
+    let mut bvh = BvhWriter::new(model, BvhOptions::default())?;
 
     let nm = lie.markers.len();
     let mut est = vec![0.0; 3 * nm];
@@ -374,7 +502,7 @@ pub fn run(a: &TrackArgs) -> CliResult<()> {
             imu_next += 1;
         }
     }
-    let bar = (frames - k0 > 2000 && !a.no_progress).then(|| {
+    let bar = (frames - k0 > 2000 && !a.no_progress && matches!(log, Log::Live)).then(|| {
         let b = ProgressBar::new((frames - k0) as u64);
         if let Ok(style) =
             ProgressStyle::with_template("{bar:40} {pos}/{len} frames {elapsed}/{eta}")
@@ -472,12 +600,12 @@ pub fn run(a: &TrackArgs) -> CliResult<()> {
     angles.finish()?;
     rotations.finish()?;
     residuals_csv.finish()?;
-    bvh.write_file(a.out.join("motion.bvh"), dt)?;
+    bvh.write_file(out.join("motion.bvh"), dt)?;
     let tracked = frames - k0;
     let samples = tracked * nm;
     let pct = |n: usize| 100.0 * n as f64 / samples.max(1) as f64;
     plot::write_svg(
-        &a.out.join("residuals.svg"),
+        &out.join("residuals.svg"),
         "time (s)",
         &[
             Panel {
@@ -566,11 +694,33 @@ pub fn run(a: &TrackArgs) -> CliResult<()> {
     s.push_str(&format!(
         "wrote {}/: joint_angles.csv, joint_rotations.csv, marker_residuals.csv, motion.bvh, \
          residuals.svg, summary.txt ({:.2} s)\n",
-        a.out.display(),
+        out.display(),
         started.elapsed().as_secs_f64()
     ));
-    out!("{s}");
-    std::fs::write(a.out.join("summary.txt"), &s)
+    for l in s.lines() {
+        log.line(l);
+    }
+    std::fs::write(out.join("summary.txt"), &s)
         .map_err(|e| format!("cannot write the summary: {e}"))?;
-    Ok(())
+    Ok(TrialSummary {
+        frames: traj.frames,
+        tracked,
+        first_frame: k0,
+        rate: traj.rate,
+        matched: n_matched,
+        model_markers: nm,
+        residual_mm: [
+            mean(&all_res),
+            quantile(&all_res, 0.5),
+            quantile(&all_res, 0.95),
+            quantile(&all_res, 1.0),
+        ],
+        occluded_pct: pct(occluded),
+        rejected,
+        rejected_pct: pct(rejected),
+        gate_suspended: suspended,
+        reinit_after_error: reinit,
+        us_per_frame: 1e6 * filter_time / tracked.max(1) as f64,
+        warnings: warnings.len(),
+    })
 }
