@@ -25,6 +25,7 @@ import numpy as np
 
 from . import _native
 from ._native import Config as _ConfigStruct
+from .batch import TrialsFailed, track_files  # noqa: F401  (batch runs of the CLI)
 
 __version__ = "0.1.0"
 
