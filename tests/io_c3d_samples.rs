@@ -149,7 +149,9 @@ fn sample08_header_pointers_are_honoured() {
 }
 
 /// Expected outcome per file: (path, points, frames, a warning that must appear) or an error.
-const EXPECTED: &[(&str, Result<(usize, usize, &str), &str>)] = &[
+type Outcome = Result<(usize, usize, &'static str), &'static str>;
+
+const EXPECTED: &[(&str, Outcome)] = &[
     ("c3d.org/sample01/Eb015pi.c3d", Ok((26, 450, ""))),
     ("c3d.org/sample01/Eb015pr.c3d", Ok((26, 450, ""))),
     ("c3d.org/sample01/Eb015si.c3d", Ok((26, 450, ""))),
