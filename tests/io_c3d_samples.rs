@@ -5,6 +5,7 @@
 
 use lgekf_io::c3d::{read_c3d_file, C3dFile, Processor};
 use lgekf_io::MarkerTrajectory;
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 const DATA: &str = concat!(
@@ -315,4 +316,31 @@ fn walk(dir: &str) -> Vec<String> {
     }
     out.sort();
     out
+}
+
+#[test]
+fn endless_or_huge_inputs_are_refused_without_reading_them() {
+    use lgekf_io::c3d::MAX_C3D_BYTES;
+    // A device that never ends: the first block is not a C3D header, nothing more is read.
+    if Path::new("/dev/zero").exists() {
+        let t0 = Instant::now();
+        let e = read_c3d_file("/dev/zero").unwrap_err().to_string();
+        assert!(e.contains("not a C3D file: header byte 2 is 0x00"), "{e}");
+        assert!(t0.elapsed() < Duration::from_secs(1));
+    }
+    // A folder.
+    let e = read_c3d_file(DATA).unwrap_err().to_string();
+    assert!(e.contains("is a directory"), "{e}");
+    // A (sparse) file over the limit: refused from its size.
+    let dir = std::env::temp_dir().join(format!("lgekf_c3d_cap_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("huge.c3d");
+    let f = std::fs::File::create(&p).unwrap();
+    f.set_len(MAX_C3D_BYTES + 1).unwrap();
+    drop(f);
+    let t0 = Instant::now();
+    let e = read_c3d_file(&p).unwrap_err().to_string();
+    assert!(e.contains("larger than the C3D reader's limit"), "{e}");
+    assert!(t0.elapsed() < Duration::from_secs(1));
+    let _ = std::fs::remove_dir_all(&dir);
 }
