@@ -1,10 +1,12 @@
 //! `lgekf track` over many recordings: `--markers` names several files and/or folders (every
-//! `.c3d` and `.trc` in a folder, not recursive, sorted). The model is loaded once; the trials
-//! run in parallel on `--jobs` threads (rayon; default: all cores), each into `OUT/<trial>/` with
-//! the files of a single `track` run. One table, printed and written as `OUT/batch_summary.csv`,
-//! gives per trial: frames, residual (mean, median, 95th percentile, max), occlusion, gate
-//! rejections and suspended frames, and re-initialisations. Trials that fail are listed with
-//! their error, the others still run; the command then exits with an error naming them.
+//! `.c3d` and `.trc` in a folder, not recursive, sorted; `--batch` makes one file a batch too).
+//! The model is loaded once; the trials run in parallel on `--jobs` threads (rayon; default: all
+//! cores), each into `OUT/<trial>/` with the files of a single `track` run and its printed report
+//! as `track.log`. One table, printed and written as `OUT/batch_summary.csv`, gives per trial:
+//! frames, residual (mean, median, 95th percentile, max), occlusion, gate rejections and
+//! suspended frames, and re-initialisations (`reinit_after_filter_error`: what `track` counts
+//! today, a restart after a failed filter call). Trials that fail are listed with their error,
+//! the others still run; the command then exits with an error naming them.
 //!
 //! The wall time is printed beside the sum of the trials' own times: their ratio is the speed-up
 //! over running the same trials one after another (`--jobs 1`).
@@ -188,8 +190,13 @@ pub fn run(a: &TrackArgs) -> CliResult<()> {
             .map(|(file, name)| {
                 let t0 = Instant::now();
                 let mut log = Log::Buffer(String::new());
-                let result = trial(&setup, file, &a.out.join(name), &mut log, t0)
+                let dir = a.out.join(name);
+                let result = trial(&setup, file, &dir, &mut log, t0)
                     .map_err(|e| e.to_string().replace('\n', " "));
+                // The trial's report, as a single `track` prints it.
+                if let (Log::Buffer(text), Ok(())) = (&log, std::fs::create_dir_all(&dir)) {
+                    let _ = std::fs::write(dir.join("track.log"), text);
+                }
                 let seconds = t0.elapsed().as_secs_f64();
                 let k = 1 + done.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                 match &result {
