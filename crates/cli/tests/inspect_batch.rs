@@ -184,6 +184,7 @@ fn batch_track_over_the_cmu_trials() {
                 "marker_residuals.csv",
                 "motion.bvh",
                 "summary.txt",
+                "track.log",
             ] {
                 assert!(out_dir.join(t).join(f).is_file(), "{t}/{f}");
             }
