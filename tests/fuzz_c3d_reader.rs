@@ -8,21 +8,20 @@
 //! `cargo test --release --test fuzz_c3d_reader -- --nocapture`.
 
 use lgekf_io::c3d::{C3dFile, Processor};
+use rand::rngs::StdRng;
+use rand::{Rng as _, SeedableRng};
 use std::time::{Duration, Instant};
 
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data");
 
-/// xorshift64*: deterministic, so a failing case reproduces from its number.
-struct Rng(u64);
+/// Deterministic (seeded), so that a failing case reproduces from its number.
+struct Rng(StdRng);
 impl Rng {
     fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+        self.0.gen()
     }
     fn below(&mut self, n: usize) -> usize {
-        (self.next() % n.max(1) as u64) as usize
+        self.0.gen_range(0..n.max(1))
     }
 }
 
@@ -91,7 +90,7 @@ fn fuzz_c3d_reader_mutations() {
         .unwrap_or(100_000);
     let mut files = sample_files();
     assert!(files.len() >= 2 * 27, "sample files missing");
-    let mut rng = Rng(0x5EED_C3D0_F022_0001);
+    let mut rng = Rng(StdRng::seed_from_u64(0x5EED_C3D0_F022_0001));
     let (mut ok, mut errors, mut failures) = (0usize, 0usize, Vec::<String>::new());
     let started = Instant::now();
     let mut slowest = Duration::ZERO;

@@ -216,7 +216,7 @@ fn c3d_garbage_is_an_error() {
             expect_err(read_c3d_bytes(&b), "random bytes");
         }
     }
-    // Random bytes behind a plausible header and parameter-block start (reach c3dio).
+    // Random bytes behind a plausible header and parameter-block start (reach the parameter parser).
     let real = std::fs::read(data("cmu_c3d/85_02.c3d")).unwrap();
     for _ in 0..50 {
         let mut b = real[..12 * 512].to_vec();
