@@ -15,9 +15,9 @@ Each row is one line of ``OUT/batch_summary.csv`` (numbers as ``int``/``float``,
 ``file``, ``status`` and ``error`` as text, empty fields as ``None``); the column names are those of the CSV (``trial``, ``status``, ``frames``,
 ``residual_mean_mm``, ``occluded_pct``, ``gate_rejected_samples``,
 ``reinit_after_filter_error``, ...). The binary is, in this order: the ``lgekf`` argument, the
-``LGEKF_BIN`` environment variable, ``lgekf`` beside the shared library named by
-``LGEKF_LIBRARY``, ``lgekf`` on ``PATH``, then ``target/release`` and ``target/debug`` of the
-checkout this package sits in.
+``LGEKF_BIN`` environment variable, the newest of ``lgekf`` beside the shared library named by
+``LGEKF_LIBRARY`` and in ``target/release`` and ``target/debug`` of the checkout this package
+sits in, then ``lgekf`` on ``PATH``.
 """
 
 import csv
@@ -38,16 +38,27 @@ class TrialsFailed(RuntimeError):
 
 def find_binary(lgekf=None):
     """Path of the ``lgekf`` command line (see the module docs for the search order)."""
-    candidates = [lgekf, os.environ.get("LGEKF_BIN")]
+
+    def usable(c):
+        return bool(c) and os.path.isfile(c) and os.access(c, os.X_OK)
+
+    for c in (lgekf, os.environ.get("LGEKF_BIN")):
+        if usable(c):
+            return c
+    # Builds of this checkout: the newest, so that a stale release build does not win.
+    builds = []
     lib = os.environ.get("LGEKF_LIBRARY")
     if lib:
-        candidates.append(os.path.join(os.path.dirname(os.path.abspath(lib)), "lgekf"))
-    candidates.append(shutil.which("lgekf"))
-    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
-    candidates += [os.path.join(root, "target", p, "lgekf") for p in ("release", "debug")]
-    for c in candidates:
-        if c and os.path.isfile(c) and os.access(c, os.X_OK):
-            return c
+        builds.append(os.path.join(os.path.dirname(os.path.abspath(lib)), "lgekf"))
+    here = os.path.abspath(__file__)
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(here))))
+    builds += [os.path.join(root, "target", p, "lgekf") for p in ("release", "debug")]
+    builds = [b for b in builds if usable(b)]
+    if builds:
+        return max(builds, key=os.path.getmtime)
+    on_path = shutil.which("lgekf")
+    if on_path:
+        return on_path
     raise FileNotFoundError(
         "lgekf: the `lgekf` command line was not found; build it (cargo build --release) or set "
         "LGEKF_BIN to its path"

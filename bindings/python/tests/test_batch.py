@@ -50,3 +50,15 @@ def test_command_errors_raise(tmp_path):
         lgekf.track_files([], out=tmp_path)
     with pytest.raises(ValueError, match="jobs"):
         lgekf.track_files(DATA / "cmu_c3d", out=tmp_path, jobs=0)
+
+
+def test_binary_search_order(tmp_path, monkeypatch):
+    fake = tmp_path / "lgekf"
+    fake.write_text("#!/bin/sh\nexit 3\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("LGEKF_BIN", str(fake))
+    assert lgekf.batch.find_binary() == str(fake)
+    assert lgekf.batch.find_binary(lgekf.batch.__file__) != lgekf.batch.__file__  # not executable
+    # A binary that fails before writing a table: RuntimeError with its exit status.
+    with pytest.raises(RuntimeError, match="exit 3"):
+        lgekf.track_files(DATA / "cmu_c3d", out=tmp_path / "o")
