@@ -247,8 +247,11 @@ if(_lgekf_python_ok)
   add_test(NAME python.pytest
     COMMAND "${LGEKF_PYTHON}" -m pytest -q -p no:cacheprovider "${CMAKE_CURRENT_SOURCE_DIR}/bindings/python/tests"
     WORKING_DIRECTORY "${CMAKE_CURRENT_SOURCE_DIR}/bindings/python")
-  set_tests_properties(python.pytest PROPERTIES ENVIRONMENT
-    "LGEKF_LIBRARY=${LGEKF_LIBRARY};PYTHONPATH=${CMAKE_CURRENT_SOURCE_DIR}/bindings/python")
+  set(_lgekf_py_env "LGEKF_LIBRARY=${LGEKF_LIBRARY};PYTHONPATH=${CMAKE_CURRENT_SOURCE_DIR}/bindings/python")
+  if(LGEKF_CLI)
+    list(APPEND _lgekf_py_env "LGEKF_BIN=${LGEKF_CLI_PROGRAM}")  # lgekf.track_files drives the CLI
+  endif()
+  set_tests_properties(python.pytest PROPERTIES ENVIRONMENT "${_lgekf_py_env}")
   # The README's C, Python and shell snippets as written (the Rust one is a doc test).
   add_test(NAME readme.snippets
     COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/scripts/readme_snippets.sh" "${LGEKF_LIB_DIR}" "${LGEKF_PYTHON}"
