@@ -20,7 +20,7 @@ string(REGEX MATCH "[0-9]+\\.[0-9]+\\.[0-9]+" LGEKF_CARGO_VERSION "${_lgekf_vers
 project(lgekf VERSION ${LGEKF_CARGO_VERSION} LANGUAGES C CXX)
 
 option(LGEKF_CARGO_BUILD "Run cargo to build liblgekf (and the CLI)" ON)
-set(LGEKF_CARGO_PROFILE "debug" CACHE STRING "Cargo profile of the library and the CLI: debug or release")
+set(LGEKF_CARGO_PROFILE "release" CACHE STRING "Cargo profile of the library and the CLI: release (default) or debug")
 option(LGEKF_CLI "Build and install the lgekf command-line tool (crates/cli)" ON)
 option(LGEKF_BUILD_TESTS "Build the tests and examples (C tests, cpp-example, bindings) and register them in ctest" OFF)
 option(LGEKF_REQUIRE_ALL "Fail instead of skipping when Python, mono or valgrind is missing" OFF)
