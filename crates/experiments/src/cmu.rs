@@ -817,6 +817,70 @@ fn run_one(
     Ok(run)
 }
 
+/// True and noisy marker frames of `truth` on the Lie model `lie`: N(0, `noise_std`²) per
+/// coordinate from `StdRng::seed_from_u64(seed)`, drawn frame by frame (as [`run_sequence`]).
+pub fn simulate_markers(
+    lie: &Model,
+    truth: &[Vec<Element>],
+    noise_std: f64,
+    seed: u64,
+) -> Result<(Vec<Vec<f64>>, Vec<Vec<f64>>), String> {
+    let mut data = Data::new(lie);
+    let mut rng = StdRng::seed_from_u64(seed);
+    let normal = Normal::new(0.0, noise_std.max(0.0)).map_err(|e| e.to_string())?;
+    let (mut t_all, mut z_all) = (Vec::new(), Vec::new());
+    for q in truth {
+        forward_kinematics(lie, &mut data, q);
+        marker_positions(lie, &mut data);
+        let t: Vec<f64> = data
+            .marker_world
+            .iter()
+            .flat_map(|p| [p.x, p.y, p.z])
+            .collect();
+        let z = t
+            .iter()
+            .map(|v| v + if noise_std > 0.0 { normal.sample(&mut rng) } else { 0.0 })
+            .collect();
+        t_all.push(t);
+        z_all.push(z);
+    }
+    Ok((t_all, z_all))
+}
+
+/// One LG-EKF (or Euler EKF, by `model`) run of the protocol at every `step`-th frame of
+/// `noisy`, started at `q0` with velocity `w0` (see the module docs); no rotation errors.
+#[allow(clippy::too_many_arguments)]
+pub fn run_markers_only(
+    model: &Arc<Model>,
+    fcfg: &FilterConfig,
+    q0: &[Element],
+    w0: &[f64],
+    noisy: &[Vec<f64>],
+    true_markers: &[Vec<f64>],
+    rate: f64,
+    step: usize,
+) -> Result<Run, String> {
+    let empty = vec![Vec::new(); noisy.len()];
+    run_one(
+        model,
+        fcfg,
+        q0,
+        w0,
+        &[],
+        noisy,
+        true_markers,
+        &empty,
+        rate,
+        step,
+    )
+}
+
+/// The true body velocity of the Lie model over the first capture interval, `(q₁ ⊖ q₀)·rate`
+/// (the protocol's start).
+pub fn start_velocity(lie: &Model, truth: &[Vec<Element>], rate: f64) -> Vec<f64> {
+    finite_difference(lie, &truth[0], truth.get(1).unwrap_or(&truth[0]), rate)
+}
+
 /// Step of the paper's Table II rate (40 Hz at a 120 Hz capture).
 pub const TABLE_STEP: usize = 3;
 

@@ -125,6 +125,7 @@ impl Filter {
         let zeros = vec![0.0; p];
         self.set_state(&q, &zeros, &zeros, Some(&P))?;
         self.adapt.reset();
+        self.screen.reset();
         let rms = (cost / visible.len() as f64).sqrt();
         Ok(InitReport {
             iterations,

@@ -33,6 +33,7 @@ impl Filter {
         if let Some(f) = self.adapt.commit() {
             self.P *= f;
         }
+        self.screen.commit();
         Ok(used)
     }
 
@@ -54,15 +55,17 @@ impl Filter {
         Ok(())
     }
 
-    /// Classifies markers (occluded / gated) from the prediction and Jacobian in `self.data`;
-    /// fills `stats` and `ws.y`. Returns the number used.
+    /// Classifies markers from the prediction and Jacobian in `self.data`: occluded, used
+    /// (NIS inside the gate) or rejected; a rejected marker that is not already an outlier by the
+    /// rules of [`super::outlier`] (non-finite NIS, label swap, stuck) is a suspect for the
+    /// post-fit test. Fills `stats`, `screen` and `ws.y`. Returns the number used so far.
     pub(super) fn gate_markers(
         &mut self,
         z: &[f64],
         innovation_cov: impl Fn(&Filter, usize) -> Matrix3<f64>,
     ) -> usize {
         let m = self.model.markers.len();
-        let (mut visible, mut rejected) = (0, 0);
+        let mut used = 0;
         for i in 0..m {
             let zi = &z[3 * i..3 * i + 3];
             if zi.iter().any(|v| v.is_nan()) {
@@ -70,7 +73,6 @@ impl Filter {
                 self.stats.nis[i] = f64::NAN;
                 continue;
             }
-            visible += 1;
             let h = self.data.marker_world[i];
             let y = Vector3::new(zi[0] - h.x, zi[1] - h.y, zi[2] - h.z);
             self.ws.y.fixed_rows_mut::<3>(3 * i).copy_from(&y);
@@ -78,54 +80,24 @@ impl Filter {
             self.adapt.record(i, &y, &s);
             let nis = s.try_inverse().map_or(f64::INFINITY, |si| y.dot(&(si * y)));
             self.stats.nis[i] = nis;
-            if nis > self.config.gate_chi2 {
+            // `!(nis <= gate)`: a NaN NIS never passes.
+            if !(nis <= self.config.gate_chi2) {
                 self.stats.status[i] = MarkerStatus::Rejected;
-                rejected += 1;
             } else {
                 self.stats.status[i] = MarkerStatus::Used;
+                used += 1;
             }
         }
-        // A gate that rejects half the markers or more says the filter is lost, not that the markers are
-        // wrong: suspend it for this frame so the filter can recover.
-        self.stats.gate_suspended = visible > 0 && 2 * rejected >= visible;
-        if self.stats.gate_suspended {
-            for s in self.stats.status.iter_mut() {
-                if *s == MarkerStatus::Rejected {
-                    *s = MarkerStatus::Used;
-                }
-            }
-            rejected = 0;
-        }
-        // Likewise per branch: when every visible marker below a joint (two or more) is rejected,
-        // the filter has lost that limb; rejecting them all would lock it out for good.
-        for branch in &self.ws.branch_markers {
-            let mut seen = 0;
-            let mut all_rejected = true;
-            for &i in branch {
-                match self.stats.status[i] {
-                    MarkerStatus::Occluded => {}
-                    MarkerStatus::Rejected => seen += 1,
-                    MarkerStatus::Used => {
-                        all_rejected = false;
-                        break;
-                    }
-                }
-            }
-            if all_rejected && seen >= 2 {
-                for &i in branch {
-                    if self.stats.status[i] == MarkerStatus::Rejected {
-                        self.stats.status[i] = MarkerStatus::Used;
-                        rejected -= 1;
-                    }
-                }
-            }
-        }
-        let (gate, suspended) = (self.config.gate_chi2, self.stats.gate_suspended);
+        self.stats.gate_suspended = false;
+        self.screen_hard_outliers(z);
+        used
+    }
+
+    /// Stages the noise adaptation's statistics of this frame over the markers finally used.
+    pub(super) fn stage_adaptation(&mut self) {
         let (status, nis) = (&self.stats.status, &self.stats.nis);
-        self.adapt.stage(nis, |i| {
-            !suspended && status[i] == MarkerStatus::Used && nis[i] <= gate
-        });
-        visible - rejected
+        self.adapt
+            .stage(nis, |i| status[i] == MarkerStatus::Used && nis[i].is_finite());
     }
 
     /// Innovation covariance of marker `i` (from [`Filter::marker_innovation_covs`]).
@@ -220,6 +192,8 @@ impl Filter {
         self.link_jacobians(false);
         self.marker_innovation_covs(z);
         let used = self.gate_markers(z, Filter::marker_innovation_cov);
+        let used = self.screen_post_fit(used)?;
+        self.stage_adaptation();
         if used == 0 {
             return Ok(0);
         }
@@ -350,7 +324,7 @@ impl Filter {
 
     /// One information-form correction from `data.marker_jac` and `ws.y` over the used markers:
     /// writes `ν` into `ws.nu`; when `commit`, also `P ← P − B·Γ·Bᵀ`.
-    fn information_correction(&mut self, commit: bool) -> Result<(), FilterError> {
+    pub(super) fn information_correction(&mut self, commit: bool) -> Result<(), FilterError> {
         let model = &self.model;
         let p = model.dof;
         // A = Σ H_iᵀH_i/σ², b = Σ H_iᵀy_i/σ² over used markers. Per link W_ℓ = Σ E_iᵀE_i and
@@ -589,7 +563,7 @@ fn add_marker_information(
 }
 
 /// `E = [I, −[p]×]` (3×6): maps a link's `[Tc − Tφ × c; Tφ]` column to the marker at `p`.
-fn marker_selector(p: &Vector3<f64>) -> nalgebra::Matrix3x6<f64> {
+pub(super) fn marker_selector(p: &Vector3<f64>) -> nalgebra::Matrix3x6<f64> {
     let mut e = nalgebra::Matrix3x6::zeros();
     e.fixed_view_mut::<3, 3>(0, 0)
         .copy_from(&Matrix3::identity());

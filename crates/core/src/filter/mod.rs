@@ -21,6 +21,7 @@ mod imu_update;
 mod init;
 pub(crate) mod linalg;
 mod marker_update;
+mod outlier;
 mod predict;
 mod reset;
 mod simd;
@@ -223,6 +224,8 @@ pub struct Filter {
     imu_nis: f64,
     /// Online noise adaptation ([`FilterConfig::adapt_noise`]).
     adapt: adapt::Adapt,
+    /// Outlier screen of the marker update (`outlier.rs`).
+    screen: outlier::Screen,
 }
 
 impl Filter {
@@ -369,6 +372,7 @@ impl Filter {
             stats: state::MarkerStats::new(m),
             imu_nis: 0.0,
             adapt: adapt::Adapt::new(m, config.adapt_noise),
+            screen: outlier::Screen::new(&model),
             config,
             model,
         })

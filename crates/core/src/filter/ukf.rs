@@ -63,6 +63,15 @@ impl Filter {
             }
             s
         });
+        // The UKF baseline has no post-fit test: its suspects are used (rules 1–3 still apply).
+        let mut used = used;
+        for i in 0..m {
+            if self.screen.suspect[i] {
+                self.stats.status[i] = MarkerStatus::Used;
+                used += 1;
+            }
+        }
+        self.stage_adaptation();
         if used == 0 {
             return Ok(0);
         }

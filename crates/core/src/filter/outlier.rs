@@ -1,0 +1,219 @@
+//! Outlier handling of the marker update: tells a lagging limb from a wrong marker.
+//!
+//! The χ² gate on the innovation alone cannot: a limb the filter lags (fast motion the
+//! constant-acceleration model did not predict) has large innovations exactly like a wrong
+//! marker, and rejecting it lets the lag grow until the limb is lost. The innovation only makes a
+//! marker a *suspect*; a suspect is rejected only on evidence that the marker, not the state, is
+//! wrong (detection–identification, in the spirit of Teunissen's DIA procedure for Kalman filters):
+//!
+//! 1. **Suspect**: `NIS_i = y_iᵀS_i⁻¹y_i > gate_chi2` (eq. 11's `S_i`). A NIS that is not finite
+//!    is an outlier outright (it never passes a gate).
+//! 2. **Label swap / ghost of another marker**: the suspect's measurement lies inside the gate
+//!    of another visible marker `j`'s prediction, `(z_i − h_j)ᵀS_j⁻¹(z_i − h_j) ≤ gate_chi2`:
+//!    it is that marker's position, so it is rejected (both markers of a swap are).
+//! 3. **Stuck marker**: the suspect's three coordinates repeat the previous frame's bit for bit
+//!    while some other visible marker changed (a real, noisy marker never does).
+//! 4. **Post-fit consensus**: one trial update with every visible marker but those of 1–3
+//!    (eqs. 9–11 in information form, the covariance not committed), then the linearised post-fit
+//!    residual `r_i = y_i − H_i·ν` of each remaining suspect. A limb the filter lags is explained
+//!    by the fit, its markers moving together with their joints: `‖r_i‖²/σ² ≤ gate_chi2` (σ² the
+//!    marker variance in use, the upper bound of `Cov(r_i) = R − H_iP⁺H_iᵀ`), and the suspect is
+//!    used. A marker that no pose near the prediction explains together with the others on its
+//!    limb (a ghost, a teleport, a marker stuck while its limb moves) keeps a residual of its own
+//!    and is rejected. The final update then runs on the accepted markers.
+//!
+//! Why this cannot starve a limb: a marker is left out only when its own residual survives a fit
+//! in which it took part, so a limb whose markers all move together is fitted and used however far
+//! it lags; and a rejected marker's branch accumulates process noise every frame (`S_i` grows),
+//! so the fit reaches it more easily in the next frame.
+//!
+//! Cost: steps 1–3 are O(markers) (step 2 O(suspects × markers)); step 4 runs only on frames
+//! with a suspect left, one uncommitted correction (the `p×p` factorisations, no `n×n` work).
+//! No allocation.
+
+use nalgebra::Vector3;
+
+use super::{Filter, FilterError, MarkerStatus};
+use crate::model::Model;
+
+/// Prior inflation of the trial fit of step 4 (a power of two, so that scaling `P` there and back
+/// is exact): the trial trusts the prediction 2¹³ ≈ 8000 times less (σ ≈ 90 times wider).
+const TRIAL_INFLATION: f64 = 8192.0;
+/// Linearisation tolerance of step 4: the post-fit residual may keep this fraction of the
+/// innovation (the one-step fit is linear; a limb lagging by 0.2 rad leaves about 10 %).
+const LINEARISATION_TOLERANCE: f64 = 0.5;
+
+/// Per-frame memory of the outlier screen (the stuck-marker test), staged like the noise
+/// adaptation: only a successful update moves it on.
+#[derive(Clone, Debug)]
+pub(crate) struct Screen {
+    /// The last committed frame's measurements (`3·markers`, NaN = none).
+    prev_z: Vec<f64>,
+    /// This frame's measurements, staged until the update succeeds.
+    cur_z: Vec<f64>,
+    /// Per marker: a suspect of this frame (step 1) that steps 2–3 did not already reject.
+    pub suspect: Vec<bool>,
+    /// Per marker: it was above the gate in the last committed frame (step 5).
+    prev_above: Vec<bool>,
+    /// This frame's `prev_above`, staged.
+    cur_above: Vec<bool>,
+    /// Per marker: index into the moving joints of the joint nearest above its link (its
+    /// support is the markers below that joint); `usize::MAX` for a marker on the root.
+    support_of: Vec<usize>,
+    /// Markers the χ² gate alone would have rejected but the post-fit test accepted (last frame).
+    pub released: usize,
+}
+
+impl Screen {
+    pub fn new(model: &Model) -> Screen {
+        let markers = model.markers.len();
+        let moving: Vec<usize> = model.moving_joints().collect();
+        let support_of = model
+            .markers
+            .iter()
+            .map(|mk| {
+                model.link_path[mk.link]
+                    .last()
+                    .and_then(|j| moving.iter().position(|m| m == j))
+                    .unwrap_or(usize::MAX)
+            })
+            .collect();
+        Screen {
+            prev_z: vec![f64::NAN; 3 * markers],
+            cur_z: vec![f64::NAN; 3 * markers],
+            suspect: vec![false; markers],
+            prev_above: vec![false; markers],
+            cur_above: vec![false; markers],
+            support_of,
+            released: 0,
+        }
+    }
+
+    /// Forgets the previous frame (re-initialisation).
+    pub fn reset(&mut self) {
+        self.prev_z.fill(f64::NAN);
+        self.prev_above.fill(false);
+    }
+
+    /// The update succeeded: this frame becomes the previous one.
+    pub fn commit(&mut self) {
+        std::mem::swap(&mut self.prev_z, &mut self.cur_z);
+        std::mem::swap(&mut self.prev_above, &mut self.cur_above);
+    }
+}
+
+impl Filter {
+    /// Steps 1–3 on the statuses the gate left (`Rejected` = NIS above the gate): non-finite
+    /// NIS, label swaps and stuck markers stay rejected; the other suspects are marked in
+    /// `screen.suspect` (status `Rejected` until step 4 decides). Needs `ws.s3`, `ws.y` and the
+    /// predictions in `data.marker_world`.
+    pub(super) fn screen_hard_outliers(&mut self, z: &[f64]) {
+        let m = self.model.markers.len();
+        let gate = self.config.gate_chi2;
+        self.screen.cur_z.copy_from_slice(z);
+        self.screen.released = 0;
+        let frame_moved = (0..3 * m).any(|k| {
+            z[k].is_finite() && self.screen.prev_z[k].is_finite() && z[k] != self.screen.prev_z[k]
+        });
+        for i in 0..m {
+            self.screen.suspect[i] = false;
+            self.screen.cur_above[i] = self.stats.status[i] == MarkerStatus::Rejected;
+            if self.stats.status[i] != MarkerStatus::Rejected || !self.stats.nis[i].is_finite() {
+                continue;
+            }
+            let zi = Vector3::new(z[3 * i], z[3 * i + 1], z[3 * i + 2]);
+            let stuck = frame_moved && (0..3).all(|e| z[3 * i + e] == self.screen.prev_z[3 * i + e]);
+            if stuck || self.is_another_markers(i, &zi, gate) {
+                continue;
+            }
+            self.screen.suspect[i] = true;
+        }
+    }
+
+    /// Whether `zi` (marker `i`'s measurement) lies inside the gate of another visible marker's
+    /// prediction (step 2).
+    fn is_another_markers(&self, i: usize, zi: &Vector3<f64>, gate: f64) -> bool {
+        (0..self.model.markers.len()).any(|j| {
+            if j == i || self.stats.status[j] == MarkerStatus::Occluded {
+                return false;
+            }
+            let s = &self.ws.s3[j];
+            let d = zi - self.data.marker_world[j];
+            // ‖d‖² ≤ gate·λ_max(S_j) is necessary; tr(S_j) bounds λ_max.
+            if d.norm_squared() > gate * s.trace() {
+                return false;
+            }
+            s.try_inverse().is_some_and(|si| d.dot(&(si * d)) <= gate)
+        })
+    }
+
+    /// Steps 4–5 (EKF marker update): when suspects remain, a trial correction with them under
+    /// a prior inflated by [`TRIAL_INFLATION`], then their linearised post-fit residuals and
+    /// support decide. Needs the twists of [`Self::link_jacobians`] at the prediction and `ws.y`.
+    /// Returns the number of markers used.
+    pub(super) fn screen_post_fit(&mut self, used: usize) -> Result<usize, FilterError> {
+        let (m, p) = (self.model.markers.len(), self.model.dof);
+        if !self.screen.suspect.iter().any(|&s| s) {
+            return Ok(used);
+        }
+        for i in 0..m {
+            if self.screen.suspect[i] {
+                self.stats.status[i] = MarkerStatus::Used;
+            }
+        }
+        // P[:, θ]·κ gives the trial's ν (only these columns enter ν); exact both ways.
+        let n = 3 * p;
+        self.P.as_mut_slice()[..n * p]
+            .iter_mut()
+            .for_each(|v| *v *= TRIAL_INFLATION);
+        self.ws.nu.fill(0.0);
+        let trial = self.information_correction(false);
+        self.P.as_mut_slice()[..n * p]
+            .iter_mut()
+            .for_each(|v| *v *= 1.0 / TRIAL_INFLATION);
+        trial?;
+        let sigma2 = self.marker_var();
+        let gate = self.config.gate_chi2;
+        let ws = &self.ws;
+        let mut accepted = 0;
+        for group in &ws.marker_groups {
+            if !group.markers.iter().any(|&i| self.screen.suspect[i]) {
+                continue;
+            }
+            // G·ν over the link's path columns, then r_i = y_i − E_i·(G·ν).
+            let mut gn = nalgebra::Vector6::zeros();
+            for &c in &group.cols {
+                for e in 0..6 {
+                    gn[e] += ws.twists[6 * c + e] * ws.nu[c];
+                }
+            }
+            for &i in &group.markers {
+                if !self.screen.suspect[i] {
+                    continue;
+                }
+                let h = self.data.marker_world[i];
+                let fitted = super::marker_update::marker_selector(&h) * gn;
+                let y = Vector3::new(ws.y[3 * i], ws.y[3 * i + 1], ws.y[3 * i + 2]);
+                let r = y - fitted;
+                let explained = r.norm_squared()
+                    <= gate * sigma2 + (LINEARISATION_TOLERANCE * y.norm()).powi(2);
+                // Step 5: a marker without a second visible marker below its joint is always
+                // explained by the fit; it is used when it was above the gate last frame too.
+                let supported = self.screen.support_of[i] != usize::MAX
+                    && ws.branch_markers[self.screen.support_of[i]]
+                        .iter()
+                        .filter(|&&k| k != i && self.stats.status[k] != MarkerStatus::Occluded)
+                        .count()
+                        >= 1;
+                if explained && (supported || self.screen.prev_above[i]) {
+                    accepted += 1;
+                } else {
+                    self.stats.status[i] = MarkerStatus::Rejected;
+                }
+            }
+        }
+        self.screen.released = accepted;
+        self.stats.gate_suspended = accepted > 0;
+        Ok(used + accepted)
+    }
+}
