@@ -38,7 +38,9 @@ pub enum lgekf_status {
     LGEKF_INVALID_LAYOUT = 9,
     /// A file could not be read.
     LGEKF_IO_ERROR = 10,
-    /// An argument is invalid in another way: a string that is not UTF-8, unknown flag bits.
+    /// An argument is invalid in another way: a string that is not UTF-8, unknown flag bits, a
+    /// value beyond the filter's plausibility bounds (e.g. a marker coordinate above 1e4 m), a
+    /// model too large for a filter.
     LGEKF_INVALID_ARGUMENT = 11,
     /// A covariance is not symmetric positive definite (given, or after a numerical breakdown).
     LGEKF_NOT_POSITIVE_DEFINITE = 12,
@@ -50,6 +52,9 @@ pub enum lgekf_status {
     /// An internal error (a Rust panic) was caught at the boundary; please report it. A filter
     /// handle involved in the call is poisoned.
     LGEKF_PANIC = 15,
+    /// The call produced a non-finite state or a covariance that is not positive definite
+    /// (numerical breakdown); the filter is unchanged and no output was written.
+    LGEKF_NUMERICAL_FAILURE = 16,
 }
 
 use lgekf_status::*;
@@ -95,6 +100,10 @@ impl From<FilterError> for Error {
             FilterError::InvalidConfig(_) => LGEKF_INVALID_CONFIG,
             FilterError::NotPositiveDefinite => LGEKF_NOT_POSITIVE_DEFINITE,
             FilterError::NotEnoughMarkers { .. } => LGEKF_NOT_ENOUGH_MARKERS,
+            FilterError::NumericalFailure => LGEKF_NUMERICAL_FAILURE,
+            FilterError::OutOfRange { .. } | FilterError::ModelTooLarge { .. } => {
+                LGEKF_INVALID_ARGUMENT
+            }
         };
         Error::new(status, e.to_string())
     }
@@ -190,7 +199,7 @@ pub extern "C" fn lgekf_status_string(status: i32) -> *const c_char {
 }
 
 fn status_name(status: i32) -> &'static CStr {
-    const NAMES: [&CStr; 16] = [
+    const NAMES: [&CStr; 17] = [
         c"LGEKF_OK",
         c"LGEKF_NULL_POINTER",
         c"LGEKF_SIZE_MISMATCH",
@@ -207,6 +216,7 @@ fn status_name(status: i32) -> &'static CStr {
         c"LGEKF_NOT_ENOUGH_MARKERS",
         c"LGEKF_POISONED",
         c"LGEKF_PANIC",
+        c"LGEKF_NUMERICAL_FAILURE",
     ];
     usize::try_from(status)
         .ok()
@@ -220,12 +230,12 @@ mod status_tests {
 
     #[test]
     fn every_status_has_its_own_name() {
-        for s in 0..=LGEKF_PANIC as i32 {
+        for s in 0..=LGEKF_NUMERICAL_FAILURE as i32 {
             let name = status_name(s).to_str().unwrap();
             assert!(name.starts_with("LGEKF_") && name != "LGEKF_UNKNOWN_STATUS");
         }
         assert_eq!(status_name(LGEKF_POISONED as i32), c"LGEKF_POISONED");
         assert_eq!(status_name(-1), c"LGEKF_UNKNOWN_STATUS");
-        assert_eq!(status_name(16), c"LGEKF_UNKNOWN_STATUS");
+        assert_eq!(status_name(17), c"LGEKF_UNKNOWN_STATUS");
     }
 }

@@ -164,6 +164,7 @@ impl lgekf_config {
             marker_update,
             marker_iterations: self.marker_iterations as usize,
             adapt_noise,
+            ..FilterConfig::default()
         };
         Ok((config, representation, order))
     }
@@ -653,8 +654,8 @@ pub extern "C" fn lgekf_get_marker_status(
     })
 }
 
-/// 1 if the last marker update suspended the gate (it would have rejected half of the visible
-/// markers or more: then the filter, not the markers, is likely wrong), else 0.
+/// 1 if the last marker update used markers the χ² gate alone would have rejected (its
+/// post-fit test found the filter lagging, not the markers wrong), else 0.
 #[no_mangle]
 pub extern "C" fn lgekf_get_gate_suspended(
     filter: *const lgekf_filter,
@@ -663,6 +664,35 @@ pub extern "C" fn lgekf_get_gate_suspended(
     ffi_guard!({
         let f = unsafe { filter_ref(filter) }?;
         *unsafe { ptr::out(out_suspended, "out_suspended") }? = u8::from(f.filter.gate_suspended());
+        Ok(())
+    })
+}
+
+/// Number of automatic re-initialisations of the filter so far (`lgekf_config` has no switch
+/// yet: the Rust default `auto_reinit = true` applies).
+#[no_mangle]
+pub extern "C" fn lgekf_get_reinit_count(
+    filter: *const lgekf_filter,
+    out_count: *mut u64,
+) -> lgekf_status {
+    ffi_guard!({
+        let f = unsafe { filter_ref(filter) }?;
+        *unsafe { ptr::out(out_count, "out_count") }? = f.filter.reinit_count();
+        Ok(())
+    })
+}
+
+/// 1 if the last marker update re-initialised the filter from its frame (the filter was lost:
+/// a long total occlusion or a NIS far above its expectation), else 0.
+#[no_mangle]
+pub extern "C" fn lgekf_get_reinitialized(
+    filter: *const lgekf_filter,
+    out_reinitialized: *mut u8,
+) -> lgekf_status {
+    ffi_guard!({
+        let f = unsafe { filter_ref(filter) }?;
+        *unsafe { ptr::out(out_reinitialized, "out_reinitialized") }? =
+            u8::from(f.filter.reinitialized());
         Ok(())
     })
 }

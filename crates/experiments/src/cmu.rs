@@ -15,13 +15,12 @@
 //!   rate keeps every n-th frame of the same noisy recording (frame 0 included).
 //! - **Filter settings** ([`experiment_filter_config`]): [`FilterConfig::default`] except
 //!   `marker_std = max(σ_noise, 1 mm)` (the known noise level, floored at 1 mm because no real
-//!   marker is better than that), no chi-square gate (`gate_chi2 = ∞`: the paper's filter,
-//!   eqs. 9–12, has none, and the simulated markers have no outliers to reject) and a prior on
-//!   the joints no marker sees ([`prior_joints`]). The same settings at every rate and for both
-//!   filters. With the default gate both filters lose whole limbs even at 120 Hz: during a kick
-//!   every marker of the kicking leg leaves the gate together (fewer than half the markers, so
-//!   the gate is not suspended) and, with nothing left to correct it, the leg never comes back
-//!   (`--gate` in the example shows it).
+//!   marker is better than that), the library's default outlier handling (the χ² gate with its
+//!   post-fit test, `crates/core/src/filter/outlier.rs`, which uses a limb the filter lags),
+//!   no automatic re-initialisation (`auto_reinit = false`: Table I measures when the filter
+//!   itself diverges, which a re-initialisation would hide) and a prior on the joints no marker
+//!   sees ([`prior_joints`]). The same settings at every rate and for both filters. `--no-gate`
+//!   in the example switches the outlier handling off (`gate_chi2 = ∞`, the paper's eqs. 9–12).
 //! - **Unobserved joints** ([`prior_joints`]): the rank test ([`observability`], eq. 24) at the
 //!   first true pose names the joints the null space touches. Of those, the ones whose own link
 //!   carries no marker get the white-jerk intensity [`PRIOR_JERK`] (a prior "this joint moves
@@ -277,7 +276,7 @@ pub fn observable_rotation_joints(model: &Model, q: &[Element]) -> Vec<usize> {
 pub fn experiment_filter_config(noise_std: f64, prior: &[String], prior_jerk: f64) -> FilterConfig {
     FilterConfig {
         marker_std: noise_std.max(MIN_MARKER_STD),
-        gate_chi2: f64::INFINITY,
+        auto_reinit: false,
         joint_jerk: prior.iter().map(|n| (n.clone(), prior_jerk)).collect(),
         ..FilterConfig::default()
     }
@@ -299,12 +298,14 @@ pub struct ExperimentConfig {
     pub gimbal_margin: f64,
     /// Jerk intensity of the [`prior_joints`]; `None` leaves them at the default.
     pub prior_jerk: Option<f64>,
-    /// Keep the library's default chi-square marker gate (`false`: no gate, as in the paper).
+    /// Keep the library's default outlier handling (`false`: no gate, as in the paper's
+    /// eqs. 9–12).
     pub gate: bool,
 }
 
 impl Default for ExperimentConfig {
-    /// 1 mm noise, seed 1, [`RATE_STEPS`], all frames, ±9°, [`PRIOR_JERK`].
+    /// 1 mm noise, seed 1, [`RATE_STEPS`], all frames, ±9°, [`PRIOR_JERK`], default outlier
+    /// handling.
     fn default() -> Self {
         ExperimentConfig {
             noise_std: 0.001,
@@ -313,7 +314,7 @@ impl Default for ExperimentConfig {
             frames: None,
             gimbal_margin: GIMBAL_MARGIN_DEG.to_radians(),
             prior_jerk: Some(PRIOR_JERK),
-            gate: false,
+            gate: true,
         }
     }
 }
@@ -581,8 +582,8 @@ pub fn run_sequence(
     };
     let compared = observable_rotation_joints(lie, &truth[0]);
     let mut fcfg = experiment_filter_config(cfg.noise_std, &prior, cfg.prior_jerk.unwrap_or(0.0));
-    if cfg.gate {
-        fcfg.gate_chi2 = FilterConfig::default().gate_chi2;
+    if !cfg.gate {
+        fcfg.gate_chi2 = f64::INFINITY;
     }
 
     // Regions: every 3-dof joint with an Euler decomposition that is compared.

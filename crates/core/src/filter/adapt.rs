@@ -97,6 +97,20 @@ impl Adapt {
         }
     }
 
+    /// Copies `other` (same model) into `self` without allocating.
+    pub fn copy_from(&mut self, other: &Adapt) {
+        self.enabled = other.enabled;
+        self.log_gain = other.log_gain;
+        self.log_scale = other.log_scale;
+        self.applied_scale = other.applied_scale;
+        self.elapsed = other.elapsed;
+        self.past.copy_from_slice(&other.past);
+        self.past_ok.copy_from_slice(&other.past_ok);
+        self.cur.copy_from_slice(&other.cur);
+        self.cur_ok.copy_from_slice(&other.cur_ok);
+        self.staged = other.staged;
+    }
+
     /// Back to the configured noise (re-initialisation).
     pub fn reset(&mut self) {
         self.log_gain = 0.0;

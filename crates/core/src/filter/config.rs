@@ -57,13 +57,48 @@ pub struct FilterConfig {
     ///
     /// [`Filter::noise_factors`]: super::Filter::noise_factors
     pub adapt_noise: bool,
+    /// Plausibility bound on every marker coordinate and on the translations of
+    /// [`Filter::set_state`] (m, default 1e4): a frame beyond it is refused with
+    /// [`FilterError::OutOfRange`] and changes nothing.
+    ///
+    /// [`Filter::set_state`]: super::Filter::set_state
+    /// [`FilterError::OutOfRange`]: super::FilterError::OutOfRange
+    pub max_abs_coordinate: f64,
+    /// Plausibility bound on gyroscope samples and on the velocities and accelerations of
+    /// `set_state` (rad/s, m/s, rad/s², m/s²; default 1e5).
+    pub max_abs_rate: f64,
+    /// Plausibility bound on accelerometer samples (m/s², default 1e4 ≈ 1000 g).
+    pub max_abs_accel: f64,
+    /// Longest time step `predict` accepts (s, default 1): a larger one is a timestamp glitch or
+    /// a gap to bridge with [`Filter::initialize_from_markers`], refused with
+    /// [`FilterError::InvalidDt`].
+    ///
+    /// [`Filter::initialize_from_markers`]: super::Filter::initialize_from_markers
+    /// [`FilterError::InvalidDt`]: super::FilterError::InvalidDt
+    pub max_dt: f64,
+    /// Re-initialise automatically when the filter is lost (default `true`; see
+    /// `crates/core/src/filter/recovery.rs`): after a total occlusion of `reinit_occlusion`
+    /// seconds, or when the visible markers' mean NIS per coordinate stays above `reinit_nis`
+    /// for `reinit_nis_time` seconds with half of them above the gate, the marker update fits
+    /// the frame ([`Filter::initialize_from_markers`]) instead. `false` keeps the textbook EKF.
+    ///
+    /// [`Filter::initialize_from_markers`]: super::Filter::initialize_from_markers
+    pub auto_reinit: bool,
+    /// Total occlusion after which the next frame re-initialises (s, default 0.5, range 0–3600).
+    pub reinit_occlusion: f64,
+    /// Mean NIS per coordinate above which the visible markers say the filter is lost
+    /// (default 100, i.e. innovations ten times their predicted spread; range 1–1e12).
+    pub reinit_nis: f64,
+    /// How long the NIS must stay above `reinit_nis` (s, default 0.25, range 0–3600).
+    pub reinit_nis_time: f64,
 }
 
 impl Default for FilterConfig {
     /// Defaults for human motion captured at 30–120 Hz: marker σ 5 mm, gyro σ 0.01 rad/s,
     /// accelerometer σ 0.1 m/s², rotational jerk 1e4 (rad/s³)²·s, translational 1e3, initial
     /// σ 1 (position), 1 (velocity), 10 (acceleration), gate 16.27, g = (0, 0, −9.81), noise
-    /// adaptation on.
+    /// adaptation on, plausibility bounds 1e4 m, 1e5 rad/s, 1e4 m/s², dt ≤ 1 s, automatic re-initialisation
+    /// after 0.5 s of total occlusion or 0.25 s with a mean NIS per coordinate above 100.
     fn default() -> Self {
         FilterConfig {
             marker_std: 0.005,
@@ -80,39 +115,68 @@ impl Default for FilterConfig {
             marker_update: MarkerUpdate::Ekf,
             marker_iterations: 1,
             adapt_noise: true,
+            max_abs_coordinate: 1e4,
+            max_abs_rate: 1e5,
+            max_abs_accel: 1e4,
+            max_dt: 1.0,
+            auto_reinit: true,
+            reinit_occlusion: 0.5,
+            reinit_nis: 100.0,
+            reinit_nis_time: 0.25,
         }
     }
 }
 
+/// Documented ranges of the numeric settings (inclusive): outside them every update would fail
+/// or lose all precision (e.g. `marker_std = 1e-20` makes `R⁻¹` overflow the information matrix,
+/// `jerk = 1e20` makes `Q` swamp `P` in one step).
+pub const CONFIG_RANGES: [(&str, f64, f64); 15] = [
+    ("marker_std", 1e-6, 10.0),
+    ("gyro_std", 1e-9, 1e3),
+    ("accel_std", 1e-9, 1e4),
+    ("jerk_rotation", 0.0, 1e12),
+    ("jerk_translation", 0.0, 1e12),
+    ("initial_position_std", 1e-9, 1e4),
+    ("initial_velocity_std", 1e-9, 1e5),
+    ("initial_acceleration_std", 1e-9, 1e6),
+    ("max_abs_coordinate", 1.0, 1e8),
+    ("max_abs_rate", 1.0, 1e10),
+    ("max_abs_accel", 1.0, 1e10),
+    ("max_dt", 1e-6, 3600.0),
+    ("reinit_occlusion", 0.0, 3600.0),
+    ("reinit_nis", 1.0, 1e12),
+    ("reinit_nis_time", 0.0, 3600.0),
+];
+
 impl FilterConfig {
-    /// Checks every number is finite and positive where it must be; names the first bad field.
+    /// Checks every number is finite and inside [`CONFIG_RANGES`]; names the first bad field.
     pub fn validate(&self) -> Result<(), String> {
-        let positive = [
-            ("marker_std", self.marker_std),
-            ("gyro_std", self.gyro_std),
-            ("accel_std", self.accel_std),
-            ("initial_position_std", self.initial_position_std),
-            ("initial_velocity_std", self.initial_velocity_std),
-            ("initial_acceleration_std", self.initial_acceleration_std),
+        let values = [
+            self.marker_std,
+            self.gyro_std,
+            self.accel_std,
+            self.jerk_rotation,
+            self.jerk_translation,
+            self.initial_position_std,
+            self.initial_velocity_std,
+            self.initial_acceleration_std,
+            self.max_abs_coordinate,
+            self.max_abs_rate,
+            self.max_abs_accel,
+            self.max_dt,
+            self.reinit_occlusion,
+            self.reinit_nis,
+            self.reinit_nis_time,
         ];
-        for (name, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name} must be finite and > 0, got {v}"));
-            }
-        }
-        let non_negative = [
-            ("jerk_rotation", self.jerk_rotation),
-            ("jerk_translation", self.jerk_translation),
-        ];
-        for (name, v) in non_negative {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("{name} must be finite and >= 0, got {v}"));
+        for ((name, lo, hi), v) in CONFIG_RANGES.iter().zip(values) {
+            if !(v >= *lo && v <= *hi) {
+                return Err(format!("{name} must be in [{lo:e}, {hi:e}], got {v}"));
             }
         }
         for (name, v) in &self.joint_jerk {
-            if !(v.is_finite() && *v >= 0.0) {
+            if !(*v >= 0.0 && *v <= 1e12) {
                 return Err(format!(
-                    "joint_jerk for {name} must be finite and >= 0, got {v}"
+                    "joint_jerk for {name} must be in [0, 1e12], got {v}"
                 ));
             }
         }
@@ -128,8 +192,8 @@ impl FilterConfig {
                 self.gate_chi2
             ));
         }
-        if !self.gravity.iter().all(|g| g.is_finite()) {
-            return Err("gravity must be finite".into());
+        if !self.gravity.iter().all(|g| g.is_finite() && g.abs() <= 1e3) {
+            return Err("gravity must be finite with |g| <= 1e3".into());
         }
         Ok(())
     }

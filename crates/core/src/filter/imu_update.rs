@@ -37,6 +37,24 @@ impl Filter {
                 what: "IMU samples",
             });
         }
+        let (gb, ab) = (self.config.max_abs_rate, self.config.max_abs_accel);
+        if gyro.iter().any(|v| v.abs() > gb) {
+            return Err(FilterError::OutOfRange {
+                what: "gyroscope samples",
+                bound: gb,
+            });
+        }
+        if accel.iter().any(|v| v.abs() > ab) {
+            return Err(FilterError::OutOfRange {
+                what: "accelerometer samples",
+                bound: ab,
+            });
+        }
+        self.transaction(|f| f.update_imu_inner(gyro, accel))
+    }
+
+    fn update_imu_inner(&mut self, gyro: &[f64], accel: &[f64]) -> Result<usize, FilterError> {
+        let k = self.model.imus.len();
         let model = self.model.clone();
         let n = 3 * model.dof;
         let g = self.config.gravity;

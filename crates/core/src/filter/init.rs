@@ -27,9 +27,20 @@ impl Filter {
     /// directions no marker sees keep the prior. On error the filter is unchanged. On the 54-dof
     /// human with 105 markers: 7–8 iterations, about 2 ms (optimised build).
     pub fn initialize_from_markers(&mut self, z: &[f64]) -> Result<InitReport, FilterError> {
+        self.check_marker_frame(z)?;
+        self.transaction(|f| f.initialize_inner(z, None))
+    }
+
+    /// [`Filter::initialize_from_markers`] without the transaction; with `start`, the solve from
+    /// the zero pose is compared with one from `start` (its floating base re-aligned), and the
+    /// better fit is kept.
+    pub(super) fn initialize_inner(
+        &mut self,
+        z: &[f64],
+        start: Option<&[Element]>,
+    ) -> Result<InitReport, FilterError> {
         let model = self.model.clone();
         let (p, m) = (model.dof, model.markers.len());
-        self.check_marker_frame(z)?;
         let visible: Vec<usize> = (0..m)
             .filter(|&i| z[3 * i..3 * i + 3].iter().all(|v| v.is_finite()))
             .collect();
@@ -100,6 +111,16 @@ impl Filter {
                 cost = c2;
             }
         }
+        if let Some(start) = start {
+            let mut qs = start.to_vec();
+            self.align_floating_base(&mut qs, z, &visible);
+            let (c3, it3) = self.levenberg_marquardt(&mut qs, z, &visible, None, 100);
+            iterations += it3;
+            if c3 < cost {
+                q = qs;
+                cost = c3;
+            }
+        }
         let mut jtj = DMatrix::zeros(p, p);
         let mut jty = DVector::zeros(p);
         // Posterior position covariance (HᵀH/σ² + I/σ₀²)⁻¹ at the solution.
@@ -123,7 +144,7 @@ impl Filter {
             P[(2 * p + i, 2 * p + i)] = self.config.initial_acceleration_std.powi(2);
         }
         let zeros = vec![0.0; p];
-        self.set_state(&q, &zeros, &zeros, Some(&P))?;
+        self.set_state_inner(&q, &zeros, &zeros, Some(&P))?;
         self.adapt.reset();
         self.screen.reset();
         let rms = (cost / visible.len() as f64).sqrt();
@@ -278,9 +299,15 @@ impl Filter {
             .map(|&i| Vector3::from_column_slice(&z[3 * i..3 * i + 3]))
             .collect();
         let (r, t) = kabsch(&src, &dst);
-        // world_T_child = origin·T must become (r, t)·origin (the zero pose has T = I).
+        // world_T_child = origin·T must become (r, t)·origin·T (T = I in the zero pose).
         let origin = model.joints[j].origin;
-        let target = SE3::new(SO3::from_matrix_unchecked(r), t).compose(&origin);
+        let current = match q[j] {
+            Element::SE3(t) => t,
+            _ => SE3::identity(),
+        };
+        let target = SE3::new(SO3::from_matrix_unchecked(r), t)
+            .compose(&origin)
+            .compose(&current);
         q[j] = Element::SE3(origin.inverse().compose(&target));
     }
 }

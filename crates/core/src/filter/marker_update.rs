@@ -23,17 +23,36 @@ impl Filter {
     /// Updates with one frame of marker positions, `3·markers` world coordinates in model marker
     /// order. A marker with any NaN coordinate is occluded and skipped; an infinite value is an
     /// error. Returns the number of markers used.
+    ///
+    /// Transactional: on any error (a bad frame, [`FilterError::NumericalFailure`], …) the
+    /// filter, including the per-marker NIS and status of the last frame, is unchanged. With
+    /// [`FilterConfig::auto_reinit`](super::FilterConfig::auto_reinit) the update may
+    /// re-initialise from the frame instead ([`Filter::reinitialized`]).
     pub fn update_markers(&mut self, z: &[f64]) -> Result<usize, FilterError> {
         self.check_marker_frame(z)?;
+        self.transaction(|f| f.update_markers_inner(z))
+    }
+
+    fn update_markers_inner(&mut self, z: &[f64]) -> Result<usize, FilterError> {
+        self.recovery.last = false;
+        if self.recovery_wants_reinit_before(z) {
+            return self.reinitialize(z);
+        }
         self.settle_covariance();
         let used = match self.config.marker_update {
             MarkerUpdate::Ekf => self.update_markers_ekf(z),
             MarkerUpdate::Ukf => self.update_markers_ukf(z),
         }?;
+        if self.recovery_after_gate() {
+            return self.reinitialize(z);
+        }
         if let Some(f) = self.adapt.commit() {
             self.P *= f;
         }
         self.screen.commit();
+        if used > 0 {
+            self.recovery_tracked();
+        }
         Ok(used)
     }
 
@@ -50,6 +69,13 @@ impl Filter {
         if z.iter().any(|v| v.is_infinite()) {
             return Err(FilterError::NonFinite {
                 what: "marker positions",
+            });
+        }
+        let bound = self.config.max_abs_coordinate;
+        if z.iter().any(|v| v.abs() > bound) {
+            return Err(FilterError::OutOfRange {
+                what: "marker positions",
+                bound,
             });
         }
         Ok(())
@@ -110,7 +136,7 @@ impl Filter {
     /// spatial twists (`ws.twists`), shared by every link below. With `relinearised`, each joint
     /// block is right-multiplied by `ws.jr` (`H̃ = H·J_r(δ)` of the iterated update). Valid after
     /// forward kinematics.
-    fn link_jacobians(&mut self, relinearised: bool) {
+    pub(super) fn link_jacobians(&mut self, relinearised: bool) {
         let model = &self.model;
         let ws = &mut self.ws;
         for j in model.moving_joints() {
@@ -192,7 +218,7 @@ impl Filter {
         self.link_jacobians(false);
         self.marker_innovation_covs(z);
         let used = self.gate_markers(z, Filter::marker_innovation_cov);
-        let used = self.screen_post_fit(used)?;
+        let used = self.screen_post_fit(z, used)?;
         self.stage_adaptation();
         if used == 0 {
             return Ok(0);
@@ -286,7 +312,7 @@ impl Filter {
 
     /// FK, marker positions and Jacobian at `μ⁻·Exp(δ)` (`δ` = current `ws.nu`), with the Jacobian
     /// mapped to the tangent at `μ⁻` and the residual shifted: `y = z − h + H̃·δ_θ`.
-    fn relinearise_markers(&mut self, z: &[f64]) {
+    pub(super) fn relinearise_markers(&mut self, z: &[f64]) {
         let model = self.model.clone();
         for (j, joint) in model.joints.iter().enumerate() {
             let d = joint.dof();

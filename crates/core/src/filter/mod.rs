@@ -22,13 +22,15 @@ mod init;
 pub(crate) mod linalg;
 mod marker_update;
 mod outlier;
+mod recovery;
 mod predict;
 mod reset;
 mod simd;
 mod state;
+mod transaction;
 mod ukf;
 
-pub use config::{FilterConfig, MarkerUpdate};
+pub use config::{FilterConfig, MarkerUpdate, CONFIG_RANGES};
 pub use init::InitReport;
 pub use state::MarkerStatus;
 
@@ -65,7 +67,20 @@ pub enum FilterError {
     NotPositiveDefinite,
     /// Not enough visible markers to initialise.
     NotEnoughMarkers { visible: usize },
+    /// The call produced a non-finite state or a covariance that is not positive definite; the
+    /// filter was left as it was before the call.
+    NumericalFailure,
+    /// An input is beyond its plausibility bound ([`FilterConfig::max_abs_coordinate`] and
+    /// friends): `what` names it, `bound` is the bound.
+    OutOfRange { what: &'static str, bound: f64 },
+    /// The model is too large for a filter: its `dof` and the memory the filter would need.
+    ModelTooLarge { dof: usize, bytes: usize },
 }
+
+/// Largest model a filter accepts (dof; the filter needs `O(dof²)` memory, 9·dof² values for `P`).
+pub const MAX_DOF: usize = 1000;
+/// Largest memory a filter may allocate (bytes, 4 GiB).
+pub const MAX_FILTER_BYTES: usize = 1 << 32;
 
 impl std::fmt::Display for FilterError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -78,7 +93,9 @@ impl std::fmt::Display for FilterError {
                 write!(f, "{what}: expected {expected} values, got {got}")
             }
             FilterError::NonFinite { what } => write!(f, "{what}: contains a non-finite number"),
-            FilterError::InvalidDt(dt) => write!(f, "dt must be finite and > 0, got {dt}"),
+            FilterError::InvalidDt(dt) => {
+                write!(f, "dt must be finite, > 0 and <= max_dt, got {dt}")
+            }
             FilterError::InvalidConfig(m) => write!(f, "invalid filter configuration: {m}"),
             FilterError::NotPositiveDefinite => {
                 write!(
@@ -89,6 +106,21 @@ impl std::fmt::Display for FilterError {
             FilterError::NotEnoughMarkers { visible } => {
                 write!(f, "not enough visible markers to initialise ({visible})")
             }
+            FilterError::NumericalFailure => write!(
+                f,
+                "numerical failure: the result was not finite or the covariance not positive \
+                 definite; the filter is unchanged"
+            ),
+            FilterError::OutOfRange { what, bound } => {
+                write!(f, "{what}: a value exceeds the plausibility bound {bound:e}")
+            }
+            FilterError::ModelTooLarge { dof, bytes } => write!(
+                f,
+                "model too large for a filter: {dof} dof would need {:.1} GB (at most {MAX_DOF} \
+                 dof and {:.1} GB)",
+                *bytes as f64 / 1e9,
+                MAX_FILTER_BYTES as f64 / 1e9
+            ),
         }
     }
 }
@@ -226,6 +258,10 @@ pub struct Filter {
     adapt: adapt::Adapt,
     /// Outlier screen of the marker update (`outlier.rs`).
     screen: outlier::Screen,
+    /// Divergence detection and re-initialisation (`recovery.rs`).
+    recovery: recovery::Recovery,
+    /// The state before the running call (`transaction.rs`).
+    backup: Box<transaction::Backup>,
 }
 
 impl Filter {
@@ -234,6 +270,19 @@ impl Filter {
         config.validate().map_err(FilterError::InvalidConfig)?;
         let p = model.dof;
         let n = 3 * p;
+        // n×n: P, its backup and the scratch; n×p: BG; rows×n: W, rows²: S; UKF 3m×2n.
+        let m3 = 3 * model.markers.len();
+        let rows = m3.max(6 * model.imus.len());
+        let values = (3 * n * n + n * p + rows * n + rows * rows + 6 * n)
+            .saturating_add(if config.marker_update == MarkerUpdate::Ukf {
+                m3 * 2 * n
+            } else {
+                0
+            });
+        let bytes = values.saturating_mul(8);
+        if p > MAX_DOF || bytes > MAX_FILTER_BYTES {
+            return Err(FilterError::ModelTooLarge { dof: p, bytes });
+        }
         let mut jerk = vec![0.0; p];
         for joint in &model.joints {
             let lie_name = model
@@ -360,7 +409,7 @@ impl Filter {
             P[(p + i, p + i)] = config.initial_velocity_std.powi(2);
             P[(2 * p + i, 2 * p + i)] = config.initial_acceleration_std.powi(2);
         }
-        Ok(Filter {
+        let mut filter = Filter {
             q: model.zero_configuration(),
             omega: DVector::zeros(p),
             alpha: DVector::zeros(p),
@@ -373,9 +422,13 @@ impl Filter {
             imu_nis: 0.0,
             adapt: adapt::Adapt::new(m, config.adapt_noise),
             screen: outlier::Screen::new(&model),
+            recovery: recovery::Recovery::new(&model.zero_configuration()),
+            backup: Box::new(transaction::Backup::empty()),
             config,
             model,
-        })
+        };
+        filter.backup = Box::new(transaction::Backup::of(&filter));
+        Ok(filter)
     }
 
     /// The shared model.

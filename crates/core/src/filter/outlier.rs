@@ -39,9 +39,14 @@ use crate::model::Model;
 /// Prior inflation of the trial fit of step 4 (a power of two, so that scaling `P` there and back
 /// is exact): the trial trusts the prediction 2¹³ ≈ 8000 times less (σ ≈ 90 times wider).
 const TRIAL_INFLATION: f64 = 8192.0;
-/// Linearisation tolerance of step 4: the post-fit residual may keep this fraction of the
-/// innovation (the one-step fit is linear; a limb lagging by 0.2 rad leaves about 10 %).
-const LINEARISATION_TOLERANCE: f64 = 0.5;
+/// Tolerance of step 4: the post-fit residual may keep this fraction of the innovation (the
+/// fit is a Gauss–Newton step; a limb lagging by 0.2 rad leaves a few per cent). A ghost keeps
+/// `1 − h_ii` of its innovation (`h_ii` its leverage in the fit: about 0.5 for a marker among
+/// four on a rigid link).
+const TIGHT_TOLERANCE: f64 = 0.2;
+/// Above this fraction after one linear step the suspect is an outlier outright; between the
+/// two, a second (relinearised) step decides.
+const LOOSE_TOLERANCE: f64 = 0.6;
 
 /// Per-frame memory of the outlier screen (the stuck-marker test), staged like the noise
 /// adaptation: only a successful update moves it on.
@@ -62,6 +67,10 @@ pub(crate) struct Screen {
     support_of: Vec<usize>,
     /// Markers the χ² gate alone would have rejected but the post-fit test accepted (last frame).
     pub released: usize,
+    /// Per suspect: `‖y_i‖` at the prediction (scratch of step 4).
+    y_norm: Vec<f64>,
+    /// Per suspect: step 4's verdict (scratch).
+    verdict: Vec<Verdict>,
 }
 
 impl Screen {
@@ -86,7 +95,37 @@ impl Screen {
             cur_above: vec![false; markers],
             support_of,
             released: 0,
+            y_norm: vec![0.0; markers],
+            verdict: vec![Verdict::Outlier; markers],
         }
+    }
+
+    /// A screen for no markers (placeholder).
+    pub fn empty() -> Screen {
+        Screen {
+            prev_z: Vec::new(),
+            cur_z: Vec::new(),
+            suspect: Vec::new(),
+            prev_above: Vec::new(),
+            cur_above: Vec::new(),
+            support_of: Vec::new(),
+            released: 0,
+            y_norm: Vec::new(),
+            verdict: Vec::new(),
+        }
+    }
+
+    /// Copies `other` (same model) into `self` without allocating.
+    pub fn copy_from(&mut self, other: &Screen) {
+        self.prev_z.copy_from_slice(&other.prev_z);
+        self.cur_z.copy_from_slice(&other.cur_z);
+        self.suspect.copy_from_slice(&other.suspect);
+        self.prev_above.copy_from_slice(&other.prev_above);
+        self.cur_above.copy_from_slice(&other.cur_above);
+        self.support_of.copy_from_slice(&other.support_of);
+        self.released = other.released;
+        self.y_norm.copy_from_slice(&other.y_norm);
+        self.verdict.copy_from_slice(&other.verdict);
     }
 
     /// Forgets the previous frame (re-initialisation).
@@ -148,20 +187,75 @@ impl Filter {
     }
 
     /// Steps 4–5 (EKF marker update): when suspects remain, a trial correction with them under
-    /// a prior inflated by [`TRIAL_INFLATION`], then their linearised post-fit residuals and
-    /// support decide. Needs the twists of [`Self::link_jacobians`] at the prediction and `ws.y`.
+    /// a prior inflated by [`TRIAL_INFLATION`], then their post-fit residuals and support decide
+    /// (a second, relinearised trial step for residuals between the two tolerances). Needs the
+    /// linearisation at the prediction (twists, `data.marker_world`, `ws.y`) and leaves it so.
     /// Returns the number of markers used.
-    pub(super) fn screen_post_fit(&mut self, used: usize) -> Result<usize, FilterError> {
-        let (m, p) = (self.model.markers.len(), self.model.dof);
+    pub(super) fn screen_post_fit(&mut self, z: &[f64], used: usize) -> Result<usize, FilterError> {
+        let m = self.model.markers.len();
         if !self.screen.suspect.iter().any(|&s| s) {
             return Ok(used);
         }
         for i in 0..m {
             if self.screen.suspect[i] {
                 self.stats.status[i] = MarkerStatus::Used;
+                self.screen.y_norm[i] =
+                    Vector3::new(self.ws.y[3 * i], self.ws.y[3 * i + 1], self.ws.y[3 * i + 2])
+                        .norm();
             }
         }
-        // P[:, θ]·κ gives the trial's ν (only these columns enter ν); exact both ways.
+        self.inflated_trial()?;
+        let mut ambiguous = false;
+        for i in 0..m {
+            if self.screen.suspect[i] {
+                let r2 = self.post_fit_residual2(i);
+                self.screen.verdict[i] = self.verdict(i, r2, false);
+                ambiguous |= self.screen.verdict[i] == Verdict::Ambiguous;
+            }
+        }
+        if ambiguous {
+            // Gauss–Newton step 2 of the trial from μ⁻·Exp(ν₁), then back to the prediction.
+            self.relinearise_markers(z);
+            let second = self.inflated_trial();
+            if second.is_ok() {
+                for i in 0..m {
+                    if self.screen.suspect[i] && self.screen.verdict[i] == Verdict::Ambiguous {
+                        let r2 = self.post_fit_residual2(i);
+                        self.screen.verdict[i] = self.verdict(i, r2, true);
+                    }
+                }
+            }
+            self.linearise_at_prediction(z);
+            second?;
+        }
+        let mut accepted = 0;
+        for i in 0..m {
+            if !self.screen.suspect[i] {
+                continue;
+            }
+            // Step 5: a marker without a second visible marker below its joint is always
+            // explained by the fit; it is used when it was above the gate last frame too.
+            let supported = self.screen.support_of[i] != usize::MAX
+                && self.ws.branch_markers[self.screen.support_of[i]]
+                    .iter()
+                    .any(|&k| k != i && self.stats.status[k] != MarkerStatus::Occluded);
+            if self.screen.verdict[i] == Verdict::Explained
+                && (supported || self.screen.prev_above[i])
+            {
+                accepted += 1;
+            } else {
+                self.stats.status[i] = MarkerStatus::Rejected;
+            }
+        }
+        self.screen.released = accepted;
+        self.stats.gate_suspended = accepted > 0;
+        Ok(used + accepted)
+    }
+
+    /// One information-form correction into `ws.nu` over the used markers with `P[:, θ]`
+    /// inflated by [`TRIAL_INFLATION`] (only these columns enter ν; exact both ways).
+    fn inflated_trial(&mut self) -> Result<(), FilterError> {
+        let p = self.model.dof;
         let n = 3 * p;
         self.P.as_mut_slice()[..n * p]
             .iter_mut()
@@ -171,49 +265,63 @@ impl Filter {
         self.P.as_mut_slice()[..n * p]
             .iter_mut()
             .for_each(|v| *v *= 1.0 / TRIAL_INFLATION);
-        trial?;
-        let sigma2 = self.marker_var();
-        let gate = self.config.gate_chi2;
+        trial
+    }
+
+    /// `‖r_i‖²` with `r_i = y_i − E_i·(G·ν)`, the linearised post-fit residual of marker `i` at
+    /// the current linearisation.
+    fn post_fit_residual2(&self, i: usize) -> f64 {
         let ws = &self.ws;
-        let mut accepted = 0;
-        for group in &ws.marker_groups {
-            if !group.markers.iter().any(|&i| self.screen.suspect[i]) {
-                continue;
+        let l = self.model.markers[i].link;
+        let mut gn = nalgebra::Vector6::zeros();
+        for &c in &ws.link_cols[l] {
+            for e in 0..6 {
+                gn[e] += ws.twists[6 * c + e] * ws.nu[c];
             }
-            // G·ν over the link's path columns, then r_i = y_i − E_i·(G·ν).
-            let mut gn = nalgebra::Vector6::zeros();
-            for &c in &group.cols {
-                for e in 0..6 {
-                    gn[e] += ws.twists[6 * c + e] * ws.nu[c];
-                }
-            }
-            for &i in &group.markers {
-                if !self.screen.suspect[i] {
-                    continue;
-                }
+        }
+        let fitted = super::marker_update::marker_selector(&self.data.marker_world[i]) * gn;
+        (0..3)
+            .map(|e| (ws.y[3 * i + e] - fitted[e]).powi(2))
+            .sum()
+    }
+
+    /// Step 4's verdict on a squared post-fit residual `r2` of marker `i`.
+    fn verdict(&self, i: usize, r2: f64, last: bool) -> Verdict {
+        let noise = self.config.gate_chi2 * self.marker_var();
+        let y = self.screen.y_norm[i];
+        if r2 <= noise + (TIGHT_TOLERANCE * y).powi(2) {
+            Verdict::Explained
+        } else if !last && r2 <= noise + (LOOSE_TOLERANCE * y).powi(2) {
+            Verdict::Ambiguous
+        } else {
+            Verdict::Outlier
+        }
+    }
+
+    /// Forward kinematics, marker positions, twists and residuals `y = z − h` at the prediction.
+    fn linearise_at_prediction(&mut self, z: &[f64]) {
+        let model = self.model.clone();
+        crate::kinematics::forward_kinematics(&model, &mut self.data, &self.q);
+        crate::kinematics::marker_positions(&model, &mut self.data);
+        self.link_jacobians(false);
+        for i in 0..model.markers.len() {
+            if self.stats.status[i] != MarkerStatus::Occluded {
                 let h = self.data.marker_world[i];
-                let fitted = super::marker_update::marker_selector(&h) * gn;
-                let y = Vector3::new(ws.y[3 * i], ws.y[3 * i + 1], ws.y[3 * i + 2]);
-                let r = y - fitted;
-                let explained = r.norm_squared()
-                    <= gate * sigma2 + (LINEARISATION_TOLERANCE * y.norm()).powi(2);
-                // Step 5: a marker without a second visible marker below its joint is always
-                // explained by the fit; it is used when it was above the gate last frame too.
-                let supported = self.screen.support_of[i] != usize::MAX
-                    && ws.branch_markers[self.screen.support_of[i]]
-                        .iter()
-                        .filter(|&&k| k != i && self.stats.status[k] != MarkerStatus::Occluded)
-                        .count()
-                        >= 1;
-                if explained && (supported || self.screen.prev_above[i]) {
-                    accepted += 1;
-                } else {
-                    self.stats.status[i] = MarkerStatus::Rejected;
+                for e in 0..3 {
+                    self.ws.y[3 * i + e] = z[3 * i + e] - h[e];
                 }
             }
         }
-        self.screen.released = accepted;
-        self.stats.gate_suspended = accepted > 0;
-        Ok(used + accepted)
     }
+}
+
+/// Step 4's decision on one suspect.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Verdict {
+    /// The fit explains it (a lagging limb).
+    Explained,
+    /// Between the tolerances after one linear step: decided by a relinearised second step.
+    Ambiguous,
+    /// A residual of its own (a wrong marker).
+    Outlier,
 }

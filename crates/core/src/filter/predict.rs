@@ -12,10 +12,16 @@ use crate::lie::Mat6;
 impl Filter {
     /// Propagates the state by `dt` seconds (eqs. 6–8): `μ⁻ = μ·Exp(Ω(μ))`,
     /// `P⁻ = F·P·Fᵀ + Φ(Ω)·Q·Φ(Ω)ᵀ`, with `F` built per joint block (times a pending reset).
+    /// `dt` must be in `(0, max_dt]`. Transactional (see [`Filter::update_markers`]).
     pub fn predict(&mut self, dt: f64) -> Result<(), FilterError> {
-        if !(dt.is_finite() && dt > 0.0) {
+        if !(dt.is_finite() && dt > 0.0 && dt <= self.config.max_dt) {
             return Err(FilterError::InvalidDt(dt));
         }
+        self.transaction(|f| f.predict_inner(dt))
+    }
+
+    fn predict_inner(&mut self, dt: f64) -> Result<(), FilterError> {
+        self.recovery_predicted(dt);
         let model = self.model.clone();
         let p = model.dof;
         // Ω_θ = ω·dt + α·dt²/2 per joint (eq. 6), and the blocks Ad(Exp(−Ω)), J_r(Ω) of eq. (8).

@@ -15,7 +15,8 @@ pub enum MarkerStatus {
     Used,
     /// Occluded (any NaN in its triple) or not yet measured.
     Occluded,
-    /// Rejected by the chi-square gate.
+    /// Rejected as an outlier (above the χ² gate and identified as wrong by the outlier screen:
+    /// a label swap, a stuck marker, or a residual no pose near the prediction explains).
     Rejected,
 }
 
@@ -26,7 +27,7 @@ pub(crate) struct MarkerStats {
     pub nis: Vec<f64>,
     /// Status per marker.
     pub status: Vec<MarkerStatus>,
-    /// Whether the gate was suspended this frame because it rejected most markers.
+    /// Whether the outlier screen used markers above the gate this frame (see `gate_suspended`).
     pub gate_suspended: bool,
 }
 
@@ -37,6 +38,13 @@ impl MarkerStats {
             status: vec![MarkerStatus::Occluded; m],
             gate_suspended: false,
         }
+    }
+
+    /// Copies `other` (same model) into `self` without allocating.
+    pub fn copy_from(&mut self, other: &MarkerStats) {
+        self.nis.copy_from_slice(&other.nis);
+        self.status.copy_from_slice(&other.status);
+        self.gate_suspended = other.gate_suspended;
     }
 }
 
@@ -79,8 +87,21 @@ impl Filter {
         Ok(())
     }
 
-    /// Replaces the state. Lengths and finiteness are checked; on error nothing changes.
+    /// Replaces the state. Lengths, finiteness and the plausibility bounds are checked (joint
+    /// translations within `max_abs_coordinate`, `|ω|`, `|α|` within `max_abs_rate`); a given
+    /// `P` must be symmetric (to 1e-9 of its largest entry) and what is stored, `(P + Pᵀ)/2`,
+    /// positive definite. On error nothing changes.
     pub fn set_state(
+        &mut self,
+        q: &[Element],
+        omega: &[f64],
+        alpha: &[f64],
+        P: Option<&DMatrix<f64>>,
+    ) -> Result<(), FilterError> {
+        self.transaction(|f| f.set_state_inner(q, omega, alpha, P))
+    }
+
+    pub(super) fn set_state_inner(
         &mut self,
         q: &[Element],
         omega: &[f64],
@@ -134,6 +155,23 @@ impl Filter {
                 what: "velocities/accelerations",
             });
         }
+        let bound = self.config.max_abs_coordinate;
+        if !q
+            .iter()
+            .all(|e| super::transaction::element_ok(e, bound))
+        {
+            return Err(FilterError::OutOfRange {
+                what: "configuration",
+                bound,
+            });
+        }
+        let rate = self.config.max_abs_rate;
+        if omega.iter().chain(alpha).any(|v| v.abs() > rate) {
+            return Err(FilterError::OutOfRange {
+                what: "velocities/accelerations",
+                bound: rate,
+            });
+        }
         if let Some(P) = P {
             if P.nrows() != n || P.ncols() != n {
                 return Err(FilterError::SizeMismatch {
@@ -145,12 +183,21 @@ impl Filter {
             if !P.iter().all(|v| v.is_finite()) {
                 return Err(FilterError::NonFinite { what: "covariance" });
             }
+            let scale = P.amax();
+            for j in 0..n {
+                for i in j + 1..n {
+                    if (P[(i, j)] - P[(j, i)]).abs() > 1e-9 * scale {
+                        return Err(FilterError::NotPositiveDefinite);
+                    }
+                }
+            }
             let mut l = P.clone();
+            super::linalg::symmetrize(&mut l, n);
+            let stored = l.clone();
             if !super::linalg::cholesky_in_place(&mut l, n) {
                 return Err(FilterError::NotPositiveDefinite);
             }
-            self.P.copy_from(P);
-            super::linalg::symmetrize(&mut self.P, n);
+            self.P.copy_from(&stored);
             self.reset_pending = false;
         } else {
             self.settle_covariance();
@@ -248,10 +295,9 @@ impl Filter {
         &self.stats.status
     }
 
-    /// Whether the last marker update suspended the gate because it would have rejected half of the
-    /// visible markers or more (the filter, not the markers, is then likely wrong). The gate is also
-    /// lifted, without this flag, for a branch of the tree all of whose visible markers (two or
-    /// more) it would reject: that limb is lost, not its markers.
+    /// Whether the last marker update used markers the χ² gate alone would have rejected: the
+    /// post-fit test of the outlier screen (`crates/core/src/filter/outlier.rs`) found that the
+    /// filter lags them, not that they are wrong.
     pub fn gate_suspended(&self) -> bool {
         self.stats.gate_suspended
     }

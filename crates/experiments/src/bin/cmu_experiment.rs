@@ -10,7 +10,7 @@
 //!
 //! Options (for exploration; the README tables use none): `--frames N` (first N frames only),
 //! `--steps 1,3,8` (frame steps), `--no-prior` (no prior on unobserved joints), `--prior-jerk Q`
-//! (another jerk intensity for them), `--gate` (keep the library's default marker gate),
+//! (another jerk intensity for them), `--no-gate` (switch the outlier handling off),
 //! `--seed S` (noise seed of the first sequence, default 1), `--only NAME` (one sequence, by name).
 //!
 //! CMU data: data obtained from mocap.cs.cmu.edu, created with funding from NSF EIA-0196217.
@@ -51,8 +51,8 @@ fn main() {
     if let Some(q) = arg("--prior-jerk") {
         cfg.prior_jerk = Some(q.parse().expect("--prior-jerk Q"));
     }
-    if args.iter().any(|a| a == "--gate") {
-        cfg.gate = true;
+    if args.iter().any(|a| a == "--no-gate") {
+        cfg.gate = false;
     }
     let only = arg("--only");
 

@@ -35,9 +35,13 @@ fn main() {
     let t0 = Instant::now();
     println!(
         "Marker MAE (mm) over {seeds} noise seeds, defaults + marker_std 1 mm, 1 mm noise; \
-         \"off\" = gate_chi2 = ∞ (median; \"fail\" = a filter error):\n"
+         \"off\" = the same with gate_chi2 = ∞ (min / median / max); µs = mean predict + marker \
+         update per frame; \"fail\" = a filter error:\n"
     );
-    println!("| sequence | rate | min | median | max | max/min | off median |\n|---|---|---|---|---|---|---|");
+    println!(
+        "| sequence | rate | min | median | max | max/min | µs | off | µs off |\n\
+         |---|---|---|---|---|---|---|---|---|"
+    );
     for (name, asf, amc) in SEQUENCES {
         if only.as_deref().is_some_and(|o| o != name) {
             continue;
@@ -62,31 +66,39 @@ fn main() {
             .map(|s| simulate_markers(&lie, &truth, 0.001, s).expect("noise"))
             .collect();
         for &step in &steps {
-            let mae = |cfg: &FilterConfig| -> Vec<f64> {
-                sims.iter()
+            // (sorted MAE per seed, mean µs per frame)
+            let mae = |cfg: &FilterConfig| -> (Vec<f64>, f64) {
+                let mut us = 0.0;
+                let mut v: Vec<f64> = sims
+                    .iter()
                     .map(|(t, z)| {
-                        run_markers_only(&lie, cfg, &truth[0], &w0, z, t, motion.rate, step)
-                            .map_or(f64::INFINITY, |r| {
-                                if r.failure.is_some() {
-                                    f64::INFINITY
-                                } else {
-                                    r.mae(None)
-                                }
-                            })
+                        let r = run_markers_only(&lie, cfg, &truth[0], &w0, z, t, motion.rate, step)
+                            .expect("start");
+                        us += r.us_per_frame / sims.len() as f64;
+                        if r.failure.is_some() {
+                            f64::INFINITY
+                        } else {
+                            r.mae(None)
+                        }
                     })
-                    .collect()
+                    .collect();
+                v.sort_by(f64::total_cmp);
+                (v, us)
             };
-            let mut v = mae(&on);
-            v.sort_by(f64::total_cmp);
-            let off_median = if reference {
-                let mut w = mae(&off);
-                w.sort_by(f64::total_cmp);
-                fmt(w[w.len() / 2])
+            let (v, us) = mae(&on);
+            let off_cols = if reference {
+                let (w, us_off) = mae(&off);
+                format!(
+                    "{} / {} / {} | {us_off:.0} |",
+                    fmt(w[0]),
+                    fmt(w[w.len() / 2]),
+                    fmt(w[w.len() - 1])
+                )
             } else {
-                "–".into()
+                "– | – |".into()
             };
             println!(
-                "| {name} | {:.0} Hz | {} | {} | {} | {:.2} | {off_median} |",
+                "| {name} | {:.0} Hz | {} | {} | {} | {:.2} | {us:.0} | {off_cols}",
                 motion.rate / step as f64,
                 fmt(v[0]),
                 fmt(v[v.len() / 2]),

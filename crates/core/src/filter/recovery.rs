@@ -1,0 +1,156 @@
+//! Divergence detection and automatic re-initialisation ([`FilterConfig::auto_reinit`]).
+//!
+//! The EKF cannot come back from a state far from the truth: after a total occlusion of
+//! `reinit_occlusion` seconds or more its prediction (constant acceleration for that long) and
+//! its covariance (white jerk grows it as `t⁵`) are meaningless, and when the visible markers'
+//! NIS stays far above its expectation the linearisation no longer holds. Then the marker update
+//! re-initialises from the current frame instead ([`Filter::initialize_from_markers`]'s
+//! Levenberg–Marquardt fit, started from the zero pose and from the last pose that tracked, the
+//! better fit kept), counts it ([`Filter::reinit_count`]) and flags the frame
+//! ([`Filter::reinitialized`]).
+//!
+//! Divergence statistic: `m̄_k`, the mean NIS per coordinate of the visible markers (before the
+//! outlier screen; `E[m̄] = 1` for a consistent filter). The filter is declared lost when
+//! `m̄_k > reinit_nis` on every frame for `reinit_nis_time` seconds and at least half of the
+//! visible markers are above the gate (a lagging limb or a few wrong markers never are).
+//!
+//! [`FilterConfig::auto_reinit`]: super::FilterConfig::auto_reinit
+//! [`Filter::initialize_from_markers`]: super::Filter::initialize_from_markers
+
+use super::{Filter, MarkerStatus};
+use crate::lie::Element;
+
+/// State of the recovery logic (part of the filter state, copied by the transactions).
+#[derive(Clone, Debug)]
+pub(crate) struct Recovery {
+    /// Time predicted since the last frame with a visible marker (s).
+    pub occluded_for: f64,
+    /// Time the divergence statistic has been above `reinit_nis` on every frame (s).
+    pub lost_for: f64,
+    /// Time predicted since the last marker update (s).
+    pub since_update: f64,
+    /// Re-initialisations so far.
+    pub count: u64,
+    /// Whether the last marker update re-initialised.
+    pub last: bool,
+    /// The configuration of the last frame that tracked (none before the first).
+    pub last_good: Vec<Element>,
+    /// Whether `last_good` holds a pose.
+    pub has_good: bool,
+}
+
+impl Recovery {
+    pub fn new(q: &[Element]) -> Recovery {
+        Recovery {
+            occluded_for: 0.0,
+            lost_for: 0.0,
+            since_update: 0.0,
+            count: 0,
+            last: false,
+            last_good: q.to_vec(),
+            has_good: false,
+        }
+    }
+
+    /// Copies `other` into `self` without allocating.
+    pub fn copy_from(&mut self, other: &Recovery) {
+        self.occluded_for = other.occluded_for;
+        self.lost_for = other.lost_for;
+        self.since_update = other.since_update;
+        self.count = other.count;
+        self.last = other.last;
+        self.last_good.copy_from_slice(&other.last_good);
+        self.has_good = other.has_good;
+    }
+}
+
+impl Filter {
+    /// Credits a prediction of `dt` s to the recovery clocks.
+    pub(super) fn recovery_predicted(&mut self, dt: f64) {
+        self.recovery.since_update += dt;
+        self.recovery.occluded_for += dt;
+    }
+
+    /// Before a marker update: whether to re-initialise from `z` instead (see the module docs).
+    /// Needs nothing but `z`; the NIS part is decided by [`Filter::recovery_after_gate`].
+    pub(super) fn recovery_wants_reinit_before(&self, z: &[f64]) -> bool {
+        if !self.config.auto_reinit || !self.recovery.has_good {
+            return false;
+        }
+        let visible = z.chunks_exact(3).filter(|c| c.iter().all(|v| !v.is_nan())).count();
+        visible >= 3 && self.recovery.occluded_for >= self.config.reinit_occlusion
+    }
+
+    /// After the gate of a marker update: updates the divergence clock from the NIS of the
+    /// visible markers; returns whether the filter is lost.
+    pub(super) fn recovery_after_gate(&mut self) -> bool {
+        let dt = std::mem::take(&mut self.recovery.since_update);
+        let (mut sum, mut visible, mut above) = (0.0, 0usize, 0usize);
+        for (nis, status) in self.stats.nis.iter().zip(&self.stats.status) {
+            if *status == MarkerStatus::Occluded {
+                continue;
+            }
+            visible += 1;
+            sum += if nis.is_finite() { *nis } else { 1e300 };
+            if !(*nis <= self.config.gate_chi2) {
+                above += 1;
+            }
+        }
+        if visible == 0 {
+            return false;
+        }
+        self.recovery.occluded_for = 0.0;
+        let mean = sum / (3.0 * visible as f64);
+        if mean > self.config.reinit_nis && 2 * above >= visible {
+            self.recovery.lost_for += dt;
+        } else {
+            self.recovery.lost_for = 0.0;
+        }
+        self.config.auto_reinit
+            && self.recovery.has_good
+            && self.recovery.lost_for >= self.config.reinit_nis_time
+    }
+
+    /// After a successful marker update that tracked: remember the pose.
+    pub(super) fn recovery_tracked(&mut self) {
+        if self.recovery.lost_for == 0.0 {
+            self.recovery.last_good.copy_from_slice(&self.q);
+            self.recovery.has_good = true;
+        }
+    }
+
+    /// Re-initialises from `z` (zero-pose and last-good starts, the better fit kept) and
+    /// records it. Returns the number of visible markers used.
+    pub(super) fn reinitialize(&mut self, z: &[f64]) -> Result<usize, super::FilterError> {
+        let start = self.recovery.last_good.clone();
+        let report = self.initialize_inner(z, Some(&start))?;
+        self.recovery.count += 1;
+        self.recovery.last = true;
+        self.recovery.lost_for = 0.0;
+        self.recovery.occluded_for = 0.0;
+        self.recovery.since_update = 0.0;
+        let m = self.model.markers.len();
+        for i in 0..m {
+            let seen = z[3 * i..3 * i + 3].iter().all(|v| !v.is_nan());
+            self.stats.status[i] = if seen {
+                MarkerStatus::Used
+            } else {
+                MarkerStatus::Occluded
+            };
+            self.stats.nis[i] = f64::NAN;
+        }
+        self.stats.gate_suspended = false;
+        Ok(report.visible)
+    }
+
+    /// Re-initialisations the filter did by itself ([`super::FilterConfig::auto_reinit`]).
+    pub fn reinit_count(&self) -> u64 {
+        self.recovery.count
+    }
+
+    /// Whether the last marker update re-initialised the filter from its frame instead of
+    /// updating it.
+    pub fn reinitialized(&self) -> bool {
+        self.recovery.last
+    }
+}

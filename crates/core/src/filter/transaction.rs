@@ -1,0 +1,148 @@
+//! Transactional calls: every state-changing call (`predict`, `update_markers`, `update_imu`,
+//! `set_state`, `initialize_from_markers`) runs on the live state after a copy of it into a
+//! preallocated backup; if the call fails, or leaves a state that is not finite or a covariance
+//! whose diagonal is not positive, the backup is copied back (bit-identical) and the call
+//! returns an error ([`FilterError::NumericalFailure`] for a breakdown). The per-frame check is
+//! O(n²) (every entry of `P` finite, its diagonal > 0), the full positive-definiteness check
+//! (a Cholesky factorisation, O(n³)) runs where a covariance comes from outside (`set_state`).
+//! No allocation: the backup has the filter's shapes from the start.
+
+use nalgebra::{DMatrix, DVector};
+
+use super::adapt::Adapt;
+use super::outlier::Screen;
+use super::state::MarkerStats;
+use super::{Filter, FilterError};
+use crate::lie::{Element, Mat6};
+
+/// A copy of everything a call may change (not the workspaces, which are rewritten before use).
+#[derive(Clone, Debug)]
+pub(crate) struct Backup {
+    q: Vec<Element>,
+    omega: DVector<f64>,
+    alpha: DVector<f64>,
+    P: DMatrix<f64>,
+    reset_pending: bool,
+    jr_reset: Vec<Mat6>,
+    stats: MarkerStats,
+    imu_nis: f64,
+    adapt: Adapt,
+    screen: Screen,
+    recovery: super::recovery::Recovery,
+}
+
+impl Backup {
+    /// A placeholder (replaced by [`Backup::of`] as soon as the filter exists).
+    pub fn empty() -> Backup {
+        Backup {
+            q: Vec::new(),
+            omega: DVector::zeros(0),
+            alpha: DVector::zeros(0),
+            P: DMatrix::zeros(0, 0),
+            reset_pending: false,
+            jr_reset: Vec::new(),
+            stats: MarkerStats::new(0),
+            imu_nis: 0.0,
+            adapt: Adapt::new(0, false),
+            screen: Screen::empty(),
+            recovery: super::recovery::Recovery::new(&[]),
+        }
+    }
+
+    /// A backup with the shapes of `f`.
+    pub fn of(f: &Filter) -> Backup {
+        Backup {
+            q: f.q.clone(),
+            omega: f.omega.clone(),
+            alpha: f.alpha.clone(),
+            P: f.P.clone(),
+            reset_pending: f.reset_pending,
+            jr_reset: f.ws.jr_reset.clone(),
+            stats: f.stats.clone(),
+            imu_nis: f.imu_nis,
+            adapt: f.adapt.clone(),
+            screen: f.screen.clone(),
+            recovery: f.recovery.clone(),
+        }
+    }
+}
+
+/// Whether a configuration element is finite (translations within `bound`).
+pub(super) fn element_ok(e: &Element, bound: f64) -> bool {
+    match e {
+        Element::SE3(t) => {
+            t.rotation().iter().all(|v| v.is_finite())
+                && t.translation().iter().all(|v| v.abs() <= bound)
+        }
+        Element::SO3(r) => r.matrix().iter().all(|v| v.is_finite()),
+        Element::SO2(r) => r.cos().is_finite() && r.sin().is_finite(),
+        Element::R(v) => v.abs() <= bound,
+    }
+}
+
+impl Filter {
+    /// Copies the state into the backup (no allocation).
+    fn save(&mut self) {
+        let b = &mut self.backup;
+        b.q.copy_from_slice(&self.q);
+        b.omega.copy_from(&self.omega);
+        b.alpha.copy_from(&self.alpha);
+        b.P.copy_from(&self.P);
+        b.reset_pending = self.reset_pending;
+        b.jr_reset.copy_from_slice(&self.ws.jr_reset);
+        b.stats.copy_from(&self.stats);
+        b.imu_nis = self.imu_nis;
+        b.adapt.copy_from(&self.adapt);
+        b.screen.copy_from(&self.screen);
+        b.recovery.copy_from(&self.recovery);
+    }
+
+    /// Copies the backup back (the state of the last [`Filter::save`], bit for bit).
+    fn restore(&mut self) {
+        let b = &self.backup;
+        self.q.copy_from_slice(&b.q);
+        self.omega.copy_from(&b.omega);
+        self.alpha.copy_from(&b.alpha);
+        self.P.copy_from(&b.P);
+        self.reset_pending = b.reset_pending;
+        self.ws.jr_reset.copy_from_slice(&b.jr_reset);
+        self.stats.copy_from(&b.stats);
+        self.imu_nis = b.imu_nis;
+        self.adapt.copy_from(&b.adapt);
+        self.screen.copy_from(&b.screen);
+        self.recovery.copy_from(&b.recovery);
+    }
+
+    /// The state is usable: configuration, velocities and accelerations finite and within the
+    /// plausibility bounds, every entry of `P` finite and its diagonal positive.
+    pub(super) fn state_ok(&self) -> bool {
+        let c = &self.config;
+        self.q.iter().all(|e| element_ok(e, c.max_abs_coordinate))
+            && self
+                .omega
+                .iter()
+                .chain(self.alpha.iter())
+                .all(|v| v.abs() <= c.max_abs_rate)
+            && self.P.iter().all(|v| v.is_finite())
+            && (0..self.P.nrows()).all(|i| self.P[(i, i)] > 0.0)
+    }
+
+    /// Runs `call` as a transaction (see the module docs).
+    pub(super) fn transaction<T>(
+        &mut self,
+        call: impl FnOnce(&mut Filter) -> Result<T, FilterError>,
+    ) -> Result<T, FilterError> {
+        self.save();
+        let result = call(self).and_then(|v| {
+            if self.state_ok() {
+                Ok(v)
+            } else {
+                Err(FilterError::NumericalFailure)
+            }
+        });
+        if result.is_err() {
+            self.restore();
+        }
+        result
+    }
+}

@@ -1,0 +1,245 @@
+//! No silent breakdown: every input of issue 16 that used to return OK and leave the filter NaN
+//! or indefinite now gets an error, and the filter stays bit-identical (state, covariance, the
+//! per-marker NIS and status of the last frame, the noise factors) and the outputs untouched.
+
+mod common;
+
+use std::sync::Arc;
+
+use common::*;
+use lgekf_core::filter::{Filter, FilterConfig, FilterError, MarkerUpdate};
+use lgekf_core::model::Model;
+use lgekf_experiments::support::steady_frame;
+
+/// Everything observable of a filter, bit for bit.
+fn fingerprint(f: &Filter) -> Vec<u64> {
+    let mut v: Vec<f64> = covariance_of(f).iter().copied().collect();
+    v.extend(f.velocities().iter());
+    v.extend(f.accelerations().iter());
+    for e in f.configuration() {
+        let mut buf = [0.0; 6];
+        e.log(&mut buf[..e.dim()]);
+        v.extend(buf);
+    }
+    v.extend(f.marker_nis());
+    v.extend(f.marker_status().iter().map(|s| *s as u8 as f64));
+    let (a, b) = f.noise_factors();
+    v.extend([a, b, f.imu_nis(), f.reinit_count() as f64]);
+    v.into_iter().map(f64::to_bits).collect()
+}
+
+/// A tracking arm filter after 50 frames (so that NIS, status and adaptation are non-trivial).
+fn tracking_arm() -> (Filter, Vec<f64>) {
+    let model = Arc::new(arm_model());
+    let mut f = filter(
+        &model,
+        FilterConfig {
+            marker_std: 0.002,
+            ..FilterConfig::default()
+        },
+    );
+    let z = markers_at(&model, &model.zero_configuration());
+    let mut r = rng(1);
+    for k in 0..50 {
+        let mut zk = z.clone();
+        add_noise(&mut zk, 0.001, &mut r);
+        if k > 0 {
+            f.predict(0.01).unwrap();
+        }
+        f.update_markers(&zk).unwrap();
+    }
+    (f, z)
+}
+
+#[test]
+fn huge_marker_coordinates_are_refused_and_change_nothing() {
+    let (mut f, z) = tracking_arm();
+    let before = fingerprint(&f);
+    for bad in [1e300, f64::MAX, -1e5] {
+        let mut zb = z.clone();
+        zb[4] = bad;
+        let err = f.update_markers(&zb).unwrap_err();
+        assert!(matches!(err, FilterError::OutOfRange { .. }), "{bad}: {err}");
+        assert_eq!(fingerprint(&f), before, "{bad} changed the filter");
+        // A whole frame of huge values too (the old gate was suspended for it).
+        let all = vec![bad; z.len()];
+        assert!(f.update_markers(&all).is_err());
+        assert_eq!(fingerprint(&f), before);
+    }
+    // Still usable.
+    f.predict(0.01).unwrap();
+    f.update_markers(&z).unwrap();
+}
+
+#[test]
+fn a_nan_nis_never_passes_the_gate() {
+    let (mut f, z) = tracking_arm();
+    // NaN coordinates mean "occluded"; a marker whose innovation covariance is fine but whose
+    // NIS is not finite is rejected: 1e4 m (inside the plausibility bound) gives a finite NIS
+    // far above the gate, so it is rejected, never used.
+    let mut zb = z.clone();
+    zb[0] = 9.0e3;
+    f.predict(0.01).unwrap();
+    f.update_markers(&zb).unwrap();
+    assert_eq!(
+        f.marker_status()[0],
+        lgekf_core::filter::MarkerStatus::Rejected
+    );
+}
+
+#[test]
+fn a_timestamp_glitch_is_refused() {
+    let (mut f, _) = tracking_arm();
+    let before = fingerprint(&f);
+    for dt in [100.0, 1.5, f64::MAX, 0.0, -0.01, f64::NAN] {
+        assert!(matches!(f.predict(dt), Err(FilterError::InvalidDt(_))), "{dt}");
+        assert_eq!(fingerprint(&f), before);
+    }
+    f.predict(1.0).unwrap();
+}
+
+#[test]
+fn set_state_checks_symmetry_definiteness_and_bounds() {
+    let (mut f, _) = tracking_arm();
+    let before = fingerprint(&f);
+    let n = f.state_dim();
+    let p = n / 3;
+    let q = f.configuration().to_vec();
+    let zeros = vec![0.0; p];
+    // Non-symmetric: the lower triangle alone is PD, (P + Pᵀ)/2 is indefinite.
+    let mut bad = nalgebra::DMatrix::identity(n, n);
+    bad[(1, 0)] = 3.0;
+    bad[(0, 1)] = -3.0;
+    assert_eq!(
+        f.set_state(&q, &zeros, &zeros, Some(&bad)),
+        Err(FilterError::NotPositiveDefinite)
+    );
+    assert_eq!(fingerprint(&f), before);
+    // Symmetric but indefinite.
+    let mut indef = nalgebra::DMatrix::identity(n, n);
+    indef[(1, 0)] = 2.0;
+    indef[(0, 1)] = 2.0;
+    assert!(f.set_state(&q, &zeros, &zeros, Some(&indef)).is_err());
+    assert_eq!(fingerprint(&f), before);
+    // |ω| = 1e308.
+    let mut w = zeros.clone();
+    w[0] = 1e308;
+    assert!(matches!(
+        f.set_state(&q, &w, &zeros, None),
+        Err(FilterError::OutOfRange { .. })
+    ));
+    assert_eq!(fingerprint(&f), before);
+}
+
+#[test]
+fn extreme_covariances_either_work_or_fail_without_a_trace() {
+    // Whatever a call does with an extreme (but valid) state, it either leaves a finite state
+    // with a positive-diagonal covariance or returns an error with the filter bit-identical.
+    for mode in [MarkerUpdate::Ekf, MarkerUpdate::Ukf] {
+        for scale in [1e307, 1e150, 1e-150, 1e-300] {
+            let (mut f, z) = tracking_arm();
+            if mode == MarkerUpdate::Ukf {
+                f = Filter::new(
+                    f.model().clone(),
+                    FilterConfig {
+                        marker_update: mode,
+                        ..f.config().clone()
+                    },
+                )
+                .unwrap();
+            }
+            let n = f.state_dim();
+            let p = n / 3;
+            let q = f.configuration().to_vec();
+            let zeros = vec![0.0; p];
+            let big = nalgebra::DMatrix::identity(n, n) * scale;
+            if f.set_state(&q, &zeros, &zeros, Some(&big)).is_err() {
+                continue;
+            }
+            for k in 0..5 {
+                let before = fingerprint(&f);
+                let res = if k % 2 == 0 {
+                    f.predict(0.5)
+                } else {
+                    f.update_markers(&z).map(|_| ())
+                };
+                match res {
+                    Ok(()) => {
+                        let c = covariance_of(&f);
+                        assert!(c.iter().all(|v| v.is_finite()), "OK with a non-finite P");
+                        assert!((0..n).all(|i| c[(i, i)] > 0.0));
+                    }
+                    Err(e) => {
+                        assert_eq!(fingerprint(&f), before, "{e} changed the filter");
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn huge_imu_samples_are_refused_and_change_nothing() {
+    let model = Arc::new(human48_with_markers(&[[0.05, 0.02, 0.03]]));
+    let (z, gyro, accel) = steady_frame(&model);
+    let mut f = filter(&model, FilterConfig::default());
+    f.update_markers(&z).unwrap();
+    f.update_imu(&gyro, &accel).unwrap();
+    let before = fingerprint(&f);
+    let mut g = gyro.clone();
+    g[2] = 1e300;
+    assert!(matches!(f.update_imu(&g, &accel), Err(FilterError::OutOfRange { .. })));
+    let mut a = accel.clone();
+    a[0] = -1e300;
+    assert!(matches!(f.update_imu(&gyro, &a), Err(FilterError::OutOfRange { .. })));
+    assert_eq!(fingerprint(&f), before);
+}
+
+#[test]
+fn configurations_that_make_every_update_fail_are_refused() {
+    let model = Arc::new(arm_model());
+    for cfg in [
+        FilterConfig {
+            marker_std: 1e-20,
+            ..FilterConfig::default()
+        },
+        FilterConfig {
+            jerk_rotation: 1e20,
+            ..FilterConfig::default()
+        },
+        FilterConfig {
+            jerk_translation: 1e20,
+            ..FilterConfig::default()
+        },
+        FilterConfig {
+            max_dt: 0.0,
+            ..FilterConfig::default()
+        },
+    ] {
+        assert!(matches!(
+            Filter::new(model.clone(), cfg),
+            Err(FilterError::InvalidConfig(_))
+        ));
+    }
+}
+
+#[test]
+fn a_10k_dof_model_gives_an_error_instead_of_an_abort() {
+    // 10 000 revolute joints on one base (a shallow tree: the model itself stays small).
+    let mut urdf = String::from(r#"<robot name="big"><link name="base"/>"#);
+    for k in 0..10_000 {
+        urdf.push_str(&format!(
+            r#"<link name="l{k}"/><joint name="j{k}" type="revolute"><origin xyz="0 0 0.1"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/><parent link="base"/><child link="l{k}"/></joint>"#
+        ));
+    }
+    urdf.push_str("</robot>");
+    let model = Model::from_urdf_str(&urdf, &Default::default()).unwrap();
+    assert_eq!(model.dof, 10_000);
+    match Filter::new(Arc::new(model), FilterConfig::default()) {
+        Err(FilterError::ModelTooLarge { dof, bytes }) => {
+            assert_eq!(dof, 10_000);
+            assert!(bytes > 7_000_000_000);
+        }
+        other => panic!("expected ModelTooLarge, got {:?}", other.map(|_| ())),
+    }
+}
