@@ -50,8 +50,10 @@ fn occluded_walk(auto_reinit: bool) -> (Vec<f64>, u64, Vec<bool>) {
         assert_eq!(f.update_markers(&nan).unwrap(), 0);
     }
     for k in 120..motion.frames {
-        f.predict(dt).unwrap();
-        f.update_markers(&z[k]).unwrap();
+        // The textbook EKF may now report its breakdown (NumericalFailure, filter unchanged)
+        // instead of going NaN; the recovering filter never fails.
+        let res = f.predict(dt).and_then(|_| f.update_markers(&z[k]));
+        assert!(res.is_ok() || !auto_reinit, "{res:?}");
         flags.push(f.reinitialized());
         f.predicted_markers(&mut pred).unwrap();
         after.push(marker_mae_mm(&pred, &t[k]));

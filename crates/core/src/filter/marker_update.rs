@@ -91,7 +91,6 @@ impl Filter {
         innovation_cov: impl Fn(&Filter, usize) -> Matrix3<f64>,
     ) -> usize {
         let m = self.model.markers.len();
-        let mut used = 0;
         for i in 0..m {
             let zi = &z[3 * i..3 * i + 3];
             if zi.iter().any(|v| v.is_nan()) {
@@ -111,12 +110,15 @@ impl Filter {
                 self.stats.status[i] = MarkerStatus::Rejected;
             } else {
                 self.stats.status[i] = MarkerStatus::Used;
-                used += 1;
             }
         }
         self.stats.gate_suspended = false;
         self.screen_hard_outliers(z);
-        used
+        self.stats
+            .status
+            .iter()
+            .filter(|s| **s == MarkerStatus::Used)
+            .count()
     }
 
     /// Stages the noise adaptation's statistics of this frame over the markers finally used.

@@ -9,10 +9,12 @@
 //! 1. **Suspect**: `NIS_i = y_iᵀS_i⁻¹y_i > gate_chi2` (eq. 11's `S_i`). A NIS that is not finite
 //!    is an outlier outright (it never passes a gate).
 //! 2. **Label swap / ghost of another marker**: the suspect's measurement lies inside the gate
-//!    of another visible marker `j`'s prediction, `(z_i − h_j)ᵀS_j⁻¹(z_i − h_j) ≤ gate_chi2`:
-//!    it is that marker's position, so it is rejected (both markers of a swap are).
-//! 3. **Stuck marker**: the suspect's three coordinates repeat the previous frame's bit for bit
-//!    while some other visible marker changed (a real, noisy marker never does).
+//!    of another visible marker `j`'s prediction, `(z_i − h_j)ᵀS_j⁻¹(z_i − h_j) ≤ gate_chi2`,
+//!    or it jumped onto another marker's track (`‖z_i − z_j⁻‖ < ‖z_i − z_i⁻‖/4`, `⁻` the last
+//!    frame): it is that marker's position, so it is rejected (both markers of a swap are), and
+//!    stays latched as swapped while above the gate, for at most [`SWAP_LATCH`] seconds.
+//! 3. **Stuck marker**: any visible marker whose three coordinates repeat the previous frame's
+//!    bit for bit while some other visible marker changed (a real, noisy marker never does).
 //! 4. **Post-fit consensus**: one trial update with every visible marker but those of 1–3
 //!    (eqs. 9–11 in information form, the covariance not committed), then the linearised post-fit
 //!    residual `r_i = y_i − H_i·ν` of each remaining suspect. A limb the filter lags is explained
@@ -39,6 +41,9 @@ use crate::model::Model;
 /// Prior inflation of the trial fit of step 4 (a power of two, so that scaling `P` there and back
 /// is exact): the trial trusts the prediction 2¹³ ≈ 8000 times less (σ ≈ 90 times wider).
 const TRIAL_INFLATION: f64 = 8192.0;
+/// Longest a label swap stays latched (s): a marker latched longer is judged afresh (a false
+/// latch cannot starve its limb for more than this).
+const SWAP_LATCH: f64 = 2.0;
 /// Tolerance of step 4: the post-fit residual may keep this fraction of the innovation (the
 /// fit is a Gauss–Newton step; a limb lagging by 0.2 rad leaves a few per cent). A ghost keeps
 /// `1 − h_ii` of its innovation (`h_ii` its leverage in the fit: about 0.5 for a marker among
@@ -62,6 +67,10 @@ pub(crate) struct Screen {
     prev_above: Vec<bool>,
     /// This frame's `prev_above`, staged.
     cur_above: Vec<bool>,
+    /// Per marker: how long (s) it has been latched as a label swap (0 = not latched).
+    swapped: Vec<f64>,
+    /// This frame's `swapped`, staged.
+    cur_swapped: Vec<f64>,
     /// Per marker: index into the moving joints of the joint nearest above its link (its
     /// support is the markers below that joint); `usize::MAX` for a marker on the root.
     support_of: Vec<usize>,
@@ -93,6 +102,8 @@ impl Screen {
             suspect: vec![false; markers],
             prev_above: vec![false; markers],
             cur_above: vec![false; markers],
+            swapped: vec![0.0; markers],
+            cur_swapped: vec![0.0; markers],
             support_of,
             released: 0,
             y_norm: vec![0.0; markers],
@@ -108,6 +119,8 @@ impl Screen {
             suspect: Vec::new(),
             prev_above: Vec::new(),
             cur_above: Vec::new(),
+            swapped: Vec::new(),
+            cur_swapped: Vec::new(),
             support_of: Vec::new(),
             released: 0,
             y_norm: Vec::new(),
@@ -122,6 +135,8 @@ impl Screen {
         self.suspect.copy_from_slice(&other.suspect);
         self.prev_above.copy_from_slice(&other.prev_above);
         self.cur_above.copy_from_slice(&other.cur_above);
+        self.swapped.copy_from_slice(&other.swapped);
+        self.cur_swapped.copy_from_slice(&other.cur_swapped);
         self.support_of.copy_from_slice(&other.support_of);
         self.released = other.released;
         self.y_norm.copy_from_slice(&other.y_norm);
@@ -132,12 +147,14 @@ impl Screen {
     pub fn reset(&mut self) {
         self.prev_z.fill(f64::NAN);
         self.prev_above.fill(false);
+        self.swapped.fill(0.0);
     }
 
     /// The update succeeded: this frame becomes the previous one.
     pub fn commit(&mut self) {
         std::mem::swap(&mut self.prev_z, &mut self.cur_z);
         std::mem::swap(&mut self.prev_above, &mut self.cur_above);
+        std::mem::swap(&mut self.swapped, &mut self.cur_swapped);
     }
 }
 
@@ -151,22 +168,70 @@ impl Filter {
         let gate = self.config.gate_chi2;
         self.screen.cur_z.copy_from_slice(z);
         self.screen.released = 0;
-        let frame_moved = (0..3 * m).any(|k| {
-            z[k].is_finite() && self.screen.prev_z[k].is_finite() && z[k] != self.screen.prev_z[k]
-        });
+        let prev = &self.screen.prev_z;
+        let frame_moved = (0..3 * m)
+            .any(|k| z[k].is_finite() && prev[k].is_finite() && z[k] != prev[k]);
+        let dt = self.recovery.since_update;
         for i in 0..m {
             self.screen.suspect[i] = false;
-            self.screen.cur_above[i] = self.stats.status[i] == MarkerStatus::Rejected;
-            if self.stats.status[i] != MarkerStatus::Rejected || !self.stats.nis[i].is_finite() {
+            let status = self.stats.status[i];
+            self.screen.cur_above[i] = status == MarkerStatus::Rejected;
+            self.screen.cur_swapped[i] = 0.0;
+            if status == MarkerStatus::Occluded {
                 continue;
             }
             let zi = Vector3::new(z[3 * i], z[3 * i + 1], z[3 * i + 2]);
-            let stuck = frame_moved && (0..3).all(|e| z[3 * i + e] == self.screen.prev_z[3 * i + e]);
-            if stuck || self.is_another_markers(i, &zi, gate) {
+            // Step 3 for every visible marker: a used stuck marker would pull its limb back.
+            let stuck =
+                frame_moved && (0..3).all(|e| z[3 * i + e] == self.screen.prev_z[3 * i + e]);
+            if stuck {
+                self.stats.status[i] = MarkerStatus::Rejected;
+                continue;
+            }
+            // Step 2: a label swap starts where z_i jumps onto another marker's last track; it
+            // stays latched (at most SWAP_LATCH seconds, whatever the NIS: the limb drifts
+            // while its marker is out) until z_i jumps back.
+            let above = status == MarkerStatus::Rejected;
+            let latched =
+                self.screen.swapped[i] > 0.0 && self.screen.swapped[i] + dt <= SWAP_LATCH;
+            let jumped = self.jumped_onto_another(i, &zi);
+            let swap = if latched {
+                !jumped
+            } else {
+                above
+                    && self.stats.nis[i].is_finite()
+                    && (jumped || self.is_another_markers(i, &zi, gate))
+            };
+            if swap {
+                self.screen.cur_swapped[i] = if latched {
+                    self.screen.swapped[i] + dt
+                } else {
+                    dt.max(f64::MIN_POSITIVE)
+                };
+                self.stats.status[i] = MarkerStatus::Rejected;
+                continue;
+            }
+            if !above || !self.stats.nis[i].is_finite() {
                 continue;
             }
             self.screen.suspect[i] = true;
         }
+    }
+
+    /// Whether marker `i`'s measurement `zi` lies much nearer (a quarter of the distance or less)
+    /// to another marker's last measurement than to its own: the labels were exchanged.
+    fn jumped_onto_another(&self, i: usize, zi: &Vector3<f64>) -> bool {
+        let prev = &self.screen.prev_z;
+        let at = |k: usize| Vector3::new(prev[3 * k], prev[3 * k + 1], prev[3 * k + 2]);
+        let own = at(i);
+        if !own.iter().all(|v| v.is_finite()) {
+            return false;
+        }
+        let d_own = (zi - own).norm();
+        (0..self.model.markers.len()).any(|j| {
+            let other = at(j);
+            j != i && other.iter().all(|v| v.is_finite()) && 4.0 * (zi - other).norm() < d_own
+        })
     }
 
     /// Whether `zi` (marker `i`'s measurement) lies inside the gate of another visible marker's

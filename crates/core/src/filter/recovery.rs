@@ -9,10 +9,11 @@
 //! better fit kept), counts it ([`Filter::reinit_count`]) and flags the frame
 //! ([`Filter::reinitialized`]).
 //!
-//! Divergence statistic: `m̄_k`, the mean NIS per coordinate of the visible markers (before the
-//! outlier screen; `E[m̄] = 1` for a consistent filter). The filter is declared lost when
-//! `m̄_k > reinit_nis` on every frame for `reinit_nis_time` seconds and at least half of the
-//! visible markers are above the gate (a lagging limb or a few wrong markers never are).
+//! Divergence statistic: `m̄_k`, the mean NIS per coordinate of the visible markers that the
+//! outlier screen did not identify as wrong (swaps, stuck markers; `E[m̄] = 1` for a consistent
+//! filter). The filter is declared lost when `m̄_k > reinit_nis` on every frame for
+//! `reinit_nis_time` seconds and more than half of those markers are above the gate (a lagging
+//! limb or a few wrong markers never are).
 //!
 //! [`FilterConfig::auto_reinit`]: super::FilterConfig::auto_reinit
 //! [`Filter::initialize_from_markers`]: super::Filter::initialize_from_markers
@@ -86,8 +87,10 @@ impl Filter {
     pub(super) fn recovery_after_gate(&mut self) -> bool {
         let dt = std::mem::take(&mut self.recovery.since_update);
         let (mut sum, mut visible, mut above) = (0.0, 0usize, 0usize);
-        for (nis, status) in self.stats.nis.iter().zip(&self.stats.status) {
-            if *status == MarkerStatus::Occluded {
+        for (i, (nis, status)) in self.stats.nis.iter().zip(&self.stats.status).enumerate() {
+            // Markers identified as wrong (swaps, stuck) say nothing about the filter.
+            let identified = *status == MarkerStatus::Rejected && !self.screen.suspect[i];
+            if *status == MarkerStatus::Occluded || (identified && nis.is_finite()) {
                 continue;
             }
             visible += 1;
@@ -101,7 +104,7 @@ impl Filter {
         }
         self.recovery.occluded_for = 0.0;
         let mean = sum / (3.0 * visible as f64);
-        if mean > self.config.reinit_nis && 2 * above >= visible {
+        if mean > self.config.reinit_nis && 2 * above > visible {
             self.recovery.lost_for += dt;
         } else {
             self.recovery.lost_for = 0.0;
