@@ -113,16 +113,16 @@ impl Filter {
         self.recovery.copy_from(&b.recovery);
     }
 
-    /// The state is usable: configuration, velocities and accelerations finite and within the
-    /// plausibility bounds, every entry of `P` finite and its diagonal positive.
+    /// The state is usable: configuration, velocities, accelerations and every entry of `P`
+    /// finite, the diagonal of `P` positive. (The plausibility bounds apply to inputs; a state
+    /// may legitimately move fast while it converges.)
     pub(super) fn state_ok(&self) -> bool {
-        let c = &self.config;
-        self.q.iter().all(|e| element_ok(e, c.max_abs_coordinate))
+        self.q.iter().all(|e| element_ok(e, f64::MAX))
             && self
                 .omega
                 .iter()
                 .chain(self.alpha.iter())
-                .all(|v| v.abs() <= c.max_abs_rate)
+                .all(|v| v.is_finite())
             && self.P.iter().all(|v| v.is_finite())
             && (0..self.P.nrows()).all(|i| self.P[(i, i)] > 0.0)
     }
