@@ -59,7 +59,10 @@ fn huge_marker_coordinates_are_refused_and_change_nothing() {
         let mut zb = z.clone();
         zb[4] = bad;
         let err = f.update_markers(&zb).unwrap_err();
-        assert!(matches!(err, FilterError::OutOfRange { .. }), "{bad}: {err}");
+        assert!(
+            matches!(err, FilterError::OutOfRange { .. }),
+            "{bad}: {err}"
+        );
         assert_eq!(fingerprint(&f), before, "{bad} changed the filter");
         // A whole frame of huge values too (the old gate was suspended for it).
         let all = vec![bad; z.len()];
@@ -92,7 +95,10 @@ fn a_timestamp_glitch_is_refused() {
     let (mut f, _) = tracking_arm();
     let before = fingerprint(&f);
     for dt in [100.0, 1.5, f64::MAX, 0.0, -0.01, f64::NAN] {
-        assert!(matches!(f.predict(dt), Err(FilterError::InvalidDt(_))), "{dt}");
+        assert!(
+            matches!(f.predict(dt), Err(FilterError::InvalidDt(_))),
+            "{dt}"
+        );
         assert_eq!(fingerprint(&f), before);
     }
     f.predict(1.0).unwrap();
@@ -188,10 +194,16 @@ fn huge_imu_samples_are_refused_and_change_nothing() {
     let before = fingerprint(&f);
     let mut g = gyro.clone();
     g[2] = 1e300;
-    assert!(matches!(f.update_imu(&g, &accel), Err(FilterError::OutOfRange { .. })));
+    assert!(matches!(
+        f.update_imu(&g, &accel),
+        Err(FilterError::OutOfRange { .. })
+    ));
     let mut a = accel.clone();
     a[0] = -1e300;
-    assert!(matches!(f.update_imu(&gyro, &a), Err(FilterError::OutOfRange { .. })));
+    assert!(matches!(
+        f.update_imu(&gyro, &a),
+        Err(FilterError::OutOfRange { .. })
+    ));
     assert_eq!(fingerprint(&f), before);
 }
 

@@ -117,7 +117,8 @@ fn a_swap_of_two_single_marker_hands_is_rejected_with_adaptation_on() {
         if swap {
             swapped += 1;
             let s = f.marker_status();
-            rejected += usize::from(s[lh] == MarkerStatus::Rejected && s[rh] == MarkerStatus::Rejected);
+            rejected +=
+                usize::from(s[lh] == MarkerStatus::Rejected && s[rh] == MarkerStatus::Rejected);
         }
         if t >= 4.5 {
             let mut pred = vec![0.0; 12];
@@ -126,7 +127,10 @@ fn a_swap_of_two_single_marker_hands_is_rejected_with_adaptation_on() {
         }
     }
     let frac = rejected as f64 / swapped as f64;
-    println!("both hands rejected in {:.0} % of the swap frames; worst MAE after {worst_after:.2} mm", 100.0 * frac);
+    println!(
+        "both hands rejected in {:.0} % of the swap frames; worst MAE after {worst_after:.2} mm",
+        100.0 * frac
+    );
     assert!(frac >= 0.99, "swap rejected in {frac} of its frames");
     assert!(worst_after < 5.0);
 }
@@ -137,11 +141,14 @@ fn walk_with(
     corrupt: impl Fn(usize, &mut [f64]),
     exclude: Option<usize>,
 ) -> (Vec<Vec<MarkerStatus>>, Vec<f64>, Arc<Model>) {
-    let (lie, truth, w0, rate) =
-        sequence("taiyoshoe_motioncapturepy/02.asf", "taiyoshoe_motioncapturepy/02_01.amc");
+    let (lie, truth, w0, rate) = sequence(
+        "taiyoshoe_motioncapturepy/02.asf",
+        "taiyoshoe_motioncapturepy/02_01.amc",
+    );
     let (t, mut z) = simulate_markers(&lie, &truth, 0.001, 3).unwrap();
     let mut f = Filter::new(lie.clone(), defaults()).unwrap();
-    f.set_state(&truth[0], &w0, &vec![0.0; lie.dof], None).unwrap();
+    f.set_state(&truth[0], &w0, &vec![0.0; lie.dof], None)
+        .unwrap();
     let m = lie.markers.len();
     let mut pred = vec![0.0; 3 * m];
     let (mut statuses, mut mae) = (Vec::new(), Vec::new());
@@ -178,8 +185,12 @@ fn one_frame_ghosts_of_5_cm_to_1_m_are_rejected() {
         |k, z| {
             if let Some((i, d)) = ghost(k) {
                 let mut r = rng(k as u64);
-                let dir = Vec3::new(r.gen_range(-1.0..1.0), r.gen_range(-1.0..1.0), r.gen_range(-1.0..1.0))
-                    .normalize();
+                let dir = Vec3::new(
+                    r.gen_range(-1.0..1.0),
+                    r.gen_range(-1.0..1.0),
+                    r.gen_range(-1.0..1.0),
+                )
+                .normalize();
                 for e in 0..3 {
                     z[3 * i + e] += d * dir[e];
                 }
@@ -204,7 +215,10 @@ fn one_frame_ghosts_of_5_cm_to_1_m_are_rejected() {
 #[test]
 fn a_stuck_marker_is_rejected_and_does_not_pull_its_limb() {
     // RANK (right ankle) freezes at its frame-100 value from frame 100 to 250.
-    let (lie, ..) = sequence("taiyoshoe_motioncapturepy/02.asf", "taiyoshoe_motioncapturepy/02_01.amc");
+    let (lie, ..) = sequence(
+        "taiyoshoe_motioncapturepy/02.asf",
+        "taiyoshoe_motioncapturepy/02_01.amc",
+    );
     let i = lie.marker_index("RANK").unwrap();
     let frozen = std::cell::RefCell::new([0.0; 3]);
     let (statuses, mae, _) = walk_with(

@@ -34,7 +34,8 @@ fn occluded_walk(auto_reinit: bool) -> (Vec<f64>, u64, Vec<bool>) {
         },
     )
     .unwrap();
-    f.set_state(&truth[0], &w0, &vec![0.0; lie.dof], None).unwrap();
+    f.set_state(&truth[0], &w0, &vec![0.0; lie.dof], None)
+        .unwrap();
     let dt = 1.0 / motion.rate;
     let nan = vec![f64::NAN; z[0].len()];
     let mut pred = vec![0.0; z[0].len()];
@@ -82,5 +83,8 @@ fn the_textbook_mode_never_reinitialises() {
     let (after, count, flags) = occluded_walk(false);
     assert_eq!(count, 0);
     assert!(flags.iter().all(|f| !f));
-    println!("textbook EKF after 10 s occlusion: MAE on return {:.0} mm", after[0]);
+    println!(
+        "textbook EKF after 10 s occlusion: MAE on return {:.0} mm",
+        after[0]
+    );
 }

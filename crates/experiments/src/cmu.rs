@@ -840,7 +840,13 @@ pub fn simulate_markers(
             .collect();
         let z = t
             .iter()
-            .map(|v| v + if noise_std > 0.0 { normal.sample(&mut rng) } else { 0.0 })
+            .map(|v| {
+                v + if noise_std > 0.0 {
+                    normal.sample(&mut rng)
+                } else {
+                    0.0
+                }
+            })
             .collect();
         t_all.push(t);
         z_all.push(z);

@@ -124,8 +124,9 @@ impl Filter {
     /// Stages the noise adaptation's statistics of this frame over the markers finally used.
     pub(super) fn stage_adaptation(&mut self) {
         let (status, nis) = (&self.stats.status, &self.stats.nis);
-        self.adapt
-            .stage(nis, |i| status[i] == MarkerStatus::Used && nis[i].is_finite());
+        self.adapt.stage(nis, |i| {
+            status[i] == MarkerStatus::Used && nis[i].is_finite()
+        });
     }
 
     /// Innovation covariance of marker `i` (from [`Filter::marker_innovation_covs`]).

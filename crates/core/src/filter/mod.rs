@@ -22,8 +22,8 @@ mod init;
 pub(crate) mod linalg;
 mod marker_update;
 mod outlier;
-mod recovery;
 mod predict;
+mod recovery;
 mod reset;
 mod simd;
 mod state;
@@ -112,7 +112,10 @@ impl std::fmt::Display for FilterError {
                  definite; the filter is unchanged"
             ),
             FilterError::OutOfRange { what, bound } => {
-                write!(f, "{what}: a value exceeds the plausibility bound {bound:e}")
+                write!(
+                    f,
+                    "{what}: a value exceeds the plausibility bound {bound:e}"
+                )
             }
             FilterError::ModelTooLarge { dof, bytes } => write!(
                 f,
@@ -273,12 +276,13 @@ impl Filter {
         // n×n: P, its backup and the scratch; n×p: BG; rows×n: W, rows²: S; UKF 3m×2n.
         let m3 = 3 * model.markers.len();
         let rows = m3.max(6 * model.imus.len());
-        let values = (3 * n * n + n * p + rows * n + rows * rows + 6 * n)
-            .saturating_add(if config.marker_update == MarkerUpdate::Ukf {
+        let values = (3 * n * n + n * p + rows * n + rows * rows + 6 * n).saturating_add(
+            if config.marker_update == MarkerUpdate::Ukf {
                 m3 * 2 * n
             } else {
                 0
-            });
+            },
+        );
         let bytes = values.saturating_mul(8);
         if p > MAX_DOF || bytes > MAX_FILTER_BYTES {
             return Err(FilterError::ModelTooLarge { dof: p, bytes });

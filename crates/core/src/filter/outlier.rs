@@ -8,8 +8,8 @@
 //!
 //! 1. **Suspect**: `NIS_i = y_iᵀS_i⁻¹y_i > gate_chi2` (eq. 11's `S_i`). A NIS that is not finite
 //!    is an outlier outright (it never passes a gate).
-//! 2. **Label swap / ghost of another marker**: the suspect's measurement lies inside the gate
-//!    of another visible marker `j`'s prediction, `(z_i − h_j)ᵀS_j⁻¹(z_i − h_j) ≤ gate_chi2`,
+//! 2. **Label swap / ghost of another marker**: a suspect that was inside the gate in the
+//!    last frame now lies inside the gate of another visible marker `j`'s prediction, `(z_i − h_j)ᵀS_j⁻¹(z_i − h_j) ≤ gate_chi2`,
 //!    or it jumped onto another marker's track (`‖z_i − z_j⁻‖ < ‖z_i − z_i⁻‖/4`, `⁻` the last
 //!    frame): it is that marker's position, so it is rejected (both markers of a swap are), and
 //!    stays latched as swapped while above the gate, for at most [`SWAP_LATCH`] seconds.
@@ -169,8 +169,8 @@ impl Filter {
         self.screen.cur_z.copy_from_slice(z);
         self.screen.released = 0;
         let prev = &self.screen.prev_z;
-        let frame_moved = (0..3 * m)
-            .any(|k| z[k].is_finite() && prev[k].is_finite() && z[k] != prev[k]);
+        let frame_moved =
+            (0..3 * m).any(|k| z[k].is_finite() && prev[k].is_finite() && z[k] != prev[k]);
         let dt = self.recovery.since_update;
         for i in 0..m {
             self.screen.suspect[i] = false;
@@ -192,14 +192,16 @@ impl Filter {
             // stays latched (at most SWAP_LATCH seconds, whatever the NIS: the limb drifts
             // while its marker is out) until z_i jumps back.
             let above = status == MarkerStatus::Rejected;
-            let latched =
-                self.screen.swapped[i] > 0.0 && self.screen.swapped[i] + dt <= SWAP_LATCH;
+            let latched = self.screen.swapped[i] > 0.0 && self.screen.swapped[i] + dt <= SWAP_LATCH;
             let jumped = self.jumped_onto_another(i, &zi);
             let swap = if latched {
                 !jumped
             } else {
+                // An onset: the marker was inside the gate last frame (a filter that has been
+                // off for a while, e.g. in a mirrored pose, sees its markers "swapped").
                 above
                     && self.stats.nis[i].is_finite()
+                    && !self.screen.prev_above[i]
                     && (jumped || self.is_another_markers(i, &zi, gate))
             };
             if swap {
@@ -345,9 +347,7 @@ impl Filter {
             }
         }
         let fitted = super::marker_update::marker_selector(&self.data.marker_world[i]) * gn;
-        (0..3)
-            .map(|e| (ws.y[3 * i + e] - fitted[e]).powi(2))
-            .sum()
+        (0..3).map(|e| (ws.y[3 * i + e] - fitted[e]).powi(2)).sum()
     }
 
     /// Step 4's verdict on a squared post-fit residual `r2` of marker `i`.

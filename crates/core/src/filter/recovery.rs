@@ -78,7 +78,10 @@ impl Filter {
         if !self.config.auto_reinit || !self.recovery.has_good {
             return false;
         }
-        let visible = z.chunks_exact(3).filter(|c| c.iter().all(|v| !v.is_nan())).count();
+        let visible = z
+            .chunks_exact(3)
+            .filter(|c| c.iter().all(|v| !v.is_nan()))
+            .count();
         visible >= 3 && self.recovery.occluded_for >= self.config.reinit_occlusion
     }
 

@@ -156,10 +156,7 @@ impl Filter {
             });
         }
         let bound = self.config.max_abs_coordinate;
-        if !q
-            .iter()
-            .all(|e| super::transaction::element_ok(e, bound))
-        {
+        if !q.iter().all(|e| super::transaction::element_ok(e, bound)) {
             return Err(FilterError::OutOfRange {
                 what: "configuration",
                 bound,

@@ -17,7 +17,10 @@ use lgekf_core::filter::FilterConfig;
 use lgekf_experiments::cmu::{run_markers_only, simulate_markers, start_velocity, SEQUENCES};
 use lgekf_io::{cmu_marker_layout, read_amc, read_asf};
 
-const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/cmu_asf_amc");
+const DATA: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../../../shared/data/cmu_asf_amc"
+);
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -28,7 +31,9 @@ fn main() {
     };
     let seeds: u64 = arg("--seeds").map_or(10, |s| s.parse().expect("--seeds N"));
     let steps: Vec<usize> = arg("--steps").map_or(vec![1, 3], |s| {
-        s.split(',').map(|x| x.parse().expect("--steps 1,3")).collect()
+        s.split(',')
+            .map(|x| x.parse().expect("--steps 1,3"))
+            .collect()
     });
     let only = arg("--only");
     let reference = !args.iter().any(|a| a == "--no-reference");
@@ -72,8 +77,9 @@ fn main() {
                 let mut v: Vec<f64> = sims
                     .iter()
                     .map(|(t, z)| {
-                        let r = run_markers_only(&lie, cfg, &truth[0], &w0, z, t, motion.rate, step)
-                            .expect("start");
+                        let r =
+                            run_markers_only(&lie, cfg, &truth[0], &w0, z, t, motion.rate, step)
+                                .expect("start");
                         us += r.us_per_frame / sims.len() as f64;
                         if r.failure.is_some() {
                             f64::INFINITY
