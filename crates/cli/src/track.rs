@@ -528,9 +528,14 @@ pub fn run(a: &TrackArgs) -> CliResult<()> {
         missing.len()
     ));
     s.push_str(&format!(
-        "rejected markers: {rejected} samples ({:.2} %), gate suspended on {suspended} frames, \
-         {reinit} re-initialisations\n",
+        "rejected markers: {rejected} samples ({:.2} %), lagging markers used past the gate on \
+         {suspended} frames, {reinit} re-initialisations after a filter error\n",
         pct(rejected)
+    ));
+    s.push_str(&format!(
+        "automatic re-initialisations (filter lost: long occlusion or NIS far above its \
+         expectation): {}\n",
+        filter.reinit_count()
     ));
     if let Some(e) = &first_error {
         s.push_str(&format!("first filter error (re-initialised): {e}\n"));

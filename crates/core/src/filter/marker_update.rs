@@ -105,8 +105,8 @@ impl Filter {
             self.adapt.record(i, &y, &s);
             let nis = s.try_inverse().map_or(f64::INFINITY, |si| y.dot(&(si * y)));
             self.stats.nis[i] = nis;
-            // `!(nis <= gate)`: a NaN NIS never passes.
-            if !(nis <= self.config.gate_chi2) {
+            // A NaN NIS never passes.
+            if nis.is_nan() || nis > self.config.gate_chi2 {
                 self.stats.status[i] = MarkerStatus::Rejected;
             } else {
                 self.stats.status[i] = MarkerStatus::Used;

@@ -10,8 +10,8 @@
 //!    is an outlier outright (it never passes a gate).
 //! 2. **Label swap / ghost of another marker**: a suspect that was inside the gate in the
 //!    last frame now lies inside the gate of another visible marker `j`'s prediction, `(z_i − h_j)ᵀS_j⁻¹(z_i − h_j) ≤ gate_chi2`,
-//!    or it jumped onto another marker's track (`‖z_i − z_j⁻‖ < ‖z_i − z_i⁻‖/4`, `⁻` the last
-//!    frame): it is that marker's position, so it is rejected (both markers of a swap are), and
+//!    or it and another marker jumped onto each other's tracks (`‖z_i − z_j⁻‖ < ‖z_i − z_i⁻‖/4`
+//!    and `‖z_j − z_i⁻‖ < ‖z_j − z_j⁻‖/4`, `⁻` the last frame): it is that marker's position, so it is rejected (both markers of a swap are), and
 //!    stays latched as swapped while above the gate, for at most [`SWAP_LATCH`] seconds.
 //! 3. **Stuck marker**: any visible marker whose three coordinates repeat the previous frame's
 //!    bit for bit while some other visible marker changed (a real, noisy marker never does).
@@ -194,21 +194,23 @@ impl Filter {
             let above = status == MarkerStatus::Rejected;
             let latched = self.screen.swapped[i] > 0.0 && self.screen.swapped[i] + dt <= SWAP_LATCH;
             let jumped = self.jumped_onto_another(i, &zi);
-            let swap = if latched {
-                !jumped
+            let onset = above && self.stats.nis[i].is_finite() && !self.screen.prev_above[i];
+            // Latched: until the labels jump back. A new latch only on a mutual jump; a
+            // measurement inside another marker's gate is rejected for this frame only (an
+            // onset: a filter that has been off for a while, e.g. in a mirrored pose, sees its
+            // markers "swapped").
+            let (swap, latch) = if latched {
+                (!jumped, !jumped)
+            } else if onset && jumped {
+                (true, true)
             } else {
-                // An onset: the marker was inside the gate last frame (a filter that has been
-                // off for a while, e.g. in a mirrored pose, sees its markers "swapped").
-                above
-                    && self.stats.nis[i].is_finite()
-                    && !self.screen.prev_above[i]
-                    && (jumped || self.is_another_markers(i, &zi, gate))
+                (onset && self.is_another_markers(i, &zi, gate), false)
             };
             if swap {
-                self.screen.cur_swapped[i] = if latched {
-                    self.screen.swapped[i] + dt
-                } else {
-                    dt.max(f64::MIN_POSITIVE)
+                self.screen.cur_swapped[i] = match (latch, latched) {
+                    (true, true) => self.screen.swapped[i] + dt,
+                    (true, false) => dt.max(f64::MIN_POSITIVE),
+                    _ => 0.0,
                 };
                 self.stats.status[i] = MarkerStatus::Rejected;
                 continue;
@@ -220,19 +222,25 @@ impl Filter {
         }
     }
 
-    /// Whether marker `i`'s measurement `zi` lies much nearer (a quarter of the distance or less)
-    /// to another marker's last measurement than to its own: the labels were exchanged.
+    /// Whether markers `i` and some `j` exchanged labels since the last frame: each now lies
+    /// much nearer (a quarter of the distance or less) to the other's last measurement than to
+    /// its own (one marker alone passing another's old position is fast motion, not a swap).
     fn jumped_onto_another(&self, i: usize, zi: &Vector3<f64>) -> bool {
-        let prev = &self.screen.prev_z;
-        let at = |k: usize| Vector3::new(prev[3 * k], prev[3 * k + 1], prev[3 * k + 2]);
-        let own = at(i);
-        if !own.iter().all(|v| v.is_finite()) {
+        let (prev, cur) = (&self.screen.prev_z, &self.screen.cur_z);
+        let at = |v: &[f64], k: usize| Vector3::new(v[3 * k], v[3 * k + 1], v[3 * k + 2]);
+        let finite = |v: &Vector3<f64>| v.iter().all(|x| x.is_finite());
+        let own = at(prev, i);
+        if !finite(&own) {
             return false;
         }
         let d_own = (zi - own).norm();
         (0..self.model.markers.len()).any(|j| {
-            let other = at(j);
-            j != i && other.iter().all(|v| v.is_finite()) && 4.0 * (zi - other).norm() < d_own
+            let (pj, zj) = (at(prev, j), at(cur, j));
+            j != i
+                && finite(&pj)
+                && finite(&zj)
+                && 4.0 * (zi - pj).norm() < d_own
+                && 4.0 * (zj - own).norm() < (zj - pj).norm()
         })
     }
 

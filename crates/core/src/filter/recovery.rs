@@ -98,7 +98,7 @@ impl Filter {
             }
             visible += 1;
             sum += if nis.is_finite() { *nis } else { 1e300 };
-            if !(*nis <= self.config.gate_chi2) {
+            if nis.is_nan() || *nis > self.config.gate_chi2 {
                 above += 1;
             }
         }
