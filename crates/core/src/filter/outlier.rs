@@ -22,7 +22,9 @@
 //!    marker variance in use, the upper bound of `Cov(r_i) = R − H_iP⁺H_iᵀ`), and the suspect is
 //!    used. A marker that no pose near the prediction explains together with the others on its
 //!    limb (a ghost, a teleport, a marker stuck while its limb moves) keeps a residual of its own
-//!    and is rejected. The final update then runs on the accepted markers.
+//!    and is rejected. The final update then runs on the accepted markers. When this would leave
+//!    out as many suspects as it keeps markers, or more, the filter is far off, not the markers wrong, and
+//!    every suspect is used.
 //!
 //! Why this cannot starve a limb: a marker is left out only when its own residual survives a fit
 //! in which it took part, so a limb whose markers all move together is fitted and used however far
@@ -321,6 +323,18 @@ impl Filter {
             } else {
                 self.stats.status[i] = MarkerStatus::Rejected;
             }
+        }
+        // Outliers are a minority: when the post-fit test would leave out as many suspects as
+        // the markers it keeps, or more (inliers and accepted suspects), the filter is far off (a start
+        // from far away, a recovery), not the markers wrong; use them all.
+        let suspects = self.screen.suspect.iter().filter(|&&s| s).count();
+        if suspects - accepted >= used + accepted {
+            for i in 0..m {
+                if self.screen.suspect[i] {
+                    self.stats.status[i] = MarkerStatus::Used;
+                }
+            }
+            accepted = suspects;
         }
         self.screen.released = accepted;
         self.stats.gate_suspended = accepted > 0;
