@@ -47,10 +47,8 @@ fn converge(second_on_axis: bool, q_true: &[Element], iterations: usize) -> (Vec
         initial_velocity_std: 1.0,
         initial_acceleration_std: 1.0,
         marker_iterations: iterations,
-        // The paper's fixed filter noise (σ 10 mm, jerk 1e-5) is part of the experiment, and so is
-        // the EKF converging on its own from the zero pose (no automatic re-initialisation).
+        // The paper's fixed filter noise (σ 10 mm, jerk 1e-5) is part of the experiment.
         adapt_noise: false,
-        auto_reinit: false,
         ..FilterConfig::default()
     };
     let mut f = filter(&model, config);
