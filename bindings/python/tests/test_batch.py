@@ -22,6 +22,7 @@ def test_track_files_over_a_folder(tmp_path):
         assert isinstance(r["residual_mean_mm"], float) and 1.0 < r["residual_mean_mm"] < 80.0
         assert isinstance(r["gate_rejected_samples"], int)
         assert isinstance(r["reinit_after_filter_error"], int)
+        assert isinstance(r["reinit_auto"], int)
         assert (tmp_path / r["trial"] / "joint_angles.csv").is_file()
     assert rows[0]["frames"] == 2751 and rows[1]["frames"] == 810
 

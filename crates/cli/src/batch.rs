@@ -4,8 +4,8 @@
 //! cores), each into `OUT/<trial>/` with the files of a single `track` run and its printed report
 //! as `track.log`. One table, printed and written as `OUT/batch_summary.csv`, gives per trial:
 //! frames, residual (mean, median, 95th percentile, max), occlusion, gate rejections and
-//! suspended frames, and re-initialisations (`reinit_after_filter_error`: what `track` counts
-//! today, a restart after a failed filter call). Trials that fail are listed with their error,
+//! frames with lagging markers used past the gate, and re-initialisations (`reinit_auto`: the
+//! filter's own, when it was lost; `reinit_after_filter_error`: a restart after a failed call). Trials that fail are listed with their error,
 //! the others still run; the command then exits with an error naming them.
 //!
 //! The wall time is printed beside the sum of the trials' own times: their ratio is the speed-up
@@ -103,6 +103,7 @@ const COLUMNS: [&str; 22] = [
     "gate_rejected_pct",
     "gate_suspended_frames",
     "reinit_after_filter_error",
+    "reinit_auto",
     "filter_us_per_frame",
     "reader_warnings",
     "seconds",
@@ -138,6 +139,7 @@ impl Row {
                     fmt(s.rejected_pct, 3),
                     s.gate_suspended.to_string(),
                     s.reinit_after_error.to_string(),
+                    s.reinit_auto.to_string(),
                     fmt(s.us_per_frame, 1),
                     s.warnings.to_string(),
                     fmt(self.seconds, 2),
@@ -146,7 +148,7 @@ impl Row {
             }
             Err(e) => {
                 v.push("failed".into());
-                v.extend(std::iter::repeat_n(String::new(), 17));
+                v.extend(std::iter::repeat_n(String::new(), 18));
                 v.push(fmt(self.seconds, 2));
                 v.push(e.clone());
             }
@@ -241,7 +243,7 @@ pub fn run(a: &TrackArgs) -> CliResult<()> {
                 fmt(s.occluded_pct, 1),
                 fmt(s.rejected_pct, 2),
                 s.gate_suspended.to_string(),
-                s.reinit_after_error.to_string(),
+                (s.reinit_after_error as u64 + s.reinit_auto).to_string(),
                 fmt(r.seconds, 1),
             ],
             Err(_) => {
@@ -262,7 +264,7 @@ pub fn run(a: &TrackArgs) -> CliResult<()> {
                 "95th mm",
                 "occl %",
                 "rejected %",
-                "gate off",
+                "past gate",
                 "reinit",
                 "s",
             ],

@@ -232,10 +232,12 @@ pub struct TrialSummary {
     pub rejected: usize,
     /// Rejected samples, % of tracked model-marker samples.
     pub rejected_pct: f64,
-    /// Frames with the gate suspended.
+    /// Frames on which lagging markers were used past the gate (the outlier screen kept them).
     pub gate_suspended: usize,
-    /// Re-initialisations of the command after a filter error (what `track` counts today).
+    /// Re-initialisations of the command after a filter error.
     pub reinit_after_error: usize,
+    /// The filter's own automatic re-initialisations (lost: long occlusion or NIS far too high).
+    pub reinit_auto: u64,
     /// Filter time per frame (µs).
     pub us_per_frame: f64,
     /// Warnings of the reader (C3D).
@@ -656,9 +658,14 @@ pub fn trial(
         missing.len()
     ));
     s.push_str(&format!(
-        "rejected markers: {rejected} samples ({:.2} %), gate suspended on {suspended} frames, \
-         {reinit} re-initialisations\n",
+        "rejected markers: {rejected} samples ({:.2} %), lagging markers used past the gate on \
+         {suspended} frames, {reinit} re-initialisations after a filter error\n",
         pct(rejected)
+    ));
+    s.push_str(&format!(
+        "automatic re-initialisations (filter lost: long occlusion or NIS far above its \
+         expectation): {}\n",
+        filter.reinit_count()
     ));
     if let Some(e) = &first_error {
         s.push_str(&format!("first filter error (re-initialised): {e}\n"));
@@ -720,6 +727,7 @@ pub fn trial(
         rejected_pct: pct(rejected),
         gate_suspended: suspended,
         reinit_after_error: reinit,
+        reinit_auto: filter.reinit_count(),
         us_per_frame: 1e6 * filter_time / tracked.max(1) as f64,
         warnings: warnings.len(),
     })

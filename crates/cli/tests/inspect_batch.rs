@@ -199,6 +199,7 @@ fn batch_track_over_the_cmu_trials() {
             let mean: f64 = r[col("residual_mean_mm")].parse().unwrap();
             assert!(mean > 1.0 && mean < 60.0, "{r:?}");
             let _: usize = r[col("reinit_after_filter_error")].parse().unwrap();
+            let _: u64 = r[col("reinit_auto")].parse().unwrap();
             let _: usize = r[col("gate_rejected_samples")].parse().unwrap();
         }
         // The figures, without the timings.

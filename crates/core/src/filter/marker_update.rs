@@ -23,15 +23,35 @@ impl Filter {
     /// Updates with one frame of marker positions, `3·markers` world coordinates in model marker
     /// order. A marker with any NaN coordinate is occluded and skipped; an infinite value is an
     /// error. Returns the number of markers used.
+    ///
+    /// Transactional: on any error (a bad frame, [`FilterError::NumericalFailure`], …) the
+    /// filter, including the per-marker NIS and status of the last frame, is unchanged. With
+    /// [`FilterConfig::auto_reinit`](super::FilterConfig::auto_reinit) the update may
+    /// re-initialise from the frame instead ([`Filter::reinitialized`]).
     pub fn update_markers(&mut self, z: &[f64]) -> Result<usize, FilterError> {
         self.check_marker_frame(z)?;
+        self.transaction(|f| f.update_markers_inner(z))
+    }
+
+    fn update_markers_inner(&mut self, z: &[f64]) -> Result<usize, FilterError> {
+        self.recovery.last = false;
+        if self.recovery_wants_reinit_before(z) {
+            return self.reinitialize(z);
+        }
         self.settle_covariance();
         let used = match self.config.marker_update {
             MarkerUpdate::Ekf => self.update_markers_ekf(z),
             MarkerUpdate::Ukf => self.update_markers_ukf(z),
         }?;
+        if self.recovery_after_gate() {
+            return self.reinitialize(z);
+        }
         if let Some(f) = self.adapt.commit() {
             self.P *= f;
+        }
+        self.screen.commit();
+        if used > 0 {
+            self.recovery_tracked();
         }
         Ok(used)
     }
@@ -51,18 +71,26 @@ impl Filter {
                 what: "marker positions",
             });
         }
+        let bound = self.config.max_abs_coordinate;
+        if z.iter().any(|v| v.abs() > bound) {
+            return Err(FilterError::OutOfRange {
+                what: "marker positions",
+                bound,
+            });
+        }
         Ok(())
     }
 
-    /// Classifies markers (occluded / gated) from the prediction and Jacobian in `self.data`;
-    /// fills `stats` and `ws.y`. Returns the number used.
+    /// Classifies markers from the prediction and Jacobian in `self.data`: occluded, used
+    /// (NIS inside the gate) or rejected; a rejected marker that is not already an outlier by the
+    /// rules of [`super::outlier`] (non-finite NIS, label swap, stuck) is a suspect for the
+    /// post-fit test. Fills `stats`, `screen` and `ws.y`. Returns the number used so far.
     pub(super) fn gate_markers(
         &mut self,
         z: &[f64],
         innovation_cov: impl Fn(&Filter, usize) -> Matrix3<f64>,
     ) -> usize {
         let m = self.model.markers.len();
-        let (mut visible, mut rejected) = (0, 0);
         for i in 0..m {
             let zi = &z[3 * i..3 * i + 3];
             if zi.iter().any(|v| v.is_nan()) {
@@ -70,7 +98,6 @@ impl Filter {
                 self.stats.nis[i] = f64::NAN;
                 continue;
             }
-            visible += 1;
             let h = self.data.marker_world[i];
             let y = Vector3::new(zi[0] - h.x, zi[1] - h.y, zi[2] - h.z);
             self.ws.y.fixed_rows_mut::<3>(3 * i).copy_from(&y);
@@ -78,54 +105,28 @@ impl Filter {
             self.adapt.record(i, &y, &s);
             let nis = s.try_inverse().map_or(f64::INFINITY, |si| y.dot(&(si * y)));
             self.stats.nis[i] = nis;
-            if nis > self.config.gate_chi2 {
+            // A NaN NIS never passes.
+            if nis.is_nan() || nis > self.config.gate_chi2 {
                 self.stats.status[i] = MarkerStatus::Rejected;
-                rejected += 1;
             } else {
                 self.stats.status[i] = MarkerStatus::Used;
             }
         }
-        // A gate that rejects half the markers or more says the filter is lost, not that the markers are
-        // wrong: suspend it for this frame so the filter can recover.
-        self.stats.gate_suspended = visible > 0 && 2 * rejected >= visible;
-        if self.stats.gate_suspended {
-            for s in self.stats.status.iter_mut() {
-                if *s == MarkerStatus::Rejected {
-                    *s = MarkerStatus::Used;
-                }
-            }
-            rejected = 0;
-        }
-        // Likewise per branch: when every visible marker below a joint (two or more) is rejected,
-        // the filter has lost that limb; rejecting them all would lock it out for good.
-        for branch in &self.ws.branch_markers {
-            let mut seen = 0;
-            let mut all_rejected = true;
-            for &i in branch {
-                match self.stats.status[i] {
-                    MarkerStatus::Occluded => {}
-                    MarkerStatus::Rejected => seen += 1,
-                    MarkerStatus::Used => {
-                        all_rejected = false;
-                        break;
-                    }
-                }
-            }
-            if all_rejected && seen >= 2 {
-                for &i in branch {
-                    if self.stats.status[i] == MarkerStatus::Rejected {
-                        self.stats.status[i] = MarkerStatus::Used;
-                        rejected -= 1;
-                    }
-                }
-            }
-        }
-        let (gate, suspended) = (self.config.gate_chi2, self.stats.gate_suspended);
+        self.stats.gate_suspended = false;
+        self.screen_hard_outliers(z);
+        self.stats
+            .status
+            .iter()
+            .filter(|s| **s == MarkerStatus::Used)
+            .count()
+    }
+
+    /// Stages the noise adaptation's statistics of this frame over the markers finally used.
+    pub(super) fn stage_adaptation(&mut self) {
         let (status, nis) = (&self.stats.status, &self.stats.nis);
         self.adapt.stage(nis, |i| {
-            !suspended && status[i] == MarkerStatus::Used && nis[i] <= gate
+            status[i] == MarkerStatus::Used && nis[i].is_finite()
         });
-        visible - rejected
     }
 
     /// Innovation covariance of marker `i` (from [`Filter::marker_innovation_covs`]).
@@ -138,7 +139,7 @@ impl Filter {
     /// spatial twists (`ws.twists`), shared by every link below. With `relinearised`, each joint
     /// block is right-multiplied by `ws.jr` (`H̃ = H·J_r(δ)` of the iterated update). Valid after
     /// forward kinematics.
-    fn link_jacobians(&mut self, relinearised: bool) {
+    pub(super) fn link_jacobians(&mut self, relinearised: bool) {
         let model = &self.model;
         let ws = &mut self.ws;
         for j in model.moving_joints() {
@@ -220,6 +221,8 @@ impl Filter {
         self.link_jacobians(false);
         self.marker_innovation_covs(z);
         let used = self.gate_markers(z, Filter::marker_innovation_cov);
+        let used = self.screen_post_fit(z, used)?;
+        self.stage_adaptation();
         if used == 0 {
             return Ok(0);
         }
@@ -312,7 +315,7 @@ impl Filter {
 
     /// FK, marker positions and Jacobian at `μ⁻·Exp(δ)` (`δ` = current `ws.nu`), with the Jacobian
     /// mapped to the tangent at `μ⁻` and the residual shifted: `y = z − h + H̃·δ_θ`.
-    fn relinearise_markers(&mut self, z: &[f64]) {
+    pub(super) fn relinearise_markers(&mut self, z: &[f64]) {
         let model = self.model.clone();
         for (j, joint) in model.joints.iter().enumerate() {
             let d = joint.dof();
@@ -350,7 +353,7 @@ impl Filter {
 
     /// One information-form correction from `data.marker_jac` and `ws.y` over the used markers:
     /// writes `ν` into `ws.nu`; when `commit`, also `P ← P − B·Γ·Bᵀ`.
-    fn information_correction(&mut self, commit: bool) -> Result<(), FilterError> {
+    pub(super) fn information_correction(&mut self, commit: bool) -> Result<(), FilterError> {
         let model = &self.model;
         let p = model.dof;
         // A = Σ H_iᵀH_i/σ², b = Σ H_iᵀy_i/σ² over used markers. Per link W_ℓ = Σ E_iᵀE_i and
@@ -589,7 +592,7 @@ fn add_marker_information(
 }
 
 /// `E = [I, −[p]×]` (3×6): maps a link's `[Tc − Tφ × c; Tφ]` column to the marker at `p`.
-fn marker_selector(p: &Vector3<f64>) -> nalgebra::Matrix3x6<f64> {
+pub(super) fn marker_selector(p: &Vector3<f64>) -> nalgebra::Matrix3x6<f64> {
     let mut e = nalgebra::Matrix3x6::zeros();
     e.fixed_view_mut::<3, 3>(0, 0)
         .copy_from(&Matrix3::identity());
