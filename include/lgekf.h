@@ -133,7 +133,9 @@ enum lgekf_status
    */
   LGEKF_IO_ERROR = 10,
   /**
-   * An argument is invalid in another way: a string that is not UTF-8, unknown flag bits.
+   * An argument is invalid in another way: a string that is not UTF-8, unknown flag bits, a
+   * value beyond the filter's plausibility bounds (e.g. a marker coordinate above 1e4 m), a
+   * model too large for a filter.
    */
   LGEKF_INVALID_ARGUMENT = 11,
   /**
@@ -155,6 +157,11 @@ enum lgekf_status
    * nothing and poisons nothing.
    */
   LGEKF_PANIC = 15,
+  /**
+   * The call produced a non-finite state or a covariance that is not positive definite
+   * (numerical breakdown); the filter is unchanged and no output was written.
+   */
+  LGEKF_NUMERICAL_FAILURE = 16,
 };
 #ifndef __cplusplus
 #if __STDC_VERSION__ >= 202311L
@@ -607,10 +614,22 @@ lgekf_status lgekf_get_marker_status(const struct lgekf_filter *filter,
                                      size_t status_len);
 
 /**
- * 1 if the last marker update suspended the gate (it would have rejected half of the visible
- * markers or more: then the filter, not the markers, is likely wrong), else 0.
+ * 1 if the last marker update used markers the χ² gate alone would have rejected (its
+ * post-fit test found the filter lagging, not the markers wrong), else 0.
  */
 lgekf_status lgekf_get_gate_suspended(const struct lgekf_filter *filter, uint8_t *out_suspended);
+
+/**
+ * Number of automatic re-initialisations of the filter so far (`lgekf_config` has no switch
+ * yet: the Rust default `auto_reinit = true` applies).
+ */
+lgekf_status lgekf_get_reinit_count(const struct lgekf_filter *filter, uint64_t *out_count);
+
+/**
+ * 1 if the last marker update re-initialised the filter from its frame (the filter was lost:
+ * a long total occlusion or a NIS far above its expectation), else 0.
+ */
+lgekf_status lgekf_get_reinitialized(const struct lgekf_filter *filter, uint8_t *out_reinitialized);
 
 /**
  * Normalised innovation squared of the last IMU update (all used channels together).

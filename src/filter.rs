@@ -659,8 +659,8 @@ pub extern "C" fn lgekf_get_reinit_count(
     out_count: *mut u64,
 ) -> lgekf_status {
     ffi_guard!({
-        let f = unsafe { filter_ref(filter) }?;
-        *unsafe { ptr::out(out_count, "out_count") }? = f.filter.reinit_count();
+        let f = filter_ref(c_arg!(ref filter, "filter")?)?;
+        *c_arg!(mut out_count, "out_count")? = f.filter.reinit_count();
         Ok(())
     })
 }
@@ -673,9 +673,8 @@ pub extern "C" fn lgekf_get_reinitialized(
     out_reinitialized: *mut u8,
 ) -> lgekf_status {
     ffi_guard!({
-        let f = unsafe { filter_ref(filter) }?;
-        *unsafe { ptr::out(out_reinitialized, "out_reinitialized") }? =
-            u8::from(f.filter.reinitialized());
+        let f = filter_ref(c_arg!(ref filter, "filter")?)?;
+        *c_arg!(mut out_reinitialized, "out_reinitialized")? = u8::from(f.filter.reinitialized());
         Ok(())
     })
 }

@@ -285,9 +285,16 @@ fn c3d_mutated_real_file_never_panics() {
     b[7] = 0xff;
     let f = lgekf_io::C3dFile::from_bytes(&b).unwrap();
     assert_eq!(f.frames(), 810);
-    assert!(f.warnings.iter().any(|w| w.contains("reversed")), "{:?}", f.warnings);
+    assert!(
+        f.warnings.iter().any(|w| w.contains("reversed")),
+        "{:?}",
+        f.warnings
+    );
     // Without the TRIAL fields, an error.
-    let trial = b.windows(18).position(|w| w == b"ACTUAL_START_FIELD").unwrap();
+    let trial = b
+        .windows(18)
+        .position(|w| w == b"ACTUAL_START_FIELD")
+        .unwrap();
     b[trial] = b'X';
     expect_err(read_c3d_bytes(&b), "first frame after last");
 }

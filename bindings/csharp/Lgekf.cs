@@ -38,6 +38,7 @@ namespace Lgekf
         NotEnoughMarkers = 13,
         Poisoned = 14,
         Panic = 15,
+        NumericalFailure = 16,
     }
 
     public enum JointKind { Fixed = 0, Revolute = 1, Prismatic = 2, Spherical = 3, Floating = 4 }
@@ -262,6 +263,8 @@ namespace Lgekf
         [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_get_marker_nis(FilterHandle f, [Out] double[] v, UIntPtr len);
         [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_get_marker_status(FilterHandle f, [Out] int[] v, UIntPtr len);
         [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_get_gate_suspended(FilterHandle f, out byte suspended);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_get_reinit_count(FilterHandle f, out ulong count);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_get_reinitialized(FilterHandle f, out byte reinitialized);
         [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_get_imu_nis(FilterHandle f, out double nis);
     }
 
@@ -508,6 +511,28 @@ namespace Lgekf
             {
                 byte b;
                 Native.Check(Native.lgekf_get_gate_suspended(handle, out b));
+                return b != 0;
+            }
+        }
+
+        /// <summary>Automatic re-initialisations so far (the filter was lost and restarted itself).</summary>
+        public ulong ReinitCount
+        {
+            get
+            {
+                ulong n;
+                Native.Check(Native.lgekf_get_reinit_count(handle, out n));
+                return n;
+            }
+        }
+
+        /// <summary>True if the last marker update re-initialised the filter from its frame.</summary>
+        public bool Reinitialized
+        {
+            get
+            {
+                byte b;
+                Native.Check(Native.lgekf_get_reinitialized(handle, out b));
                 return b != 0;
             }
         }

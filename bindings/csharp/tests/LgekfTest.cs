@@ -226,6 +226,7 @@ public static class LgekfTest
                     Check(f.JointQuaternions().Length == 8 && f.JointRotations().Length == 18, "rotations");
                     Check(f.Covariance.Length == 144 && f.Velocities.Length == 4 && f.Accelerations.Length == 4, "sizes");
                     Check(f.MarkerStatus[0] == MarkerStatus.Used && !f.GateSuspended && f.MarkerNis.Length == 6, "stats");
+                    Check(f.ReinitCount == 0 && !f.Reinitialized, "no re-initialisation while tracking");
                     z[3] = double.NaN;
                     f.Predict(0.01);
                     Check(f.UpdateMarkers(z) == 5 && f.MarkerStatus[1] == MarkerStatus.Occluded, "occlusion");

@@ -19,7 +19,7 @@ filter is used by one thread at a time.
 
 import enum
 from collections import namedtuple
-from ctypes import byref, c_char_p, c_double, c_int32, c_size_t, c_uint8, c_void_p
+from ctypes import byref, c_char_p, c_double, c_int32, c_size_t, c_uint8, c_uint64, c_void_p
 
 import numpy as np
 
@@ -71,6 +71,7 @@ class Status(enum.IntEnum):
     NOT_ENOUGH_MARKERS = 13
     POISONED = 14
     PANIC = 15
+    NUMERICAL_FAILURE = 16
 
 
 class JointKind(enum.IntEnum):
@@ -508,8 +509,23 @@ class Filter:
 
     @property
     def gate_suspended(self):
+        """True if the last update used lagging markers that the χ² gate alone would reject."""
         out = c_uint8()
         _check(_lib.lgekf_get_gate_suspended(self._h(), byref(out)))
+        return bool(out.value)
+
+    @property
+    def reinit_count(self):
+        """Automatic re-initialisations so far (the filter was lost and restarted itself)."""
+        out = c_uint64()
+        _check(_lib.lgekf_get_reinit_count(self._h(), byref(out)))
+        return out.value
+
+    @property
+    def reinitialized(self):
+        """True if the last marker update re-initialised the filter from its frame."""
+        out = c_uint8()
+        _check(_lib.lgekf_get_reinitialized(self._h(), byref(out)))
         return bool(out.value)
 
     @property

@@ -13,7 +13,17 @@ At load the library's ``lgekf_abi_version()`` must equal :data:`ABI_VERSION` (th
 import ctypes
 import ctypes.util
 import os
-from ctypes import POINTER, c_char_p, c_double, c_int32, c_size_t, c_uint8, c_uint32, c_void_p
+from ctypes import (
+    POINTER,
+    c_char_p,
+    c_double,
+    c_int32,
+    c_size_t,
+    c_uint8,
+    c_uint32,
+    c_uint64,
+    c_void_p,
+)
 
 _NAMES = ("liblgekf.so", "liblgekf.dylib", "lgekf.dll")
 
@@ -93,6 +103,7 @@ check_abi(lib, _PATH)
 
 _D = POINTER(c_double)
 _U8 = POINTER(c_uint8)
+_U64 = POINTER(c_uint64)
 _I32 = POINTER(c_int32)
 _SZ = POINTER(c_size_t)
 _MODEL = c_void_p
@@ -158,6 +169,8 @@ _SIGNATURES = {
     "lgekf_get_marker_nis": ([_FILTER, _D, c_size_t], None),
     "lgekf_get_marker_status": ([_FILTER, _I32, c_size_t], None),
     "lgekf_get_gate_suspended": ([_FILTER, _U8], None),
+    "lgekf_get_reinit_count": ([_FILTER, _U64], None),
+    "lgekf_get_reinitialized": ([_FILTER, _U8], None),
     "lgekf_get_imu_nis": ([_FILTER, _D], None),
 }
 

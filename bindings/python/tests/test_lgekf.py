@@ -121,6 +121,7 @@ def test_flow_tracks_a_static_arm(arm):
         np.testing.assert_allclose(q, Q_TRUE, atol=1e-5)
         assert np.all(f.marker_status == lgekf.MarkerStatus.USED)
         assert np.all(np.isfinite(f.marker_nis)) and not f.gate_suspended
+        assert f.reinit_count == 0 and not f.reinitialized
         P = f.covariance
         assert P.shape == (12, 12) and np.array_equal(P, P.T) and np.all(np.diag(P) > 0)
         R = f.joint_rotations()
@@ -323,3 +324,20 @@ def test_import_fails_clearly_on_a_library_that_is_not_lgekf():
     )
     assert run.returncode != 0
     assert "AbiMismatchError" in run.stderr and "has no lgekf_abi_version()" in run.stderr, run.stderr
+
+
+def test_filter_reinitialises_itself_after_a_long_total_occlusion(arm):
+    z = arm.marker_positions(Q_TRUE)
+    hidden = np.full_like(z, np.nan)
+    with lgekf.Filter(arm, marker_std=1e-3) as f:
+        for _ in range(50):
+            f.predict(0.01)
+            f.update_markers(z)
+        for _ in range(150):  # 1.5 s with no marker seen
+            f.predict(0.01)
+            assert f.update_markers(hidden) == 0
+        f.predict(0.01)
+        f.update_markers(z)
+        assert f.reinitialized and f.reinit_count == 1
+        np.testing.assert_allclose(f.predicted_markers(), z, atol=1e-3)
+        assert lgekf.Status.NUMERICAL_FAILURE == 16

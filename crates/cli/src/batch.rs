@@ -84,7 +84,7 @@ struct Row {
     result: Result<TrialSummary, String>,
 }
 
-const COLUMNS: [&str; 22] = [
+const COLUMNS: [&str; 23] = [
     "trial",
     "file",
     "status",
