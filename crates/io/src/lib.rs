@@ -146,9 +146,37 @@ impl std::error::Error for IoError {
     }
 }
 
-/// Reads a whole file as bytes, mapping failure to [`IoError`].
+/// Largest file the text readers (TRC, MOT, ASF/AMC, bioMod, CSV) read: 1 GiB.
+pub const MAX_TEXT_BYTES: u64 = 1 << 30;
+
+/// Reads a whole file as bytes, refusing a directory and anything over [`MAX_TEXT_BYTES`]
+/// (by its size for a regular file, by a capped read for a pipe or device such as /dev/zero).
 pub(crate) fn read_file_bytes(path: &Path) -> Result<Vec<u8>, IoError> {
-    std::fs::read(path).map_err(|e| IoError::from_io(path, "read the file", e))
+    use std::io::Read as _;
+    let file = std::fs::File::open(path).map_err(|e| IoError::from_io(path, "open the file", e))?;
+    let meta = file
+        .metadata()
+        .map_err(|e| IoError::from_io(path, "stat the file", e))?;
+    if meta.is_dir() {
+        return Err(IoError::new("is a directory, not a file").in_file(path));
+    }
+    let too_big = |n: u64| {
+        IoError::new(format!(
+            "file is {n} bytes or more, larger than the readers' limit of {MAX_TEXT_BYTES} bytes"
+        ))
+        .in_file(path)
+    };
+    if meta.is_file() && meta.len() > MAX_TEXT_BYTES {
+        return Err(too_big(meta.len()));
+    }
+    let mut bytes = Vec::new();
+    file.take(MAX_TEXT_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| IoError::from_io(path, "read the file", e))?;
+    if bytes.len() as u64 > MAX_TEXT_BYTES {
+        return Err(too_big(bytes.len() as u64));
+    }
+    Ok(bytes)
 }
 
 /// Reads a whole file as text. Bytes that are not UTF-8 (e.g. a Windows-1252 path in a TRC

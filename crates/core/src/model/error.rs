@@ -172,3 +172,37 @@ fn list(names: &[String]) -> String {
         .collect::<Vec<_>>()
         .join(", ")
 }
+
+/// Largest URDF or sensor-layout file read: 64 MiB (a full-body URDF is tens of kilobytes).
+pub const MAX_MODEL_FILE_BYTES: u64 = 64 << 20;
+
+/// Reads a URDF or layout file as text, refusing a directory and anything over
+/// [`MAX_MODEL_FILE_BYTES`] (by size, or by a capped read for a pipe or device).
+pub(crate) fn read_model_file(path: &std::path::Path) -> Result<String, ModelError> {
+    use std::io::Read as _;
+    let io = |message: String| ModelError::Io {
+        path: path.display().to_string(),
+        message,
+    };
+    let file = std::fs::File::open(path).map_err(|e| io(e.to_string()))?;
+    let meta = file.metadata().map_err(|e| io(e.to_string()))?;
+    if meta.is_dir() {
+        return Err(io("is a directory".into()));
+    }
+    let too_big = || {
+        io(format!(
+            "larger than the limit of {MAX_MODEL_FILE_BYTES} bytes"
+        ))
+    };
+    if meta.is_file() && meta.len() > MAX_MODEL_FILE_BYTES {
+        return Err(too_big());
+    }
+    let mut bytes = Vec::new();
+    file.take(MAX_MODEL_FILE_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| io(e.to_string()))?;
+    if bytes.len() as u64 > MAX_MODEL_FILE_BYTES {
+        return Err(too_big());
+    }
+    String::from_utf8(bytes).map_err(|e| io(format!("not UTF-8 text: {e}")))
+}

@@ -62,10 +62,7 @@ impl SensorLayout {
     /// Reads and parses a JSON layout file.
     pub fn from_json_file(path: impl AsRef<Path>) -> Result<SensorLayout, ModelError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|e| ModelError::Io {
-            path: path.display().to_string(),
-            message: e.to_string(),
-        })?;
+        let text = super::error::read_model_file(path)?;
         SensorLayout::from_json_str(&text)
     }
 

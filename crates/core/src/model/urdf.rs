@@ -144,10 +144,7 @@ impl Model {
     /// Reads and loads a URDF file; see [`Model::from_urdf_str`].
     pub fn from_urdf_file(path: impl AsRef<Path>, opts: &UrdfOptions) -> Result<Model, ModelError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|e| ModelError::Io {
-            path: path.display().to_string(),
-            message: e.to_string(),
-        })?;
+        let text = super::error::read_model_file(path)?;
         Model::from_urdf_str(&text, opts)
     }
 }

@@ -23,18 +23,11 @@ use lgekf_experiments::cmu::{
 };
 use lgekf_io::{cmu_marker_layout, read_amc, read_asf};
 
-const DATA: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../../../shared/data/cmu_asf_amc"
-);
+use lgekf_experiments::{arg_value, CMU_DATA as DATA};
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let arg = |name: &str| {
-        args.iter()
-            .position(|a| a == name)
-            .and_then(|i| args.get(i + 1).cloned())
-    };
+    let arg = |name: &str| arg_value(&args, name);
     let mut cfg = ExperimentConfig::default();
     if let Some(n) = arg("--frames") {
         cfg.frames = Some(n.parse().expect("--frames N"));

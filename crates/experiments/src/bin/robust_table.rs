@@ -17,18 +17,11 @@ use lgekf_core::filter::FilterConfig;
 use lgekf_experiments::cmu::{run_markers_only, simulate_markers, start_velocity, SEQUENCES};
 use lgekf_io::{cmu_marker_layout, read_amc, read_asf};
 
-const DATA: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../../../shared/data/cmu_asf_amc"
-);
+use lgekf_experiments::{arg_value, CMU_DATA as DATA};
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let arg = |name: &str| {
-        args.iter()
-            .position(|a| a == name)
-            .and_then(|i| args.get(i + 1).cloned())
-    };
+    let arg = |name: &str| arg_value(&args, name);
     let seeds: u64 = arg("--seeds").map_or(10, |s| s.parse().expect("--seeds N"));
     let steps: Vec<usize> = arg("--steps").map_or(vec![1, 3], |s| {
         s.split(',')
