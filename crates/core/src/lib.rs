@@ -37,8 +37,8 @@
 //! filter.predict(0.01).unwrap();
 //! assert_eq!(filter.update_markers(&frame).unwrap(), 2);
 //! ```
-// `unsafe` lives only in `ffi` (the C ABI), which allows it for itself.
-#![deny(unsafe_code)]
+// No `unsafe` in this crate: the C ABI (the root package) is the only place with it.
+#![forbid(unsafe_code)]
 
 pub mod analysis;
 pub mod filter;

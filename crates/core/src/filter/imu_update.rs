@@ -1,14 +1,13 @@
 //! IMU update (gyroscope + accelerometer, eqs. 9–12) and the shared square-root tail of the
 //! general (non-position-only) update.
 
-use nalgebra::{Matrix6, Vector6};
-
-use super::gemm::{gemm_nt, View};
-use super::linalg::{
-    cholesky_in_place, copy, fmadd, mirror_lower, solve_lower_in_place,
-    symmetric_columns_times_rows6, symmetrize,
+use nalgebra::{
+    DMatrixView, DMatrixViewMut, Dyn, Matrix, Matrix6, RawStorage, RowVector6, Vector6,
 };
-use super::simd::{load_partial, store_partial, F4};
+
+use super::linalg::{
+    add_gram_lower, cholesky_in_place, gemm, mirror_lower, solve_lower_in_place, symmetrize,
+};
 use super::{Filter, FilterError};
 use crate::kinematics::{forward_kinematics, forward_velocities, imu_jacobians, imu_predictions};
 
@@ -38,7 +37,6 @@ impl Filter {
             });
         }
         let model = self.model.clone();
-        let n = 3 * model.dof;
         let g = self.config.gravity;
         forward_kinematics(&model, &mut self.data, &self.q);
         forward_velocities(
@@ -54,7 +52,7 @@ impl Filter {
         // Sequential processing, one IMU (6 rows) at a time at the same linearisation point: exact
         // for independent noises. Each IMU's gain touches only its path columns when forming
         // P·Hᵀ; the rank-6 downdates of P are applied IMU_BATCH at a time.
-        copy(&mut self.ws.nn, &self.P); // restored if a step fails
+        self.ws.nn.copy_from(&self.P); // restored if a step fails
         self.ws.nu.as_mut_slice().fill(0.0);
         let mut nis = 0.0;
         let (mut used, mut pending) = (0, 0);
@@ -81,7 +79,6 @@ impl Filter {
             return Ok(0);
         }
         self.downdate_imus(pending);
-        mirror_lower(&mut self.P, n);
         if self.reset_pending {
             // The correction was solved in the coordinates of the un-reset P: ν = J·ν̃.
             let nu = self.ws.nu.as_mut_slice();
@@ -126,25 +123,33 @@ impl Filter {
                 t += d;
             }
         }
-        // P·Hᵀ = P[:, cols]·H_iᵀ from P's lower triangle (the gyroscope rows are zero on the α
-        // columns, the last third of `cols`), less the pending downdates.
+        // P·Hᵀ = P[:, cols]·H_iᵀ (P is symmetric between batches; the gyroscope rows are zero on
+        // the α columns, the last third of `cols`), less the pending downdates.
         let (done, u) = ws.U.as_mut_slice().split_at_mut(6 * slot * n);
-        let u = &mut u[..6 * n];
-        symmetric_columns_times_rows6(self.P.as_slice(), n, cols, &ws.hi, 2 * k / 3, u);
-        // The pending downdates: PHᵀ −= V_s·D_sᵀ with D_s = H_i·V_s[cols, :], so S = H_i·PHᵀ + R
-        // loses D_s·D_sᵀ; the columns are corrected in the whitening pass below.
-        let mut S = path_product(&ws.hi, cols, u, n);
-        let mut d = [[[0.0f64; 6]; 6]; IMU_BATCH];
-        for (s_, ds) in d.iter_mut().enumerate().take(slot) {
-            let dm = path_product(&ws.hi, cols, &done[6 * s_ * n..], n);
-            S -= dm * dm.transpose();
-            *ds = std::array::from_fn(|e| std::array::from_fn(|f| dm[(e, f)]));
-        }
-        let mut hnu = [0.0f64; 6];
+        let mut u = DMatrixViewMut::from_slice(&mut u[..6 * n], n, 6);
+        u.fill(0.0);
+        let alpha_from = 2 * k / 3;
         for (t, &c) in cols.iter().enumerate() {
-            for (e, acc) in hnu.iter_mut().enumerate() {
-                *acc = fmadd(ws.hi[6 * t + e], ws.nu[c], *acc);
+            let h = Vector6::from_column_slice(&ws.hi[6 * t..6 * t + 6]);
+            if t < alpha_from {
+                u.ger(1.0, &self.P.column(c), &h, 1.0);
+            } else {
+                u.columns_mut(3, 3)
+                    .ger(1.0, &self.P.column(c), &h.fixed_rows::<3>(3), 1.0);
             }
+        }
+        // The pending downdates: PHᵀ −= V_s·D_sᵀ with D_s = H_i·V_s[cols, :], so S = H_i·PHᵀ + R
+        // loses D_s·D_sᵀ.
+        let mut S = path_product(&ws.hi, cols, &u);
+        for s_ in 0..slot {
+            let v = DMatrixView::from_slice(&done[6 * s_ * n..6 * (s_ + 1) * n], n, 6);
+            let dm = path_product(&ws.hi, cols, &v);
+            S -= dm * dm.transpose();
+            gemm(&mut u, -1.0, &v, &dm.transpose(), 1.0);
+        }
+        let mut hnu = Vector6::<f64>::zeros();
+        for (t, &c) in cols.iter().enumerate() {
+            hnu += Vector6::from_column_slice(&ws.hi[6 * t..6 * t + 6]) * ws.nu[c];
         }
         let mut y = Vector6::<f64>::zeros();
         for e in 0..6 {
@@ -161,26 +166,26 @@ impl Filter {
         };
         let ls = chol.l();
         let w = ls.solve_lower_triangular(&y).unwrap_or_else(Vector6::zeros);
-        let whitening = Whitening {
-            v: done,
-            d: &d[..slot],
-            l: std::array::from_fn(|e| std::array::from_fn(|f| ls[(e, f)])),
-            inv: std::array::from_fn(|e| 1.0 / ls[(e, e)]),
-            w: std::array::from_fn(|e| w[e]),
-        };
-        whitening.apply(u, n, ws.nu.as_mut_slice());
+        // U ← U·Ls⁻ᵀ column by column, then ν += U·w.
+        for e in 0..6 {
+            let (left, mut right) = u.columns_range_pair_mut(0..e, e);
+            for f in 0..e {
+                right.axpy(-ls[(e, f)], &left.column(f), 1.0);
+            }
+            right /= ls[(e, e)];
+        }
+        ws.nu.gemv(1.0, &u, &w, 1.0);
         Ok(w.norm_squared())
     }
 
-    /// `P −= U·Uᵀ` over the first `6·imus` columns of `ws.U`, lower triangle only (the caller
-    /// mirrors once after the last IMU).
+    /// `P −= U·Uᵀ` over the first `6·imus` columns of `ws.U` (on the lower triangle, mirrored).
     fn downdate_imus(&mut self, imus: usize) {
         if imus == 0 {
             return;
         }
         let n = 3 * self.model.dof;
-        let u = View::of(&self.ws.U, 0, 0);
-        gemm_nt(self.P.as_mut_slice(), n, n, n, u, u, 6 * imus, -1.0, true);
+        add_gram_lower(&mut self.P, n, -1.0, &self.ws.U, 6 * imus);
+        mirror_lower(&mut self.P, n);
     }
 
     /// Tail of a general update: expects `S` (r×r innovation covariance), `W = Cov(z, x)` (rows
@@ -194,15 +199,9 @@ impl Filter {
             return Err(FilterError::NotPositiveDefinite);
         }
         solve_lower_in_place(&ws.S, &mut ws.W, r, n);
-        let mut nis = 0.0;
-        for i in 0..r {
-            let mut s = ws.yg[i];
-            for kk in 0..i {
-                s -= ws.S[(i, kk)] * ws.yg[kk];
-            }
-            ws.yg[i] = s / ws.S[(i, i)];
-            nis += ws.yg[i] * ws.yg[i];
-        }
+        ws.S.view((0, 0), (r, r))
+            .solve_lower_triangular_mut(&mut ws.yg.rows_mut(0, r));
+        let nis = ws.yg.rows(0, r).norm_squared();
         ws.nu.gemv_tr(1.0, &ws.W.rows(0, r), &ws.yg.rows(0, r), 0.0);
         self.P
             .gemm_tr(-1.0, &ws.W.rows(0, r), &ws.W.rows(0, r), 1.0);
@@ -215,95 +214,17 @@ impl Filter {
 /// IMUs whose rank-6 downdates of P are applied together (one rank-`6·IMU_BATCH` product).
 pub(super) const IMU_BATCH: usize = 2;
 
-/// The pass `U ← (U − Σ_s V_s·D_sᵀ)·Ls⁻ᵀ`, `ν += U·w` over the six columns of one IMU's `U`.
-struct Whitening<'a> {
-    /// The pending `V_s`, six columns of `n` each, back to back.
-    v: &'a [f64],
-    /// `D_s = H_i·V_s[cols, :]`, row-major.
-    d: &'a [[[f64; 6]; 6]],
-    /// `Ls`, row-major.
-    l: [[f64; 6]; 6],
-    /// `1/Ls[e, e]`.
-    inv: [f64; 6],
-    /// `Ls⁻¹·(y − H·ν)`.
-    w: [f64; 6],
-}
-
-impl Whitening<'_> {
-    /// Runs the pass over `u` (six columns of `n`), four rows at a time.
-    fn apply(&self, u: &mut [f64], n: usize, nu: &mut [f64]) {
-        let full = n - n % 4;
-        for r0 in (0..full).step_by(4) {
-            self.rows::<true>(u, n, r0, 4, nu);
-        }
-        if full < n {
-            self.rows::<false>(u, n, full, n - full, nu);
-        }
-    }
-
-    /// Rows `r0..r0 + len` (`len ≤ 4`, `FULL` when 4), every intermediate in registers.
-    #[inline(always)]
-    fn rows<const FULL: bool>(
-        &self,
-        u: &mut [f64],
-        n: usize,
-        r0: usize,
-        len: usize,
-        nu: &mut [f64],
-    ) {
-        let load = |s: &[f64]| {
-            if FULL {
-                F4::load(s)
-            } else {
-                load_partial(s, len)
-            }
-        };
-        let mut x = [F4::default(); 6];
-        for (e, xe) in x.iter_mut().enumerate() {
-            *xe = load(&u[e * n + r0..]);
-        }
-        for (s, ds) in self.d.iter().enumerate() {
-            for f in 0..6 {
-                let vf = load(&self.v[(6 * s + f) * n + r0..]);
-                for e in 0..6 {
-                    x[e] = F4::splat(-ds[e][f]).mul_add(vf, x[e]);
-                }
-            }
-        }
-        for e in 0..6 {
-            for f in 0..e {
-                x[e] = F4::splat(-self.l[e][f]).mul_add(x[f], x[e]);
-            }
-            x[e] = x[e].mul(F4::splat(self.inv[e]));
-        }
-        let store = |v: F4, s: &mut [f64]| {
-            if FULL {
-                v.store(s)
-            } else {
-                store_partial(v, s, len)
-            }
-        };
-        let mut acc = load(&nu[r0..]);
-        for (e, &xe) in x.iter().enumerate() {
-            store(xe, &mut u[e * n + r0..]);
-            acc = F4::splat(self.w[e]).mul_add(xe, acc);
-        }
-        store(acc, &mut nu[r0..]);
-    }
-}
-
 /// `H_i·X[cols, :]` (6×6) for `h[6t + e] = H_i[e, cols[t]]` and the six columns of `x` (`n` rows
 /// each), as a sum of outer products over the path columns (36 independent accumulators).
-fn path_product(h: &[f64], cols: &[usize], x: &[f64], n: usize) -> Matrix6<f64> {
-    let mut m = [[0.0f64; 6]; 6];
+fn path_product<S: RawStorage<f64, Dyn, Dyn>>(
+    h: &[f64],
+    cols: &[usize],
+    x: &Matrix<f64, Dyn, Dyn, S>,
+) -> Matrix6<f64> {
+    let mut m = Matrix6::zeros();
     for (t, &c) in cols.iter().enumerate() {
-        let ht: &[f64; 6] = h[6 * t..6 * t + 6].try_into().unwrap();
-        for (f, mf) in m.iter_mut().enumerate() {
-            let v = x[f * n + c];
-            for e in 0..6 {
-                mf[e] = fmadd(ht[e], v, mf[e]);
-            }
-        }
+        let ht = Vector6::from_column_slice(&h[6 * t..6 * t + 6]);
+        m += ht * RowVector6::from_fn(|_, f| x[(c, f)]);
     }
-    Matrix6::from_fn(|e, f| m[f][e])
+    m
 }

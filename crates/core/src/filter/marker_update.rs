@@ -7,13 +7,10 @@
 //! Only `p×p` systems are factored, never a measurement-sized one, and no difference of large
 //! terms is formed (`Q ≥ I`).
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{DVectorView, Matrix3, Matrix6, Vector3, Vector6};
 
-use super::gemm::{gemm_nt, View};
-use super::linalg::fmadd;
 use super::linalg::{
-    axpy, axpy_columns, axpy_columns_of, cholesky_in_place, cholesky_semidefinite_in_place, col,
-    col_mut, copy, dot, mirror_lower, transpose_into, zero,
+    add_gram_lower, cholesky_in_place, cholesky_semidefinite_in_place, mirror_lower, strided_vector,
 };
 use super::{Filter, FilterError, MarkerStatus, MarkerUpdate};
 use crate::kinematics::{forward_kinematics, joint_motion_axes, marker_positions};
@@ -145,7 +142,7 @@ impl Filter {
             let joint = &model.joints[j];
             let (o, d) = (joint.offset, joint.dof());
             let c = self.data.world_p_link[joint.child];
-            let mut block: Vec6x6 = [[0.0; 6]; 6];
+            let mut block = [[0.0f64; 6]; 6];
             for (k, column) in block.iter_mut().enumerate().take(d) {
                 let (tc, tphi) = joint_motion_axes(model, &self.data, j, k);
                 let a = tc - tphi.cross(&c);
@@ -182,19 +179,24 @@ impl Filter {
             let mut c = ws.link_c[joint.parent];
             let (o, d) = (joint.offset, joint.dof());
             if d > 0 {
-                // y[r] = P[o + r, path]·G_ℓᵀ and t[r] = P[o + r, o..o+d]·T_oᵀ (6 each).
-                let y = rows_times_twists(ps, n, o, d, ws.link_cols[l].iter().copied(), tw);
-                let t = rows_times_twists(ps, n, o, d, o..o + d, tw);
-                let mut zw = nalgebra::Matrix6::<f64>::zeros();
-                let mut w = nalgebra::Matrix6::<f64>::zeros();
+                // y_r = G_ℓ·P[path, o + r] and t_r = T_o·P[o..o+d, o + r] (P symmetric: read
+                // down column o + r).
+                let twist = |c: usize| Vector6::from_column_slice(&tw[6 * c..6 * c + 6]);
+                let mut zw = Matrix6::<f64>::zeros();
+                let mut w = Matrix6::<f64>::zeros();
                 for r in 0..d {
-                    let g = &tw[6 * (o + r)..6 * (o + r) + 6];
-                    for f in 0..6 {
-                        for e in 0..6 {
-                            zw[(e, f)] = fmadd(g[e], y[r][f], zw[(e, f)]);
-                            w[(e, f)] = fmadd(g[e], t[r][f], w[(e, f)]);
-                        }
+                    let column = &ps[(o + r) * n..(o + r + 1) * n];
+                    let mut y = Vector6::zeros();
+                    for &c2 in &ws.link_cols[l] {
+                        y += twist(c2) * column[c2];
                     }
+                    let mut t = Vector6::zeros();
+                    for c2 in o..o + d {
+                        t += twist(c2) * column[c2];
+                    }
+                    let g = twist(o + r);
+                    zw += g * y.transpose();
+                    w += g * t.transpose();
                 }
                 c += zw + zw.transpose() - w;
             }
@@ -226,9 +228,7 @@ impl Filter {
         let iterations = self.config.marker_iterations.max(1);
         if iterations > 1 {
             // L = chol(P_θθ) for the MAP cost, shared by every iteration.
-            for j in 0..p {
-                col_mut(&mut self.ws.L, j).copy_from_slice(&col(&self.P, j)[..p]);
-            }
+            self.ws.L.copy_from(&self.P.view((0, 0), (p, p)));
             if !cholesky_in_place(&mut self.ws.L, p) {
                 return Err(FilterError::NotPositiveDefinite);
             }
@@ -379,7 +379,7 @@ impl Filter {
                 ws.rbar[parent] += r;
             }
         }
-        zero(&mut ws.A);
+        ws.A.fill(0.0);
         ws.b.as_mut_slice().fill(0.0);
         let tw = &ws.twists;
         let twist = |c: usize| nalgebra::Vector6::from_column_slice(&tw[6 * c..6 * c + 6]);
@@ -410,35 +410,21 @@ impl Filter {
         if !cholesky_semidefinite_in_place(&mut ws.A, p) {
             return Err(FilterError::NotPositiveDefinite);
         }
-        transpose_into(&ws.A, &mut ws.LT);
-        let rt = View::upper_of(&ws.LT, 0, 0);
-        zero(&mut ws.X);
-        gemm_nt(
-            ws.X.as_mut_slice(),
-            p,
-            p,
-            p,
-            rt,
-            View::of(&self.P, 0, 0),
-            p,
-            1.0,
-            false,
-        );
-        zero(&mut ws.M);
+        // X = P_θθ·R, column i from P's columns i.. (R is lower triangular).
+        let rs = ws.A.as_slice();
         for i in 0..p {
-            ws.M[(i, i)] = 1.0;
+            let r = DVectorView::from_slice(&rs[i * p + i..(i + 1) * p], p - i);
+            let pc = self.P.view((0, i), (p, p - i));
+            ws.X.column_mut(i).gemv(1.0, &pc, &r, 0.0);
         }
-        gemm_nt(
-            ws.M.as_mut_slice(),
-            p,
-            p,
-            p,
-            View::of(&ws.X, 0, 0),
-            rt,
-            p,
-            1.0,
-            true,
-        );
+        // Q = I + Rᵀ·X on the lower triangle: Q[j.., j] = R[j.., j..]ᵀ·X[j.., j].
+        for j in 0..p {
+            let x = DVectorView::from_slice(&ws.X.as_slice()[j * p + j..(j + 1) * p], p - j);
+            let mut q = ws.M.view_mut((j, j), (p - j, 1));
+            q.column_mut(0)
+                .gemv_tr(1.0, &ws.A.view((j, j), (p - j, p - j)), &x, 0.0);
+            ws.M[(j, j)] += 1.0;
+        }
         for j in 0..p {
             for i in j..p {
                 ws.G[(i, j)] = ws.M[(p - 1 - j, p - 1 - i)];
@@ -447,39 +433,36 @@ impl Filter {
         if !cholesky_in_place(&mut ws.G, p) {
             return Err(FilterError::NotPositiveDefinite);
         }
-        // L_γ·Uᵀ = R_A with Uᵀ = J·Gᵀ·J lower triangular (Uᵀ[k, j] = G[p−1−j, p−1−k]), column by
-        // column from the last (L_γ and R_A are lower triangular), then L_γᵀ into LT.
-        copy(&mut ws.AL, &ws.A);
-        for j in (0..p).rev() {
-            let coef = &mut ws.u.as_mut_slice()[..p - 1 - j];
-            for (k, c) in coef.iter_mut().enumerate() {
-                *c = -ws.G[(p - 1 - j, p - 2 - j - k)];
-            }
-            let (head, later) = ws.AL.as_mut_slice().split_at_mut((j + 1) * p);
-            let column = &mut head[j * p + j..(j + 1) * p];
-            axpy_columns_of(column, coef, later, p, 0, j..p);
-            let inv = 1.0 / ws.G[(p - 1 - j, p - 1 - j)];
-            column.iter_mut().for_each(|v| *v *= inv);
-        }
-        transpose_into(&ws.AL, &mut ws.LT);
-        // (I + A·P_θθ)⁻¹·b = b − L_γ·L_γᵀ·P_θθ·b, then ν = P[:,θ]·that.
-        ws.u.as_mut_slice().fill(0.0);
-        axpy_columns(ws.u.as_mut_slice(), ws.b.as_slice(), &self.P, 0..p);
+        // U = J·G·J (upper) into AL; L_γᵀ = U⁻¹·Rᵀ into LT, column j on rows 0..=j only (Rᵀ and
+        // L_γᵀ are upper triangular).
         for j in 0..p {
-            let w = dot(col(&ws.AL, j), ws.u.as_slice());
-            axpy(ws.b.as_mut_slice(), -w, col(&ws.AL, j));
+            for i in 0..p {
+                ws.AL[(i, j)] = ws.G[(p - 1 - i, p - 1 - j)];
+                ws.LT[(i, j)] = ws.A[(j, i)];
+            }
         }
-        ws.nu.as_mut_slice().fill(0.0);
-        axpy_columns(ws.nu.as_mut_slice(), ws.b.as_slice(), &self.P, 0..3 * p);
+        for j in 0..p {
+            ws.AL
+                .view((0, 0), (j + 1, j + 1))
+                .solve_upper_triangular_mut(&mut ws.LT.view_mut((0, j), (j + 1, 1)));
+        }
+        // (I + A·P_θθ)⁻¹·b = b − L_γ·L_γᵀ·P_θθ·b, then ν = P[:,θ]·that.
+        let ptt = self.P.view((0, 0), (p, p));
+        ws.u.gemv(1.0, &ptt, &ws.b, 0.0);
+        ws.step.gemv(1.0, &ws.LT, &ws.u, 0.0);
+        ws.b.gemv_tr(-1.0, &ws.LT, &ws.step, 1.0);
+        ws.nu.gemv(1.0, &self.P.columns(0, p), &ws.b, 0.0);
         if commit {
-            // W = P[:,θ]·L_γ (triangular: half the steps) into BG, P⁺ = P − W·Wᵀ on the lower
-            // triangle, mirrored.
+            // W = P[:,θ]·L_γ (column j from P's columns j.., L_γ is lower triangular) into BG,
+            // P⁺ = P − W·Wᵀ on the lower triangle, mirrored.
             let n = 3 * p;
-            let (pt, lg) = (View::of(&self.P, 0, 0), View::upper_of(&ws.LT, 0, 0));
-            zero(&mut ws.BG);
-            gemm_nt(ws.BG.as_mut_slice(), n, n, p, pt, lg, p, 1.0, false);
-            let w = View::of(&ws.BG, 0, 0);
-            gemm_nt(self.P.as_mut_slice(), n, n, n, w, w, p, -1.0, true);
+            let lt = ws.LT.as_slice();
+            for j in 0..p {
+                let l = strided_vector(&lt[j * p + j..], p - j, p);
+                let pc = self.P.columns(j, p - j);
+                ws.BG.column_mut(j).gemv(1.0, &pc, &l, 0.0);
+            }
+            add_gram_lower(&mut self.P, n, -1.0, &ws.BG, p);
             mirror_lower(&mut self.P, n);
         }
         Ok(())
@@ -514,32 +497,6 @@ impl Filter {
         self.reset_pending = model.joints.iter().any(|j| j.dof() >= 3);
     }
 }
-
-/// `out[r] = Σ_c P[o + r, c]·T_c` over the columns `cols` (`r < d`; `T_c` = twist `c`, six
-/// values at `tw[6c..]`): rows `o..o+d` of P times the twists, read down P's columns.
-fn rows_times_twists(
-    ps: &[f64],
-    n: usize,
-    o: usize,
-    d: usize,
-    cols: impl Iterator<Item = usize>,
-    tw: &[f64],
-) -> Vec6x6 {
-    let mut out = [[0.0f64; 6]; 6];
-    for c in cols {
-        let pc = &ps[c * n + o..c * n + o + d];
-        let g = &tw[6 * c..6 * c + 6];
-        for (row, &v) in out.iter_mut().zip(pc) {
-            for e in 0..6 {
-                row[e] = fmadd(v, g[e], row[e]);
-            }
-        }
-    }
-    out
-}
-
-/// A 6×6 block as columns.
-type Vec6x6 = [[f64; 6]; 6];
 
 /// `E·C·Eᵀ` for `E = [I, −[p]×]` and a symmetric 6×6 `C = [[C₁₁, C₁₂], [C₁₂ᵀ, C₂₂]]`:
 /// `C₁₁ + K + Kᵀ + [p]×·C₂₂·[p]×ᵀ` with `K = C₁₂·[p]×` (rows `C₁₂[i,:] × p`), by cross products.

@@ -13,29 +13,19 @@
 #![allow(non_snake_case)]
 
 mod adapt;
-#[allow(unsafe_code)] // run-time-dispatched intrinsics, each access bounds-checked
-mod avx512;
 mod config;
-mod gemm;
 mod imu_update;
 mod init;
 pub(crate) mod linalg;
 mod marker_update;
 mod predict;
 mod reset;
-mod simd;
 mod state;
 mod ukf;
 
 pub use config::{FilterConfig, MarkerUpdate};
 pub use init::InitReport;
 pub use state::MarkerStatus;
-
-/// Whether the dense kernels run in eight AVX-512 lanes: the CPU has AVX-512F and
-/// `LGEKF_NO_AVX512` is unset (or `0`). Results agree with the four-lane kernels to rounding.
-pub fn wide_kernels() -> bool {
-    avx512::available()
-}
 
 use std::sync::Arc;
 
@@ -99,9 +89,9 @@ impl std::error::Error for FilterError {}
 struct Workspace {
     /// `n×n` scratch for `F·P` and covariance updates.
     nn: DMatrix<f64>,
-    /// Per joint: its θ rows of `F` (eq. 8), `[Ad(Exp(−Ω))·J, dt·J_r(Ω), dt²/2·J_r(Ω)]` as
-    /// `coef[r][t]` over the sources θ_j, ω_j, α_j (`J` a pending reset, else `I`).
-    f_theta: Vec<[[f64; 18]; 6]>,
+    /// Per joint: its θ rows of `F` (eq. 8), the blocks `[Ad(Exp(−Ω))·J, dt·J_r(Ω),
+    /// dt²/2·J_r(Ω)]` over the sources θ_j, ω_j, α_j (`J` a pending reset, else `I`).
+    f_theta: Vec<[Mat6; 3]>,
     /// Per joint: `J_r(Ω)` (eq. 8) or `J_r(δ)` (iterated update).
     jr: Vec<Mat6>,
     /// Per joint: `J_r(ν)` of the last correction (the covariance reset of eq. 12).
@@ -274,7 +264,7 @@ impl Filter {
             .collect();
         let ws = Workspace {
             nn: DMatrix::zeros(n, n),
-            f_theta: vec![[[0.0; 18]; 6]; model.joints.len()],
+            f_theta: vec![[Mat6::zeros(); 3]; model.joints.len()],
             jr: vec![Mat6::identity(); model.joints.len()],
             jr_reset: vec![Mat6::identity(); model.joints.len()],
             step: DVector::zeros(p),

@@ -2,7 +2,9 @@
 //! blocks, kept pending after an update and folded into the next prediction's `F` (`F·J` changes
 //! only the `Ad(Exp(−Ω))` blocks), so a predict–update loop never pays for it separately.
 
-use super::linalg::{copy_block_transposed, fmadd, symmetrize_slice};
+use nalgebra::{DMatrixViewMut, SMatrix, SVector};
+
+use super::linalg::{copy_block_transposed, square_view_mut, symmetrize_view};
 use super::Filter;
 use crate::lie::Mat6;
 use crate::model::Model;
@@ -32,13 +34,18 @@ impl Filter {
 /// `x·y` on a joint's `d×d` block (the rest zero): `Ad·J` folds a pending reset into the
 /// prediction's `F`, `J_new·J` composes a second correction onto a pending reset.
 pub(super) fn block_product(x: &Mat6, y: &Mat6, d: usize) -> Mat6 {
-    let mut out = Mat6::zeros();
-    for r in 0..d {
-        for k in 0..d {
-            out[(r, k)] = (0..d).fold(0.0, |v, t| fmadd(x[(r, t)], y[(t, k)], v));
-        }
+    fn fixed<const D: usize>(x: &Mat6, y: &Mat6) -> Mat6 {
+        let mut out = Mat6::zeros();
+        out.fixed_view_mut::<D, D>(0, 0)
+            .copy_from(&(x.fixed_view::<D, D>(0, 0) * y.fixed_view::<D, D>(0, 0)));
+        out
     }
-    out
+    match d {
+        1 => fixed::<1>(x, y),
+        3 => fixed::<3>(x, y),
+        6 => fixed::<6>(x, y),
+        _ => Mat6::zeros(),
+    }
 }
 
 /// `v_θ ← J·v_θ` joint by joint on the first `p` entries of `v`: a correction solved against an
@@ -57,14 +64,17 @@ pub(super) fn to_reset_coordinates(nu: &mut [f64], model: &Model, jr: &[Mat6]) {
 /// `H·J` on the `d` columns of one joint of a Jacobian stored step-major (`h[6t + e]`, six rows):
 /// the update of a P whose reset `J` is still pending uses `H̃ = H·J` and corrects by `J·ν̃`.
 pub(super) fn right_multiply_rows6(h: &mut [f64], j: &Mat6, d: usize) {
-    let mut old = [[0.0f64; 6]; 6];
-    for (k, col) in old.iter_mut().enumerate().take(d) {
-        col.copy_from_slice(&h[6 * k..6 * k + 6]);
+    fn fixed<const D: usize>(h: &mut [f64], j: &Mat6) {
+        let mut m = nalgebra::MatrixViewMut::<f64, nalgebra::U6, nalgebra::Const<D>>::from_slice(
+            &mut h[..6 * D],
+        );
+        let product = m.clone_owned() * j.fixed_view::<D, D>(0, 0);
+        m.copy_from(&product);
     }
-    for k in 0..d {
-        for e in 0..6 {
-            h[6 * k + e] = (0..d).fold(0.0, |v, t| fmadd(old[t][e], j[(t, k)], v));
-        }
+    match d {
+        3 => fixed::<3>(h, j),
+        6 => fixed::<6>(h, j),
+        _ => {}
     }
 }
 
@@ -74,65 +84,43 @@ pub(super) fn right_multiply_rows6(h: &mut [f64], j: &Mat6, d: usize) {
 /// `J = 1` and are skipped.
 pub(super) fn reset_tangent(ps: &mut [f64], n: usize, model: &Model, jr: &[Mat6]) {
     let p = model.dof;
+    let mut P = square_view_mut(ps, n);
     for (j, joint) in model.joints.iter().enumerate() {
         match joint.dof() {
-            3 => right_multiply_columns::<3>(ps, n, joint.offset, &jr[j]),
-            6 => right_multiply_columns::<6>(ps, n, joint.offset, &jr[j]),
+            3 => right_multiply_columns::<3>(&mut P, joint.offset, &jr[j]),
+            6 => right_multiply_columns::<6>(&mut P, joint.offset, &jr[j]),
             _ => {}
         }
     }
-    for column in ps.chunks_exact_mut(n).take(p) {
-        to_reset_coordinates(column, model, jr);
+    for mut column in P.column_iter_mut().take(p) {
+        to_reset_coordinates(column.as_mut_slice(), model, jr);
     }
-    copy_block_transposed(ps, n, p, 0, 2 * p, p);
-    symmetrize_slice(ps, n, p);
+    copy_block_transposed(&mut P, p, 0, 2 * p, p);
+    symmetrize_view(&mut P.view_mut((0, 0), (p, p)));
 }
 
-/// `P[:, o..o+D] ← P[:, o..o+D]·Jᵀ` in place, eight rows at a time (each output row needs only the
-/// same row of the block).
-fn right_multiply_columns<const D: usize>(ps: &mut [f64], n: usize, o: usize, jr: &Mat6) {
-    let block = &mut ps[o * n..(o + D) * n];
+/// `P[:, o..o+D] ← P[:, o..o+D]·Jᵀ` in place, eight rows at a time (fixed-size products; each
+/// output row needs only the same row of the block).
+fn right_multiply_columns<const D: usize>(P: &mut DMatrixViewMut<f64>, o: usize, jr: &Mat6) {
+    let jt: SMatrix<f64, D, D> = jr.fixed_view::<D, D>(0, 0).transpose();
+    let n = P.nrows();
     let mut i = 0;
     while i + 8 <= n {
-        right_multiply_rows::<D, 8>(block, n, i, jr);
+        let rows = P.fixed_view::<8, D>(i, o) * jt;
+        P.fixed_view_mut::<8, D>(i, o).copy_from(&rows);
         i += 8;
     }
     while i < n {
-        right_multiply_rows::<D, 1>(block, n, i, jr);
+        let row = P.fixed_view::<1, D>(i, o) * jt;
+        P.fixed_view_mut::<1, D>(i, o).copy_from(&row);
         i += 1;
-    }
-}
-
-/// Rows `i..i+H` of [`right_multiply_columns`] (fixed sizes, so the copies stay in registers).
-#[inline(always)]
-fn right_multiply_rows<const D: usize, const H: usize>(
-    block: &mut [f64],
-    n: usize,
-    i: usize,
-    jr: &Mat6,
-) {
-    let mut x = [[0.0f64; H]; D];
-    for (k, xk) in x.iter_mut().enumerate() {
-        xk.copy_from_slice(&block[k * n + i..k * n + i + H]);
-    }
-    for r in 0..D {
-        let mut out = [0.0f64; H];
-        for (k, xk) in x.iter().enumerate() {
-            let w = jr[(r, k)];
-            for e in 0..H {
-                out[e] = fmadd(w, xk[e], out[e]);
-            }
-        }
-        block[r * n + i..r * n + i + H].copy_from_slice(&out);
     }
 }
 
 /// `seg ← J·seg` for one joint's `D` entries of a column.
 #[inline(always)]
 fn left_multiply_segment<const D: usize>(seg: &mut [f64], jr: &Mat6) {
-    let mut x = [0.0f64; D];
-    x.copy_from_slice(&seg[..D]);
-    for (r, v) in seg[..D].iter_mut().enumerate() {
-        *v = (0..D).fold(0.0, |acc, k| fmadd(jr[(r, k)], x[k], acc));
-    }
+    let x = SVector::<f64, D>::from_column_slice(&seg[..D]);
+    let y = jr.fixed_view::<D, D>(0, 0) * x;
+    seg[..D].copy_from_slice(y.as_slice());
 }

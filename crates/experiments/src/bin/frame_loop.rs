@@ -1,7 +1,9 @@
 //! Runs N frames (predict + marker update + IMU update) of the 54-dof human for profiling, e.g.
 //! `cargo build --profile profiling -p lgekf-experiments --bin frame_loop` (release with line tables), then
-//! `valgrind --tool=callgrind target/profiling/frame_loop 200 [model.bioMod]` (default:
-//! the 54-dof robotology human with one marker per link and its 17 IMUs).
+//! `valgrind --tool=callgrind target/profiling/frame_loop 200 [model.bioMod | skeleton.asf]`
+//! (default: the 54-dof robotology human with one marker per link and its 17 IMUs; an `.asf`
+//! is a CMU skeleton with the experiment's marker layout, e.g. the 62-dof
+//! `../shared/data/cmu_asf_amc/terryum_athletic/10.asf`).
 
 use lgekf_experiments::support;
 
@@ -15,6 +17,15 @@ fn main() {
         .nth(1)
         .and_then(|a| a.parse().ok())
         .unwrap_or(200);
+    if let Some(asf) = std::env::args().nth(2).filter(|a| a.ends_with(".asf")) {
+        let skeleton = lgekf_io::read_asf(&asf).expect("ASF");
+        let layout = lgekf_io::cmu_marker_layout(&skeleton).expect("CMU layout");
+        let model = skeleton.lie_model().expect("Lie model");
+        return run(
+            Arc::new(model.with_layout(&layout).expect("layout")),
+            frames,
+        );
+    }
     if let Some(biomod) = std::env::args().nth(2) {
         let model = lgekf_io::read_biomod(&biomod)
             .expect("bioMod")
@@ -74,11 +85,10 @@ fn run(model: Arc<Model>, frames: usize) {
     let (pm, pm95) = quantiles(&|x| x[0] + x[1]);
     let (imu, imu95) = quantiles(&|x| x[2]);
     println!(
-        "{} dof, {} markers, {} IMUs, AVX-512 kernels {}: median (p95) predict + marker update {pm:.1} ({pm95:.1}) µs, IMU update {imu:.1} ({imu95:.1}) µs",
+        "{} dof, {} markers, {} IMUs: median (p95) predict + marker update {pm:.1} ({pm95:.1}) µs, IMU update {imu:.1} ({imu95:.1}) µs",
         model.dof,
         model.markers.len(),
         model.imus.len(),
-        if lgekf_core::filter::wide_kernels() { "on" } else { "off" },
     );
     println!(
         "{} dof, {} markers, {} IMUs: predict {:.1} µs, marker update {:.1} µs, IMU update {:.1} µs (mean of {frames} frames)",
