@@ -52,8 +52,8 @@ impl Filter {
         // Sequential processing, one IMU (6 rows) at a time at the same linearisation point: exact
         // for independent noises. Each IMU's gain touches only its path columns when forming
         // P·Hᵀ; the rank-6 downdates of P are applied IMU_BATCH at a time.
-        self.ws.nn.copy_from(&self.P); // restored if a step fails
-        self.ws.nu.as_mut_slice().fill(0.0);
+        self.imu_ws.P_before.copy_from(&self.P); // restored if a step fails
+        self.nu.fill(0.0);
         let mut nis = 0.0;
         let (mut used, mut pending) = (0, 0);
         for i in 0..k {
@@ -65,7 +65,7 @@ impl Filter {
             match self.imu_gain(i, pending, gi, ai, sg, sa) {
                 Ok(v) => nis += v,
                 Err(e) => {
-                    std::mem::swap(&mut self.P, &mut self.ws.nn);
+                    std::mem::swap(&mut self.P, &mut self.imu_ws.P_before);
                     return Err(e);
                 }
             }
@@ -81,18 +81,18 @@ impl Filter {
         self.downdate_imus(pending);
         if self.reset_pending {
             // The correction was solved in the coordinates of the un-reset P: ν = J·ν̃.
-            let nu = self.ws.nu.as_mut_slice();
-            super::reset::to_reset_coordinates(nu, &model, &self.ws.jr_reset);
+            let nu = self.nu.as_mut_slice();
+            super::reset::to_reset_coordinates(nu, &model, &self.J_reset);
         }
         self.apply_correction();
         self.imu_nis = nis;
         Ok(used)
     }
 
-    /// One IMU's gain into columns `6·slot..6·slot+6` of `ws.U`, with P = the stored P less the
-    /// `slot` pending downdates `U_s·U_sᵀ` before it: `PHᵀ = P·Hᵀ − Σ_s U_s·(H·U_s)ᵀ` over the
-    /// IMU's path columns, `S = H·PHᵀ + R = Ls·Lsᵀ`, `U = PHᵀ·Ls⁻ᵀ`, `w = Ls⁻¹·(y − H·ν)`,
-    /// `ν += U·w`. Returns `‖w‖²`.
+    /// One IMU's gain into columns `6·slot..6·slot+6` of `imu_ws.V`, with P = the stored P less
+    /// the `slot` pending downdates `V_s·V_sᵀ` before it: `PHᵀ = P·Hᵀ − Σ_s V_s·(H·V_s)ᵀ` over the
+    /// IMU's path columns, `S = H·PHᵀ + R = Ls·Lsᵀ`, `V = PHᵀ·Ls⁻ᵀ`, `w = Ls⁻¹·(y − H·ν)`,
+    /// `ν += V·w`. Returns `‖w‖²`.
     fn imu_gain(
         &mut self,
         i: usize,
@@ -102,15 +102,21 @@ impl Filter {
         sg: f64,
         sa: f64,
     ) -> Result<f64, FilterError> {
-        let n = 3 * self.model.dof;
-        let ws = &mut self.ws;
+        let (model, p) = (&self.model, self.model.dof);
+        let n = 3 * p;
+        let ws = &mut self.imu_ws;
         let H = &self.data.imu_jac;
-        let cols = &ws.imu_cols[i];
+        // The IMU's state columns: θ, ω, α of the joints on its path.
+        let path = &model.path_columns[model.imus[i].link];
+        ws.cols.clear();
+        ws.cols
+            .extend((0..3).flat_map(|b| path.iter().map(move |c| b * p + c)));
+        let cols = &ws.cols;
         // H_i's six rows over its path columns, step-major (hi[6t + e] = H[6i + e, cols[t]]).
         let k = cols.len();
         let (hs, hr) = (H.as_slice(), H.nrows());
         for (t, &c) in cols.iter().enumerate() {
-            ws.hi[6 * t..6 * t + 6].copy_from_slice(&hs[c * hr + 6 * i..c * hr + 6 * i + 6]);
+            ws.H[6 * t..6 * t + 6].copy_from_slice(&hs[c * hr + 6 * i..c * hr + 6 * i + 6]);
         }
         if self.reset_pending {
             // H̃ = H·J on the θ columns (the first of `cols`, joint by joint along the path).
@@ -118,19 +124,19 @@ impl Filter {
             for &j in &self.model.link_path[self.model.imus[i].link] {
                 let d = self.model.joints[j].dof();
                 if d >= 3 {
-                    super::reset::right_multiply_rows6(&mut ws.hi[6 * t..], &ws.jr_reset[j], d);
+                    super::reset::right_multiply_rows6(&mut ws.H[6 * t..], &self.J_reset[j], d);
                 }
                 t += d;
             }
         }
         // P·Hᵀ = P[:, cols]·H_iᵀ (P is symmetric between batches; the gyroscope rows are zero on
         // the α columns, the last third of `cols`), less the pending downdates.
-        let (done, u) = ws.U.as_mut_slice().split_at_mut(6 * slot * n);
+        let (done, u) = ws.V.as_mut_slice().split_at_mut(6 * slot * n);
         let mut u = DMatrixViewMut::from_slice(&mut u[..6 * n], n, 6);
         u.fill(0.0);
         let alpha_from = 2 * k / 3;
         for (t, &c) in cols.iter().enumerate() {
-            let h = Vector6::from_column_slice(&ws.hi[6 * t..6 * t + 6]);
+            let h = Vector6::from_column_slice(&ws.H[6 * t..6 * t + 6]);
             if t < alpha_from {
                 u.ger(1.0, &self.P.column(c), &h, 1.0);
             } else {
@@ -140,16 +146,16 @@ impl Filter {
         }
         // The pending downdates: PHᵀ −= V_s·D_sᵀ with D_s = H_i·V_s[cols, :], so S = H_i·PHᵀ + R
         // loses D_s·D_sᵀ.
-        let mut S = path_product(&ws.hi, cols, &u);
+        let mut S = path_product(&ws.H, cols, &u);
         for s_ in 0..slot {
             let v = DMatrixView::from_slice(&done[6 * s_ * n..6 * (s_ + 1) * n], n, 6);
-            let dm = path_product(&ws.hi, cols, &v);
+            let dm = path_product(&ws.H, cols, &v);
             S -= dm * dm.transpose();
             gemm(&mut u, -1.0, &v, &dm.transpose(), 1.0);
         }
         let mut hnu = Vector6::<f64>::zeros();
         for (t, &c) in cols.iter().enumerate() {
-            hnu += Vector6::from_column_slice(&ws.hi[6 * t..6 * t + 6]) * ws.nu[c];
+            hnu += Vector6::from_column_slice(&ws.H[6 * t..6 * t + 6]) * self.nu[c];
         }
         let mut y = Vector6::<f64>::zeros();
         for e in 0..6 {
@@ -174,17 +180,18 @@ impl Filter {
             }
             right /= ls[(e, e)];
         }
-        ws.nu.gemv(1.0, &u, &w, 1.0);
+        self.nu.gemv(1.0, &u, &w, 1.0);
         Ok(w.norm_squared())
     }
 
-    /// `P −= U·Uᵀ` over the first `6·imus` columns of `ws.U` (on the lower triangle, mirrored).
+    /// `P −= V·Vᵀ` over the first `6·imus` columns of `imu_ws.V` (on the lower triangle,
+    /// mirrored).
     fn downdate_imus(&mut self, imus: usize) {
         if imus == 0 {
             return;
         }
         let n = 3 * self.model.dof;
-        add_gram_lower(&mut self.P, n, -1.0, &self.ws.U, 6 * imus);
+        add_gram_lower(&mut self.P, n, -1.0, &self.imu_ws.V, 6 * imus);
         mirror_lower(&mut self.P, n);
     }
 
@@ -194,15 +201,16 @@ impl Filter {
     /// Returns the NIS `yᵀS⁻¹y`. On failure nothing has changed.
     pub(super) fn finish_update(&mut self, r: usize) -> Result<f64, FilterError> {
         let n = 3 * self.model.dof;
-        let ws = &mut self.ws;
+        let ws = &mut self.ukf_ws;
         if !cholesky_in_place(&mut ws.S, r) {
             return Err(FilterError::NotPositiveDefinite);
         }
         solve_lower_in_place(&ws.S, &mut ws.W, r, n);
         ws.S.view((0, 0), (r, r))
-            .solve_lower_triangular_mut(&mut ws.yg.rows_mut(0, r));
-        let nis = ws.yg.rows(0, r).norm_squared();
-        ws.nu.gemv_tr(1.0, &ws.W.rows(0, r), &ws.yg.rows(0, r), 0.0);
+            .solve_lower_triangular_mut(&mut ws.y.rows_mut(0, r));
+        let nis = ws.y.rows(0, r).norm_squared();
+        self.nu
+            .gemv_tr(1.0, &ws.W.rows(0, r), &ws.y.rows(0, r), 0.0);
         self.P
             .gemm_tr(-1.0, &ws.W.rows(0, r), &ws.W.rows(0, r), 1.0);
         symmetrize(&mut self.P, n);

@@ -236,7 +236,7 @@ impl Filter {
         let H = &self.data.marker_jac;
         for &i in visible {
             let y = Vector3::from_column_slice(&z[3 * i..3 * i + 3]) - self.data.marker_world[i];
-            let cols = &self.ws.marker_cols[i];
+            let cols = &model.path_columns[model.markers[i].link];
             for &a in cols {
                 let ha = H.fixed_view::<3, 1>(3 * i, a);
                 jty[a] += ha.dot(&y);

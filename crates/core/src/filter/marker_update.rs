@@ -13,7 +13,7 @@ use super::linalg::{
     add_gram_lower, cholesky_in_place, cholesky_semidefinite_in_place, mirror_lower, strided_vector,
 };
 use super::{Filter, FilterError, MarkerStatus, MarkerUpdate};
-use crate::kinematics::{forward_kinematics, joint_motion_axes, marker_positions};
+use crate::kinematics::{forward_kinematics, joint_twists, marker_positions, marker_selector};
 use crate::lie::product::rjac;
 
 impl Filter {
@@ -52,7 +52,7 @@ impl Filter {
     }
 
     /// Classifies markers (occluded / gated) from the prediction and Jacobian in `self.data`;
-    /// fills `stats` and `ws.y`. Returns the number used.
+    /// fills `stats` and `marker_ws.y`. Returns the number used.
     pub(super) fn gate_markers(
         &mut self,
         z: &[f64],
@@ -70,7 +70,7 @@ impl Filter {
             visible += 1;
             let h = self.data.marker_world[i];
             let y = Vector3::new(zi[0] - h.x, zi[1] - h.y, zi[2] - h.z);
-            self.ws.y.fixed_rows_mut::<3>(3 * i).copy_from(&y);
+            self.marker_ws.y.fixed_rows_mut::<3>(3 * i).copy_from(&y);
             let s = innovation_cov(self, i);
             self.adapt.record(i, &y, &s);
             let nis = s.try_inverse().map_or(f64::INFINITY, |si| y.dot(&(si * y)));
@@ -95,7 +95,11 @@ impl Filter {
         }
         // Likewise per branch: when every visible marker below a joint (two or more) is rejected,
         // the filter has lost that limb; rejecting them all would lock it out for good.
-        for branch in &self.ws.branch_markers {
+        for branch in self
+            .model
+            .moving_joints()
+            .map(|j| &self.model.subtree_markers[j])
+        {
             let mut seen = 0;
             let mut all_rejected = true;
             for &i in branch {
@@ -127,35 +131,36 @@ impl Filter {
 
     /// Innovation covariance of marker `i` (from [`Filter::marker_innovation_covs`]).
     fn marker_innovation_cov(&self, i: usize) -> Matrix3<f64> {
-        self.ws.s3[i]
+        self.marker_ws.S[i]
     }
 
-    /// `G_ℓ = [Tc − Tφ × c_j; Tφ]` (6×k, one column per path column) of every marker link, so
-    /// that marker `i` on link `ℓ` has `H_i = [I, −[p_i]×]·G_ℓ`; the columns are the joints'
-    /// spatial twists (`ws.twists`), shared by every link below. With `relinearised`, each joint
-    /// block is right-multiplied by `ws.jr` (`H̃ = H·J_r(δ)` of the iterated update). Valid after
-    /// forward kinematics.
+    /// The twists of the linearisation into `marker_ws.G` from `data.twists` (Pinocchio's
+    /// `data.J`, filled here by [`joint_twists`]): marker `i` on link `ℓ` has
+    /// `H_i = E(p_i)·G[:, path(ℓ)]`, the same product [`marker_jacobians`] forms (and the
+    /// finite-difference tests check). With `relinearised`, each joint block is right-multiplied
+    /// by `J_r(δ)` (`H̃ = H·J_r(δ)` of the iterated update). Valid after forward kinematics.
+    ///
+    /// [`marker_jacobians`]: crate::kinematics::marker_jacobians
     fn link_jacobians(&mut self, relinearised: bool) {
-        let model = &self.model;
-        let ws = &mut self.ws;
-        for j in model.moving_joints() {
-            let joint = &model.joints[j];
-            let (o, d) = (joint.offset, joint.dof());
-            let c = self.data.world_p_link[joint.child];
-            let mut block = [[0.0f64; 6]; 6];
-            for (k, column) in block.iter_mut().enumerate().take(d) {
-                let (tc, tphi) = joint_motion_axes(model, &self.data, j, k);
-                let a = tc - tphi.cross(&c);
-                *column = [a.x, a.y, a.z, tphi.x, tphi.y, tphi.z];
-            }
-            for k in 0..d {
-                let column = if relinearised && d > 1 {
-                    let jr = &ws.jr[j];
-                    std::array::from_fn(|e| (0..d).map(|kk| block[kk][e] * jr[(kk, k)]).sum())
-                } else {
-                    block[k]
-                };
-                ws.twists[6 * (o + k)..6 * (o + k) + 6].copy_from_slice(&column);
+        joint_twists(&self.model, &mut self.data);
+        let ws = &mut self.marker_ws;
+        ws.G.copy_from(&self.data.twists);
+        if !relinearised {
+            return;
+        }
+        let twists = &self.data.twists;
+        for (joint, jr) in self.model.joints.iter().zip(&ws.Jr_delta) {
+            let o = joint.offset;
+            match joint.dof() {
+                3 => {
+                    ws.G.fixed_columns_mut::<3>(o)
+                        .copy_from(&(twists.fixed_columns::<3>(o) * jr.fixed_view::<3, 3>(0, 0)))
+                }
+                6 => {
+                    ws.G.fixed_columns_mut::<6>(o)
+                        .copy_from(&(twists.fixed_columns::<6>(o) * jr))
+                }
+                _ => {} // J_r = 1 for SO(2) and R
             }
         }
     }
@@ -167,48 +172,46 @@ impl Filter {
     fn marker_innovation_covs(&mut self, z: &[f64]) {
         let model = &self.model;
         let sigma2 = self.marker_var();
-        let n = 3 * model.dof;
-        let ws = &mut self.ws;
-        let (ps, tw) = (self.P.as_slice(), &ws.twists);
-        for &l in &ws.link_order {
-            let Some(j) = model.links[l].parent_joint else {
-                ws.link_c[l] = nalgebra::Matrix6::zeros();
+        let ws = &mut self.marker_ws;
+        let G = &ws.G;
+        // Links are in topological order (parents first).
+        for (l, link) in model.links.iter().enumerate() {
+            let Some(j) = link.parent_joint else {
+                ws.C[l] = Matrix6::zeros();
                 continue;
             };
             let joint = &model.joints[j];
-            let mut c = ws.link_c[joint.parent];
+            let mut c = ws.C[joint.parent];
             let (o, d) = (joint.offset, joint.dof());
             if d > 0 {
                 // y_r = G_ℓ·P[path, o + r] and t_r = T_o·P[o..o+d, o + r] (P symmetric: read
                 // down column o + r).
-                let twist = |c: usize| Vector6::from_column_slice(&tw[6 * c..6 * c + 6]);
                 let mut zw = Matrix6::<f64>::zeros();
                 let mut w = Matrix6::<f64>::zeros();
                 for r in 0..d {
-                    let column = &ps[(o + r) * n..(o + r + 1) * n];
+                    let column = self.P.column(o + r);
                     let mut y = Vector6::zeros();
-                    for &c2 in &ws.link_cols[l] {
-                        y += twist(c2) * column[c2];
+                    for &c2 in &model.path_columns[l] {
+                        y += G.column(c2) * column[c2];
                     }
                     let mut t = Vector6::zeros();
                     for c2 in o..o + d {
-                        t += twist(c2) * column[c2];
+                        t += G.column(c2) * column[c2];
                     }
-                    let g = twist(o + r);
+                    let g = G.column(o + r);
                     zw += g * y.transpose();
                     w += g * t.transpose();
                 }
                 c += zw + zw.transpose() - w;
             }
-            ws.link_c[l] = c;
+            ws.C[l] = c;
         }
-        for group in &ws.marker_groups {
-            let c6 = ws.link_c[group.link];
-            for &i in &group.markers {
+        for (l, markers) in model.link_markers.iter().enumerate() {
+            for &i in markers {
                 if z[3 * i..3 * i + 3].iter().any(|v| v.is_nan()) {
                     continue;
                 }
-                ws.s3[i] = marker_covariance(&c6, &self.data.marker_world[i])
+                ws.S[i] = marker_covariance(&ws.C[l], &self.data.marker_world[i])
                     + Matrix3::identity() * sigma2;
             }
         }
@@ -227,9 +230,11 @@ impl Filter {
         }
         let iterations = self.config.marker_iterations.max(1);
         if iterations > 1 {
-            // L = chol(P_θθ) for the MAP cost, shared by every iteration.
-            self.ws.L.copy_from(&self.P.view((0, 0), (p, p)));
-            if !cholesky_in_place(&mut self.ws.L, p) {
+            // L_θ = chol(P_θθ) for the MAP cost, shared by every iteration.
+            self.marker_ws
+                .L_theta
+                .copy_from(&self.P.view((0, 0), (p, p)));
+            if !cholesky_in_place(&mut self.marker_ws.L_theta, p) {
                 return Err(FilterError::NotPositiveDefinite);
             }
         }
@@ -237,7 +242,7 @@ impl Filter {
         // x_i = μ⁻·Exp(δ_i) with H̃ = H(x_i)·J_r(δ_i) and y = z − h(x_i) + H̃·δ_i; a step that
         // raises the cost is halved. One iteration is the plain EKF. The covariance comes from the
         // linearisation at the accepted δ.
-        self.ws.nu.fill(0.0);
+        self.nu.fill(0.0);
         if iterations == 1 {
             self.information_correction(true)?;
         } else {
@@ -246,19 +251,19 @@ impl Filter {
                 if it > 0 {
                     self.relinearise_markers(z);
                 }
-                self.ws.nu_prev.copy_from(&self.ws.nu);
+                self.marker_ws.nu_prev.copy_from(&self.nu);
                 self.information_correction(false)?;
                 let mut trial = self.map_cost(z);
                 let mut halvings = 0;
                 while trial > cost && halvings < 6 {
                     // ν ← (ν_prev + ν)/2
-                    self.ws.nu += &self.ws.nu_prev;
-                    self.ws.nu *= 0.5;
+                    self.nu += &self.marker_ws.nu_prev;
+                    self.nu *= 0.5;
                     trial = self.map_cost(z);
                     halvings += 1;
                 }
                 if trial > cost {
-                    self.ws.nu.copy_from(&self.ws.nu_prev);
+                    self.nu.copy_from(&self.marker_ws.nu_prev);
                     break;
                 }
                 let gain = cost - trial;
@@ -268,27 +273,28 @@ impl Filter {
                 }
             }
             self.relinearise_markers(z);
-            self.ws.nu_prev.copy_from(&self.ws.nu);
+            self.marker_ws.nu_prev.copy_from(&self.nu);
             self.information_correction(true)?;
-            self.ws.nu.copy_from(&self.ws.nu_prev);
+            self.nu.copy_from(&self.marker_ws.nu_prev);
         }
         self.apply_correction();
         Ok(used)
     }
 
-    /// MAP cost of the correction `δ = ws.nu` over the used markers:
-    /// `Σ‖z_i − h_i(μ⁻·Exp(δ))‖²/σ² + δ_θᵀ·P_θθ⁻¹·δ_θ` (needs `ws.L = chol(P_θθ)`).
+    /// MAP cost of the correction `δ = ν` over the used markers:
+    /// `Σ‖z_i − h_i(μ⁻·Exp(δ))‖²/σ² + δ_θᵀ·P_θθ⁻¹·δ_θ` (needs `L_θ = chol(P_θθ)`).
     fn map_cost(&mut self, z: &[f64]) -> f64 {
         let model = self.model.clone();
         let p = model.dof;
+        let ws = &mut self.marker_ws;
         for (j, joint) in model.joints.iter().enumerate() {
-            self.ws.q_iter[j] = self.q[j];
+            ws.q_iter[j] = self.q[j];
             if joint.dof() > 0 {
-                self.ws.q_iter[j]
-                    .rplus_mut(&self.ws.nu.as_slice()[joint.offset..joint.offset + joint.dof()]);
+                ws.q_iter[j]
+                    .rplus_mut(&self.nu.as_slice()[joint.offset..joint.offset + joint.dof()]);
             }
         }
-        forward_kinematics(&model, &mut self.data, &self.ws.q_iter);
+        forward_kinematics(&model, &mut self.data, &ws.q_iter);
         marker_positions(&model, &mut self.data);
         let inv_s2 = 1.0 / self.marker_var();
         let mut cost = 0.0;
@@ -298,44 +304,42 @@ impl Filter {
                 cost += inv_s2 * (0..3).map(|r| (z[3 * i + r] - h[r]).powi(2)).sum::<f64>();
             }
         }
-        // ‖L⁻¹·δ_θ‖² by forward substitution into ws.u.
-        for i in 0..p {
-            let mut v = self.ws.nu[i];
-            for k in 0..i {
-                v -= self.ws.L[(i, k)] * self.ws.u[k];
-            }
-            self.ws.u[i] = v / self.ws.L[(i, i)];
-            cost += self.ws.u[i] * self.ws.u[i];
-        }
-        cost
+        // ‖L_θ⁻¹·δ_θ‖².
+        let ws = &mut self.marker_ws;
+        ws.whitened_delta.copy_from(&self.nu.rows(0, p));
+        ws.L_theta
+            .solve_lower_triangular_mut(&mut ws.whitened_delta);
+        cost + ws.whitened_delta.norm_squared()
     }
 
-    /// FK, marker positions and Jacobian at `μ⁻·Exp(δ)` (`δ` = current `ws.nu`), with the Jacobian
+    /// FK, marker positions and Jacobian at `μ⁻·Exp(δ)` (`δ` = current `ν`), with the Jacobian
     /// mapped to the tangent at `μ⁻` and the residual shifted: `y = z − h + H̃·δ_θ`.
     fn relinearise_markers(&mut self, z: &[f64]) {
         let model = self.model.clone();
+        let ws = &mut self.marker_ws;
         for (j, joint) in model.joints.iter().enumerate() {
             let d = joint.dof();
-            self.ws.q_iter[j] = self.q[j];
+            ws.q_iter[j] = self.q[j];
             if let Some(kind) = joint.kind.factor() {
-                let delta = &self.ws.nu.as_slice()[joint.offset..joint.offset + d];
-                self.ws.q_iter[j].rplus_mut(delta);
-                self.ws.jr[j] = rjac(kind, delta);
+                let delta = &self.nu.as_slice()[joint.offset..joint.offset + d];
+                ws.q_iter[j].rplus_mut(delta);
+                ws.Jr_delta[j] = rjac(kind, delta);
             }
         }
-        forward_kinematics(&model, &mut self.data, &self.ws.q_iter);
+        forward_kinematics(&model, &mut self.data, &self.marker_ws.q_iter);
         marker_positions(&model, &mut self.data);
         self.link_jacobians(true);
-        let ws = &mut self.ws;
-        for group in &ws.marker_groups {
-            // G̃·δ over the link's path columns (their twists), then y_i = z_i − h_i + E_i·(G̃·δ).
-            let mut gd = nalgebra::Vector6::zeros();
-            for &c in &group.cols {
-                for e in 0..6 {
-                    gd[e] += ws.twists[6 * c + e] * ws.nu[c];
-                }
+        let ws = &mut self.marker_ws;
+        for (l, markers) in model.link_markers.iter().enumerate() {
+            if markers.is_empty() {
+                continue;
             }
-            for &i in &group.markers {
+            // G̃·δ over the link's path columns, then y_i = z_i − h_i + E_i·(G̃·δ).
+            let mut gd = Vector6::zeros();
+            for &c in &model.path_columns[l] {
+                gd += ws.G.column(c) * self.nu[c];
+            }
+            for &i in markers {
                 if self.stats.status[i] != MarkerStatus::Used {
                     continue;
                 }
@@ -348,8 +352,8 @@ impl Filter {
         }
     }
 
-    /// One information-form correction from `data.marker_jac` and `ws.y` over the used markers:
-    /// writes `ν` into `ws.nu`; when `commit`, also `P ← P − B·Γ·Bᵀ`.
+    /// One information-form correction from the twists `marker_ws.G` and residuals `marker_ws.y`
+    /// over the used markers: writes `ν`; when `commit`, also `P ← P − W·Wᵀ` (`W = P[:,θ]·L_γ`).
     fn information_correction(&mut self, commit: bool) -> Result<(), FilterError> {
         let model = &self.model;
         let p = model.dof;
@@ -358,60 +362,60 @@ impl Filter {
         // twists T: A[c, c'] = T_cᵀ·W̄_ℓ·T_c'/σ² for c on the joint above ℓ and c' on ℓ's path,
         // b[c] = T_cᵀ·r̄_ℓ/σ² (columns on different branches share no marker).
         let inv_s2 = 1.0 / self.marker_var();
-        let ws = &mut self.ws;
-        ws.wbar.fill(nalgebra::Matrix6::zeros());
-        ws.rbar.fill(nalgebra::Vector6::zeros());
-        for group in &ws.marker_groups {
-            for &i in &group.markers {
+        let ws = &mut self.marker_ws;
+        ws.W_bar.fill(Matrix6::zeros());
+        ws.r_bar.fill(Vector6::zeros());
+        for (l, markers) in model.link_markers.iter().enumerate() {
+            for &i in markers {
                 if self.stats.status[i] != MarkerStatus::Used {
                     continue;
                 }
-                let y = Vector3::new(ws.y[3 * i], ws.y[3 * i + 1], ws.y[3 * i + 2]);
-                let (w, r) = (&mut ws.wbar[group.link], &mut ws.rbar[group.link]);
+                let y = ws.y.fixed_rows::<3>(3 * i).into_owned();
+                let (w, r) = (&mut ws.W_bar[l], &mut ws.r_bar[l]);
                 add_marker_information(w, r, &self.data.marker_world[i], &y);
             }
         }
-        for &l in ws.link_order.iter().rev() {
-            if let Some(j) = model.links[l].parent_joint {
+        // Children before parents (links are in topological order).
+        for (l, link) in model.links.iter().enumerate().rev() {
+            if let Some(j) = link.parent_joint {
                 let parent = model.joints[j].parent;
-                let (w, r) = (ws.wbar[l], ws.rbar[l]);
-                ws.wbar[parent] += w;
-                ws.rbar[parent] += r;
+                let (w, r) = (ws.W_bar[l], ws.r_bar[l]);
+                ws.W_bar[parent] += w;
+                ws.r_bar[parent] += r;
             }
         }
-        ws.A.fill(0.0);
-        ws.b.as_mut_slice().fill(0.0);
-        let tw = &ws.twists;
-        let twist = |c: usize| nalgebra::Vector6::from_column_slice(&tw[6 * c..6 * c + 6]);
+        ws.R.fill(0.0);
+        ws.b.fill(0.0);
+        let G = &ws.G;
         for (l, link) in model.links.iter().enumerate() {
             let Some(j) = link.parent_joint else {
                 continue;
             };
             let (o, d) = (model.joints[j].offset, model.joints[j].dof());
-            let w = ws.wbar[l];
-            if d == 0 || w == nalgebra::Matrix6::zeros() {
+            let w = ws.W_bar[l];
+            if d == 0 || w == Matrix6::zeros() {
                 continue;
             }
             for c in o..o + d {
-                let t = twist(c);
+                let t = G.column(c);
                 let wt = w * t;
-                ws.b[c] = inv_s2 * t.dot(&ws.rbar[l]);
-                for &c2 in &ws.link_cols[l] {
+                ws.b[c] = inv_s2 * t.dot(&ws.r_bar[l]);
+                for &c2 in &model.path_columns[l] {
                     if (o..o + d).contains(&c2) && c2 > c {
                         continue;
                     }
-                    ws.A[(c.max(c2), c.min(c2))] = inv_s2 * twist(c2).dot(&wt);
+                    ws.R[(c.max(c2), c.min(c2))] = inv_s2 * G.column(c2).dot(&wt);
                 }
             }
         }
         // A = R·Rᵀ (semidefinite: directions no marker sees have zero pivots); Q = I + Rᵀ·P_θθ·R
         // = U·Uᵀ with U upper triangular (the Cholesky factor of J·Q·J reversed, J the reversal),
         // so that Γ = R·Q⁻¹·Rᵀ = L_γ·L_γᵀ with L_γ = R·U⁻ᵀ lower triangular.
-        if !cholesky_semidefinite_in_place(&mut ws.A, p) {
+        if !cholesky_semidefinite_in_place(&mut ws.R, p) {
             return Err(FilterError::NotPositiveDefinite);
         }
         // X = P_θθ·R, column i from P's columns i.. (R is lower triangular).
-        let rs = ws.A.as_slice();
+        let rs = ws.R.as_slice();
         for i in 0..p {
             let r = DVectorView::from_slice(&rs[i * p + i..(i + 1) * p], p - i);
             let pc = self.P.view((0, i), (p, p - i));
@@ -420,56 +424,55 @@ impl Filter {
         // Q = I + Rᵀ·X on the lower triangle: Q[j.., j] = R[j.., j..]ᵀ·X[j.., j].
         for j in 0..p {
             let x = DVectorView::from_slice(&ws.X.as_slice()[j * p + j..(j + 1) * p], p - j);
-            let mut q = ws.M.view_mut((j, j), (p - j, 1));
+            let mut q = ws.Q.view_mut((j, j), (p - j, 1));
             q.column_mut(0)
-                .gemv_tr(1.0, &ws.A.view((j, j), (p - j, p - j)), &x, 0.0);
-            ws.M[(j, j)] += 1.0;
+                .gemv_tr(1.0, &ws.R.view((j, j), (p - j, p - j)), &x, 0.0);
+            ws.Q[(j, j)] += 1.0;
         }
         for j in 0..p {
             for i in j..p {
-                ws.G[(i, j)] = ws.M[(p - 1 - j, p - 1 - i)];
+                ws.L_rev[(i, j)] = ws.Q[(p - 1 - j, p - 1 - i)];
             }
         }
-        if !cholesky_in_place(&mut ws.G, p) {
+        if !cholesky_in_place(&mut ws.L_rev, p) {
             return Err(FilterError::NotPositiveDefinite);
         }
-        // U = J·G·J (upper) into AL; L_γᵀ = U⁻¹·Rᵀ into LT, column j on rows 0..=j only (Rᵀ and
-        // L_γᵀ are upper triangular).
+        // U = J·L_rev·J; L_γᵀ = U⁻¹·Rᵀ, column j on rows 0..=j only (Rᵀ and L_γᵀ are upper
+        // triangular).
         for j in 0..p {
             for i in 0..p {
-                ws.AL[(i, j)] = ws.G[(p - 1 - i, p - 1 - j)];
-                ws.LT[(i, j)] = ws.A[(j, i)];
+                ws.U[(i, j)] = ws.L_rev[(p - 1 - i, p - 1 - j)];
+                ws.L_gamma_T[(i, j)] = ws.R[(j, i)];
             }
         }
         for j in 0..p {
-            ws.AL
-                .view((0, 0), (j + 1, j + 1))
-                .solve_upper_triangular_mut(&mut ws.LT.view_mut((0, j), (j + 1, 1)));
+            ws.U.view((0, 0), (j + 1, j + 1))
+                .solve_upper_triangular_mut(&mut ws.L_gamma_T.view_mut((0, j), (j + 1, 1)));
         }
-        // (I + A·P_θθ)⁻¹·b = b − L_γ·L_γᵀ·P_θθ·b, then ν = P[:,θ]·that.
-        let ptt = self.P.view((0, 0), (p, p));
-        ws.u.gemv(1.0, &ptt, &ws.b, 0.0);
-        ws.step.gemv(1.0, &ws.LT, &ws.u, 0.0);
-        ws.b.gemv_tr(-1.0, &ws.LT, &ws.step, 1.0);
-        ws.nu.gemv(1.0, &self.P.columns(0, p), &ws.b, 0.0);
+        // v = (I + A·P_θθ)⁻¹·b = b − L_γ·L_γᵀ·P_θθ·b, then ν = P[:,θ]·v.
+        ws.Pb.gemv(1.0, &self.P.view((0, 0), (p, p)), &ws.b, 0.0);
+        ws.w.gemv(1.0, &ws.L_gamma_T, &ws.Pb, 0.0);
+        ws.v.copy_from(&ws.b);
+        ws.v.gemv_tr(-1.0, &ws.L_gamma_T, &ws.w, 1.0);
+        self.nu.gemv(1.0, &self.P.columns(0, p), &ws.v, 0.0);
         if commit {
-            // W = P[:,θ]·L_γ (column j from P's columns j.., L_γ is lower triangular) into BG,
+            // W = P[:,θ]·L_γ (column j from P's columns j.., L_γ is lower triangular),
             // P⁺ = P − W·Wᵀ on the lower triangle, mirrored.
             let n = 3 * p;
-            let lt = ws.LT.as_slice();
+            let lt = ws.L_gamma_T.as_slice();
             for j in 0..p {
                 let l = strided_vector(&lt[j * p + j..], p - j, p);
                 let pc = self.P.columns(j, p - j);
-                ws.BG.column_mut(j).gemv(1.0, &pc, &l, 0.0);
+                ws.W.column_mut(j).gemv(1.0, &pc, &l, 0.0);
             }
-            add_gram_lower(&mut self.P, n, -1.0, &ws.BG, p);
+            add_gram_lower(&mut self.P, n, -1.0, &ws.W, p);
             mirror_lower(&mut self.P, n);
         }
         Ok(())
     }
 
-    /// Applies `ws.nu` to the mean (`μ⁺ = μ⁻·Exp(ν)`) and leaves the covariance reset to the new
-    /// tangent space, `P ← J_r(ν)·P·J_r(ν)ᵀ` (eq. 12), pending with `J_r(ν)` in `ws.jr_reset`
+    /// Applies `ν` to the mean (`μ⁺ = μ⁻·Exp(ν)`) and leaves the covariance reset to the new
+    /// tangent space, `P ← J_r(ν)·P·J_r(ν)ᵀ` (eq. 12), pending with `J_r(ν)` in `J_reset`
     /// (`J_r(ν)·J` when an update ran on a P with a reset `J` still pending, see `reset`).
     pub(super) fn apply_correction(&mut self) {
         let compose = self.reset_pending;
@@ -480,18 +483,18 @@ impl Filter {
                 continue;
             };
             let (o, d) = (joint.offset, joint.dof());
-            let nu = &self.ws.nu.as_slice()[o..o + d];
+            let nu = &self.nu.as_slice()[o..o + d];
             let jr = rjac(kind, nu);
-            self.ws.jr_reset[j] = if compose && d >= 3 {
-                super::reset::block_product(&jr, &self.ws.jr_reset[j], d)
+            self.J_reset[j] = if compose && d >= 3 {
+                super::reset::block_product(&jr, &self.J_reset[j], d)
             } else {
                 jr
             };
             self.q[j].rplus_mut(nu);
         }
         for i in 0..p {
-            self.omega[i] += self.ws.nu[p + i];
-            self.alpha[i] += self.ws.nu[2 * p + i];
+            self.omega[i] += self.nu[p + i];
+            self.alpha[i] += self.nu[2 * p + i];
         }
         // The reset P ← J_r(ν)·P·J_r(ν)ᵀ (eq. 12) waits for the next prediction (see `reset`).
         self.reset_pending = model.joints.iter().any(|j| j.dof() >= 3);
@@ -543,16 +546,6 @@ fn add_marker_information(
         r[i] += y[i];
         r[3 + i] += py[i];
     }
-}
-
-/// `E = [I, −[p]×]` (3×6): maps a link's `[Tc − Tφ × c; Tφ]` column to the marker at `p`.
-fn marker_selector(p: &Vector3<f64>) -> nalgebra::Matrix3x6<f64> {
-    let mut e = nalgebra::Matrix3x6::zeros();
-    e.fixed_view_mut::<3, 3>(0, 0)
-        .copy_from(&Matrix3::identity());
-    e.fixed_view_mut::<3, 3>(0, 3)
-        .copy_from(&(-crate::lie::so3::hat(p)));
-    e
 }
 
 #[cfg(test)]

@@ -24,24 +24,24 @@ impl Filter {
             let mut tau = [0.0; 6];
             for k in 0..d {
                 tau[k] = self.omega[o + k] * dt + 0.5 * self.alpha[o + k] * dt * dt;
-                self.ws.step[o + k] = tau[k];
+                self.predict_ws.Omega[o + k] = tau[k];
             }
             let mut ad = adj_exp_neg(kind, &tau[..d]);
-            self.ws.jr[j] = rjac(kind, &tau[..d]);
+            self.predict_ws.Jr[j] = rjac(kind, &tau[..d]);
             if self.reset_pending {
                 // F·J_r(ν): the last update's covariance reset (eq. 12) rides on this product.
-                ad = super::reset::block_product(&ad, &self.ws.jr_reset[j], d);
+                ad = super::reset::block_product(&ad, &self.J_reset[j], d);
             }
-            self.ws.f_theta[j] = theta_row_blocks(&ad, &self.ws.jr[j], dt);
+            self.predict_ws.F_theta[j] = theta_row_blocks(&ad, &self.predict_ws.Jr[j], dt);
         }
         self.reset_pending = false;
         // P⁻ = F·P·Fᵀ by blocks, with F = [[A, B, C], [0, I, dt·I], [0, 0, I]] over (θ, ω, α):
         // M = P·Fᵀ[:, θ] (n×p, column operations), P⁻[:, θ] = F·M (row operations per column),
         // P⁻_rr = E·P_rr·Eᵀ entry-wise (r = ω, α; exactly symmetric), P⁻_θr = (P⁻_rθ)ᵀ.
-        let coef = &self.ws.f_theta;
-        theta_columns_times_ft(&model, coef, &self.P, &mut self.ws.BG);
+        let coef = &self.predict_ws.F_theta;
+        theta_columns_times_ft(&model, coef, &self.P, &mut self.predict_ws.PFt);
         propagate_rate_blocks(&mut self.P, p, dt);
-        f_times_theta_columns(&model, coef, dt, &self.ws.BG, &mut self.P);
+        f_times_theta_columns(&model, coef, dt, &self.predict_ws.PFt, &mut self.P);
         super::linalg::copy_block_transposed(&mut self.P, p, 0, 2 * p, p);
         super::linalg::symmetrize(&mut self.P, p);
         self.add_process_noise(dt, self.adapt.jerk_factor());
@@ -49,7 +49,7 @@ impl Filter {
         for (j, joint) in model.joints.iter().enumerate() {
             if joint.dof() > 0 {
                 let (o, d) = (joint.offset, joint.dof());
-                self.q[j].rplus_mut(&self.ws.step.as_slice()[o..o + d]);
+                self.q[j].rplus_mut(&self.predict_ws.Omega.as_slice()[o..o + d]);
             }
         }
         for i in 0..p {
@@ -68,7 +68,7 @@ impl Filter {
         let ps = self.P.as_mut_slice();
         for (j, joint) in model.joints.iter().enumerate() {
             let (o, d) = (joint.offset, joint.dof());
-            let jr = &self.ws.jr[j];
+            let jr = &self.predict_ws.Jr[j];
             let mut q = [0.0; 6];
             for (k, qk) in q.iter_mut().enumerate().take(d) {
                 *qk = self.jerk[o + k] * scale;

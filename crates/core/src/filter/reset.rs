@@ -15,7 +15,7 @@ impl Filter {
     pub(super) fn settle_covariance(&mut self) {
         if self.reset_pending {
             let n = self.P.nrows();
-            reset_tangent(self.P.as_mut_slice(), n, &self.model, &self.ws.jr_reset);
+            reset_tangent(self.P.as_mut_slice(), n, &self.model, &self.J_reset);
             self.reset_pending = false;
         }
     }
@@ -26,7 +26,7 @@ impl Filter {
         let n = self.P.nrows();
         out.copy_from_slice(self.P.as_slice());
         if self.reset_pending {
-            reset_tangent(out, n, &self.model, &self.ws.jr_reset);
+            reset_tangent(out, n, &self.model, &self.J_reset);
         }
     }
 }

@@ -18,8 +18,8 @@ impl Filter {
         let scale = (n as f64).sqrt();
         let w = 1.0 / (2 * n) as f64;
         // Sigma points from L = chol(P) (in nn).
-        self.ws.nn.copy_from(&self.P);
-        if !cholesky_in_place(&mut self.ws.nn, n) {
+        self.ukf_ws.L.copy_from(&self.P);
+        if !cholesky_in_place(&mut self.ukf_ws.L, n) {
             return Err(FilterError::NotPositiveDefinite);
         }
         let mut qs: Vec<Element> = self.q.clone();
@@ -34,7 +34,7 @@ impl Filter {
                 }
                 let mut tau = [0.0; 6];
                 for e in 0..d {
-                    tau[e] = sign * scale * self.ws.nn[(o + e, k)];
+                    tau[e] = sign * scale * self.ukf_ws.L[(o + e, k)];
                 }
                 qs[j].rplus_mut(&tau[..d]);
             }
@@ -42,14 +42,17 @@ impl Filter {
             marker_positions(&model, &mut self.data);
             for i in 0..m {
                 let pm = self.data.marker_world[i];
-                self.ws.Zs.fixed_view_mut::<3, 1>(3 * i, s).copy_from(&pm);
+                self.ukf_ws
+                    .Z
+                    .fixed_view_mut::<3, 1>(3 * i, s)
+                    .copy_from(&pm);
                 mean[i] += pm * w;
             }
         }
         for s in 0..2 * n {
             for i in 0..m {
-                let c = self.ws.Zs.fixed_view::<3, 1>(3 * i, s) - mean[i];
-                self.ws.Zs.fixed_view_mut::<3, 1>(3 * i, s).copy_from(&c);
+                let c = self.ukf_ws.Z.fixed_view::<3, 1>(3 * i, s) - mean[i];
+                self.ukf_ws.Z.fixed_view_mut::<3, 1>(3 * i, s).copy_from(&c);
             }
         }
         for (i, mi) in mean.iter().enumerate() {
@@ -58,7 +61,7 @@ impl Filter {
         let used = self.gate_markers(z, |f, i| {
             let mut s = Matrix3::identity() * f.marker_var();
             for c in 0..2 * n {
-                let d = f.ws.Zs.fixed_view::<3, 1>(3 * i, c);
+                let d = f.ukf_ws.Z.fixed_view::<3, 1>(3 * i, c);
                 s += d * d.transpose() * w;
             }
             s
@@ -73,20 +76,20 @@ impl Filter {
             .collect();
         let r = rows.len();
         let sigma2 = self.marker_var();
-        let ws = &mut self.ws;
+        let (ws, y) = (&mut self.ukf_ws, &self.marker_ws.y);
         for (a, &ra) in rows.iter().enumerate() {
-            ws.yg[a] = ws.y[ra];
+            ws.y[a] = y[ra];
             for (b, &rb) in rows.iter().enumerate() {
                 let mut acc = 0.0;
                 for c in 0..2 * n {
-                    acc += ws.Zs[(ra, c)] * ws.Zs[(rb, c)];
+                    acc += ws.Z[(ra, c)] * ws.Z[(rb, c)];
                 }
                 ws.S[(a, b)] = acc * w + if a == b { sigma2 } else { 0.0 };
             }
             for x in 0..n {
                 let mut acc = 0.0;
                 for k in 0..n {
-                    acc += (ws.Zs[(ra, 2 * k)] - ws.Zs[(ra, 2 * k + 1)]) * scale * ws.nn[(x, k)];
+                    acc += (ws.Z[(ra, 2 * k)] - ws.Z[(ra, 2 * k + 1)]) * scale * ws.L[(x, k)];
                 }
                 ws.W[(a, x)] = acc * w;
             }

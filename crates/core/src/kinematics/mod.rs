@@ -21,9 +21,9 @@ mod imu;
 mod markers;
 
 pub use imu::{imu_jacobians, imu_predictions};
-pub use markers::{marker_jacobians, marker_positions};
+pub use markers::{marker_jacobians, marker_positions, marker_selector};
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, Matrix6xX, Vector6};
 
 use crate::lie::{Element, Mat3, Vec3, SO3};
 use crate::model::{JointKind, Model};
@@ -51,6 +51,11 @@ pub struct Data {
     pub joint_rel_w: Vec<Vec3>,
     /// Linear velocity of each joint's moving-frame origin relative to its parent frame.
     pub joint_rel_v: Vec<Vec3>,
+    /// Spatial twist of every position-tangent column in the world frame (Pinocchio's `data.J`):
+    /// column `c` of joint `j` is `[Tc − Tφ × c_j; Tφ]` (see [`joint_motion_axes`]), so a point
+    /// `p` below `j` moves by `[I, −[p]×]·column` per unit of that coordinate. Filled by
+    /// [`joint_twists`].
+    pub twists: Matrix6xX<f64>,
     /// World position of each marker (m).
     pub marker_world: Vec<Vec3>,
     /// Marker Jacobian, `3·markers × dof` (position block only; rows of marker `i` are `3i..3i+3`).
@@ -80,6 +85,7 @@ impl Data {
             link_a: vec![Vec3::zeros(); nl],
             joint_rel_w: vec![Vec3::zeros(); nj],
             joint_rel_v: vec![Vec3::zeros(); nj],
+            twists: Matrix6xX::zeros(p),
             marker_world: vec![Vec3::zeros(); model.markers.len()],
             marker_jac: DMatrix::zeros(3 * model.markers.len(), p),
             gyro: vec![Vec3::zeros(); model.imus.len()],
@@ -150,6 +156,24 @@ pub fn joint_motion_axes(model: &Model, data: &Data, j: usize, k: usize) -> (Vec
             }
         }
         JointKind::Fixed => (Vec3::zeros(), Vec3::zeros()),
+    }
+}
+
+/// The world-frame spatial twists of every joint coordinate into `data.twists` (Pinocchio's
+/// `computeJointJacobians`), once per configuration: the one source of the marker Jacobians
+/// ([`marker_jacobians`]) and of the filter's marker update. Valid after [`forward_kinematics`].
+pub fn joint_twists(model: &Model, data: &mut Data) {
+    for j in model.moving_joints() {
+        let joint = &model.joints[j];
+        let c = data.world_p_link[joint.child];
+        for k in 0..joint.dof() {
+            let (tc, tphi) = joint_motion_axes(model, data, j, k);
+            let v = tc - tphi.cross(&c);
+            data.twists.set_column(
+                joint.offset + k,
+                &Vector6::new(v.x, v.y, v.z, tphi.x, tphi.y, tphi.z),
+            );
+        }
     }
 }
 

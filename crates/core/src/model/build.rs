@@ -253,6 +253,28 @@ pub(crate) fn build(p: Parts) -> Result<Model, ModelError> {
         }
         link_path.push(path);
     }
+    let path_columns = link_path
+        .iter()
+        .map(|path| {
+            let mut cols: Vec<usize> = path
+                .iter()
+                .flat_map(|&j| joints[j].offset..joints[j].offset + joints[j].dof())
+                .collect();
+            cols.sort_unstable();
+            cols
+        })
+        .collect();
+    let mut link_markers = vec![Vec::new(); links.len()];
+    for (i, m) in markers.iter().enumerate() {
+        link_markers[m.link].push(i);
+    }
+    let subtree_markers = (0..joints.len())
+        .map(|j| {
+            (0..markers.len())
+                .filter(|&i| link_path[markers[i].link].contains(&j))
+                .collect()
+        })
+        .collect();
 
     Ok(Model {
         name,
@@ -263,6 +285,9 @@ pub(crate) fn build(p: Parts) -> Result<Model, ModelError> {
         representation,
         dof,
         link_path,
+        path_columns,
+        link_markers,
+        subtree_markers,
         lie_joint_names,
         fused_links,
     })

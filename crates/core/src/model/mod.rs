@@ -194,7 +194,8 @@ pub struct FusedLink {
 ///
 /// Invariants (checked by the constructors): joints are in topological order (a joint's parent
 /// link is the root or the child of an earlier joint); every link but the root (index 0) is the
-/// child of exactly one joint; names are unique; axes are unit; all numbers are finite.
+/// child of exactly one joint; names are unique; axes are unit; all numbers are finite. Link
+/// `i + 1` is the child of joint `i`, so links too are in topological order (parents first).
 #[derive(Clone, Debug)]
 pub struct Model {
     /// Model name (URDF robot name).
@@ -211,8 +212,17 @@ pub struct Model {
     pub representation: Representation,
     /// Position tangent dimension `p`.
     pub dof: usize,
-    /// For each link: indices of the moving joints (dof > 0) from the root down to the link.
+    /// For each link: indices of the moving joints (dof > 0) from the root down to the link
+    /// (Pinocchio's `supports`).
     pub link_path: Vec<Vec<usize>>,
+    /// For each link: the position-tangent columns of the joints on its path, ascending (the
+    /// only columns of a Jacobian of a sensor on that link that can be nonzero).
+    pub path_columns: Vec<Vec<usize>>,
+    /// For each link: the markers on it, ascending.
+    pub link_markers: Vec<Vec<usize>>,
+    /// For each joint: the markers on the links of its subtree, ascending (empty for a fixed
+    /// joint; Pinocchio's `subtrees`, over markers).
+    pub subtree_markers: Vec<Vec<usize>>,
     /// Names of the joints of the Lie form, indexed by `Joint::lie_joint.0`.
     pub lie_joint_names: Vec<String>,
     /// URDF links removed by fusion (empty unless loaded with fusion); a sensor placed on one of
