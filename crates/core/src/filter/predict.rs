@@ -22,9 +22,9 @@ impl Filter {
             };
             let (o, d) = (joint.offset, joint.dof());
             let mut tau = [0.0; 6];
-            for k in 0..d {
-                tau[k] = self.omega[o + k] * dt + 0.5 * self.alpha[o + k] * dt * dt;
-                self.predict_ws.Omega[o + k] = tau[k];
+            for (k, t) in tau.iter_mut().enumerate().take(d) {
+                *t = self.omega[o + k] * dt + 0.5 * self.alpha[o + k] * dt * dt;
+                self.predict_ws.Omega[o + k] = *t;
             }
             let mut ad = adj_exp_neg(kind, &tau[..d]);
             self.predict_ws.Jr[j] = rjac(kind, &tau[..d]);

@@ -33,25 +33,25 @@ impl Filter {
                     continue;
                 }
                 let mut tau = [0.0; 6];
-                for e in 0..d {
-                    tau[e] = sign * scale * self.ukf_ws.L[(o + e, k)];
+                for (e, t) in tau.iter_mut().enumerate().take(d) {
+                    *t = sign * scale * self.ukf_ws.L[(o + e, k)];
                 }
                 qs[j].rplus_mut(&tau[..d]);
             }
             forward_kinematics(&model, &mut self.data, &qs);
             marker_positions(&model, &mut self.data);
-            for i in 0..m {
+            for (i, mi) in mean.iter_mut().enumerate() {
                 let pm = self.data.marker_world[i];
                 self.ukf_ws
                     .Z
                     .fixed_view_mut::<3, 1>(3 * i, s)
                     .copy_from(&pm);
-                mean[i] += pm * w;
+                *mi += pm * w;
             }
         }
         for s in 0..2 * n {
-            for i in 0..m {
-                let c = self.ukf_ws.Z.fixed_view::<3, 1>(3 * i, s) - mean[i];
+            for (i, mi) in mean.iter().enumerate() {
+                let c = self.ukf_ws.Z.fixed_view::<3, 1>(3 * i, s) - mi;
                 self.ukf_ws.Z.fixed_view_mut::<3, 1>(3 * i, s).copy_from(&c);
             }
         }

@@ -15,7 +15,6 @@
 //! filter may read the dense matrices or iterate `link_path` to skip zero blocks.
 
 #![allow(non_snake_case)]
-#![allow(non_snake_case)]
 
 mod imu;
 mod markers;
