@@ -132,8 +132,8 @@ impl Filter {
         // P·Hᵀ = P[:, cols]·H_iᵀ (P is symmetric between batches; the gyroscope rows are zero on
         // the α columns, the last third of `cols`), less the pending downdates.
         let (done, u) = ws.V.as_mut_slice().split_at_mut(6 * slot * n);
+        u[..6 * n].fill(0.0);
         let mut u = DMatrixViewMut::from_slice(&mut u[..6 * n], n, 6);
-        u.fill(0.0);
         let alpha_from = 2 * k / 3;
         for (t, &c) in cols.iter().enumerate() {
             let h = Vector6::from_column_slice(&ws.H[6 * t..6 * t + 6]);

@@ -1,11 +1,12 @@
-//! The filter's dense linear algebra, on nalgebra's own products (`gemv`, `gemv_tr`, `axpy`,
-//! triangular solves) over views of preallocated buffers: no allocation and no `unsafe` here.
+//! The filter's dense linear algebra on nalgebra, over preallocated buffers: no allocation and
+//! no `unsafe` here (the crate forbids it).
 //!
-//! nalgebra's `gemm` hands dynamically sized products with every dimension above 5 to
-//! matrixmultiply, which allocates its packing buffers on every call; the filter allocates
-//! nothing per frame, so products go through [`gemm`] (one `gemv` per output column) instead.
-//! The block and triangle structure (only the lower triangle of a symmetric result, zero steps of
-//! a triangular factor skipped) is the caller's: it picks the sub-views.
+//! Products of a dynamically sized matrix with every dimension above 5 would make nalgebra's
+//! `gemm` call matrixmultiply, which allocates its packing buffers on every call; the filter
+//! allocates nothing per frame, so the `n×n` products ([`add_product_nt`]) accumulate nalgebra
+//! fixed-size 4×4 blocks, and the rest uses `gemv`/`gemv_tr`/`axpy` and nalgebra's triangular
+//! solves. The structure savings (only the lower triangle of a symmetric result, steps where a
+//! triangular factor is zero) are chosen by the caller.
 
 use nalgebra::{
     DMatrix, DMatrixView, DMatrixViewMut, DVectorView, DVectorViewMut, Dim, Dyn, Matrix,
@@ -115,77 +116,145 @@ pub fn gemm<R1, C1, S1, R2, C2, S2, R3, C3, S3>(
     }
 }
 
-/// `C ← C + α·W·Wᵀ` on the lower triangle of the leading `n×n` block of `c`, for the leading
-/// `n×k` block of `w`, by 4×4 blocks on or below the diagonal (nalgebra fixed-size outer
-/// products accumulated over `k`, so each block of `C` is read and written once). Entries just
-/// above the diagonal inside the diagonal blocks are also updated; callers mirror afterwards
-/// ([`mirror_lower`]).
-pub fn add_gram_lower(c: &mut DMatrix<f64>, n: usize, alpha: f64, w: &DMatrix<f64>, k: usize) {
-    let (ws, ld) = (w.as_slice(), w.nrows());
-    let mut j = 0;
-    while j < n {
-        let cols = (n - j).min(GRAM_BLOCK);
-        match cols {
-            4 => gram_column_block::<4>(c, n, j, alpha, ws, ld, k),
-            3 => gram_column_block::<3>(c, n, j, alpha, ws, ld, k),
-            2 => gram_column_block::<2>(c, n, j, alpha, ws, ld, k),
-            _ => gram_column_block::<1>(c, n, j, alpha, ws, ld, k),
-        }
-        j += cols;
-    }
-}
-
-/// Block edge of [`add_gram_lower`] (a 4×4 accumulator fits the registers of any x86-64).
-const GRAM_BLOCK: usize = 4;
-
-/// Rows `j..n` of the `C`-column block `j..j + C` of [`add_gram_lower`].
-fn gram_column_block<const C: usize>(
-    c: &mut DMatrix<f64>,
-    n: usize,
-    j: usize,
-    alpha: f64,
-    ws: &[f64],
+/// A factor of [`add_product_nt`]: the leading block of a column-major matrix, upper triangular
+/// (`(r, t)` zero for `t < r`) or general.
+#[derive(Clone, Copy)]
+pub struct Factor<'a> {
+    /// Column-major entries.
+    data: &'a [f64],
+    /// Rows of the stored matrix (distance between columns).
     ld: usize,
-    k: usize,
-) {
-    let mut i = j;
-    while i < n {
-        let rows = (n - i).min(GRAM_BLOCK);
-        match rows {
-            4 => gram_block::<4, C>(c, i, j, alpha, ws, ld, k),
-            3 => gram_block::<3, C>(c, i, j, alpha, ws, ld, k),
-            2 => gram_block::<2, C>(c, i, j, alpha, ws, ld, k),
-            _ => gram_block::<1, C>(c, i, j, alpha, ws, ld, k),
+    /// Whether `(r, t)` is zero for `t < r` (those steps are skipped).
+    upper: bool,
+}
+
+impl<'a> Factor<'a> {
+    /// The matrix `m` (its leading rows and columns are used).
+    pub fn of(m: &'a DMatrix<f64>) -> Factor<'a> {
+        Factor {
+            data: m.as_slice(),
+            ld: m.nrows(),
+            upper: false,
         }
-        i += rows;
+    }
+
+    /// The upper triangular matrix `m`.
+    pub fn upper(m: &'a DMatrix<f64>) -> Factor<'a> {
+        Factor {
+            upper: true,
+            ..Factor::of(m)
+        }
     }
 }
 
-/// `C[i..i+R, j..j+C] += α·Σ_t W[i..i+R, t]·W[j..j+C, t]ᵀ`.
-#[inline(always)]
-fn gram_block<const R: usize, const C: usize>(
+/// `C[..rows, ..cols] += α·A[..rows, ..k]·B[..cols, ..k]ᵀ` by 4×4 blocks (nalgebra fixed-size
+/// outer products accumulated over the `k` steps, so each block of `C` is read and written once);
+/// steps where a triangular factor is zero for the whole block are skipped. With `lower`, only
+/// the blocks on or below the diagonal are computed: the lower triangle is exact, entries just
+/// above the diagonal inside the diagonal blocks are also updated, and callers mirror afterwards
+/// ([`mirror_lower`]).
+#[allow(clippy::too_many_arguments)]
+pub fn add_product_nt(
     c: &mut DMatrix<f64>,
+    rows: usize,
+    cols: usize,
+    alpha: f64,
+    a: Factor,
+    b: Factor,
+    k: usize,
+    lower: bool,
+) {
+    let mut j = 0;
+    while j < cols {
+        let width = (cols - j).min(BLOCK);
+        let mut i = if lower { j } else { 0 };
+        while i < rows {
+            let height = (rows - i).min(BLOCK);
+            let at = Block {
+                i,
+                j,
+                alpha,
+                a,
+                b,
+                k,
+            };
+            match (height, width) {
+                (4, 4) => at.add::<4, 4>(c),
+                (4, 3) => at.add::<4, 3>(c),
+                (4, 2) => at.add::<4, 2>(c),
+                (4, _) => at.add::<4, 1>(c),
+                (3, 4) => at.add::<3, 4>(c),
+                (3, 3) => at.add::<3, 3>(c),
+                (3, 2) => at.add::<3, 2>(c),
+                (3, _) => at.add::<3, 1>(c),
+                (2, 4) => at.add::<2, 4>(c),
+                (2, 3) => at.add::<2, 3>(c),
+                (2, 2) => at.add::<2, 2>(c),
+                (2, _) => at.add::<2, 1>(c),
+                (_, 4) => at.add::<1, 4>(c),
+                (_, 3) => at.add::<1, 3>(c),
+                (_, 2) => at.add::<1, 2>(c),
+                (_, _) => at.add::<1, 1>(c),
+            }
+            i += height;
+        }
+        j += width;
+    }
+}
+
+/// `C ← C + α·W·Wᵀ` on the lower triangle of the leading `n×n` block for the leading `n×k` block
+/// of `w` (see [`add_product_nt`] for the entries just above the diagonal).
+pub fn add_gram_lower(c: &mut DMatrix<f64>, n: usize, alpha: f64, w: &DMatrix<f64>, k: usize) {
+    add_product_nt(c, n, n, alpha, Factor::of(w), Factor::of(w), k, true);
+}
+
+/// Block edge of [`add_product_nt`] (a 4×4 accumulator fits the registers of any x86-64).
+const BLOCK: usize = 4;
+
+/// One block of [`add_product_nt`] at `(i, j)`.
+struct Block<'a> {
     i: usize,
     j: usize,
     alpha: f64,
-    ws: &[f64],
-    ld: usize,
+    a: Factor<'a>,
+    b: Factor<'a>,
     k: usize,
-) {
-    let mut acc = SMatrix::<f64, R, C>::zeros();
-    for column in ws.chunks_exact(ld).take(k) {
-        let a = SVector::<f64, R>::from_column_slice(&column[i..i + R]);
-        let b = SVector::<f64, C>::from_column_slice(&column[j..j + C]);
-        acc += a * b.transpose();
-    }
-    let mut out = c.fixed_view_mut::<R, C>(i, j);
-    out += acc * alpha;
 }
 
-/// Copies the strict lower triangle of the leading `n×n` block onto the upper one.
+impl Block<'_> {
+    /// `C[i..i+R, j..j+C] += α·Σ_t A[i..i+R, t]·B[j..j+C, t]ᵀ`.
+    #[inline(always)]
+    fn add<const R: usize, const C: usize>(&self, c: &mut DMatrix<f64>) {
+        let (i, j, a, b) = (self.i, self.j, self.a, self.b);
+        let first = (if a.upper { i } else { 0 }).max(if b.upper { j } else { 0 });
+        let mut acc = SMatrix::<f64, R, C>::zeros();
+        for t in first..self.k {
+            let at = SVector::<f64, R>::from_column_slice(&a.data[t * a.ld + i..][..R]);
+            let bt = SVector::<f64, C>::from_column_slice(&b.data[t * b.ld + j..][..C]);
+            acc += at * bt.transpose();
+        }
+        let mut out = c.fixed_view_mut::<R, C>(i, j);
+        out += acc * self.alpha;
+    }
+}
+
+/// Copies the strict lower triangle of the leading `n×n` block onto the upper one, by 4×4 blocks
+/// (fixed-size transposes: whole column segments read and written).
 pub fn mirror_lower(a: &mut DMatrix<f64>, n: usize) {
-    a.view_mut((0, 0), (n, n))
-        .fill_upper_triangle_with_lower_triangle();
+    let n4 = n - n % BLOCK;
+    for j in (0..n4).step_by(BLOCK) {
+        for i in (j + BLOCK..n4).step_by(BLOCK) {
+            let t = a.fixed_view::<4, 4>(i, j).transpose();
+            a.fixed_view_mut::<4, 4>(j, i).copy_from(&t);
+        }
+    }
+    // Inside the diagonal blocks, and the last columns.
+    for j in 0..n {
+        let from = if j < n4 { j - j % BLOCK } else { 0 };
+        for i in from..j {
+            a[(i, j)] = a[(j, i)];
+        }
+    }
 }
 
 /// Makes the leading `n×n` block exactly symmetric by averaging it with its transpose.
@@ -260,12 +329,38 @@ mod tests {
                     assert!((c[(i, j)] - expect).abs() < 1e-13, "gram {n}×{k} ({i},{j})");
                 }
             }
+            // A general times an upper triangular factor, and the reverse.
+            let u = DMatrix::from_fn(n + 1, n, |r, t| if t < r { 0.0 } else { next() });
+            let g = DMatrix::from_fn(n + 2, n, |_, _| next());
+            for (a, b, au) in [(&u, &g, true), (&g, &u, false)] {
+                let c0 = DMatrix::from_fn(n, n, |_, _| next());
+                let mut c = c0.clone();
+                let (fa, fb) = if au {
+                    (Factor::upper(a), Factor::of(b))
+                } else {
+                    (Factor::of(a), Factor::upper(b))
+                };
+                add_product_nt(&mut c, n, n, 2.0, fa, fb, n, false);
+                let want = &c0 + a.rows(0, n) * b.rows(0, n).transpose() * 2.0;
+                assert!((c - want).amax() < 1e-13, "triangular {n}");
+            }
             let a = DMatrix::from_fn(n, k, |_, _| next());
             let b = DMatrix::from_fn(k, n + 3, |_, _| next());
             let mut c = DMatrix::from_fn(n, n + 3, |_, _| next());
             let want = &c * 0.25 + &a * &b * 2.0;
             gemm(&mut c, 2.0, &a, &b, 0.25);
             assert!((c - want).amax() < 1e-13, "gemm {n}×{k}");
+        }
+        for n in [1, 4, 5, 8, 11, 13] {
+            let a = DMatrix::from_fn(n + 2, n + 2, |_, _| next());
+            let mut m = a.clone();
+            mirror_lower(&mut m, n);
+            for i in 0..n + 2 {
+                for j in 0..n + 2 {
+                    let want = if i < j && j < n { a[(j, i)] } else { a[(i, j)] };
+                    assert_eq!(m[(i, j)], want, "mirror n = {n} ({i}, {j})");
+                }
+            }
         }
         let a = DMatrix::from_fn(9, 9, |_, _| next());
         let mut m = a.clone();

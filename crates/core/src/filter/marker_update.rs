@@ -7,10 +7,11 @@
 //! Only `p×p` systems are factored, never a measurement-sized one, and no difference of large
 //! terms is formed (`Q ≥ I`).
 
-use nalgebra::{DVectorView, Matrix3, Matrix6, Vector3, Vector6};
+use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 
 use super::linalg::{
-    add_gram_lower, cholesky_in_place, cholesky_semidefinite_in_place, mirror_lower, strided_vector,
+    add_gram_lower, add_product_nt, cholesky_in_place, cholesky_semidefinite_in_place,
+    mirror_lower, Factor,
 };
 use super::{Filter, FilterError, MarkerStatus, MarkerUpdate};
 use crate::kinematics::{forward_kinematics, joint_twists, marker_positions, marker_selector};
@@ -414,21 +415,14 @@ impl Filter {
         if !cholesky_semidefinite_in_place(&mut ws.R, p) {
             return Err(FilterError::NotPositiveDefinite);
         }
-        // X = P_θθ·R, column i from P's columns i.. (R is lower triangular).
-        let rs = ws.R.as_slice();
-        for i in 0..p {
-            let r = DVectorView::from_slice(&rs[i * p + i..(i + 1) * p], p - i);
-            let pc = self.P.view((0, i), (p, p - i));
-            ws.X.column_mut(i).gemv(1.0, &pc, &r, 0.0);
-        }
-        // Q = I + Rᵀ·X on the lower triangle: Q[j.., j] = R[j.., j..]ᵀ·X[j.., j].
-        for j in 0..p {
-            let x = DVectorView::from_slice(&ws.X.as_slice()[j * p + j..(j + 1) * p], p - j);
-            let mut q = ws.Q.view_mut((j, j), (p - j, 1));
-            q.column_mut(0)
-                .gemv_tr(1.0, &ws.R.view((j, j), (p - j, p - j)), &x, 0.0);
-            ws.Q[(j, j)] += 1.0;
-        }
+        // Rᵀ into L_gamma_T (solved into L_γᵀ below); X = Rᵀ·P_θθ; Q = I + X·R on the lower
+        // triangle (steps where the triangular factor is zero skipped).
+        ws.L_gamma_T.tr_copy_from(&ws.R);
+        ws.X.fill(0.0);
+        let (rt, ptt) = (Factor::upper(&ws.L_gamma_T), Factor::of(&self.P));
+        add_product_nt(&mut ws.X, p, p, 1.0, rt, ptt, p, false);
+        ws.Q.fill_with_identity();
+        add_product_nt(&mut ws.Q, p, p, 1.0, Factor::of(&ws.X), rt, p, true);
         for j in 0..p {
             for i in j..p {
                 ws.L_rev[(i, j)] = ws.Q[(p - 1 - j, p - 1 - i)];
@@ -442,7 +436,6 @@ impl Filter {
         for j in 0..p {
             for i in 0..p {
                 ws.U[(i, j)] = ws.L_rev[(p - 1 - i, p - 1 - j)];
-                ws.L_gamma_T[(i, j)] = ws.R[(j, i)];
             }
         }
         for j in 0..p {
@@ -456,15 +449,12 @@ impl Filter {
         ws.v.gemv_tr(-1.0, &ws.L_gamma_T, &ws.w, 1.0);
         self.nu.gemv(1.0, &self.P.columns(0, p), &ws.v, 0.0);
         if commit {
-            // W = P[:,θ]·L_γ (column j from P's columns j.., L_γ is lower triangular),
+            // W = P[:,θ]·L_γ = P[:,θ]·(L_γᵀ)ᵀ (L_γᵀ upper triangular: half the steps),
             // P⁺ = P − W·Wᵀ on the lower triangle, mirrored.
             let n = 3 * p;
-            let lt = ws.L_gamma_T.as_slice();
-            for j in 0..p {
-                let l = strided_vector(&lt[j * p + j..], p - j, p);
-                let pc = self.P.columns(j, p - j);
-                ws.W.column_mut(j).gemv(1.0, &pc, &l, 0.0);
-            }
+            ws.W.fill(0.0);
+            let (pt, lg) = (Factor::of(&self.P), Factor::upper(&ws.L_gamma_T));
+            add_product_nt(&mut ws.W, n, p, 1.0, pt, lg, p, false);
             add_gram_lower(&mut self.P, n, -1.0, &ws.W, p);
             mirror_lower(&mut self.P, n);
         }

@@ -62,7 +62,7 @@ pub(super) struct MarkerStep {
     pub S: Vec<Matrix3<f64>>,
     /// `R` with `R·Rᵀ = A = Σ H_iᵀH_i/σ²` (p×p; `A` is assembled here and factored in place).
     pub R: DMatrix<f64>,
-    /// `X = P_θθ·R` (p×p).
+    /// `X = Rᵀ·P_θθ` (p×p).
     pub X: DMatrix<f64>,
     /// `Q = I + Rᵀ·P_θθ·R` (p×p, lower triangle).
     pub Q: DMatrix<f64>,
