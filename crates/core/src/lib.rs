@@ -37,7 +37,7 @@
 //! filter.predict(0.01).unwrap();
 //! assert_eq!(filter.update_markers(&frame).unwrap(), 2);
 //! ```
-// No `unsafe` in this crate: the C ABI (the root package) is the only place with it.
+// Raw-pointer code lives only in the C ABI (the root package); this crate forbids it.
 #![forbid(unsafe_code)]
 
 pub mod analysis;

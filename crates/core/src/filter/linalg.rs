@@ -1,5 +1,5 @@
-//! The filter's dense linear algebra on nalgebra, over preallocated buffers: no allocation and
-//! no `unsafe` here (the crate forbids it).
+//! The filter's dense linear algebra on nalgebra, over preallocated buffers (nothing here
+//! allocates).
 //!
 //! Products of a dynamically sized matrix with every dimension above 5 would make nalgebra's
 //! `gemm` call matrixmultiply, which allocates its packing buffers on every call; the filter
