@@ -83,7 +83,10 @@ fn loads_with_the_documented_structure() {
     assert_eq!(os.imus.len(), 15);
     // The embedded URDF is the file in assets/.
     let file = Model::from_urdf_file(
-        concat!(env!("CARGO_MANIFEST_DIR"), "/crates/core/assets/fullbody.urdf"),
+        concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/crates/core/assets/fullbody.urdf"
+        ),
         &Default::default(),
     )
     .unwrap();

@@ -37,10 +37,7 @@ fn committed_header_equals_what_the_pinned_cbindgen_generates() {
     let committed = header();
     // From src/lib.rs (the documented command) and from the whole crate (what a plain
     // `cbindgen --config cbindgen.toml` in the repo root does): both must give the committed file.
-    for (label, input) in [
-        ("src/lib.rs", Some("src/lib.rs")),
-        ("the crate", None),
-    ] {
+    for (label, input) in [("src/lib.rs", Some("src/lib.rs")), ("the crate", None)] {
         let out = std::env::temp_dir().join(format!("lgekf-header-{}.h", std::process::id()));
         let mut cmd = Command::new("cbindgen");
         cmd.current_dir(ROOT)

@@ -4,11 +4,11 @@
 //! CMU data: data obtained from mocap.cs.cmu.edu, created with funding from NSF EIA-0196217.
 
 use lgekf_core::analysis::observability;
-use lgekf_io::asf::{joint_name, world_R_asf, AsfDof, CMU_MARKERS};
-use lgekf_io::{cmu_marker_layout, read_amc, read_amc_str, read_asf, read_asf_str, AsfSkeleton};
 use lgekf_core::kinematics::{forward_kinematics, marker_positions, Data};
 use lgekf_core::lie::{Element, Mat3, Vec3, SO3};
 use lgekf_core::model::{JointKind, Model, Representation};
+use lgekf_io::asf::{joint_name, world_R_asf, AsfDof, CMU_MARKERS};
+use lgekf_io::{cmu_marker_layout, read_amc, read_amc_str, read_asf, read_asf_str, AsfSkeleton};
 
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/cmu_asf_amc");
 

@@ -3,11 +3,11 @@
 //!
 //! pyomecaman*.bioMod and arm26.bioMod come from biorbd's test models (MIT).
 
-use lgekf_io::biomod::BioMod;
-use lgekf_io::{read_biomod, read_biomod_str};
 use lgekf_core::kinematics::{forward_kinematics, marker_positions, Data};
 use lgekf_core::lie::{Element, Vec3, SO2, SO3};
 use lgekf_core::model::{JointKind, Model, Representation};
+use lgekf_io::biomod::BioMod;
+use lgekf_io::{read_biomod, read_biomod_str};
 
 const MODELS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/peers/biorbd/models");
 

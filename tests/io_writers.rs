@@ -5,15 +5,15 @@
 mod common;
 
 use lgekf_core::filter::MarkerStatus;
+use lgekf_core::kinematics::{forward_kinematics, Data};
+use lgekf_core::lie::{Element, Mat3, Vec3, SE3, SO2, SO3};
+use lgekf_core::model::builtin;
+use lgekf_core::model::{EulerOrder, Model};
 use lgekf_io::bvh::{read_bvh_str, BvhOptions, BvhOrder, BvhWriter};
 use lgekf_io::csv::{
     marker_residual_mm, read_imu_csv_str, ImuCsv, JointAngleCsv, MarkerFrame, MarkerResidualCsv,
     RotationCsv,
 };
-use lgekf_core::kinematics::{forward_kinematics, Data};
-use lgekf_core::lie::{Element, Mat3, Vec3, SE3, SO2, SO3};
-use lgekf_core::model::builtin;
-use lgekf_core::model::{EulerOrder, Model};
 use rand::Rng;
 
 fn rows(text: &str) -> Vec<Vec<&str>> {

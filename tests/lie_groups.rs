@@ -9,7 +9,9 @@ use std::f64::consts::PI;
 use std::fmt::Debug;
 
 use lgekf_core::lie::product::{self, ProductGroup};
-use lgekf_core::lie::{rn, se3, so2, so3, Element, FactorKind, Mat3, Mat6, Vec3, Vec6, SE3, SO2, SO3};
+use lgekf_core::lie::{
+    rn, se3, so2, so3, Element, FactorKind, Mat3, Mat6, Vec3, Vec6, SE3, SO2, SO3,
+};
 use nalgebra::{DMatrix, DVector, Matrix4, Vector2};
 use proptest::prelude::*;
 

@@ -27,10 +27,10 @@ use std::time::Instant;
 
 use lgekf_core::analysis::{frobenius_rotation_error, marker_mae_mm};
 use lgekf_core::filter::{Filter, FilterConfig};
-use lgekf_io::bvh::{BvhOptions, BvhWriter};
 use lgekf_core::kinematics::{forward_kinematics, marker_positions, Data};
 use lgekf_core::lie::{Element, Mat3, Vec3, SE3, SO2, SO3};
 use lgekf_core::model::{builtin, EulerOrder, EulerSpec, JointKind, Model};
+use lgekf_io::bvh::{BvhOptions, BvhWriter};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};

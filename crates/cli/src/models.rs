@@ -2,8 +2,8 @@
 
 use std::path::Path;
 
-use lgekf_io::{cmu_marker_layout, read_asf, read_biomod};
 use lgekf_core::model::{builtin, JointKind, Model, SensorLayout, UrdfOptions};
+use lgekf_io::{cmu_marker_layout, read_asf, read_biomod};
 
 use super::{CliResult, FloatingBase, ModelArgs};
 

@@ -26,14 +26,14 @@ use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
 use lgekf_core::filter::{Filter, FilterConfig, MarkerStatus, MarkerUpdate};
+use lgekf_core::kinematics::{forward_kinematics, marker_positions, Data};
+use lgekf_core::lie::{Mat3, Vec3, SO3};
+use lgekf_core::model::Model;
 use lgekf_io::bvh::{BvhOptions, BvhWriter};
 use lgekf_io::csv::{
     marker_residual_mm, read_imu_csv, JointAngleCsv, MarkerFrame, MarkerResidualCsv, RotationCsv,
 };
 use lgekf_io::{read_c3d, read_trc, MarkerTrajectory};
-use lgekf_core::kinematics::{forward_kinematics, marker_positions, Data};
-use lgekf_core::lie::{Mat3, Vec3, SO3};
-use lgekf_core::model::Model;
 
 use super::models::{describe, load};
 use super::plot::{self, Panel, Series};

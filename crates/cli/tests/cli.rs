@@ -12,11 +12,11 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use lgekf_io::csv::ImuCsv;
-use lgekf_io::{write_trc, MarkerTrajectory};
 use lgekf_core::kinematics::{forward_kinematics, marker_positions, Data};
 use lgekf_core::lie::{Element, Vec3, SE3, SO3};
 use lgekf_core::model::{builtin, Model, SensorLayout, UrdfOptions};
+use lgekf_io::csv::ImuCsv;
+use lgekf_io::{write_trc, MarkerTrajectory};
 
 const BIN: &str = env!("CARGO_BIN_EXE_lgekf");
 

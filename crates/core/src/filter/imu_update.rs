@@ -6,7 +6,8 @@ use nalgebra::{
 };
 
 use super::linalg::{
-    add_gram_lower, cholesky_in_place, gemm, mirror_lower, solve_lower_in_place, symmetrize,
+    add_columns_times_rows6, add_gram_lower, add_product_nt_slices, cholesky_in_place,
+    mirror_lower, solve_lower_in_place, symmetrize,
 };
 use super::{Filter, FilterError};
 use crate::kinematics::{forward_kinematics, forward_velocities, imu_jacobians, imu_predictions};
@@ -132,27 +133,20 @@ impl Filter {
         // P·Hᵀ = P[:, cols]·H_iᵀ (P is symmetric between batches; the gyroscope rows are zero on
         // the α columns, the last third of `cols`), less the pending downdates.
         let (done, u) = ws.V.as_mut_slice().split_at_mut(6 * slot * n);
-        u[..6 * n].fill(0.0);
-        let mut u = DMatrixViewMut::from_slice(&mut u[..6 * n], n, 6);
+        let u = &mut u[..6 * n];
+        u.fill(0.0);
         let alpha_from = 2 * k / 3;
-        for (t, &c) in cols.iter().enumerate() {
-            let h = Vector6::from_column_slice(&ws.H[6 * t..6 * t + 6]);
-            if t < alpha_from {
-                u.ger(1.0, &self.P.column(c), &h, 1.0);
-            } else {
-                u.columns_mut(3, 3)
-                    .ger(1.0, &self.P.column(c), &h.fixed_rows::<3>(3), 1.0);
-            }
-        }
+        add_columns_times_rows6(&self.P, n, cols, &ws.H[..6 * k], alpha_from, u);
         // The pending downdates: PHᵀ −= V_s·D_sᵀ with D_s = H_i·V_s[cols, :], so S = H_i·PHᵀ + R
         // loses D_s·D_sᵀ.
-        let mut S = path_product(&ws.H, cols, &u);
+        let mut S = path_product(&ws.H, cols, &DMatrixView::from_slice(u, n, 6));
         for s_ in 0..slot {
-            let v = DMatrixView::from_slice(&done[6 * s_ * n..6 * (s_ + 1) * n], n, 6);
-            let dm = path_product(&ws.H, cols, &v);
+            let vs = &done[6 * s_ * n..6 * (s_ + 1) * n];
+            let dm = path_product(&ws.H, cols, &DMatrixView::from_slice(vs, n, 6));
             S -= dm * dm.transpose();
-            gemm(&mut u, -1.0, &v, &dm.transpose(), 1.0);
+            add_product_nt_slices(u, n, n, 6, -1.0, (vs, n), (dm.as_slice(), 6), 6);
         }
+        let mut u = DMatrixViewMut::from_slice(u, n, 6);
         let mut hnu = Vector6::<f64>::zeros();
         for (t, &c) in cols.iter().enumerate() {
             hnu += Vector6::from_column_slice(&ws.H[6 * t..6 * t + 6]) * self.nu[c];

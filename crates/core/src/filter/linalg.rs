@@ -8,10 +8,8 @@
 //! solves. The structure savings (only the lower triangle of a symmetric result, steps where a
 //! triangular factor is zero) are chosen by the caller.
 
-use nalgebra::{
-    DMatrix, DMatrixView, DMatrixViewMut, DVectorView, DVectorViewMut, Dim, Dyn, Matrix,
-    RawStorage, RawStorageMut, SMatrix, SVector, Storage, StorageMut, U1,
-};
+use lgekf_kernels::{self as kernels, Operand};
+use nalgebra::{DMatrix, DMatrixViewMut, Dyn, Matrix, RawStorage, RawStorageMut};
 
 /// Cholesky factor `A = L·Lᵀ` of the leading `n×n` block, written into its lower triangle (the
 /// strict upper triangle is zeroed). Reads only the lower triangle. Returns `false` when `A` is
@@ -28,49 +26,62 @@ pub fn cholesky_semidefinite_in_place(a: &mut DMatrix<f64>, n: usize) -> bool {
     factor_in_place(a, n, Some(64.0 * f64::EPSILON * largest))
 }
 
-/// Left-looking Cholesky by columns: `A[j.., j] −= L[j.., ..j]·L[j, ..j]ᵀ` (one `gemv`), then
-/// the pivot. With `zero_below`, pivots up to it give zero columns instead of failing.
+/// Left-looking Cholesky by panels of [`CHOLESKY_PANEL`] columns: each panel first takes
+/// `−L[j0.., ..j0]·L[j0..j1, ..j0]ᵀ` (all earlier columns at once, one [`kernels::add_product_nt`]
+/// on the lower tiles), then is factored column by column. With `zero_below`, pivots up to it
+/// give zero columns instead of failing.
 fn factor_in_place(a: &mut DMatrix<f64>, n: usize, zero_below: Option<f64>) -> bool {
     let r = a.nrows();
+    assert!(
+        n <= r && n <= a.ncols(),
+        "Cholesky: {n}×{n} block outside the matrix"
+    );
     let s = a.as_mut_slice();
-    for j in 0..n {
-        let (done, rest) = s.split_at_mut(j * r);
-        let column = &mut rest[..r];
-        if j > 0 {
-            let l = DMatrixView::from_slice(done, r, j);
-            let row_j = strided_vector(&done[j..], j, r);
-            DVectorViewMut::from_slice(&mut column[j..n], n - j).gemv(
-                -1.0,
-                &l.rows(j, n - j),
-                &row_j,
-                1.0,
-            );
+    let mut j0 = 0;
+    while j0 < n {
+        let j1 = (j0 + CHOLESKY_PANEL).min(n);
+        let (head, panel) = s.split_at_mut(j0 * r);
+        if j0 > 0 {
+            let l = Operand::new(&head[j0..], r);
+            kernels::add_product_nt(&mut panel[j0..], r, n - j0, j1 - j0, -1.0, l, l, j0, true);
         }
-        column[..j].fill(0.0);
-        let d = column[j];
-        if !d.is_finite() {
-            return false;
-        }
-        match zero_below {
-            Some(tol) if d <= tol => {
-                column[j..n].fill(0.0);
-                continue;
+        for c in j0..j1 {
+            let (done, rest) = panel.split_at_mut((c - j0 + 1) * r);
+            let column = &mut done[(c - j0) * r..];
+            let d = column[c];
+            if !d.is_finite() {
+                return false;
             }
-            None if d <= 0.0 => return false,
-            _ => {}
+            match zero_below {
+                Some(tol) if d <= tol => {
+                    column[c..n].fill(0.0);
+                    continue;
+                }
+                None if d <= 0.0 => return false,
+                _ => {}
+            }
+            let d = d.sqrt();
+            column[c] = d;
+            let inv = 1.0 / d;
+            column[c + 1..n].iter_mut().for_each(|v| *v *= inv);
+            for c2 in c + 1..j1 {
+                let at = (c2 - c - 1) * r;
+                let f = column[c2];
+                for (y, x) in rest[at + c2..at + n].iter_mut().zip(&column[c2..n]) {
+                    *y -= f * x;
+                }
+            }
         }
-        let d = d.sqrt();
-        column[j] = d;
-        let inv = 1.0 / d;
-        column[j + 1..n].iter_mut().for_each(|v| *v *= inv);
+        j0 = j1;
+    }
+    for (j, column) in s.chunks_exact_mut(r).take(n).enumerate() {
+        column[..j].fill(0.0);
     }
     true
 }
 
-/// `len` entries of `s` spaced `stride` apart, as a column vector (a row of a column-major matrix).
-pub fn strided_vector(s: &[f64], len: usize, stride: usize) -> DVectorView<'_, f64, Dyn, Dyn> {
-    DVectorView::from_slice_with_strides_generic(s, Dyn(len), U1, Dyn(stride), Dyn(stride))
-}
+/// Panel width of [`factor_in_place`].
+const CHOLESKY_PANEL: usize = 8;
 
 /// Solves `L·X = B` in place for the leading `n×cols` block of `b`, `L` lower triangular `n×n`.
 pub fn solve_lower_in_place(l: &DMatrix<f64>, b: &mut DMatrix<f64>, n: usize, cols: usize) {
@@ -89,70 +100,28 @@ pub fn solve_lower_transpose_in_place(
         .tr_solve_lower_triangular_mut(&mut b.view_mut((0, 0), (n, cols)));
 }
 
-/// `C ← β·C + α·A·B`, one nalgebra `gemv` per column of `C` (never matrixmultiply, which
-/// allocates).
-pub fn gemm<R1, C1, S1, R2, C2, S2, R3, C3, S3>(
-    c: &mut Matrix<f64, R1, C1, S1>,
-    alpha: f64,
-    a: &Matrix<f64, R2, C2, S2>,
-    b: &Matrix<f64, R3, C3, S3>,
-    beta: f64,
-) where
-    R1: Dim,
-    C1: Dim,
-    R2: Dim,
-    C2: Dim,
-    R3: Dim,
-    C3: Dim,
-    S1: StorageMut<f64, R1, C1>,
-    S2: Storage<f64, R2, C2>,
-    S3: Storage<f64, R3, C3>,
-    nalgebra::constraint::ShapeConstraint:
-        nalgebra::constraint::DimEq<R1, R2> + nalgebra::constraint::AreMultipliable<R2, C2, R3, U1>,
-{
-    assert_eq!(c.ncols(), b.ncols(), "gemm: dimensions mismatch");
-    for j in 0..c.ncols() {
-        c.column_mut(j).gemv(alpha, a, &b.column(j), beta);
-    }
-}
-
 /// A factor of [`add_product_nt`]: the leading block of a column-major matrix, upper triangular
 /// (`(r, t)` zero for `t < r`) or general.
 #[derive(Clone, Copy)]
-pub struct Factor<'a> {
-    /// Column-major entries.
-    data: &'a [f64],
-    /// Rows of the stored matrix (distance between columns).
-    ld: usize,
-    /// Whether `(r, t)` is zero for `t < r` (those steps are skipped).
-    upper: bool,
-}
+pub struct Factor<'a>(Operand<'a>);
 
 impl<'a> Factor<'a> {
     /// The matrix `m` (its leading rows and columns are used).
     pub fn of(m: &'a DMatrix<f64>) -> Factor<'a> {
-        Factor {
-            data: m.as_slice(),
-            ld: m.nrows(),
-            upper: false,
-        }
+        Factor(Operand::new(m.as_slice(), m.nrows()))
     }
 
     /// The upper triangular matrix `m`.
     pub fn upper(m: &'a DMatrix<f64>) -> Factor<'a> {
-        Factor {
-            upper: true,
-            ..Factor::of(m)
-        }
+        Factor(Operand::upper(m.as_slice(), m.nrows()))
     }
 }
 
-/// `C[..rows, ..cols] += α·A[..rows, ..k]·B[..cols, ..k]ᵀ` by 4×4 blocks (nalgebra fixed-size
-/// outer products accumulated over the `k` steps, so each block of `C` is read and written once);
-/// steps where a triangular factor is zero for the whole block are skipped. With `lower`, only
-/// the blocks on or below the diagonal are computed: the lower triangle is exact, entries just
-/// above the diagonal inside the diagonal blocks are also updated, and callers mirror afterwards
-/// ([`mirror_lower`]).
+/// `C[..rows, ..cols] += α·A[..rows, ..k]·B[..cols, ..k]ᵀ` in register tiles
+/// ([`lgekf_kernels::add_product_nt`], the form the CPU runs best); steps where a triangular
+/// factor is zero for the whole tile are skipped. With `lower`, only the tiles on or below the
+/// diagonal are computed: the lower triangle is exact, entries just above the diagonal inside
+/// the diagonal tiles are also updated, and callers mirror afterwards ([`mirror_lower`]).
 #[allow(clippy::too_many_arguments)]
 pub fn add_product_nt(
     c: &mut DMatrix<f64>,
@@ -164,42 +133,12 @@ pub fn add_product_nt(
     k: usize,
     lower: bool,
 ) {
-    let mut j = 0;
-    while j < cols {
-        let width = (cols - j).min(BLOCK);
-        let mut i = if lower { j } else { 0 };
-        while i < rows {
-            let height = (rows - i).min(BLOCK);
-            let at = Block {
-                i,
-                j,
-                alpha,
-                a,
-                b,
-                k,
-            };
-            match (height, width) {
-                (4, 4) => at.add::<4, 4>(c),
-                (4, 3) => at.add::<4, 3>(c),
-                (4, 2) => at.add::<4, 2>(c),
-                (4, _) => at.add::<4, 1>(c),
-                (3, 4) => at.add::<3, 4>(c),
-                (3, 3) => at.add::<3, 3>(c),
-                (3, 2) => at.add::<3, 2>(c),
-                (3, _) => at.add::<3, 1>(c),
-                (2, 4) => at.add::<2, 4>(c),
-                (2, 3) => at.add::<2, 3>(c),
-                (2, 2) => at.add::<2, 2>(c),
-                (2, _) => at.add::<2, 1>(c),
-                (_, 4) => at.add::<1, 4>(c),
-                (_, 3) => at.add::<1, 3>(c),
-                (_, 2) => at.add::<1, 2>(c),
-                (_, _) => at.add::<1, 1>(c),
-            }
-            i += height;
-        }
-        j += width;
-    }
+    assert!(
+        rows <= c.nrows() && cols <= c.ncols(),
+        "add_product_nt: C too small"
+    );
+    let ldc = c.nrows();
+    kernels::add_product_nt(c.as_mut_slice(), ldc, rows, cols, alpha, a.0, b.0, k, lower);
 }
 
 /// `C ← C + α·W·Wᵀ` on the lower triangle of the leading `n×n` block for the leading `n×k` block
@@ -208,35 +147,39 @@ pub fn add_gram_lower(c: &mut DMatrix<f64>, n: usize, alpha: f64, w: &DMatrix<f6
     add_product_nt(c, n, n, alpha, Factor::of(w), Factor::of(w), k, true);
 }
 
-/// Block edge of [`add_product_nt`] (a 4×4 accumulator fits the registers of any x86-64).
-const BLOCK: usize = 4;
-
-/// One block of [`add_product_nt`] at `(i, j)`.
-struct Block<'a> {
-    i: usize,
-    j: usize,
+/// `C[..rows, ..cols] += α·A[..rows, ..k]·B[..cols, ..k]ᵀ` for general column-major slices given
+/// with their leading dimensions (`(data, ld)`), as [`add_product_nt`].
+#[allow(clippy::too_many_arguments)]
+pub fn add_product_nt_slices(
+    c: &mut [f64],
+    ldc: usize,
+    rows: usize,
+    cols: usize,
     alpha: f64,
-    a: Factor<'a>,
-    b: Factor<'a>,
+    a: (&[f64], usize),
+    b: (&[f64], usize),
     k: usize,
+) {
+    let (a, b) = (Operand::new(a.0, a.1), Operand::new(b.0, b.1));
+    kernels::add_product_nt(c, ldc, rows, cols, alpha, a, b, k, false);
 }
 
-impl Block<'_> {
-    /// `C[i..i+R, j..j+C] += α·Σ_t A[i..i+R, t]·B[j..j+C, t]ᵀ`.
-    #[inline(always)]
-    fn add<const R: usize, const C: usize>(&self, c: &mut DMatrix<f64>) {
-        let (i, j, a, b) = (self.i, self.j, self.a, self.b);
-        let first = (if a.upper { i } else { 0 }).max(if b.upper { j } else { 0 });
-        let mut acc = SMatrix::<f64, R, C>::zeros();
-        for t in first..self.k {
-            let at = SVector::<f64, R>::from_column_slice(&a.data[t * a.ld + i..][..R]);
-            let bt = SVector::<f64, C>::from_column_slice(&b.data[t * b.ld + j..][..C]);
-            acc += at * bt.transpose();
-        }
-        let mut out = c.fixed_view_mut::<R, C>(i, j);
-        out += acc * self.alpha;
-    }
+/// `U[r, e] += Σ_t P[r, cols[t]]·h[6t + e]` for `r < n` (`U` the `n×6` column-major `u`): the
+/// IMU's `P·Hᵀ` over its path columns, steps from `top_zero_from` on only for `e ≥ 3`
+/// ([`lgekf_kernels::add_columns_times_rows6`]).
+pub fn add_columns_times_rows6(
+    p: &DMatrix<f64>,
+    n: usize,
+    cols: &[usize],
+    h: &[f64],
+    top_zero_from: usize,
+    u: &mut [f64],
+) {
+    kernels::add_columns_times_rows6(p.as_slice(), p.nrows(), n, cols, h, top_zero_from, u, n);
 }
+
+/// Tile edge of [`mirror_lower`].
+const BLOCK: usize = 4;
 
 /// Copies the strict lower triangle of the leading `n×n` block onto the upper one, by 4×4 blocks
 /// (fixed-size transposes: whole column segments read and written).
@@ -344,12 +287,6 @@ mod tests {
                 let want = &c0 + a.rows(0, n) * b.rows(0, n).transpose() * 2.0;
                 assert!((c - want).amax() < 1e-13, "triangular {n}");
             }
-            let a = DMatrix::from_fn(n, k, |_, _| next());
-            let b = DMatrix::from_fn(k, n + 3, |_, _| next());
-            let mut c = DMatrix::from_fn(n, n + 3, |_, _| next());
-            let want = &c * 0.25 + &a * &b * 2.0;
-            gemm(&mut c, 2.0, &a, &b, 0.25);
-            assert!((c - want).amax() < 1e-13, "gemm {n}×{k}");
         }
         for n in [1, 4, 5, 8, 11, 13] {
             let a = DMatrix::from_fn(n + 2, n + 2, |_, _| next());

@@ -23,7 +23,10 @@ use lgekf_experiments::cmu::{
 };
 use lgekf_io::{cmu_marker_layout, read_amc, read_asf};
 
-const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/cmu_asf_amc");
+const DATA: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../../../shared/data/cmu_asf_amc"
+);
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
