@@ -2,6 +2,7 @@
 
 use nalgebra::{DMatrix, SMatrix};
 
+use super::linalg::add_product_nt_slices;
 use super::{Filter, FilterError};
 use crate::lie::product::{adj_exp_neg, rjac};
 use crate::lie::Mat6;
@@ -105,26 +106,26 @@ fn theta_row_blocks(ad: &Mat6, jr: &Mat6, dt: f64) -> [Mat6; 3] {
     [*ad, jr * dt, jr * (0.5 * dt * dt)]
 }
 
-/// `dst = (src·Fᵀ)[:, θ]` (`n×p`) as whole-column combinations: per joint
-/// `dst[:,θ_j] = src[:,θ_j]·A_jᵀ + (dt·src[:,ω_j] + dt²/2·src[:,α_j])·J_r(Ω)ᵀ` (one `axpy` per
-/// source column and output column).
+/// `dst = (src·Fᵀ)[:, θ]` (`n×p`) by joints: `dst[:,θ_j] = src[:,θ_j]·A_jᵀ + src[:,ω_j]·(dt·J_r)ᵀ
+/// + src[:,α_j]·(dt²/2·J_r)ᵀ`, three `C += A·Bᵀ` products with `B` the `d×d` blocks.
 fn theta_columns_times_ft(
     model: &crate::model::Model,
     blocks: &[[Mat6; 3]],
     src: &DMatrix<f64>,
     dst: &mut DMatrix<f64>,
 ) {
-    let p = model.dof;
+    let (p, n) = (model.dof, src.nrows());
+    let (s, ldd) = (src.as_slice(), dst.nrows());
     for (joint, f) in model.joints.iter().zip(blocks) {
         let (o, d) = (joint.offset, joint.dof());
-        for r in 0..d {
-            let mut out = dst.column_mut(o + r);
-            out.fill(0.0);
-            for (s, fs) in f.iter().enumerate() {
-                for k in 0..d {
-                    out.axpy(fs[(r, k)], &src.column(s * p + o + k), 1.0);
-                }
-            }
+        if d == 0 {
+            continue;
+        }
+        let out = &mut dst.as_mut_slice()[o * ldd..];
+        out[..d * ldd].fill(0.0);
+        for (b, fb) in f.iter().enumerate() {
+            let a = &s[(b * p + o) * n..];
+            add_product_nt_slices(out, ldd, n, d, 1.0, (a, n), (fb.as_slice(), 6), d);
         }
     }
 }
