@@ -29,7 +29,7 @@ pub enum Kernel {
     Portable,
     /// Four lanes with fused multiply-adds (x86-64 with AVX2 and FMA).
     Avx2,
-    /// Eight lanes with masks (x86-64 with AVX-512F).
+    /// Eight lanes with masks (x86-64 with AVX-512F, AVX2 and FMA).
     Avx512,
 }
 
@@ -47,7 +47,10 @@ impl Kernel {
                     && std::arch::is_x86_feature_detected!("fma")
             }
             #[cfg(target_arch = "x86_64")]
-            Kernel::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
+            Kernel::Avx512 => {
+                // The copies of this form are the four-lane ones (every AVX-512F CPU has them).
+                std::arch::is_x86_feature_detected!("avx512f") && Kernel::Avx2.available()
+            }
             #[cfg(not(target_arch = "x86_64"))]
             _ => false,
         }
@@ -332,6 +335,31 @@ struct Gathered<'a> {
     h: &'a [f64],
     split: usize,
     ldu: usize,
+}
+
+/// Copies the strict lower triangle of the leading `n×n` block of the column-major `a` (leading
+/// dimension `ld`) onto its upper triangle, by 4×4 tiles transposed in registers.
+///
+/// Panics when the block is outside `a` or `ld < n`.
+pub fn mirror_lower(a: &mut [f64], ld: usize, n: usize) {
+    if n == 0 {
+        return;
+    }
+    assert!(
+        n <= ld && (n - 1) * ld + n <= a.len(),
+        "mirror: {n}×{n} block outside {} entries (ld {ld})",
+        a.len()
+    );
+    match selected() {
+        Kernel::Portable => portable::mirror_lower(a, ld, n),
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx2 | Kernel::Avx512 => {
+            // SAFETY: the CPU has AVX2 and FMA (`Kernel::available` of either form).
+            unsafe { x86::mirror_lower_avx2(a, ld, n) }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        _ => unreachable!("only the portable form is available off x86-64"),
+    }
 }
 
 /// Calls `tile(i, j, height, width)` over the tiles of a `rows × cols` output: column blocks

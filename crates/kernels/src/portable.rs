@@ -130,3 +130,38 @@ fn gathered_step<const MR: usize, const FIRST: usize, const FUSED: bool>(
         }
     }
 }
+
+/// Tile edge of [`mirror_lower`].
+const EDGE: usize = 4;
+
+/// `super::mirror_lower` for the build's baseline target.
+pub(crate) fn mirror_lower(a: &mut [f64], ld: usize, n: usize) {
+    mirror_tiles(a, ld, n);
+}
+
+/// The tiles of `super::mirror_lower`: every 4×4 tile strictly below the diagonal, transposed
+/// onto its mirror, then the entries inside the diagonal tiles and of the ragged last rows.
+#[inline(always)]
+pub(crate) fn mirror_tiles(a: &mut [f64], ld: usize, n: usize) {
+    let n4 = n - n % EDGE;
+    for j in (0..n4).step_by(EDGE) {
+        for i in (j + EDGE..n4).step_by(EDGE) {
+            let mut t = [[0.0f64; EDGE]; EDGE];
+            for q in 0..EDGE {
+                let col: &[f64; EDGE] = a[(j + q) * ld + i..][..EDGE].try_into().unwrap();
+                for r in 0..EDGE {
+                    t[r][q] = col[r];
+                }
+            }
+            for (r, row) in t.iter().enumerate() {
+                a[(i + r) * ld + j..][..EDGE].copy_from_slice(row);
+            }
+        }
+    }
+    for j in 0..n {
+        let from = if j < n4 { j - j % EDGE } else { 0 };
+        for i in from..j {
+            a[j * ld + i] = a[i * ld + j];
+        }
+    }
+}

@@ -30,6 +30,15 @@ pub(crate) unsafe fn add_columns_times_rows6_avx2(u: &mut [f64], g: &Gathered) {
     portable::gathered_blocks::<true>(u, g);
 }
 
+/// [`portable::mirror_tiles`] on four-lane registers.
+///
+/// # Safety
+/// The CPU must have AVX2 and FMA.
+#[target_feature(enable = "avx2,fma")]
+pub(crate) unsafe fn mirror_lower_avx2(a: &mut [f64], ld: usize, n: usize) {
+    portable::mirror_tiles(a, ld, n);
+}
+
 /// The mask of the first `len` lanes (`1 ≤ len ≤ 8`).
 #[inline(always)]
 fn mask(len: usize) -> u8 {

@@ -1,7 +1,7 @@
 //! Every kernel form the CPU runs, forced one by one, against the naive sums on ragged shapes.
 
 use lgekf_kernels::{
-    add_columns_times_rows6, add_product_nt, selected, with_kernel, Kernel, Operand,
+    add_columns_times_rows6, add_product_nt, mirror_lower, selected, with_kernel, Kernel, Operand,
 };
 
 /// A uniform draw in [−0.5, 0.5) from a 64-bit LCG.
@@ -188,4 +188,27 @@ fn a_block_outside_its_slice_is_refused() {
         3,
         false,
     );
+}
+
+#[test]
+fn every_form_of_the_mirror_copies_the_lower_triangle() {
+    let mut seed = 13;
+    for kernel in forms() {
+        for n in [1, 2, 3, 4, 5, 8, 11, 13, 34, 102] {
+            let ld = n + 3;
+            let a0: Vec<f64> = (0..ld * (n + 1)).map(|_| uniform(&mut seed)).collect();
+            let mut a = a0.clone();
+            with_kernel(kernel, || mirror_lower(&mut a, ld, n));
+            for j in 0..=n {
+                for i in 0..ld {
+                    let want = if i < j && j < n {
+                        a0[i * ld + j]
+                    } else {
+                        a0[j * ld + i]
+                    };
+                    assert_eq!(a[j * ld + i], want, "{kernel:?} n = {n} ({i}, {j})");
+                }
+            }
+        }
+    }
 }

@@ -178,26 +178,16 @@ pub fn add_columns_times_rows6(
     kernels::add_columns_times_rows6(p.as_slice(), p.nrows(), n, cols, h, top_zero_from, u, n);
 }
 
-/// Tile edge of [`mirror_lower`].
-const BLOCK: usize = 4;
-
-/// Copies the strict lower triangle of the leading `n×n` block onto the upper one, by 4×4 blocks
-/// (fixed-size transposes: whole column segments read and written).
+/// Copies the strict lower triangle of the leading `n×n` block onto the upper one, by 4×4 tiles
+/// ([`lgekf_kernels::mirror_lower`]).
 pub fn mirror_lower(a: &mut DMatrix<f64>, n: usize) {
-    let n4 = n - n % BLOCK;
-    for j in (0..n4).step_by(BLOCK) {
-        for i in (j + BLOCK..n4).step_by(BLOCK) {
-            let t = a.fixed_view::<4, 4>(i, j).transpose();
-            a.fixed_view_mut::<4, 4>(j, i).copy_from(&t);
-        }
-    }
-    // Inside the diagonal blocks, and the last columns.
-    for j in 0..n {
-        let from = if j < n4 { j - j % BLOCK } else { 0 };
-        for i in from..j {
-            a[(i, j)] = a[(j, i)];
-        }
-    }
+    assert!(
+        n <= a.ncols(),
+        "mirror_lower: {n} columns over {}",
+        a.ncols()
+    );
+    let ld = a.nrows();
+    kernels::mirror_lower(a.as_mut_slice(), ld, n);
 }
 
 /// Makes the leading `n×n` block exactly symmetric by averaging it with its transpose.
