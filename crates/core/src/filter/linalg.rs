@@ -9,7 +9,7 @@
 //! triangular factor is zero) are chosen by the caller.
 
 use lgekf_kernels::{self as kernels, Operand};
-use nalgebra::{DMatrix, DMatrixViewMut, Dyn, Matrix, RawStorage, RawStorageMut};
+use nalgebra::{DMatrix, DMatrixViewMut, DVector, Dyn, Matrix, RawStorage, RawStorageMut};
 
 /// Cholesky factor `A = L·Lᵀ` of the leading `n×n` block, written into its lower triangle (the
 /// strict upper triangle is zeroed). Reads only the lower triangle. Returns `false` when `A` is
@@ -162,6 +162,24 @@ pub fn add_product_nt_slices(
 ) {
     let (a, b) = (Operand::new(a.0, a.1), Operand::new(b.0, b.1));
     kernels::add_product_nt(c, ldc, rows, cols, alpha, a, b, k, false);
+}
+
+/// `y[..rows] += α·A[..rows, ..k]·x[..k]` (a product with one column; steps where an upper
+/// triangular `A` is zero skipped).
+pub fn add_matrix_vector(
+    y: &mut DVector<f64>,
+    rows: usize,
+    alpha: f64,
+    a: Factor,
+    x: &DVector<f64>,
+    k: usize,
+) {
+    assert!(
+        rows <= y.len() && k <= x.len(),
+        "add_matrix_vector: vectors too short"
+    );
+    let x = Operand::new(x.as_slice(), 1);
+    kernels::add_product_nt(y.as_mut_slice(), rows, rows, 1, alpha, a.0, x, k, false);
 }
 
 /// `U[r, e] += Σ_t P[r, cols[t]]·h[6t + e]` for `r < n` (`U` the `n×6` column-major `u`): the

@@ -10,8 +10,8 @@
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 
 use super::linalg::{
-    add_gram_lower, add_product_nt, cholesky_in_place, cholesky_semidefinite_in_place,
-    mirror_lower, Factor,
+    add_gram_lower, add_matrix_vector, add_product_nt, cholesky_in_place,
+    cholesky_semidefinite_in_place, mirror_lower, Factor,
 };
 use super::{Filter, FilterError, MarkerStatus, MarkerUpdate};
 use crate::kinematics::{forward_kinematics, joint_twists, marker_positions, marker_selector};
@@ -385,7 +385,7 @@ impl Filter {
                 ws.r_bar[parent] += r;
             }
         }
-        ws.R.fill(0.0);
+        ws.R.as_mut_slice().fill(0.0);
         ws.b.fill(0.0);
         let G = &ws.G;
         for (l, link) in model.links.iter().enumerate() {
@@ -418,10 +418,11 @@ impl Filter {
         // Rᵀ into L_gamma_T (solved into L_γᵀ below); X = Rᵀ·P_θθ; Q = I + X·R on the lower
         // triangle (steps where the triangular factor is zero skipped).
         ws.L_gamma_T.tr_copy_from(&ws.R);
-        ws.X.fill(0.0);
+        ws.X.as_mut_slice().fill(0.0);
         let (rt, ptt) = (Factor::upper(&ws.L_gamma_T), Factor::of(&self.P));
         add_product_nt(&mut ws.X, p, p, 1.0, rt, ptt, p, false);
-        ws.Q.fill_with_identity();
+        ws.Q.as_mut_slice().fill(0.0);
+        ws.Q.fill_diagonal(1.0);
         add_product_nt(&mut ws.Q, p, p, 1.0, Factor::of(&ws.X), rt, p, true);
         for j in 0..p {
             for i in j..p {
@@ -438,21 +439,39 @@ impl Filter {
                 ws.U[(i, j)] = ws.L_rev[(p - 1 - i, p - 1 - j)];
             }
         }
-        for j in 0..p {
-            ws.U.view((0, 0), (j + 1, j + 1))
-                .solve_upper_triangular_mut(&mut ws.L_gamma_T.view_mut((0, j), (j + 1, 1)));
+        let (u, lu) = (ws.U.as_slice(), ws.U.nrows());
+        let ll = ws.L_gamma_T.nrows();
+        for (j, x) in ws
+            .L_gamma_T
+            .as_mut_slice()
+            .chunks_exact_mut(ll)
+            .take(p)
+            .enumerate()
+        {
+            // Back substitution on rows 0..=j, by columns of U.
+            for i in (0..=j).rev() {
+                let ui = &u[i * lu..i * lu + i + 1];
+                let xi = x[i] / ui[i];
+                x[i] = xi;
+                for (xr, ur) in x[..i].iter_mut().zip(&ui[..i]) {
+                    *xr -= xi * ur;
+                }
+            }
         }
         // v = (I + A·P_θθ)⁻¹·b = b − L_γ·L_γᵀ·P_θθ·b, then ν = P[:,θ]·v.
-        ws.Pb.gemv(1.0, &self.P.view((0, 0), (p, p)), &ws.b, 0.0);
-        ws.w.gemv(1.0, &ws.L_gamma_T, &ws.Pb, 0.0);
+        ws.Pb.fill(0.0);
+        add_matrix_vector(&mut ws.Pb, p, 1.0, Factor::of(&self.P), &ws.b, p);
+        ws.w.fill(0.0);
+        add_matrix_vector(&mut ws.w, p, 1.0, Factor::upper(&ws.L_gamma_T), &ws.Pb, p);
         ws.v.copy_from(&ws.b);
         ws.v.gemv_tr(-1.0, &ws.L_gamma_T, &ws.w, 1.0);
-        self.nu.gemv(1.0, &self.P.columns(0, p), &ws.v, 0.0);
+        self.nu.fill(0.0);
+        add_matrix_vector(&mut self.nu, 3 * p, 1.0, Factor::of(&self.P), &ws.v, p);
         if commit {
             // W = P[:,θ]·L_γ = P[:,θ]·(L_γᵀ)ᵀ (L_γᵀ upper triangular: half the steps),
             // P⁺ = P − W·Wᵀ on the lower triangle, mirrored.
             let n = 3 * p;
-            ws.W.fill(0.0);
+            ws.W.as_mut_slice().fill(0.0);
             let (pt, lg) = (Factor::of(&self.P), Factor::upper(&ws.L_gamma_T));
             add_product_nt(&mut ws.W, n, p, 1.0, pt, lg, p, false);
             add_gram_lower(&mut self.P, n, -1.0, &ws.W, p);
