@@ -158,6 +158,14 @@ pub(crate) fn mirror_tiles(a: &mut [f64], ld: usize, n: usize) {
             }
         }
     }
+    mirror_rest(a, ld, n);
+}
+
+/// The entries of `super::mirror_lower` outside the 4×4 tiles strictly below the diagonal:
+/// inside the diagonal tiles and in the ragged last rows.
+#[inline(always)]
+pub(crate) fn mirror_rest(a: &mut [f64], ld: usize, n: usize) {
+    let n4 = n - n % EDGE;
     for j in 0..n {
         let from = if j < n4 { j - j % EDGE } else { 0 };
         for i in from..j {

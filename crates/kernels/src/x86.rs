@@ -6,8 +6,9 @@
 //! pointer access stays inside the bounds the public functions in `lib.rs` checked.
 
 use std::arch::x86_64::{
-    __m512d, _mm512_fmadd_pd, _mm512_mask_storeu_pd, _mm512_maskz_loadu_pd, _mm512_set1_pd,
-    _mm512_setzero_pd,
+    __m512d, _mm256_loadu_pd, _mm256_permute2f128_pd, _mm256_storeu_pd, _mm256_unpackhi_pd,
+    _mm256_unpacklo_pd, _mm512_fmadd_pd, _mm512_mask_storeu_pd, _mm512_maskz_loadu_pd,
+    _mm512_set1_pd, _mm512_setzero_pd,
 };
 
 use super::{for_each_tile, portable, widest, Gathered, Product};
@@ -30,13 +31,39 @@ pub(crate) unsafe fn add_columns_times_rows6_avx2(u: &mut [f64], g: &Gathered) {
     portable::gathered_blocks::<true>(u, g);
 }
 
-/// [`portable::mirror_tiles`] on four-lane registers.
+/// `super::mirror_lower`: each 4×4 tile strictly below the diagonal loaded as four columns,
+/// transposed in registers (unpacks within the 128-bit halves, then half permutes) and stored as
+/// four columns of its mirror; the rest as [`portable::mirror_rest`].
 ///
 /// # Safety
-/// The CPU must have AVX2 and FMA.
+/// The CPU must have AVX2 and FMA; the `n×n` block is inside `a` and `n ≤ ld` (checked by
+/// `super::mirror_lower`).
 #[target_feature(enable = "avx2,fma")]
 pub(crate) unsafe fn mirror_lower_avx2(a: &mut [f64], ld: usize, n: usize) {
-    portable::mirror_tiles(a, ld, n);
+    let n4 = n - n % 4;
+    let base = a.as_mut_ptr();
+    for j in (0..n4).step_by(4) {
+        for i in (j + 4..n4).step_by(4) {
+            // SAFETY: rows i..i + 4 of columns j..j + 4, and rows j..j + 4 of columns i..i + 4,
+            // are inside the checked `n×n` block (i + 4 ≤ n, j + 4 ≤ n, n ≤ ld); AVX.
+            unsafe {
+                let col = |q: usize| _mm256_loadu_pd(base.add((j + q) * ld + i));
+                let (c0, c1, c2, c3) = (col(0), col(1), col(2), col(3));
+                let (t0, t1) = (_mm256_unpacklo_pd(c0, c1), _mm256_unpackhi_pd(c0, c1));
+                let (t2, t3) = (_mm256_unpacklo_pd(c2, c3), _mm256_unpackhi_pd(c2, c3));
+                let rows = [
+                    _mm256_permute2f128_pd::<0x20>(t0, t2),
+                    _mm256_permute2f128_pd::<0x20>(t1, t3),
+                    _mm256_permute2f128_pd::<0x31>(t0, t2),
+                    _mm256_permute2f128_pd::<0x31>(t1, t3),
+                ];
+                for (r, &row) in rows.iter().enumerate() {
+                    _mm256_storeu_pd(base.add((i + r) * ld + j), row);
+                }
+            }
+        }
+    }
+    portable::mirror_rest(a, ld, n);
 }
 
 /// The mask of the first `len` lanes (`1 ≤ len ≤ 8`).
