@@ -37,7 +37,8 @@
 //! filter.predict(0.01).unwrap();
 //! assert_eq!(filter.update_markers(&frame).unwrap(), 2);
 //! ```
-// Raw-pointer code lives only in the C ABI (the root package); this crate forbids it.
+// Raw-pointer code lives only in the C ABI (the root package) and in lgekf-kernels (the dense
+// products, chosen at run time); this crate forbids it.
 #![forbid(unsafe_code)]
 
 pub mod analysis;

@@ -1,11 +1,12 @@
-//! The filter's dense linear algebra on nalgebra, over preallocated buffers (nothing here
-//! allocates).
+//! The filter's dense linear algebra over preallocated buffers (nothing here allocates).
 //!
-//! Products of a dynamically sized matrix with every dimension above 5 would make nalgebra's
-//! `gemm` call matrixmultiply, which allocates its packing buffers on every call; the filter
-//! allocates nothing per frame, so the `n×n` products ([`add_product_nt`]) accumulate nalgebra
-//! fixed-size 4×4 blocks, and the rest uses `gemv`/`gemv_tr`/`axpy` and nalgebra's triangular
-//! solves. The structure savings (only the lower triangle of a symmetric result, steps where a
+//! The products that carry most of a frame's arithmetic (`C += α·A·Bᵀ`: `P − W·Wᵀ`, the `p×p`
+//! chain of the marker update, predict's `P·Fᵀ`, the Cholesky panels, the long matrix-vector
+//! products; the IMU's `P[:, cols]·Hᵀ`; the mirror of a lower triangle) run in `lgekf-kernels`,
+//! which holds their `unsafe` and picks AVX-512F, AVX2+FMA or portable code at run time (this
+//! crate stays `forbid(unsafe_code)`; nalgebra's `gemm` would call matrixmultiply, which
+//! allocates its packing buffers on every call). The rest uses nalgebra (`gemv_tr`, triangular
+//! solves). The structure savings (only the lower triangle of a symmetric result, steps where a
 //! triangular factor is zero) are chosen by the caller.
 
 use lgekf_kernels::{self as kernels, Operand};
