@@ -217,55 +217,7 @@ pub fn add_product_nt(
         b,
         k,
         lower,
-        b_normal: false,
     };
-    run_product(c, &p);
-}
-
-/// `C[i, j] += α·Σ_{t<k} A[i, t]·B[t, j]` for `i < rows`, `j < cols` (eq. `C += α·A·B`, `B` a
-/// general `k×cols` block), in the tiles of [`add_product_nt`] (`A` may be upper triangular).
-///
-/// Panics when a block is outside its slice, a leading dimension is below its block's rows, or
-/// `b` is marked triangular.
-#[allow(clippy::too_many_arguments)]
-pub fn add_product_nn(
-    c: &mut [f64],
-    ldc: usize,
-    rows: usize,
-    cols: usize,
-    alpha: f64,
-    a: Operand,
-    b: Operand,
-    k: usize,
-) {
-    if rows == 0 || cols == 0 || k == 0 {
-        return;
-    }
-    assert!(!b.upper, "C += α·A·B: B must be general");
-    assert!(
-        rows <= ldc && (cols - 1) * ldc + rows <= c.len(),
-        "C: {rows}×{cols} block outside {} entries (ld {ldc})",
-        c.len()
-    );
-    a.check(rows, k, "A");
-    b.check(k, cols, "B");
-    let p = Product {
-        ldc,
-        rows,
-        cols,
-        alpha,
-        a,
-        b,
-        k,
-        lower: false,
-        b_normal: true,
-    };
-    run_product(c, &p);
-}
-
-/// Runs a checked product in the selected form.
-fn run_product(c: &mut [f64], p: &Product) {
-    let p = *p;
     match selected() {
         Kernel::Portable => portable::add_product_nt(c, &p),
         #[cfg(target_arch = "x86_64")]
@@ -295,8 +247,6 @@ struct Product<'a> {
     b: Operand<'a>,
     k: usize,
     lower: bool,
-    /// `B[t, j]` at `b.data[j·ld + t]` (`C += α·A·B`) instead of `B[j, t]` at `b.data[t·ld + j]`.
-    b_normal: bool,
 }
 
 impl Product<'_> {
@@ -305,18 +255,6 @@ impl Product<'_> {
     #[inline(always)]
     fn first_step(&self, i: usize, j: usize) -> usize {
         (if self.a.upper { i } else { 0 }).max(if self.b.upper { j } else { 0 })
-    }
-
-    /// `B`'s factor of step `t` for output column `j`: `B[j, t]`, or `B[t, j]` with `NN`.
-    ///
-    /// Indices inside `b.data` for `j < cols`, `t < k` (checked by the public functions).
-    #[inline(always)]
-    fn b_index<const NN: bool>(&self, j: usize, t: usize) -> usize {
-        if NN {
-            j * self.b.ld + t
-        } else {
-            t * self.b.ld + j
-        }
     }
 }
 

@@ -24,16 +24,6 @@ pub(crate) fn add_product_nt(c: &mut [f64], p: &Product) {
 /// The tiling of [`add_product_nt`], for either kind of multiply-add.
 #[inline(always)]
 pub(crate) fn product_tiles<const FUSED: bool>(c: &mut [f64], p: &Product) {
-    if p.b_normal {
-        product_tiles_of::<FUSED, true>(c, p);
-    } else {
-        product_tiles_of::<FUSED, false>(c, p);
-    }
-}
-
-/// [`product_tiles`] for `C += α·A·Bᵀ`, or `C += α·A·B` with `NN`.
-#[inline(always)]
-fn product_tiles_of<const FUSED: bool, const NN: bool>(c: &mut [f64], p: &Product) {
     for_each_tile(
         p.rows,
         p.cols,
@@ -41,25 +31,25 @@ fn product_tiles_of<const FUSED: bool, const NN: bool>(c: &mut [f64], p: &Produc
         |r| widest(r, 8),
         |r| widest(r, 4),
         |i, j, mr, nr| match (mr, nr) {
-            (8, 4) => product_tile::<8, 4, FUSED, NN>(c, p, i, j),
-            (8, 2) => product_tile::<8, 2, FUSED, NN>(c, p, i, j),
-            (8, _) => product_tile::<8, 1, FUSED, NN>(c, p, i, j),
-            (4, 4) => product_tile::<4, 4, FUSED, NN>(c, p, i, j),
-            (4, 2) => product_tile::<4, 2, FUSED, NN>(c, p, i, j),
-            (4, _) => product_tile::<4, 1, FUSED, NN>(c, p, i, j),
-            (2, 4) => product_tile::<2, 4, FUSED, NN>(c, p, i, j),
-            (2, 2) => product_tile::<2, 2, FUSED, NN>(c, p, i, j),
-            (2, _) => product_tile::<2, 1, FUSED, NN>(c, p, i, j),
-            (_, 4) => product_tile::<1, 4, FUSED, NN>(c, p, i, j),
-            (_, 2) => product_tile::<1, 2, FUSED, NN>(c, p, i, j),
-            (_, _) => product_tile::<1, 1, FUSED, NN>(c, p, i, j),
+            (8, 4) => product_tile::<8, 4, FUSED>(c, p, i, j),
+            (8, 2) => product_tile::<8, 2, FUSED>(c, p, i, j),
+            (8, _) => product_tile::<8, 1, FUSED>(c, p, i, j),
+            (4, 4) => product_tile::<4, 4, FUSED>(c, p, i, j),
+            (4, 2) => product_tile::<4, 2, FUSED>(c, p, i, j),
+            (4, _) => product_tile::<4, 1, FUSED>(c, p, i, j),
+            (2, 4) => product_tile::<2, 4, FUSED>(c, p, i, j),
+            (2, 2) => product_tile::<2, 2, FUSED>(c, p, i, j),
+            (2, _) => product_tile::<2, 1, FUSED>(c, p, i, j),
+            (_, 4) => product_tile::<1, 4, FUSED>(c, p, i, j),
+            (_, 2) => product_tile::<1, 2, FUSED>(c, p, i, j),
+            (_, _) => product_tile::<1, 1, FUSED>(c, p, i, j),
         },
     );
 }
 
 /// `C[i..i+MR, j..j+NR] += α·Σ_t A[i..i+MR, t]·B[j..j+NR, t]ᵀ`, the sums in registers.
 #[inline(always)]
-fn product_tile<const MR: usize, const NR: usize, const FUSED: bool, const NN: bool>(
+fn product_tile<const MR: usize, const NR: usize, const FUSED: bool>(
     c: &mut [f64],
     p: &Product,
     i: usize,
@@ -69,11 +59,7 @@ fn product_tile<const MR: usize, const NR: usize, const FUSED: bool, const NN: b
     let mut acc = [[0.0f64; MR]; NR];
     for t in p.first_step(i, j)..p.k {
         let at: &[f64; MR] = a.data[t * a.ld + i..][..MR].try_into().unwrap();
-        let bt: [f64; NR] = if NN {
-            std::array::from_fn(|q| b.data[p.b_index::<true>(j + q, t)])
-        } else {
-            b.data[t * b.ld + j..][..NR].try_into().unwrap()
-        };
+        let bt: &[f64; NR] = b.data[t * b.ld + j..][..NR].try_into().unwrap();
         for q in 0..NR {
             for r in 0..MR {
                 acc[q][r] = fmadd::<FUSED>(bt[q], at[r], acc[q][r]);

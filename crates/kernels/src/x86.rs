@@ -129,22 +129,6 @@ unsafe fn zero() -> __m512d {
 /// `super::add_product_nt`).
 #[target_feature(enable = "avx512f")]
 pub(crate) unsafe fn add_product_nt_avx512(c: &mut [f64], p: &Product) {
-    // SAFETY: AVX-512F and the bounds (this function's contract).
-    unsafe {
-        if p.b_normal {
-            product_tiles_avx512::<true>(c, p);
-        } else {
-            product_tiles_avx512::<false>(c, p);
-        }
-    }
-}
-
-/// The tiles of [`add_product_nt_avx512`], `B` as `B[t, j]` with `NN`.
-///
-/// # Safety
-/// As [`add_product_nt_avx512`].
-#[inline(always)]
-unsafe fn product_tiles_avx512<const NN: bool>(c: &mut [f64], p: &Product) {
     for_each_tile(
         p.rows,
         p.cols,
@@ -157,18 +141,18 @@ unsafe fn product_tiles_avx512<const NN: bool>(c: &mut [f64], p: &Product) {
             // checked `rows × cols` block.
             unsafe {
                 match (rows.div_ceil(8), nr) {
-                    (3, 8) => t.run::<3, 8, NN>(c),
-                    (3, 4) => t.run::<3, 4, NN>(c),
-                    (3, 2) => t.run::<3, 2, NN>(c),
-                    (3, _) => t.run::<3, 1, NN>(c),
-                    (2, 8) => t.run::<2, 8, NN>(c),
-                    (2, 4) => t.run::<2, 4, NN>(c),
-                    (2, 2) => t.run::<2, 2, NN>(c),
-                    (2, _) => t.run::<2, 1, NN>(c),
-                    (_, 8) => t.run::<1, 8, NN>(c),
-                    (_, 4) => t.run::<1, 4, NN>(c),
-                    (_, 2) => t.run::<1, 2, NN>(c),
-                    (_, _) => t.run::<1, 1, NN>(c),
+                    (3, 8) => t.run::<3, 8>(c),
+                    (3, 4) => t.run::<3, 4>(c),
+                    (3, 2) => t.run::<3, 2>(c),
+                    (3, _) => t.run::<3, 1>(c),
+                    (2, 8) => t.run::<2, 8>(c),
+                    (2, 4) => t.run::<2, 4>(c),
+                    (2, 2) => t.run::<2, 2>(c),
+                    (2, _) => t.run::<2, 1>(c),
+                    (_, 8) => t.run::<1, 8>(c),
+                    (_, 4) => t.run::<1, 4>(c),
+                    (_, 2) => t.run::<1, 2>(c),
+                    (_, _) => t.run::<1, 1>(c),
                 }
             }
         },
@@ -195,25 +179,24 @@ impl Tile<'_, '_> {
     /// AVX-512F; rows `i..i + rows` (`rows ≤ 8·MV`), columns `j..j + NR` inside the checked
     /// block.
     #[inline(always)]
-    unsafe fn run<const MV: usize, const NR: usize, const NN: bool>(&self, c: &mut [f64]) {
+    unsafe fn run<const MV: usize, const NR: usize>(&self, c: &mut [f64]) {
         let (p, i, j) = (self.p, self.i, self.j);
         let (a, b) = (p.a, p.b);
         debug_assert!((j + NR - 1) * p.ldc + i + self.rows <= c.len());
-        // SAFETY: for t < k, A's rows i..i + rows of column t and B's entries (j + s, t) (rows
-        // j..j + NR of column t, or row t of columns j..j + NR with NN) are inside the slices
-        // (`Operand::check` with rows, cols ≥ these), and so is C's tile (checked
+        // SAFETY: for t < k, A's rows i..i + rows and B's rows j..j + NR of column t are inside
+        // the slices (`Operand::check` with rows, cols ≥ these), and so is C's tile (checked
         // against `ldc`, `rows`, `cols`); AVX-512F by the caller.
         unsafe {
             let mut acc = [[zero(); MV]; NR];
             for t in p.first_step(i, j)..p.k {
                 let at = a.data.as_ptr().add(t * a.ld + i);
-                let bp = b.data.as_ptr();
+                let bt = b.data.as_ptr().add(t * b.ld + j);
                 let mut av = [zero(); MV];
                 for (q, v) in av.iter_mut().enumerate() {
                     *v = load(at.add(8 * q), self.len(q));
                 }
                 for (s, acc_s) in acc.iter_mut().enumerate() {
-                    let bs = splat(*bp.add(p.b_index::<NN>(j + s, t)));
+                    let bs = splat(*bt.add(s));
                     for q in 0..MV {
                         acc_s[q] = fma(bs, av[q], acc_s[q]);
                     }

@@ -1,8 +1,7 @@
 //! Every kernel form the CPU runs, forced one by one, against the naive sums on ragged shapes.
 
 use lgekf_kernels::{
-    add_columns_times_rows6, add_product_nn, add_product_nt, mirror_lower, selected, with_kernel,
-    Kernel, Operand,
+    add_columns_times_rows6, add_product_nt, mirror_lower, selected, with_kernel, Kernel, Operand,
 };
 
 /// A uniform draw in [−0.5, 0.5) from a 64-bit LCG.
@@ -208,53 +207,6 @@ fn every_form_of_the_mirror_copies_the_lower_triangle() {
                         a0[j * ld + i]
                     };
                     assert_eq!(a[j * ld + i], want, "{kernel:?} n = {n} ({i}, {j})");
-                }
-            }
-        }
-    }
-}
-
-#[test]
-fn every_form_of_the_normal_product_matches_the_naive_sums() {
-    let mut seed = 17;
-    for kernel in forms() {
-        for &(m, n, k) in &[
-            (1, 1, 1),
-            (3, 34, 3),
-            (6, 34, 6),
-            (7, 9, 5),
-            (25, 13, 11),
-            (102, 6, 6),
-        ] {
-            for a_upper in [false, true] {
-                let kk = if a_upper { k.max(m) } else { k };
-                let (lda, ldb, ldc) = (m + 1, kk + 2, m + 3);
-                let a = matrix(&mut seed, lda, m, kk, a_upper);
-                let b = matrix(&mut seed, ldb, kk, n, false);
-                let c0: Vec<f64> = (0..ldc * n).map(|_| uniform(&mut seed)).collect();
-                let mut c = c0.clone();
-                let oa = Operand {
-                    data: &a,
-                    ld: lda,
-                    upper: a_upper,
-                };
-                with_kernel(kernel, || {
-                    add_product_nn(&mut c, ldc, m, n, 1.5, oa, Operand::new(&b, ldb), kk)
-                });
-                for j in 0..n {
-                    for i in 0..ldc {
-                        let at = j * ldc + i;
-                        let s: f64 = if i < m {
-                            (0..kk).map(|t| a[t * lda + i] * b[j * ldb + t]).sum()
-                        } else {
-                            0.0
-                        };
-                        let want = c0[at] + 1.5 * s;
-                        assert!(
-                            (c[at] - want).abs() < 1e-12,
-                            "{kernel:?} {m}×{n}×{kk} upper {a_upper} at ({i},{j})"
-                        );
-                    }
                 }
             }
         }
