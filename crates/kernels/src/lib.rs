@@ -362,6 +362,46 @@ pub fn mirror_lower(a: &mut [f64], ld: usize, n: usize) {
     }
 }
 
+/// Writes the transpose of the `rows×cols` block at `(r0, c0)` of the column-major `a` (leading
+/// dimension `ld`) to the block at `(c0, r0)`, by 4×4 tiles transposed in registers.
+///
+/// Panics when a block is outside `a` or the two blocks overlap (`r0..r0 + rows` and
+/// `c0..c0 + cols` intersect).
+pub fn copy_block_transposed(
+    a: &mut [f64],
+    ld: usize,
+    r0: usize,
+    c0: usize,
+    rows: usize,
+    cols: usize,
+) {
+    if rows == 0 || cols == 0 {
+        return;
+    }
+    assert!(
+        r0 + rows <= c0 || c0 + cols <= r0,
+        "copy_block_transposed: the blocks overlap"
+    );
+    let inside =
+        |r: usize, c: usize, h: usize, w: usize| r + h <= ld && (c + w - 1) * ld + r + h <= a.len();
+    assert!(
+        inside(r0, c0, rows, cols) && inside(c0, r0, cols, rows),
+        "copy_block_transposed: a block outside {} entries (ld {ld})",
+        a.len()
+    );
+    match selected() {
+        Kernel::Portable => portable::copy_block_transposed(a, ld, (r0, c0), (rows, cols)),
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx2 | Kernel::Avx512 => {
+            // SAFETY: the CPU has AVX2 and FMA (`Kernel::available` of either form); bounds and
+            // disjointness checked above.
+            unsafe { x86::copy_block_transposed_avx2(a, ld, (r0, c0), (rows, cols)) }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        _ => unreachable!("only the portable form is available off x86-64"),
+    }
+}
+
 /// Calls `tile(i, j, height, width)` over the tiles of a `rows × cols` output: column blocks
 /// `nr(cols − j)` wide, in each of them row blocks `mr(rows − i)` high from row 0, or from row `j`
 /// with `lower` (the tiles reaching the diagonal or below).

@@ -173,3 +173,34 @@ pub(crate) fn mirror_rest(a: &mut [f64], ld: usize, n: usize) {
         }
     }
 }
+
+/// `super::copy_block_transposed` entry by entry.
+pub(crate) fn copy_block_transposed(
+    a: &mut [f64],
+    ld: usize,
+    (r0, c0): (usize, usize),
+    (rows, cols): (usize, usize),
+) {
+    for b in 0..cols {
+        for i in 0..rows {
+            a[(r0 + i) * ld + c0 + b] = a[(c0 + b) * ld + r0 + i];
+        }
+    }
+}
+
+/// The entries of `super::copy_block_transposed` outside its whole 4×4 tiles.
+#[inline(always)]
+pub(crate) fn copy_transposed_rest(
+    a: &mut [f64],
+    ld: usize,
+    (r0, c0): (usize, usize),
+    (rows, cols): (usize, usize),
+) {
+    let (rows4, cols4) = (rows - rows % EDGE, cols - cols % EDGE);
+    for b in 0..cols {
+        let first = if b < cols4 { rows4 } else { 0 };
+        for i in first..rows {
+            a[(r0 + i) * ld + c0 + b] = a[(c0 + b) * ld + r0 + i];
+        }
+    }
+}

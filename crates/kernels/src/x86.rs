@@ -46,24 +46,60 @@ pub(crate) unsafe fn mirror_lower_avx2(a: &mut [f64], ld: usize, n: usize) {
         for i in (j + 4..n4).step_by(4) {
             // SAFETY: rows i..i + 4 of columns j..j + 4, and rows j..j + 4 of columns i..i + 4,
             // are inside the checked `n×n` block (i + 4 ≤ n, j + 4 ≤ n, n ≤ ld); AVX.
-            unsafe {
-                let col = |q: usize| _mm256_loadu_pd(base.add((j + q) * ld + i));
-                let (c0, c1, c2, c3) = (col(0), col(1), col(2), col(3));
-                let (t0, t1) = (_mm256_unpacklo_pd(c0, c1), _mm256_unpackhi_pd(c0, c1));
-                let (t2, t3) = (_mm256_unpacklo_pd(c2, c3), _mm256_unpackhi_pd(c2, c3));
-                let rows = [
-                    _mm256_permute2f128_pd::<0x20>(t0, t2),
-                    _mm256_permute2f128_pd::<0x20>(t1, t3),
-                    _mm256_permute2f128_pd::<0x31>(t0, t2),
-                    _mm256_permute2f128_pd::<0x31>(t1, t3),
-                ];
-                for (r, &row) in rows.iter().enumerate() {
-                    _mm256_storeu_pd(base.add((i + r) * ld + j), row);
-                }
-            }
+            unsafe { transpose_tile(base, ld, (i, j), (j, i)) }
         }
     }
     portable::mirror_rest(a, ld, n);
+}
+
+/// Writes the transpose of the 4×4 tile at rows `from.0..`, columns `from.1..` to rows
+/// `to.0..`, columns `to.1..` (four columns loaded, unpacks within the 128-bit halves, half
+/// permutes, four columns stored).
+///
+/// # Safety
+/// AVX; both tiles inside the allocation of `base` (leading dimension `ld`, rows + 4 ≤ ld).
+#[inline(always)]
+unsafe fn transpose_tile(base: *mut f64, ld: usize, from: (usize, usize), to: (usize, usize)) {
+    // SAFETY: the caller's contract.
+    unsafe {
+        let col = |q: usize| _mm256_loadu_pd(base.add((from.1 + q) * ld + from.0));
+        let (c0, c1, c2, c3) = (col(0), col(1), col(2), col(3));
+        let (t0, t1) = (_mm256_unpacklo_pd(c0, c1), _mm256_unpackhi_pd(c0, c1));
+        let (t2, t3) = (_mm256_unpacklo_pd(c2, c3), _mm256_unpackhi_pd(c2, c3));
+        let rows = [
+            _mm256_permute2f128_pd::<0x20>(t0, t2),
+            _mm256_permute2f128_pd::<0x20>(t1, t3),
+            _mm256_permute2f128_pd::<0x31>(t0, t2),
+            _mm256_permute2f128_pd::<0x31>(t1, t3),
+        ];
+        for (r, &row) in rows.iter().enumerate() {
+            _mm256_storeu_pd(base.add((to.1 + r) * ld + to.0), row);
+        }
+    }
+}
+
+/// `super::copy_block_transposed` by 4×4 tiles in registers, the ragged edges entry by entry.
+///
+/// # Safety
+/// The CPU must have AVX2 and FMA; both blocks inside `a`, their rows within `ld`, and the row
+/// ranges `r0..r0 + rows`, `c0..c0 + cols` disjoint (checked by `super::copy_block_transposed`).
+#[target_feature(enable = "avx2,fma")]
+pub(crate) unsafe fn copy_block_transposed_avx2(
+    a: &mut [f64],
+    ld: usize,
+    (r0, c0): (usize, usize),
+    (rows, cols): (usize, usize),
+) {
+    let (rows4, cols4) = (rows - rows % 4, cols - cols % 4);
+    let base = a.as_mut_ptr();
+    for b in (0..cols4).step_by(4) {
+        for i in (0..rows4).step_by(4) {
+            // SAFETY: the tile at (r0 + i, c0 + b) lies in the source block and its mirror at
+            // (c0 + b, r0 + i) in the destination block, both checked; AVX.
+            unsafe { transpose_tile(base, ld, (r0 + i, c0 + b), (c0 + b, r0 + i)) }
+        }
+    }
+    portable::copy_transposed_rest(a, ld, (r0, c0), (rows, cols));
 }
 
 /// The mask of the first `len` lanes (`1 ≤ len ≤ 8`).

@@ -1,7 +1,8 @@
 //! Every kernel form the CPU runs, forced one by one, against the naive sums on ragged shapes.
 
 use lgekf_kernels::{
-    add_columns_times_rows6, add_product_nt, mirror_lower, selected, with_kernel, Kernel, Operand,
+    add_columns_times_rows6, add_product_nt, copy_block_transposed, mirror_lower, selected,
+    with_kernel, Kernel, Operand,
 };
 
 /// A uniform draw in [−0.5, 0.5) from a 64-bit LCG.
@@ -211,4 +212,32 @@ fn every_form_of_the_mirror_copies_the_lower_triangle() {
             }
         }
     }
+}
+
+#[test]
+fn every_form_of_the_block_transpose_matches_the_definition() {
+    let mut seed = 19;
+    for kernel in forms() {
+        for n in [1, 3, 4, 5, 9, 34] {
+            let ld = 3 * n + 1;
+            let a0: Vec<f64> = (0..ld * 3 * n).map(|_| uniform(&mut seed)).collect();
+            let mut a = a0.clone();
+            // The predict's use: rows n..3n of columns 0..n onto rows 0..n of columns n..3n.
+            with_kernel(kernel, || copy_block_transposed(&mut a, ld, n, 0, 2 * n, n));
+            for j in 0..3 * n {
+                for i in 0..ld {
+                    let want = if i < n && j >= n {
+                        a0[i * ld + j]
+                    } else {
+                        a0[j * ld + i]
+                    };
+                    assert_eq!(a[j * ld + i], want, "{kernel:?} n = {n} ({i}, {j})");
+                }
+            }
+        }
+    }
+    let mut a = vec![0.0; 16];
+    assert!(
+        std::panic::catch_unwind(move || copy_block_transposed(&mut a, 4, 0, 1, 2, 2)).is_err()
+    );
 }

@@ -225,6 +225,18 @@ pub fn symmetrize_view<S: RawStorageMut<f64, Dyn, Dyn>>(a: &mut Matrix<f64, Dyn,
     }
 }
 
+/// [`copy_block_transposed`] on a matrix, by 4×4 tiles ([`lgekf_kernels::copy_block_transposed`]).
+pub fn copy_block_transposed_tiled(
+    a: &mut DMatrix<f64>,
+    r0: usize,
+    c0: usize,
+    rows: usize,
+    cols: usize,
+) {
+    let ld = a.nrows();
+    kernels::copy_block_transposed(a.as_mut_slice(), ld, r0, c0, rows, cols);
+}
+
 /// Writes the transpose of the `rows×cols` block at `(r0, c0)` to the block at `(c0, r0)` (the two
 /// blocks must not overlap).
 pub fn copy_block_transposed<S: RawStorageMut<f64, Dyn, Dyn> + RawStorage<f64, Dyn, Dyn>>(

@@ -43,7 +43,7 @@ impl Filter {
         theta_columns_times_ft(&model, coef, &self.P, &mut self.predict_ws.PFt);
         propagate_rate_blocks(&mut self.P, p, dt);
         f_times_theta_columns(&model, coef, dt, &self.predict_ws.PFt, &mut self.P);
-        super::linalg::copy_block_transposed(&mut self.P, p, 0, 2 * p, p);
+        super::linalg::copy_block_transposed_tiled(&mut self.P, p, 0, 2 * p, p);
         super::linalg::symmetrize(&mut self.P, p);
         self.add_process_noise(dt, self.adapt.jerk_factor());
         // Mean: θ ← θ·Exp(Ω), ω ← ω + α·dt.
