@@ -3,8 +3,8 @@
 //! The products that carry most of a frame's arithmetic (`C += α·A·Bᵀ`: `P − W·Wᵀ`, the `p×p`
 //! chain of the marker update, predict's `P·Fᵀ`, the Cholesky panels, the long matrix-vector
 //! products; the IMU's `P[:, cols]·Hᵀ`; the mirror of a lower triangle) run in `lgekf-kernels`,
-//! which holds their `unsafe` and picks AVX-512F, AVX2+FMA or portable code at run time (this
-//! crate stays `forbid(unsafe_code)`; nalgebra's `gemm` would call matrixmultiply, which
+//! which holds their raw-pointer code and picks AVX-512F, AVX2+FMA or portable code at run time
+//! (this crate has none; nalgebra's `gemm` would call matrixmultiply, which
 //! allocates its packing buffers on every call). The rest uses nalgebra (`gemv_tr`, triangular
 //! solves). The structure savings (only the lower triangle of a symmetric result, steps where a
 //! triangular factor is zero) are chosen by the caller.
