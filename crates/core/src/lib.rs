@@ -37,8 +37,9 @@
 //! filter.predict(0.01).unwrap();
 //! assert_eq!(filter.update_markers(&frame).unwrap(), 2);
 //! ```
-// `unsafe` lives only in `ffi` (the C ABI), which allows it for itself.
-#![deny(unsafe_code)]
+// Raw-pointer code lives only in the C ABI (the root package) and in lgekf-kernels (the dense
+// products, chosen at run time); this crate forbids it.
+#![forbid(unsafe_code)]
 
 pub mod analysis;
 pub mod filter;

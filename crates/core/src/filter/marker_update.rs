@@ -7,16 +7,14 @@
 //! Only `p×p` systems are factored, never a measurement-sized one, and no difference of large
 //! terms is formed (`Q ≥ I`).
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 
-use super::gemm::{gemm_nt, View};
-use super::linalg::fmadd;
 use super::linalg::{
-    axpy, axpy_columns, axpy_columns_of, cholesky_in_place, cholesky_semidefinite_in_place, col,
-    col_mut, copy, dot, mirror_lower, transpose_into, zero,
+    add_gram_lower, add_matrix_vector, add_product_nt, cholesky_in_place,
+    cholesky_semidefinite_in_place, mirror_lower, Factor,
 };
 use super::{Filter, FilterError, MarkerStatus, MarkerUpdate};
-use crate::kinematics::{forward_kinematics, joint_motion_axes, marker_positions};
+use crate::kinematics::{forward_kinematics, joint_twists, marker_positions, marker_selector};
 use crate::lie::product::rjac;
 
 impl Filter {
@@ -84,7 +82,7 @@ impl Filter {
     /// Classifies markers from the prediction and Jacobian in `self.data`: occluded, used
     /// (NIS inside the gate) or rejected; a rejected marker that is not already an outlier by the
     /// rules of [`super::outlier`] (non-finite NIS, label swap, stuck) is a suspect for the
-    /// post-fit test. Fills `stats`, `screen` and `ws.y`. Returns the number used so far.
+    /// post-fit test. Fills `stats`, `screen` and `marker_ws.y`. Returns the number used so far.
     pub(super) fn gate_markers(
         &mut self,
         z: &[f64],
@@ -100,7 +98,7 @@ impl Filter {
             }
             let h = self.data.marker_world[i];
             let y = Vector3::new(zi[0] - h.x, zi[1] - h.y, zi[2] - h.z);
-            self.ws.y.fixed_rows_mut::<3>(3 * i).copy_from(&y);
+            self.marker_ws.y.fixed_rows_mut::<3>(3 * i).copy_from(&y);
             let s = innovation_cov(self, i);
             self.adapt.record(i, &y, &s);
             let nis = s.try_inverse().map_or(f64::INFINITY, |si| y.dot(&(si * y)));
@@ -131,35 +129,36 @@ impl Filter {
 
     /// Innovation covariance of marker `i` (from [`Filter::marker_innovation_covs`]).
     fn marker_innovation_cov(&self, i: usize) -> Matrix3<f64> {
-        self.ws.s3[i]
+        self.marker_ws.S[i]
     }
 
-    /// `G_ℓ = [Tc − Tφ × c_j; Tφ]` (6×k, one column per path column) of every marker link, so
-    /// that marker `i` on link `ℓ` has `H_i = [I, −[p_i]×]·G_ℓ`; the columns are the joints'
-    /// spatial twists (`ws.twists`), shared by every link below. With `relinearised`, each joint
-    /// block is right-multiplied by `ws.jr` (`H̃ = H·J_r(δ)` of the iterated update). Valid after
-    /// forward kinematics.
+    /// The twists of the linearisation into `marker_ws.G` from `data.twists` (Pinocchio's
+    /// `data.J`, filled here by [`joint_twists`]): marker `i` on link `ℓ` has
+    /// `H_i = E(p_i)·G[:, path(ℓ)]`, the same product [`marker_jacobians`] forms (and the
+    /// finite-difference tests check). With `relinearised`, each joint block is right-multiplied
+    /// by `J_r(δ)` (`H̃ = H·J_r(δ)` of the iterated update). Valid after forward kinematics.
+    ///
+    /// [`marker_jacobians`]: crate::kinematics::marker_jacobians
     pub(super) fn link_jacobians(&mut self, relinearised: bool) {
-        let model = &self.model;
-        let ws = &mut self.ws;
-        for j in model.moving_joints() {
-            let joint = &model.joints[j];
-            let (o, d) = (joint.offset, joint.dof());
-            let c = self.data.world_p_link[joint.child];
-            let mut block: Vec6x6 = [[0.0; 6]; 6];
-            for (k, column) in block.iter_mut().enumerate().take(d) {
-                let (tc, tphi) = joint_motion_axes(model, &self.data, j, k);
-                let a = tc - tphi.cross(&c);
-                *column = [a.x, a.y, a.z, tphi.x, tphi.y, tphi.z];
-            }
-            for k in 0..d {
-                let column = if relinearised && d > 1 {
-                    let jr = &ws.jr[j];
-                    std::array::from_fn(|e| (0..d).map(|kk| block[kk][e] * jr[(kk, k)]).sum())
-                } else {
-                    block[k]
-                };
-                ws.twists[6 * (o + k)..6 * (o + k) + 6].copy_from_slice(&column);
+        joint_twists(&self.model, &mut self.data);
+        let ws = &mut self.marker_ws;
+        ws.G.copy_from(&self.data.twists);
+        if !relinearised {
+            return;
+        }
+        let twists = &self.data.twists;
+        for (joint, jr) in self.model.joints.iter().zip(&ws.Jr_delta) {
+            let o = joint.offset;
+            match joint.dof() {
+                3 => {
+                    ws.G.fixed_columns_mut::<3>(o)
+                        .copy_from(&(twists.fixed_columns::<3>(o) * jr.fixed_view::<3, 3>(0, 0)))
+                }
+                6 => {
+                    ws.G.fixed_columns_mut::<6>(o)
+                        .copy_from(&(twists.fixed_columns::<6>(o) * jr))
+                }
+                _ => {} // J_r = 1 for SO(2) and R
             }
         }
     }
@@ -171,43 +170,46 @@ impl Filter {
     fn marker_innovation_covs(&mut self, z: &[f64]) {
         let model = &self.model;
         let sigma2 = self.marker_var();
-        let n = 3 * model.dof;
-        let ws = &mut self.ws;
-        let (ps, tw) = (self.P.as_slice(), &ws.twists);
-        for &l in &ws.link_order {
-            let Some(j) = model.links[l].parent_joint else {
-                ws.link_c[l] = nalgebra::Matrix6::zeros();
+        let ws = &mut self.marker_ws;
+        let G = &ws.G;
+        // Links are in topological order (parents first).
+        for (l, link) in model.links.iter().enumerate() {
+            let Some(j) = link.parent_joint else {
+                ws.C[l] = Matrix6::zeros();
                 continue;
             };
             let joint = &model.joints[j];
-            let mut c = ws.link_c[joint.parent];
+            let mut c = ws.C[joint.parent];
             let (o, d) = (joint.offset, joint.dof());
             if d > 0 {
-                // y[r] = P[o + r, path]·G_ℓᵀ and t[r] = P[o + r, o..o+d]·T_oᵀ (6 each).
-                let y = rows_times_twists(ps, n, o, d, ws.link_cols[l].iter().copied(), tw);
-                let t = rows_times_twists(ps, n, o, d, o..o + d, tw);
-                let mut zw = nalgebra::Matrix6::<f64>::zeros();
-                let mut w = nalgebra::Matrix6::<f64>::zeros();
+                // y_r = G_ℓ·P[path, o + r] and t_r = T_o·P[o..o+d, o + r] (P symmetric: read
+                // down column o + r).
+                let mut zw = Matrix6::<f64>::zeros();
+                let mut w = Matrix6::<f64>::zeros();
                 for r in 0..d {
-                    let g = &tw[6 * (o + r)..6 * (o + r) + 6];
-                    for f in 0..6 {
-                        for e in 0..6 {
-                            zw[(e, f)] = fmadd(g[e], y[r][f], zw[(e, f)]);
-                            w[(e, f)] = fmadd(g[e], t[r][f], w[(e, f)]);
-                        }
+                    let column = self.P.column(o + r);
+                    let mut y = Vector6::zeros();
+                    for &c2 in &model.path_columns[l] {
+                        y += G.column(c2) * column[c2];
                     }
+                    let mut t = Vector6::zeros();
+                    for c2 in o..o + d {
+                        t += G.column(c2) * column[c2];
+                    }
+                    let g = G.column(o + r);
+                    zw += g * y.transpose();
+                    w += g * t.transpose();
                 }
                 c += zw + zw.transpose() - w;
             }
-            ws.link_c[l] = c;
+            ws.C[l] = c;
         }
-        for group in &ws.marker_groups {
-            let c6 = ws.link_c[group.link];
-            for &i in &group.markers {
+        for (l, markers) in model.link_markers.iter().enumerate() {
+            for &i in markers {
                 if z[3 * i..3 * i + 3].iter().any(|v| v.is_nan()) {
                     continue;
                 }
-                ws.s3[i] = marker_covariance(&c6, &self.data.marker_world[i])
+                ws.S[i] = marker_covariance(&ws.C[l], &self.data.marker_world[i])
                     + Matrix3::identity() * sigma2;
             }
         }
@@ -228,11 +230,11 @@ impl Filter {
         }
         let iterations = self.config.marker_iterations.max(1);
         if iterations > 1 {
-            // L = chol(P_θθ) for the MAP cost, shared by every iteration.
-            for j in 0..p {
-                col_mut(&mut self.ws.L, j).copy_from_slice(&col(&self.P, j)[..p]);
-            }
-            if !cholesky_in_place(&mut self.ws.L, p) {
+            // L_θ = chol(P_θθ) for the MAP cost, shared by every iteration.
+            self.marker_ws
+                .L_theta
+                .copy_from(&self.P.view((0, 0), (p, p)));
+            if !cholesky_in_place(&mut self.marker_ws.L_theta, p) {
                 return Err(FilterError::NotPositiveDefinite);
             }
         }
@@ -240,7 +242,7 @@ impl Filter {
         // x_i = μ⁻·Exp(δ_i) with H̃ = H(x_i)·J_r(δ_i) and y = z − h(x_i) + H̃·δ_i; a step that
         // raises the cost is halved. One iteration is the plain EKF. The covariance comes from the
         // linearisation at the accepted δ.
-        self.ws.nu.fill(0.0);
+        self.nu.fill(0.0);
         if iterations == 1 {
             self.information_correction(true)?;
         } else {
@@ -249,19 +251,19 @@ impl Filter {
                 if it > 0 {
                     self.relinearise_markers(z);
                 }
-                self.ws.nu_prev.copy_from(&self.ws.nu);
+                self.marker_ws.nu_prev.copy_from(&self.nu);
                 self.information_correction(false)?;
                 let mut trial = self.map_cost(z);
                 let mut halvings = 0;
                 while trial > cost && halvings < 6 {
                     // ν ← (ν_prev + ν)/2
-                    self.ws.nu += &self.ws.nu_prev;
-                    self.ws.nu *= 0.5;
+                    self.nu += &self.marker_ws.nu_prev;
+                    self.nu *= 0.5;
                     trial = self.map_cost(z);
                     halvings += 1;
                 }
                 if trial > cost {
-                    self.ws.nu.copy_from(&self.ws.nu_prev);
+                    self.nu.copy_from(&self.marker_ws.nu_prev);
                     break;
                 }
                 let gain = cost - trial;
@@ -271,27 +273,28 @@ impl Filter {
                 }
             }
             self.relinearise_markers(z);
-            self.ws.nu_prev.copy_from(&self.ws.nu);
+            self.marker_ws.nu_prev.copy_from(&self.nu);
             self.information_correction(true)?;
-            self.ws.nu.copy_from(&self.ws.nu_prev);
+            self.nu.copy_from(&self.marker_ws.nu_prev);
         }
         self.apply_correction();
         Ok(used)
     }
 
-    /// MAP cost of the correction `δ = ws.nu` over the used markers:
-    /// `Σ‖z_i − h_i(μ⁻·Exp(δ))‖²/σ² + δ_θᵀ·P_θθ⁻¹·δ_θ` (needs `ws.L = chol(P_θθ)`).
+    /// MAP cost of the correction `δ = ν` over the used markers:
+    /// `Σ‖z_i − h_i(μ⁻·Exp(δ))‖²/σ² + δ_θᵀ·P_θθ⁻¹·δ_θ` (needs `L_θ = chol(P_θθ)`).
     fn map_cost(&mut self, z: &[f64]) -> f64 {
         let model = self.model.clone();
         let p = model.dof;
+        let ws = &mut self.marker_ws;
         for (j, joint) in model.joints.iter().enumerate() {
-            self.ws.q_iter[j] = self.q[j];
+            ws.q_iter[j] = self.q[j];
             if joint.dof() > 0 {
-                self.ws.q_iter[j]
-                    .rplus_mut(&self.ws.nu.as_slice()[joint.offset..joint.offset + joint.dof()]);
+                ws.q_iter[j]
+                    .rplus_mut(&self.nu.as_slice()[joint.offset..joint.offset + joint.dof()]);
             }
         }
-        forward_kinematics(&model, &mut self.data, &self.ws.q_iter);
+        forward_kinematics(&model, &mut self.data, &ws.q_iter);
         marker_positions(&model, &mut self.data);
         let inv_s2 = 1.0 / self.marker_var();
         let mut cost = 0.0;
@@ -301,44 +304,42 @@ impl Filter {
                 cost += inv_s2 * (0..3).map(|r| (z[3 * i + r] - h[r]).powi(2)).sum::<f64>();
             }
         }
-        // ‖L⁻¹·δ_θ‖² by forward substitution into ws.u.
-        for i in 0..p {
-            let mut v = self.ws.nu[i];
-            for k in 0..i {
-                v -= self.ws.L[(i, k)] * self.ws.u[k];
-            }
-            self.ws.u[i] = v / self.ws.L[(i, i)];
-            cost += self.ws.u[i] * self.ws.u[i];
-        }
-        cost
+        // ‖L_θ⁻¹·δ_θ‖².
+        let ws = &mut self.marker_ws;
+        ws.whitened_delta.copy_from(&self.nu.rows(0, p));
+        ws.L_theta
+            .solve_lower_triangular_mut(&mut ws.whitened_delta);
+        cost + ws.whitened_delta.norm_squared()
     }
 
-    /// FK, marker positions and Jacobian at `μ⁻·Exp(δ)` (`δ` = current `ws.nu`), with the Jacobian
+    /// FK, marker positions and Jacobian at `μ⁻·Exp(δ)` (`δ` = current `ν`), with the Jacobian
     /// mapped to the tangent at `μ⁻` and the residual shifted: `y = z − h + H̃·δ_θ`.
     pub(super) fn relinearise_markers(&mut self, z: &[f64]) {
         let model = self.model.clone();
+        let ws = &mut self.marker_ws;
         for (j, joint) in model.joints.iter().enumerate() {
             let d = joint.dof();
-            self.ws.q_iter[j] = self.q[j];
+            ws.q_iter[j] = self.q[j];
             if let Some(kind) = joint.kind.factor() {
-                let delta = &self.ws.nu.as_slice()[joint.offset..joint.offset + d];
-                self.ws.q_iter[j].rplus_mut(delta);
-                self.ws.jr[j] = rjac(kind, delta);
+                let delta = &self.nu.as_slice()[joint.offset..joint.offset + d];
+                ws.q_iter[j].rplus_mut(delta);
+                ws.Jr_delta[j] = rjac(kind, delta);
             }
         }
-        forward_kinematics(&model, &mut self.data, &self.ws.q_iter);
+        forward_kinematics(&model, &mut self.data, &self.marker_ws.q_iter);
         marker_positions(&model, &mut self.data);
         self.link_jacobians(true);
-        let ws = &mut self.ws;
-        for group in &ws.marker_groups {
-            // G̃·δ over the link's path columns (their twists), then y_i = z_i − h_i + E_i·(G̃·δ).
-            let mut gd = nalgebra::Vector6::zeros();
-            for &c in &group.cols {
-                for e in 0..6 {
-                    gd[e] += ws.twists[6 * c + e] * ws.nu[c];
-                }
+        let ws = &mut self.marker_ws;
+        for (l, markers) in model.link_markers.iter().enumerate() {
+            if markers.is_empty() {
+                continue;
             }
-            for &i in &group.markers {
+            // G̃·δ over the link's path columns, then y_i = z_i − h_i + E_i·(G̃·δ).
+            let mut gd = Vector6::zeros();
+            for &c in &model.path_columns[l] {
+                gd += ws.G.column(c) * self.nu[c];
+            }
+            for &i in markers {
                 if self.stats.status[i] != MarkerStatus::Used {
                     continue;
                 }
@@ -351,8 +352,8 @@ impl Filter {
         }
     }
 
-    /// One information-form correction from `data.marker_jac` and `ws.y` over the used markers:
-    /// writes `ν` into `ws.nu`; when `commit`, also `P ← P − B·Γ·Bᵀ`.
+    /// One information-form correction from the twists `marker_ws.G` and residuals `marker_ws.y`
+    /// over the used markers: writes `ν`; when `commit`, also `P ← P − W·Wᵀ` (`W = P[:,θ]·L_γ`).
     pub(super) fn information_correction(&mut self, commit: bool) -> Result<(), FilterError> {
         let model = &self.model;
         let p = model.dof;
@@ -361,135 +362,125 @@ impl Filter {
         // twists T: A[c, c'] = T_cᵀ·W̄_ℓ·T_c'/σ² for c on the joint above ℓ and c' on ℓ's path,
         // b[c] = T_cᵀ·r̄_ℓ/σ² (columns on different branches share no marker).
         let inv_s2 = 1.0 / self.marker_var();
-        let ws = &mut self.ws;
-        ws.wbar.fill(nalgebra::Matrix6::zeros());
-        ws.rbar.fill(nalgebra::Vector6::zeros());
-        for group in &ws.marker_groups {
-            for &i in &group.markers {
+        let ws = &mut self.marker_ws;
+        ws.W_bar.fill(Matrix6::zeros());
+        ws.r_bar.fill(Vector6::zeros());
+        for (l, markers) in model.link_markers.iter().enumerate() {
+            for &i in markers {
                 if self.stats.status[i] != MarkerStatus::Used {
                     continue;
                 }
-                let y = Vector3::new(ws.y[3 * i], ws.y[3 * i + 1], ws.y[3 * i + 2]);
-                let (w, r) = (&mut ws.wbar[group.link], &mut ws.rbar[group.link]);
+                let y = ws.y.fixed_rows::<3>(3 * i).into_owned();
+                let (w, r) = (&mut ws.W_bar[l], &mut ws.r_bar[l]);
                 add_marker_information(w, r, &self.data.marker_world[i], &y);
             }
         }
-        for &l in ws.link_order.iter().rev() {
-            if let Some(j) = model.links[l].parent_joint {
+        // Children before parents (links are in topological order).
+        for (l, link) in model.links.iter().enumerate().rev() {
+            if let Some(j) = link.parent_joint {
                 let parent = model.joints[j].parent;
-                let (w, r) = (ws.wbar[l], ws.rbar[l]);
-                ws.wbar[parent] += w;
-                ws.rbar[parent] += r;
+                let (w, r) = (ws.W_bar[l], ws.r_bar[l]);
+                ws.W_bar[parent] += w;
+                ws.r_bar[parent] += r;
             }
         }
-        zero(&mut ws.A);
-        ws.b.as_mut_slice().fill(0.0);
-        let tw = &ws.twists;
-        let twist = |c: usize| nalgebra::Vector6::from_column_slice(&tw[6 * c..6 * c + 6]);
+        ws.R.as_mut_slice().fill(0.0);
+        ws.b.fill(0.0);
+        let G = &ws.G;
         for (l, link) in model.links.iter().enumerate() {
             let Some(j) = link.parent_joint else {
                 continue;
             };
             let (o, d) = (model.joints[j].offset, model.joints[j].dof());
-            let w = ws.wbar[l];
-            if d == 0 || w == nalgebra::Matrix6::zeros() {
+            let w = ws.W_bar[l];
+            if d == 0 || w == Matrix6::zeros() {
                 continue;
             }
             for c in o..o + d {
-                let t = twist(c);
+                let t = G.column(c);
                 let wt = w * t;
-                ws.b[c] = inv_s2 * t.dot(&ws.rbar[l]);
-                for &c2 in &ws.link_cols[l] {
+                ws.b[c] = inv_s2 * t.dot(&ws.r_bar[l]);
+                for &c2 in &model.path_columns[l] {
                     if (o..o + d).contains(&c2) && c2 > c {
                         continue;
                     }
-                    ws.A[(c.max(c2), c.min(c2))] = inv_s2 * twist(c2).dot(&wt);
+                    ws.R[(c.max(c2), c.min(c2))] = inv_s2 * G.column(c2).dot(&wt);
                 }
             }
         }
         // A = R·Rᵀ (semidefinite: directions no marker sees have zero pivots); Q = I + Rᵀ·P_θθ·R
         // = U·Uᵀ with U upper triangular (the Cholesky factor of J·Q·J reversed, J the reversal),
         // so that Γ = R·Q⁻¹·Rᵀ = L_γ·L_γᵀ with L_γ = R·U⁻ᵀ lower triangular.
-        if !cholesky_semidefinite_in_place(&mut ws.A, p) {
+        if !cholesky_semidefinite_in_place(&mut ws.R, p) {
             return Err(FilterError::NotPositiveDefinite);
         }
-        transpose_into(&ws.A, &mut ws.LT);
-        let rt = View::upper_of(&ws.LT, 0, 0);
-        zero(&mut ws.X);
-        gemm_nt(
-            ws.X.as_mut_slice(),
-            p,
-            p,
-            p,
-            rt,
-            View::of(&self.P, 0, 0),
-            p,
-            1.0,
-            false,
-        );
-        zero(&mut ws.M);
-        for i in 0..p {
-            ws.M[(i, i)] = 1.0;
-        }
-        gemm_nt(
-            ws.M.as_mut_slice(),
-            p,
-            p,
-            p,
-            View::of(&ws.X, 0, 0),
-            rt,
-            p,
-            1.0,
-            true,
-        );
+        // Rᵀ into L_gamma_T (solved into L_γᵀ below); X = Rᵀ·P_θθ; Q = I + X·R on the lower
+        // triangle (steps where the triangular factor is zero skipped).
+        ws.L_gamma_T.tr_copy_from(&ws.R);
+        ws.X.as_mut_slice().fill(0.0);
+        let (rt, ptt) = (Factor::upper(&ws.L_gamma_T), Factor::of(&self.P));
+        add_product_nt(&mut ws.X, p, p, 1.0, rt, ptt, p, false);
+        ws.Q.as_mut_slice().fill(0.0);
+        ws.Q.fill_diagonal(1.0);
+        add_product_nt(&mut ws.Q, p, p, 1.0, Factor::of(&ws.X), rt, p, true);
         for j in 0..p {
             for i in j..p {
-                ws.G[(i, j)] = ws.M[(p - 1 - j, p - 1 - i)];
+                ws.L_rev[(i, j)] = ws.Q[(p - 1 - j, p - 1 - i)];
             }
         }
-        if !cholesky_in_place(&mut ws.G, p) {
+        if !cholesky_in_place(&mut ws.L_rev, p) {
             return Err(FilterError::NotPositiveDefinite);
         }
-        // L_γ·Uᵀ = R_A with Uᵀ = J·Gᵀ·J lower triangular (Uᵀ[k, j] = G[p−1−j, p−1−k]), column by
-        // column from the last (L_γ and R_A are lower triangular), then L_γᵀ into LT.
-        copy(&mut ws.AL, &ws.A);
-        for j in (0..p).rev() {
-            let coef = &mut ws.u.as_mut_slice()[..p - 1 - j];
-            for (k, c) in coef.iter_mut().enumerate() {
-                *c = -ws.G[(p - 1 - j, p - 2 - j - k)];
-            }
-            let (head, later) = ws.AL.as_mut_slice().split_at_mut((j + 1) * p);
-            let column = &mut head[j * p + j..(j + 1) * p];
-            axpy_columns_of(column, coef, later, p, 0, j..p);
-            let inv = 1.0 / ws.G[(p - 1 - j, p - 1 - j)];
-            column.iter_mut().for_each(|v| *v *= inv);
-        }
-        transpose_into(&ws.AL, &mut ws.LT);
-        // (I + A·P_θθ)⁻¹·b = b − L_γ·L_γᵀ·P_θθ·b, then ν = P[:,θ]·that.
-        ws.u.as_mut_slice().fill(0.0);
-        axpy_columns(ws.u.as_mut_slice(), ws.b.as_slice(), &self.P, 0..p);
+        // U = J·L_rev·J; L_γᵀ = U⁻¹·Rᵀ, column j on rows 0..=j only (Rᵀ and L_γᵀ are upper
+        // triangular).
         for j in 0..p {
-            let w = dot(col(&ws.AL, j), ws.u.as_slice());
-            axpy(ws.b.as_mut_slice(), -w, col(&ws.AL, j));
+            for i in 0..p {
+                ws.U[(i, j)] = ws.L_rev[(p - 1 - i, p - 1 - j)];
+            }
         }
-        ws.nu.as_mut_slice().fill(0.0);
-        axpy_columns(ws.nu.as_mut_slice(), ws.b.as_slice(), &self.P, 0..3 * p);
+        let (u, lu) = (ws.U.as_slice(), ws.U.nrows());
+        let ll = ws.L_gamma_T.nrows();
+        for (j, x) in ws
+            .L_gamma_T
+            .as_mut_slice()
+            .chunks_exact_mut(ll)
+            .take(p)
+            .enumerate()
+        {
+            // Back substitution on rows 0..=j, by columns of U.
+            for i in (0..=j).rev() {
+                let ui = &u[i * lu..i * lu + i + 1];
+                let xi = x[i] / ui[i];
+                x[i] = xi;
+                for (xr, ur) in x[..i].iter_mut().zip(&ui[..i]) {
+                    *xr -= xi * ur;
+                }
+            }
+        }
+        // v = (I + A·P_θθ)⁻¹·b = b − L_γ·L_γᵀ·P_θθ·b, then ν = P[:,θ]·v.
+        ws.Pb.fill(0.0);
+        add_matrix_vector(&mut ws.Pb, p, 1.0, Factor::of(&self.P), &ws.b, p);
+        ws.w.fill(0.0);
+        add_matrix_vector(&mut ws.w, p, 1.0, Factor::upper(&ws.L_gamma_T), &ws.Pb, p);
+        ws.v.copy_from(&ws.b);
+        ws.v.gemv_tr(-1.0, &ws.L_gamma_T, &ws.w, 1.0);
+        self.nu.fill(0.0);
+        add_matrix_vector(&mut self.nu, 3 * p, 1.0, Factor::of(&self.P), &ws.v, p);
         if commit {
-            // W = P[:,θ]·L_γ (triangular: half the steps) into BG, P⁺ = P − W·Wᵀ on the lower
-            // triangle, mirrored.
+            // W = P[:,θ]·L_γ = P[:,θ]·(L_γᵀ)ᵀ (L_γᵀ upper triangular: half the steps),
+            // P⁺ = P − W·Wᵀ on the lower triangle, mirrored.
             let n = 3 * p;
-            let (pt, lg) = (View::of(&self.P, 0, 0), View::upper_of(&ws.LT, 0, 0));
-            zero(&mut ws.BG);
-            gemm_nt(ws.BG.as_mut_slice(), n, n, p, pt, lg, p, 1.0, false);
-            let w = View::of(&ws.BG, 0, 0);
-            gemm_nt(self.P.as_mut_slice(), n, n, n, w, w, p, -1.0, true);
+            ws.W.as_mut_slice().fill(0.0);
+            let (pt, lg) = (Factor::of(&self.P), Factor::upper(&ws.L_gamma_T));
+            add_product_nt(&mut ws.W, n, p, 1.0, pt, lg, p, false);
+            add_gram_lower(&mut self.P, n, -1.0, &ws.W, p);
             mirror_lower(&mut self.P, n);
         }
         Ok(())
     }
 
-    /// Applies `ws.nu` to the mean (`μ⁺ = μ⁻·Exp(ν)`) and leaves the covariance reset to the new
-    /// tangent space, `P ← J_r(ν)·P·J_r(ν)ᵀ` (eq. 12), pending with `J_r(ν)` in `ws.jr_reset`
+    /// Applies `ν` to the mean (`μ⁺ = μ⁻·Exp(ν)`) and leaves the covariance reset to the new
+    /// tangent space, `P ← J_r(ν)·P·J_r(ν)ᵀ` (eq. 12), pending with `J_r(ν)` in `J_reset`
     /// (`J_r(ν)·J` when an update ran on a P with a reset `J` still pending, see `reset`).
     pub(super) fn apply_correction(&mut self) {
         let compose = self.reset_pending;
@@ -500,49 +491,23 @@ impl Filter {
                 continue;
             };
             let (o, d) = (joint.offset, joint.dof());
-            let nu = &self.ws.nu.as_slice()[o..o + d];
+            let nu = &self.nu.as_slice()[o..o + d];
             let jr = rjac(kind, nu);
-            self.ws.jr_reset[j] = if compose && d >= 3 {
-                super::reset::block_product(&jr, &self.ws.jr_reset[j], d)
+            self.J_reset[j] = if compose && d >= 3 {
+                super::reset::block_product(&jr, &self.J_reset[j], d)
             } else {
                 jr
             };
             self.q[j].rplus_mut(nu);
         }
         for i in 0..p {
-            self.omega[i] += self.ws.nu[p + i];
-            self.alpha[i] += self.ws.nu[2 * p + i];
+            self.omega[i] += self.nu[p + i];
+            self.alpha[i] += self.nu[2 * p + i];
         }
         // The reset P ← J_r(ν)·P·J_r(ν)ᵀ (eq. 12) waits for the next prediction (see `reset`).
         self.reset_pending = model.joints.iter().any(|j| j.dof() >= 3);
     }
 }
-
-/// `out[r] = Σ_c P[o + r, c]·T_c` over the columns `cols` (`r < d`; `T_c` = twist `c`, six
-/// values at `tw[6c..]`): rows `o..o+d` of P times the twists, read down P's columns.
-fn rows_times_twists(
-    ps: &[f64],
-    n: usize,
-    o: usize,
-    d: usize,
-    cols: impl Iterator<Item = usize>,
-    tw: &[f64],
-) -> Vec6x6 {
-    let mut out = [[0.0f64; 6]; 6];
-    for c in cols {
-        let pc = &ps[c * n + o..c * n + o + d];
-        let g = &tw[6 * c..6 * c + 6];
-        for (row, &v) in out.iter_mut().zip(pc) {
-            for e in 0..6 {
-                row[e] = fmadd(v, g[e], row[e]);
-            }
-        }
-    }
-    out
-}
-
-/// A 6×6 block as columns.
-type Vec6x6 = [[f64; 6]; 6];
 
 /// `E·C·Eᵀ` for `E = [I, −[p]×]` and a symmetric 6×6 `C = [[C₁₁, C₁₂], [C₁₂ᵀ, C₂₂]]`:
 /// `C₁₁ + K + Kᵀ + [p]×·C₂₂·[p]×ᵀ` with `K = C₁₂·[p]×` (rows `C₁₂[i,:] × p`), by cross products.
@@ -589,16 +554,6 @@ fn add_marker_information(
         r[i] += y[i];
         r[3 + i] += py[i];
     }
-}
-
-/// `E = [I, −[p]×]` (3×6): maps a link's `[Tc − Tφ × c; Tφ]` column to the marker at `p`.
-pub(super) fn marker_selector(p: &Vector3<f64>) -> nalgebra::Matrix3x6<f64> {
-    let mut e = nalgebra::Matrix3x6::zeros();
-    e.fixed_view_mut::<3, 3>(0, 0)
-        .copy_from(&Matrix3::identity());
-    e.fixed_view_mut::<3, 3>(0, 3)
-        .copy_from(&(-crate::lie::so3::hat(p)));
-    e
 }
 
 #[cfg(test)]

@@ -253,7 +253,7 @@ impl Filter {
             if j == i || self.stats.status[j] == MarkerStatus::Occluded {
                 return false;
             }
-            let s = &self.ws.s3[j];
+            let s = &self.marker_ws.S[j];
             let d = zi - self.data.marker_world[j];
             // ‖d‖² ≤ gate·λ_max(S_j) is necessary; tr(S_j) bounds λ_max.
             if d.norm_squared() > gate * s.trace() {
@@ -277,7 +277,7 @@ impl Filter {
             if self.screen.suspect[i] {
                 self.stats.status[i] = MarkerStatus::Used;
                 self.screen.y_norm[i] =
-                    Vector3::new(self.ws.y[3 * i], self.ws.y[3 * i + 1], self.ws.y[3 * i + 2])
+                    Vector3::new(self.marker_ws.y[3 * i], self.marker_ws.y[3 * i + 1], self.marker_ws.y[3 * i + 2])
                         .norm();
             }
         }
@@ -313,7 +313,7 @@ impl Filter {
             // Step 5: a marker without a second visible marker below its joint is always
             // explained by the fit; it is used when it was above the gate last frame too.
             let supported = self.screen.support_of[i] != usize::MAX
-                && self.ws.branch_markers[self.screen.support_of[i]]
+                && self.model.subtree_markers[self.screen.support_of[i]]
                     .iter()
                     .any(|&k| k != i && self.stats.status[k] != MarkerStatus::Occluded);
             if self.screen.verdict[i] == Verdict::Explained
@@ -341,7 +341,7 @@ impl Filter {
         Ok(used + accepted)
     }
 
-    /// One information-form correction into `ws.nu` over the used markers with `P[:, θ]`
+    /// One information-form correction into `ν` over the used markers with `P[:, θ]`
     /// inflated by [`TRIAL_INFLATION`] (only these columns enter ν; exact both ways).
     fn inflated_trial(&mut self) -> Result<(), FilterError> {
         let p = self.model.dof;
@@ -349,7 +349,7 @@ impl Filter {
         self.P.as_mut_slice()[..n * p]
             .iter_mut()
             .for_each(|v| *v *= TRIAL_INFLATION);
-        self.ws.nu.fill(0.0);
+        self.nu.fill(0.0);
         let trial = self.information_correction(false);
         self.P.as_mut_slice()[..n * p]
             .iter_mut()
@@ -360,15 +360,13 @@ impl Filter {
     /// `‖r_i‖²` with `r_i = y_i − E_i·(G·ν)`, the linearised post-fit residual of marker `i` at
     /// the current linearisation.
     fn post_fit_residual2(&self, i: usize) -> f64 {
-        let ws = &self.ws;
+        let ws = &self.marker_ws;
         let l = self.model.markers[i].link;
         let mut gn = nalgebra::Vector6::zeros();
-        for &c in &ws.link_cols[l] {
-            for e in 0..6 {
-                gn[e] += ws.twists[6 * c + e] * ws.nu[c];
-            }
+        for &c in &self.model.path_columns[l] {
+            gn += ws.G.column(c) * self.nu[c];
         }
-        let fitted = super::marker_update::marker_selector(&self.data.marker_world[i]) * gn;
+        let fitted = crate::kinematics::marker_selector(&self.data.marker_world[i]) * gn;
         (0..3).map(|e| (ws.y[3 * i + e] - fitted[e]).powi(2)).sum()
     }
 
@@ -395,7 +393,7 @@ impl Filter {
             if self.stats.status[i] != MarkerStatus::Occluded {
                 let h = self.data.marker_world[i];
                 for e in 0..3 {
-                    self.ws.y[3 * i + e] = z[3 * i + e] - h[e];
+                    self.marker_ws.y[3 * i + e] = z[3 * i + e] - h[e];
                 }
             }
         }

@@ -57,7 +57,7 @@ impl Backup {
             alpha: f.alpha.clone(),
             P: f.P.clone(),
             reset_pending: f.reset_pending,
-            jr_reset: f.ws.jr_reset.clone(),
+            jr_reset: f.J_reset.clone(),
             stats: f.stats.clone(),
             imu_nis: f.imu_nis,
             adapt: f.adapt.clone(),
@@ -89,7 +89,7 @@ impl Filter {
         b.alpha.copy_from(&self.alpha);
         b.P.copy_from(&self.P);
         b.reset_pending = self.reset_pending;
-        b.jr_reset.copy_from_slice(&self.ws.jr_reset);
+        b.jr_reset.copy_from_slice(&self.J_reset);
         b.stats.copy_from(&self.stats);
         b.imu_nis = self.imu_nis;
         b.adapt.copy_from(&self.adapt);
@@ -105,7 +105,7 @@ impl Filter {
         self.alpha.copy_from(&b.alpha);
         self.P.copy_from(&b.P);
         self.reset_pending = b.reset_pending;
-        self.ws.jr_reset.copy_from_slice(&b.jr_reset);
+        self.J_reset.copy_from_slice(&b.jr_reset);
         self.stats.copy_from(&b.stats);
         self.imu_nis = b.imu_nis;
         self.adapt.copy_from(&b.adapt);
