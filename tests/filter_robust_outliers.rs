@@ -178,7 +178,7 @@ fn walk_with(
 fn one_frame_ghosts_of_5_cm_to_1_m_are_rejected() {
     // Marker i jumps on frame 40 + 7i by 5 cm, 20 cm or 1 m (in turn) in a random direction.
     let ghost = |k: usize| -> Option<(usize, f64)> {
-        (k >= 40 && (k - 40) % 7 == 0 && (k - 40) / 7 < 41)
+        (k >= 40 && (k - 40).is_multiple_of(7) && (k - 40) / 7 < 41)
             .then(|| ((k - 40) / 7, [0.05, 0.2, 1.0][((k - 40) / 7) % 3]))
     };
     let (statuses, mae, lie) = walk_with(

@@ -40,11 +40,11 @@ fn occluded_walk(auto_reinit: bool) -> (Vec<f64>, u64, Vec<bool>) {
     let nan = vec![f64::NAN; z[0].len()];
     let mut pred = vec![0.0; z[0].len()];
     let (mut after, mut flags) = (Vec::new(), Vec::new());
-    for k in 0..120 {
+    for (k, frame) in z.iter().take(120).enumerate() {
         if k > 0 {
             f.predict(dt).unwrap();
         }
-        f.update_markers(&z[k]).unwrap();
+        f.update_markers(frame).unwrap();
     }
     for _ in 0..(10.0 * motion.rate) as usize {
         f.predict(dt).unwrap();

@@ -9,7 +9,10 @@ use lgekf_io::{read_amc, read_asf, read_asf_str, read_biomod, read_mot, read_trc
 /// The smallest ASF skeleton the AMC reader needs (a root and nothing else).
 const ASF: &str = ":version 1.10\n:name t\n:units\n  mass 1.0\n  length 1.0\n  angle deg\n:root\n  order TX TY TZ RX RY RZ\n  axis XYZ\n  position 0 0 0\n  orientation 0 0 0\n:bonedata\n:hierarchy\nbegin\nend\n";
 
-fn readers() -> Vec<(&'static str, Box<dyn Fn(&Path) -> Result<(), String>>)> {
+/// A reader under test: its name and a call that reads a path.
+type Reader = (&'static str, Box<dyn Fn(&Path) -> Result<(), String>>);
+
+fn readers() -> Vec<Reader> {
     vec![
         (
             "trc",

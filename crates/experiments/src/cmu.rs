@@ -818,6 +818,9 @@ fn run_one(
     Ok(run)
 }
 
+/// Marker frames, one `Vec` of x, y, z per marker for each frame.
+pub type MarkerFrames = Vec<Vec<f64>>;
+
 /// True and noisy marker frames of `truth` on the Lie model `lie`: N(0, `noise_std`²) per
 /// coordinate from `StdRng::seed_from_u64(seed)`, drawn frame by frame (as [`run_sequence`]).
 pub fn simulate_markers(
@@ -825,7 +828,7 @@ pub fn simulate_markers(
     truth: &[Vec<Element>],
     noise_std: f64,
     seed: u64,
-) -> Result<(Vec<Vec<f64>>, Vec<Vec<f64>>), String> {
+) -> Result<(MarkerFrames, MarkerFrames), String> {
     let mut data = Data::new(lie);
     let mut rng = StdRng::seed_from_u64(seed);
     let normal = Normal::new(0.0, noise_std.max(0.0)).map_err(|e| e.to_string())?;

@@ -276,9 +276,12 @@ impl Filter {
         for i in 0..m {
             if self.screen.suspect[i] {
                 self.stats.status[i] = MarkerStatus::Used;
-                self.screen.y_norm[i] =
-                    Vector3::new(self.marker_ws.y[3 * i], self.marker_ws.y[3 * i + 1], self.marker_ws.y[3 * i + 2])
-                        .norm();
+                self.screen.y_norm[i] = Vector3::new(
+                    self.marker_ws.y[3 * i],
+                    self.marker_ws.y[3 * i + 1],
+                    self.marker_ws.y[3 * i + 2],
+                )
+                .norm();
             }
         }
         self.inflated_trial()?;
