@@ -48,7 +48,6 @@ pub use params::{Group, Parameter, ParameterData, Parameters};
 
 use super::{unit_to_metres, IoError, Location, MarkerTrajectory};
 use std::collections::{HashMap, HashSet};
-use std::io::Read;
 use std::path::Path;
 
 const BLOCK: usize = 512;
@@ -86,41 +85,16 @@ pub fn read_c3d_file(path: impl AsRef<Path>) -> Result<C3dFile, IoError> {
     C3dFile::from_bytes(&bytes).map_err(|e| e.in_file(path))
 }
 
-/// Reads `path` whole, refusing files over [`MAX_C3D_BYTES`] (checked with `stat` for regular
-/// files, by a capped read otherwise) and streams whose first block is not a C3D header.
+/// Reads `path` whole, refusing files over [`MAX_C3D_BYTES`] and streams whose first block is
+/// not a C3D header.
 fn read_capped(path: &Path) -> Result<Vec<u8>, IoError> {
-    let file = std::fs::File::open(path).map_err(|e| IoError::from_io(path, "open the file", e))?;
-    let meta = file
-        .metadata()
-        .map_err(|e| IoError::from_io(path, "stat the file", e))?;
-    if meta.is_dir() {
-        return Err(IoError::new("is a directory, not a C3D file").in_file(path));
-    }
-    let too_big = |n: u64| {
-        IoError::new(format!(
-            "file is {n} bytes or more, larger than the C3D reader's limit of {MAX_C3D_BYTES} bytes"
-        ))
-        .in_file(path)
-    };
-    if meta.is_file() && meta.len() > MAX_C3D_BYTES {
-        return Err(too_big(meta.len()));
-    }
-    let mut bytes = Vec::new();
-    let mut r = file.take(MAX_C3D_BYTES + 1);
-    // The header first, so that a stream that is not C3D (e.g. /dev/zero) is not read on.
-    (&mut r)
-        .take(BLOCK as u64)
-        .read_to_end(&mut bytes)
-        .map_err(|e| IoError::from_io(path, "read the file", e))?;
-    if bytes.len() == BLOCK && bytes[1] != 0x50 {
-        return Err(bad_magic(bytes[1]).in_file(path));
-    }
-    r.read_to_end(&mut bytes)
-        .map_err(|e| IoError::from_io(path, "read the file", e))?;
-    if bytes.len() as u64 > MAX_C3D_BYTES {
-        return Err(too_big(bytes.len() as u64));
-    }
-    Ok(bytes)
+    crate::read_file_capped(path, MAX_C3D_BYTES, "the C3D reader's", BLOCK, |h| {
+        if h[1] == 0x50 {
+            Ok(())
+        } else {
+            Err(bad_magic(h[1]))
+        }
+    })
 }
 
 fn bad_magic(b: u8) -> IoError {

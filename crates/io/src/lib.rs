@@ -152,6 +152,20 @@ pub const MAX_TEXT_BYTES: u64 = 1 << 30;
 /// Reads a whole file as bytes, refusing a directory and anything over [`MAX_TEXT_BYTES`]
 /// (by its size for a regular file, by a capped read for a pipe or device such as /dev/zero).
 pub(crate) fn read_file_bytes(path: &Path) -> Result<Vec<u8>, IoError> {
+    read_file_capped(path, MAX_TEXT_BYTES, "the readers'", 0, |_| Ok(()))
+}
+
+/// Reads `path` whole, refusing a directory and files over `max` bytes (`reader` names whose
+/// limit it is in the message): by `stat` for a regular file, by a capped read otherwise. The
+/// first `head` bytes are read and passed to `check_head` first, so that a stream that is not of
+/// the format (e.g. /dev/zero) is not read on.
+pub(crate) fn read_file_capped(
+    path: &Path,
+    max: u64,
+    reader: &str,
+    head: usize,
+    check_head: impl Fn(&[u8]) -> Result<(), IoError>,
+) -> Result<Vec<u8>, IoError> {
     use std::io::Read as _;
     let file = std::fs::File::open(path).map_err(|e| IoError::from_io(path, "open the file", e))?;
     let meta = file
@@ -162,18 +176,25 @@ pub(crate) fn read_file_bytes(path: &Path) -> Result<Vec<u8>, IoError> {
     }
     let too_big = |n: u64| {
         IoError::new(format!(
-            "file is {n} bytes or more, larger than the readers' limit of {MAX_TEXT_BYTES} bytes"
+            "file is {n} bytes or more, larger than {reader} limit of {max} bytes"
         ))
         .in_file(path)
     };
-    if meta.is_file() && meta.len() > MAX_TEXT_BYTES {
+    if meta.is_file() && meta.len() > max {
         return Err(too_big(meta.len()));
     }
+    let read_err = |e| IoError::from_io(path, "read the file", e);
     let mut bytes = Vec::new();
-    file.take(MAX_TEXT_BYTES + 1)
+    let mut r = file.take(max + 1);
+    (&mut r)
+        .take(head as u64)
         .read_to_end(&mut bytes)
-        .map_err(|e| IoError::from_io(path, "read the file", e))?;
-    if bytes.len() as u64 > MAX_TEXT_BYTES {
+        .map_err(read_err)?;
+    if head > 0 && bytes.len() == head {
+        check_head(&bytes).map_err(|e| e.in_file(path))?;
+    }
+    r.read_to_end(&mut bytes).map_err(read_err)?;
+    if bytes.len() as u64 > max {
         return Err(too_big(bytes.len() as u64));
     }
     Ok(bytes)
