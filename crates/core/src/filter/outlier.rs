@@ -195,15 +195,15 @@ impl Filter {
             // while its marker is out) until z_i jumps back.
             let above = status == MarkerStatus::Rejected;
             let latched = self.screen.swapped[i] > 0.0 && self.screen.swapped[i] + dt <= SWAP_LATCH;
-            let jumped = self.jumped_onto_another(i, &zi);
             let onset = above && self.stats.nis[i].is_finite() && !self.screen.prev_above[i];
             // Latched: until the labels jump back. A new latch only on a mutual jump; a
             // measurement inside another marker's gate is rejected for this frame only (an
             // onset: a filter that has been off for a while, e.g. in a mirrored pose, sees its
-            // markers "swapped").
+            // markers "swapped"). The O(m) searches run only for these markers.
             let (swap, latch) = if latched {
+                let jumped = self.jumped_onto_another(i, &zi);
                 (!jumped, !jumped)
-            } else if onset && jumped {
+            } else if onset && self.jumped_onto_another(i, &zi) {
                 (true, true)
             } else {
                 (onset && self.is_another_markers(i, &zi, gate), false)

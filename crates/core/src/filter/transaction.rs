@@ -123,7 +123,7 @@ impl Filter {
                 .iter()
                 .chain(self.alpha.iter())
                 .all(|v| v.is_finite())
-            && self.P.iter().all(|v| v.is_finite())
+            && all_finite(self.P.as_slice())
             && (0..self.P.nrows()).all(|i| self.P[(i, i)] > 0.0)
     }
 
@@ -145,4 +145,19 @@ impl Filter {
         }
         result
     }
+}
+
+/// Whether every value is finite, without an early exit so that it vectorises: `v·0` is 0 for a
+/// finite `v` and NaN for ±∞ or NaN, and NaN survives the sum.
+fn all_finite(values: &[f64]) -> bool {
+    let mut acc = [0.0f64; 4];
+    let chunks = values.chunks_exact(4);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for k in 0..4 {
+            acc[k] += c[k] * 0.0;
+        }
+    }
+    let tail: f64 = rest.iter().map(|v| v * 0.0).sum();
+    (acc[0] + acc[1] + acc[2] + acc[3] + tail) == 0.0
 }
