@@ -549,32 +549,7 @@ pub fn run_sequence(
     let truth = &truth[..frames];
 
     // True and noisy markers at the capture rate.
-    let mut data = Data::new(lie);
-    let mut rng = StdRng::seed_from_u64(cfg.seed);
-    let normal = Normal::new(0.0, cfg.noise_std.max(0.0)).map_err(|e| e.to_string())?;
-    let mut true_markers = Vec::with_capacity(frames);
-    let mut noisy = Vec::with_capacity(frames);
-    for q in truth {
-        forward_kinematics(lie, &mut data, q);
-        marker_positions(lie, &mut data);
-        let t: Vec<f64> = data
-            .marker_world
-            .iter()
-            .flat_map(|p| [p.x, p.y, p.z])
-            .collect();
-        let z: Vec<f64> = t
-            .iter()
-            .map(|v| {
-                v + if cfg.noise_std > 0.0 {
-                    normal.sample(&mut rng)
-                } else {
-                    0.0
-                }
-            })
-            .collect();
-        true_markers.push(t);
-        noisy.push(z);
-    }
+    let (true_markers, noisy) = simulate_markers(lie, truth, cfg.noise_std, cfg.seed)?;
 
     let prior = match cfg.prior_jerk {
         Some(_) => prior_joints(lie, &truth[0]),
