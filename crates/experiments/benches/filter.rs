@@ -53,18 +53,7 @@ fn chain(dof: usize) -> Model {
 
 /// The 48-dof robotology human with a floating base (54 dof), its 17 IMUs, two markers per link.
 fn human48() -> Model {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../../shared/data/human_urdf_robotology/humanSubject01_48dof.urdf"
-    );
-    let model = Model::from_urdf_file(
-        path,
-        &UrdfOptions {
-            floating_base: true,
-            fuse: true,
-        },
-    )
-    .expect("48-dof URDF");
+    let model = support::human48_floating();
     let markers: Vec<String> = model
         .links
         .iter()

@@ -10,7 +10,7 @@ use lgekf_experiments::support;
 use std::sync::Arc;
 
 use lgekf_core::filter::{Filter, FilterConfig};
-use lgekf_core::model::{Model, SensorLayout, UrdfOptions};
+use lgekf_core::model::{Model, SensorLayout};
 
 fn main() {
     let frames: usize = std::env::args()
@@ -33,18 +33,7 @@ fn main() {
             .expect("Lie model");
         return run(Arc::new(model), frames);
     }
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../../shared/data/human_urdf_robotology/humanSubject01_48dof.urdf"
-    );
-    let model = Model::from_urdf_file(
-        path,
-        &UrdfOptions {
-            floating_base: true,
-            fuse: true,
-        },
-    )
-    .expect("URDF");
+    let model = support::human48_floating();
     let markers: Vec<String> = model
         .links
         .iter()
