@@ -62,7 +62,7 @@
 /**
  * Version of the C ABI: bumped on any incompatible change of a signature, struct or enum value.
  */
-#define LGEKF_ABI_VERSION 1
+#define LGEKF_ABI_VERSION 2
 
 /**
  * Loading flag: put a virtual root link `world` and a floating (SE(3)) joint
@@ -404,6 +404,42 @@ typedef struct lgekf_config {
    * consistency, see `FilterConfig::adapt_noise`); 0: keep the configured noise fixed.
    */
   uint32_t adapt_noise;
+  /**
+   * Plausibility bound on marker coordinates and on `lgekf_set_state` translations, m.
+   * Default 1e4; a frame beyond it is `LGEKF_OUT_OF_RANGE` and changes nothing.
+   */
+  double max_abs_coordinate;
+  /**
+   * Plausibility bound on gyroscope samples and `lgekf_set_state` rates, rad/s or m/s.
+   * Default 1e5.
+   */
+  double max_abs_rate;
+  /**
+   * Plausibility bound on accelerometer samples, m/s². Default 1e4.
+   */
+  double max_abs_accel;
+  /**
+   * Longest `dt` that `lgekf_predict` accepts, s. Default 1 (a longer one is `LGEKF_INVALID_DT`).
+   */
+  double max_dt;
+  /**
+   * 1 (default): re-initialise from the markers when the filter is lost (see
+   * `lgekf_get_reinitialized`); 0: never (the textbook EKF).
+   */
+  uint32_t auto_reinit;
+  /**
+   * Total occlusion after which the next frame re-initialises, s (0–3600). Default 0.5.
+   */
+  double reinit_occlusion;
+  /**
+   * Mean NIS per coordinate of the visible markers above which the filter counts as lost
+   * (1–1e12). Default 100.
+   */
+  double reinit_nis;
+  /**
+   * How long the NIS must stay above `reinit_nis` before re-initialising, s (0–3600). Default 0.25.
+   */
+  double reinit_nis_time;
 } lgekf_config;
 
 #ifdef __cplusplus
@@ -620,8 +656,7 @@ lgekf_status lgekf_get_marker_status(const struct lgekf_filter *filter,
 lgekf_status lgekf_get_gate_suspended(const struct lgekf_filter *filter, uint8_t *out_suspended);
 
 /**
- * Number of automatic re-initialisations of the filter so far (`lgekf_config` has no switch
- * yet: the Rust default `auto_reinit = true` applies).
+ * Number of automatic re-initialisations of the filter so far (`lgekf_config.auto_reinit`).
  */
 lgekf_status lgekf_get_reinit_count(const struct lgekf_filter *filter, uint64_t *out_count);
 

@@ -90,10 +90,30 @@ pub struct lgekf_config {
     /// 1 (default): adapt the jerk intensities and the marker σ online (innovation whiteness and
     /// consistency, see `FilterConfig::adapt_noise`); 0: keep the configured noise fixed.
     pub adapt_noise: u32,
+    /// Plausibility bound on marker coordinates and on `lgekf_set_state` translations, m.
+    /// Default 1e4; a frame beyond it is `LGEKF_OUT_OF_RANGE` and changes nothing.
+    pub max_abs_coordinate: c_double,
+    /// Plausibility bound on gyroscope samples and `lgekf_set_state` rates, rad/s or m/s.
+    /// Default 1e5.
+    pub max_abs_rate: c_double,
+    /// Plausibility bound on accelerometer samples, m/s². Default 1e4.
+    pub max_abs_accel: c_double,
+    /// Longest `dt` that `lgekf_predict` accepts, s. Default 1 (a longer one is `LGEKF_INVALID_DT`).
+    pub max_dt: c_double,
+    /// 1 (default): re-initialise from the markers when the filter is lost (see
+    /// `lgekf_get_reinitialized`); 0: never (the textbook EKF).
+    pub auto_reinit: u32,
+    /// Total occlusion after which the next frame re-initialises, s (0–3600). Default 0.5.
+    pub reinit_occlusion: c_double,
+    /// Mean NIS per coordinate of the visible markers above which the filter counts as lost
+    /// (1–1e12). Default 100.
+    pub reinit_nis: c_double,
+    /// How long the NIS must stay above `reinit_nis` before re-initialising, s (0–3600). Default 0.25.
+    pub reinit_nis_time: c_double,
 }
 
 impl lgekf_config {
-    fn from_rust(c: &FilterConfig) -> lgekf_config {
+    pub(crate) fn from_rust(c: &FilterConfig) -> lgekf_config {
         lgekf_config {
             representation: lgekf_representation::LGEKF_REPRESENTATION_LIE as i32,
             euler_order: lgekf_euler_order::LGEKF_EULER_XYZ as i32,
@@ -113,11 +133,19 @@ impl lgekf_config {
             gate_chi2: c.gate_chi2,
             gravity: [c.gravity.x, c.gravity.y, c.gravity.z],
             adapt_noise: u32::from(c.adapt_noise),
+            max_abs_coordinate: c.max_abs_coordinate,
+            max_abs_rate: c.max_abs_rate,
+            max_abs_accel: c.max_abs_accel,
+            max_dt: c.max_dt,
+            auto_reinit: u32::from(c.auto_reinit),
+            reinit_occlusion: c.reinit_occlusion,
+            reinit_nis: c.reinit_nis,
+            reinit_nis_time: c.reinit_nis_time,
         }
     }
 
     /// The Rust settings and the representation (with its Euler order) they ask for.
-    fn to_rust(self) -> Result<(FilterConfig, Representation, EulerOrder)> {
+    pub(crate) fn to_rust(self) -> Result<(FilterConfig, Representation, EulerOrder)> {
         let bad = |field: &str, v: i32| {
             Error::new(
                 LGEKF_INVALID_CONFIG,
@@ -138,16 +166,16 @@ impl lgekf_config {
             1 => MarkerUpdate::Ukf,
             v => return Err(bad("marker_update", v)),
         };
-        let adapt_noise = match self.adapt_noise {
-            0 => false,
-            1 => true,
-            v => {
-                return Err(Error::new(
-                    LGEKF_INVALID_CONFIG,
-                    format!("invalid filter configuration: adapt_noise must be 0 or 1, got {v}"),
-                ))
-            }
+        let flag = |field: &str, v: u32| match v {
+            0 => Ok(false),
+            1 => Ok(true),
+            v => Err(Error::new(
+                LGEKF_INVALID_CONFIG,
+                format!("invalid filter configuration: {field} must be 0 or 1, got {v}"),
+            )),
         };
+        let adapt_noise = flag("adapt_noise", self.adapt_noise)?;
+        let auto_reinit = flag("auto_reinit", self.auto_reinit)?;
         let config = FilterConfig {
             marker_std: self.marker_std,
             gyro_std: self.gyro_std,
@@ -163,7 +191,14 @@ impl lgekf_config {
             marker_update,
             marker_iterations: self.marker_iterations as usize,
             adapt_noise,
-            ..FilterConfig::default()
+            max_abs_coordinate: self.max_abs_coordinate,
+            max_abs_rate: self.max_abs_rate,
+            max_abs_accel: self.max_abs_accel,
+            max_dt: self.max_dt,
+            auto_reinit,
+            reinit_occlusion: self.reinit_occlusion,
+            reinit_nis: self.reinit_nis,
+            reinit_nis_time: self.reinit_nis_time,
         };
         Ok((config, representation, order))
     }
@@ -651,8 +686,7 @@ pub extern "C" fn lgekf_get_gate_suspended(
     })
 }
 
-/// Number of automatic re-initialisations of the filter so far (`lgekf_config` has no switch
-/// yet: the Rust default `auto_reinit = true` applies).
+/// Number of automatic re-initialisations of the filter so far (`lgekf_config.auto_reinit`).
 #[no_mangle]
 pub extern "C" fn lgekf_get_reinit_count(
     filter: *const lgekf_filter,

@@ -1,11 +1,13 @@
 //! What C cannot provoke: a panic inside an extern body must come back as `LGEKF_PANIC` and
-//! poison the filter it was changing (and only that); the version constants match Cargo.toml.
+//! poison the filter it was changing (and only that); the version constants match Cargo.toml; the
+//! C configuration carries every Rust setting.
 
 use std::ptr::null_mut;
 
 use super::error::lgekf_status::*;
 use super::filter::filter_mut;
 use super::*;
+use lgekf_core::filter::FilterConfig;
 
 const URDF: &std::ffi::CStr = c"<robot name=\"ball\"><link name=\"base\"/><link name=\"body\"/>
   <joint name=\"ball\" type=\"spherical\"><parent link=\"base\"/><child link=\"body\"/></joint></robot>";
@@ -145,4 +147,23 @@ fn success_clears_the_last_error() {
     let mut c = std::mem::MaybeUninit::<lgekf_config>::uninit();
     assert_eq!(lgekf_config_default(c.as_mut_ptr()), LGEKF_OK);
     assert_eq!(last_error(), "");
+}
+
+#[test]
+fn config_round_trips_every_field_through_c() {
+    let rust = FilterConfig {
+        max_abs_coordinate: 50.0,
+        max_abs_rate: 200.0,
+        max_abs_accel: 300.0,
+        max_dt: 0.1,
+        auto_reinit: false,
+        reinit_occlusion: 2.0,
+        reinit_nis: 40.0,
+        reinit_nis_time: 1.5,
+        ..FilterConfig::default()
+    };
+    let c = crate::filter::lgekf_config::from_rust(&rust);
+    assert_eq!(c.auto_reinit, 0);
+    let (back, _, _) = c.to_rust().unwrap();
+    assert_eq!(back, rust);
 }

@@ -90,6 +90,22 @@ namespace Lgekf
         public double GravityZ;
         /// <summary>1 (default): adapt jerk and marker σ online; 0: keep them fixed.</summary>
         public uint AdaptNoise;
+        /// <summary>Plausibility bound on marker coordinates and set-state translations, m (default 1e4).</summary>
+        public double MaxAbsCoordinate;
+        /// <summary>Plausibility bound on gyroscope samples and set-state rates (default 1e5).</summary>
+        public double MaxAbsRate;
+        /// <summary>Plausibility bound on accelerometer samples, m/s² (default 1e4).</summary>
+        public double MaxAbsAccel;
+        /// <summary>Longest dt Predict accepts, s (default 1).</summary>
+        public double MaxDt;
+        /// <summary>1 (default): re-initialise from the markers when lost; 0: never.</summary>
+        public uint AutoReinit;
+        /// <summary>Total occlusion after which the next frame re-initialises, s (default 0.5).</summary>
+        public double ReinitOcclusion;
+        /// <summary>Mean NIS per coordinate above which the filter counts as lost (default 100).</summary>
+        public double ReinitNis;
+        /// <summary>How long the NIS must stay above ReinitNis, s (default 0.25).</summary>
+        public double ReinitNisTime;
 
         /// <summary>The library defaults (human motion at 30–120 Hz).</summary>
         public static Config Default()
@@ -557,7 +573,7 @@ namespace Lgekf
     public static class Library
     {
         /// <summary>The C ABI these declarations follow: LGEKF_ABI_VERSION of include/lgekf.h.</summary>
-        public const uint AbiVersion = 1;
+        public const uint AbiVersion = 2;
 
         /// <summary>Version of the loaded native library, e.g. "0.1.0".</summary>
         public static string Version { get { return Native.Utf8(Native.lgekf_version()); } }

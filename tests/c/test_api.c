@@ -573,6 +573,18 @@ static void test_bad_inputs(void) {
   cfg.adapt_noise = 2;
   BAD(lgekf_create(model, &cfg, &out_filter), LGEKF_INVALID_CONFIG);
   CHECK(out_filter == NULL);
+  OK(lgekf_config_default(&cfg));
+  CHECK(cfg.max_abs_coordinate == 1e4 && cfg.max_dt == 1.0 && cfg.auto_reinit == 1);
+  CHECK(cfg.reinit_occlusion == 0.5 && cfg.reinit_nis == 100.0 && cfg.reinit_nis_time == 0.25);
+  cfg.auto_reinit = 2;
+  BAD(lgekf_create(model, &cfg, &out_filter), LGEKF_INVALID_CONFIG);
+  OK(lgekf_config_default(&cfg));
+  cfg.max_dt = 0.0;
+  BAD(lgekf_create(model, &cfg, &out_filter), LGEKF_INVALID_CONFIG);
+  OK(lgekf_config_default(&cfg));
+  cfg.max_abs_coordinate = 1e300;
+  BAD(lgekf_create(model, &cfg, &out_filter), LGEKF_INVALID_CONFIG);
+  CHECK(out_filter == NULL);
 
   /* A filter in motion, then every bad call with the state compared. */
   OK(lgekf_config_default(&cfg));

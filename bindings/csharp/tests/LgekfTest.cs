@@ -171,7 +171,7 @@ public static class LgekfTest
             }
             catch (AbiMismatchException e)
             {
-                Check(e.Message.Contains("C ABI version " + (Library.AbiVersion + 1)) && e.Message.Contains("needs version 1"), "mismatch message: " + e.Message);
+                Check(e.Message.Contains("C ABI version " + (Library.AbiVersion + 1)) && e.Message.Contains("needs version " + Library.AbiVersion), "mismatch message: " + e.Message);
             }
         });
 

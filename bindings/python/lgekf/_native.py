@@ -28,7 +28,7 @@ from ctypes import (
 _NAMES = ("liblgekf.so", "liblgekf.dylib", "lgekf.dll")
 
 #: The C ABI these declarations follow: ``LGEKF_ABI_VERSION`` of include/lgekf.h.
-ABI_VERSION = 1
+ABI_VERSION = 2
 
 
 class AbiMismatchError(ImportError):
@@ -94,6 +94,14 @@ class Config(ctypes.Structure):
         ("gate_chi2", c_double),
         ("gravity", c_double * 3),
         ("adapt_noise", c_uint32),
+        ("max_abs_coordinate", c_double),
+        ("max_abs_rate", c_double),
+        ("max_abs_accel", c_double),
+        ("max_dt", c_double),
+        ("auto_reinit", c_uint32),
+        ("reinit_occlusion", c_double),
+        ("reinit_nis", c_double),
+        ("reinit_nis_time", c_double),
     ]
 
 

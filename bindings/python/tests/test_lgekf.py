@@ -107,6 +107,9 @@ def test_config_defaults_and_overrides():
     assert c.marker_std == 1e-3 and list(c.gravity) == [0, 0, -9.8] and c.representation == 1
     with pytest.raises(AttributeError):
         lgekf.Config(marker_sdt=1.0)
+    c = lgekf.Config()
+    assert c.auto_reinit == 1 and c.max_dt == 1.0 and c.max_abs_coordinate == 1e4
+    assert (c.reinit_occlusion, c.reinit_nis, c.reinit_nis_time) == (0.5, 100.0, 0.25)
 
 
 def test_flow_tracks_a_static_arm(arm):
@@ -230,6 +233,8 @@ def test_bad_inputs_raise_with_status_and_message_and_change_nothing(arm):
     fails(Status.INVALID_CONFIG, lgekf.Filter, arm, lgekf.Config(gate_chi2=float("nan")))
     fails(Status.INVALID_CONFIG, lgekf.Filter, arm, lgekf.Config(representation=7))
     fails(Status.INVALID_CONFIG, lgekf.Filter, arm, lgekf.Config(adapt_noise=2))
+    fails(Status.INVALID_CONFIG, lgekf.Filter, arm, lgekf.Config(auto_reinit=2))
+    fails(Status.INVALID_CONFIG, lgekf.Filter, arm, lgekf.Config(max_dt=0.0))
 
     z = arm.marker_positions(Q_TRUE)
     with lgekf.Filter(arm) as f:
@@ -302,7 +307,7 @@ def test_abi_check_refuses_another_version_and_a_library_without_it():
             self.lgekf_abi_version = FakeFunction(value)
 
     assert lgekf._native.check_abi(FakeLibrary(lgekf.ABI_VERSION), "x") == lgekf.ABI_VERSION
-    with pytest.raises(lgekf.AbiMismatchError, match=r"libfake.so has C ABI version 99, but this binding needs version 1"):
+    with pytest.raises(lgekf.AbiMismatchError, match=r"libfake.so has C ABI version 99, but this binding needs version " + str(lgekf.ABI_VERSION)):
         lgekf._native.check_abi(FakeLibrary(99), "libfake.so")
     with pytest.raises(lgekf.AbiMismatchError, match="has no lgekf_abi_version"):
         lgekf._native.check_abi(object(), "libother.so")
