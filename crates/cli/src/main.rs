@@ -5,6 +5,7 @@
 //! lgekf track --model M --markers trial.c3d|trc --out DIR
 //! lgekf track --model M --markers DIR|FILE… [--jobs N] --out DIR   batch: one summary table
 //! lgekf inspect FILE… [--json] labels, rates, frames, units, occlusion, analog, force plates
+//! lgekf calibrate --model M --markers static.c3d|trial.c3d --out DIR   subject model + layout
 //! lgekf observability --model M
 //! lgekf convert --model M --out DIR
 //! ```
@@ -42,6 +43,7 @@ macro_rules! out {
 }
 
 mod batch;
+mod calibrate;
 mod convert;
 mod demo;
 mod inspect;
@@ -86,6 +88,33 @@ enum Command {
     Observability(ObservabilityArgs),
     /// Write a model (built-in, URDF, bioMod or ASF) as URDF + sensor-layout JSON.
     Convert(ConvertArgs),
+    /// Fit the model's segment lengths, joint centres and marker positions to the subject of a
+    /// recording; writes model.urdf + layout.json for `track`.
+    Calibrate(CalibrateArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct CalibrateArgs {
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Static or motion recording (`.c3d` or `.trc`) of the subject.
+    #[arg(long, value_name = "FILE")]
+    pub markers: PathBuf,
+    /// Vertical axis of the recording (`auto`: detected from the model's markers).
+    #[arg(long, value_enum, default_value_t = Up::Auto)]
+    pub up: Up,
+    /// Start of the stretch used (s from the first frame).
+    #[arg(long, default_value_t = 0.0)]
+    pub from: f64,
+    /// End of the stretch used (s; default: the end).
+    #[arg(long)]
+    pub to: Option<f64>,
+    /// Frames used, spread evenly over the stretch.
+    #[arg(long, default_value_t = 40)]
+    pub frames: usize,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
 }
 
 /// How a model is named on the command line.
@@ -295,6 +324,7 @@ fn main() -> ExitCode {
         Some(Command::Inspect(a)) => inspect::run(&a),
         Some(Command::Observability(a)) => observe::run(&a),
         Some(Command::Convert(a)) => convert::run(&a),
+        Some(Command::Calibrate(a)) => calibrate::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -60,7 +60,7 @@ pub fn read_markers(path: &Path) -> CliResult<(MarkerTrajectory, Vec<String>)> {
 
 /// The model's marker names matched to file labels: `(model marker, file label)` per model
 /// marker, `None` when the file has no such label.
-fn match_labels(model: &Model, traj: &MarkerTrajectory) -> Vec<Option<String>> {
+pub(crate) fn match_labels(model: &Model, traj: &MarkerTrajectory) -> Vec<Option<String>> {
     model
         .markers
         .iter()
@@ -77,7 +77,7 @@ fn match_labels(model: &Model, traj: &MarkerTrajectory) -> Vec<Option<String>> {
 }
 
 /// Rotation taking the unit axis `up` to +z (the shortest one; 180° about x for −z).
-fn rotation_to_z(up: Vec3) -> Mat3 {
+pub(crate) fn rotation_to_z(up: Vec3) -> Mat3 {
     let z = Vec3::z();
     let c = up.dot(&z);
     if c < -1.0 + 1e-12 {
@@ -92,7 +92,7 @@ fn rotation_to_z(up: Vec3) -> Mat3 {
 
 /// The recording's up axis as a signed unit axis, from the model: markers in the top and bottom
 /// quarters of the model's zero pose, their centroids on the first frame seeing most of them.
-fn detect_up(model: &Model, traj: &MarkerTrajectory) -> Option<(Vec3, usize)> {
+pub(crate) fn detect_up(model: &Model, traj: &MarkerTrajectory) -> Option<(Vec3, usize)> {
     let mut data = Data::new(model);
     forward_kinematics(model, &mut data, &model.zero_configuration());
     marker_positions(model, &mut data);
@@ -125,7 +125,7 @@ fn detect_up(model: &Model, traj: &MarkerTrajectory) -> Option<(Vec3, usize)> {
     None
 }
 
-fn axis_name(v: &Vec3) -> String {
+pub(crate) fn axis_name(v: &Vec3) -> String {
     let i = v.iamax();
     format!(
         "{}{}",

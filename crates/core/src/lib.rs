@@ -18,7 +18,8 @@
 //! - State (eq. 5): `X = (θ, ω, α)` with `θ ∈ G_pos = SE(3) × SO(3)^a × SO(2)^b × R^c` and
 //!   `ω, α ∈ R^p`, `p = dim G_pos`; `ω` and `α` are body-frame (right-trivialised) velocity and
 //!   acceleration of each joint. The flat tangent is ordered `[θ; ω; α]`, joints in model order.
-//! - Layers point one way: [`lie`] → [`model`] → [`kinematics`] → [`filter`] / [`analysis`].
+//! - Layers point one way: [`lie`] → [`model`] → [`kinematics`] → [`filter`] / [`analysis`] →
+//!   [`calibrate`].
 //!
 //! ## Example
 //! ```
@@ -42,6 +43,7 @@
 #![forbid(unsafe_code)]
 
 pub mod analysis;
+pub mod calibrate;
 pub mod filter;
 pub mod kinematics;
 pub mod lie;

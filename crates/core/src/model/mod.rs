@@ -18,6 +18,7 @@ mod error;
 mod euler;
 mod layout;
 mod urdf;
+mod urdf_write;
 
 pub use error::{ModelError, MAX_MODEL_FILE_BYTES};
 pub use layout::{ImuSpec, MarkerSpec, SensorLayout};

@@ -1,0 +1,139 @@
+//! `lgekf calibrate`: fits the model's joint centres (segment lengths) and marker positions to a
+//! subject from a static or motion recording ([`lgekf_core::calibrate`]), writes the calibrated
+//! model as `model.urdf` + `layout.json` (what `track --model DIR/model.urdf --layout
+//! DIR/layout.json` loads) and `calibration.csv` (per-marker residual before/after, mm).
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use lgekf_core::calibrate::{calibrate, CalibrationOptions};
+use lgekf_core::lie::{Mat3, Vec3};
+
+use super::models::load;
+use super::track::{axis_name, detect_up, match_labels, read_markers, rotation_to_z};
+use super::{create_dir, CalibrateArgs, CliResult, Up};
+
+pub fn run(a: &CalibrateArgs) -> CliResult<()> {
+    let loaded = load(&a.model)?;
+    let model = loaded.model;
+    outln!("model: {}", loaded.source);
+    let (mut traj, warnings) = read_markers(&a.markers)?;
+    traj.occlude_exact_zeros();
+    for w in &warnings {
+        outln!("  reader warning: {w}");
+    }
+    let matched = match_labels(&model, &traj);
+    let n_matched = matched.iter().filter(|m| m.is_some()).count();
+    outln!(
+        "markers: {} — {} of the model's {} markers found, {} frames at {} Hz",
+        a.markers.display(),
+        n_matched,
+        model.markers.len(),
+        traj.frames,
+        traj.rate
+    );
+    if n_matched < 4 {
+        return Err(format!(
+            "only {n_matched} of the model's markers are in the file: wrong model or layout?"
+        )
+        .into());
+    }
+    let names: Vec<&str> = matched
+        .iter()
+        .zip(&model.markers)
+        .map(|(m, mk)| m.as_deref().unwrap_or(mk.name.as_str()))
+        .collect();
+    let mut traj = traj.select(&names);
+    traj.labels = model.markers.iter().map(|m| m.name.clone()).collect();
+    let up = match a.up {
+        Up::Auto => detect_up(&model, &traj).map_or(Vec3::z(), |(u, _)| u),
+        Up::PosX => Vec3::x(),
+        Up::NegX => -Vec3::x(),
+        Up::PosY => Vec3::y(),
+        Up::NegY => -Vec3::y(),
+        Up::NegZ => -Vec3::z(),
+        Up::PosZ => Vec3::z(),
+    };
+    outln!("up axis: {}", axis_name(&up));
+    let r_up: Mat3 = rotation_to_z(up);
+    let first = (a.from.max(0.0) * traj.rate).round() as usize;
+    let last = a.to.map_or(traj.frames, |t| {
+        ((t * traj.rate).round() as usize).min(traj.frames)
+    });
+    if first >= last {
+        return Err(format!("--from/--to select no frame of the {} frames", traj.frames).into());
+    }
+    let frames: Vec<Vec<f64>> = (first..last)
+        .map(|k| {
+            traj.frame(k)
+                .chunks_exact(3)
+                .flat_map(|p| {
+                    let v = r_up * Vec3::new(p[0], p[1], p[2]);
+                    [v.x, v.y, v.z]
+                })
+                .collect()
+        })
+        .collect();
+    let options = CalibrationOptions {
+        max_frames: a.frames,
+        ..CalibrationOptions::default()
+    };
+    let started = std::time::Instant::now();
+    let c = calibrate(&model, &frames, &options)?;
+    outln!(
+        "calibrated on {} frames (of {}) in {:.2} s, {} iterations",
+        c.frames.len(),
+        frames.len(),
+        started.elapsed().as_secs_f64(),
+        c.iterations
+    );
+    outln!(
+        "mean marker residual: {:.1} mm with the template → {:.1} mm calibrated",
+        c.mean_before * 1e3,
+        c.mean_after * 1e3
+    );
+    let mut scales = String::new();
+    for (name, s) in &c.scales {
+        let _ = write!(scales, " {name} {s:.2}");
+    }
+    outln!("segment length to each joint (× template):{scales}");
+    if !c.poorly_fitting.is_empty() {
+        outln!(
+            "warning: {} markers fit no segment within {:.0} mm (wrong link in the layout, a \
+             loose or mislabelled marker): {}",
+            c.poorly_fitting.len(),
+            options.warn_residual * 1e3,
+            c.poorly_fitting.join(" ")
+        );
+    }
+    create_dir(&a.out)?;
+    let urdf = a.out.join("model.urdf");
+    let layout = a.out.join("layout.json");
+    write(&urdf, &c.model.to_urdf_string())?;
+    write(&layout, &c.model.sensor_layout().to_json_string())?;
+    let mut csv = String::from("marker,link,seen,rms_before_mm,rms_after_mm\n");
+    for (i, mk) in c.model.markers.iter().enumerate() {
+        let _ = writeln!(
+            csv,
+            "{},{},{},{:.2},{:.2}",
+            mk.name,
+            c.model.links[mk.link].name,
+            u8::from(c.marker_rms_after[i].is_finite()),
+            c.marker_rms_before[i] * 1e3,
+            c.marker_rms_after[i] * 1e3
+        );
+    }
+    write(&a.out.join("calibration.csv"), &csv)?;
+    outln!(
+        "wrote {} and {} (track with --model {} --layout {}), calibration.csv",
+        urdf.display(),
+        layout.display(),
+        urdf.display(),
+        layout.display()
+    );
+    Ok(())
+}
+
+fn write(path: &Path, text: &str) -> CliResult<()> {
+    std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()).into())
+}

@@ -1,0 +1,488 @@
+//! The joint Levenberg–Marquardt solve of [`super::calibrate`]: poses per frame, joint origins and
+//! marker positions shared, normal equations reduced by the Schur complement of the pose blocks.
+
+use std::sync::Arc;
+
+use nalgebra::{DMatrix, DVector};
+
+use super::{Calibration, CalibrationError, CalibrationOptions};
+use crate::filter::{Filter, FilterConfig};
+use crate::kinematics::{forward_kinematics, marker_jacobians, marker_positions, Data};
+use crate::lie::{Element, Mat3, Vec3};
+use crate::model::{JointKind, Model};
+
+/// Where the shared unknowns sit: 3 columns per calibrated marker and per calibrated joint.
+struct Shared {
+    marker_col: Vec<Option<usize>>,
+    joint_col: Vec<Option<usize>>,
+    /// Per marker: the calibrated joints above its link (their origins move it).
+    above: Vec<Vec<usize>>,
+    dim: usize,
+}
+
+/// The unknowns: poses of the chosen frames, joint origins `t_j`, marker positions `r_i`.
+#[derive(Clone)]
+struct Params {
+    poses: Vec<Vec<Element>>,
+    origins: Vec<Vec3>,
+    positions: Vec<Vec3>,
+}
+
+/// Per-frame blocks of the normal equations: `A_k` (p×p), `B_k` (p×S), `g_k` (p).
+struct FrameBlocks {
+    a: DMatrix<f64>,
+    b: DMatrix<f64>,
+    g: DVector<f64>,
+}
+
+pub(super) fn run(
+    template: &Model,
+    frames: &[Vec<f64>],
+    chosen: &[usize],
+    o: &CalibrationOptions,
+) -> Result<Calibration, CalibrationError> {
+    let start = start_poses(template, frames, chosen)?;
+    let z: Vec<&[f64]> = chosen.iter().map(|&k| frames[k].as_slice()).collect();
+    let shared = shared_layout(template, &z);
+    let mut x = Params {
+        poses: start,
+        origins: template.joints.iter().map(|j| j.origin.t).collect(),
+        positions: template.markers.iter().map(|m| m.position).collect(),
+    };
+    let mut model = template.clone();
+    let mut data = Data::new(template);
+    let before = marker_rms(&model, &mut data, &x.poses, &z);
+    let mut cost = total_cost(template, &mut model, &mut data, &x, &z, &shared, o);
+    let mut lambda = 1e-3;
+    let mut iterations = 0;
+    'outer: for _ in 0..o.iterations {
+        iterations += 1;
+        apply(template, &mut model, &x);
+        let (blocks, c, gs) = normal_equations(template, &model, &mut data, &x, &z, &shared, o);
+        loop {
+            let Some((dq, ds)) = solve_damped(&blocks, &c, &gs, lambda) else {
+                lambda *= 10.0;
+                if lambda > 1e10 {
+                    break 'outer;
+                }
+                continue;
+            };
+            let trial = step(template, &x, &dq, &ds, &shared);
+            let new_cost = total_cost(template, &mut model, &mut data, &trial, &z, &shared, o);
+            if new_cost < cost {
+                let gain = cost - new_cost;
+                x = trial;
+                cost = new_cost;
+                lambda = (lambda / 3.0).max(1e-9);
+                if gain < 1e-10 * cost {
+                    break 'outer;
+                }
+                break;
+            }
+            lambda *= 4.0;
+            if lambda > 1e10 {
+                break 'outer;
+            }
+        }
+    }
+    apply(template, &mut model, &x);
+    let after = marker_rms(&model, &mut data, &x.poses, &z);
+    let mean = |v: &[(f64, f64)]| {
+        let (s, n) = v.iter().fold((0.0, 0.0), |(s, n), (a, c)| (s + a, n + c));
+        s / n.max(1.0)
+    };
+    let scales = template
+        .joints
+        .iter()
+        .enumerate()
+        .filter(|(j, _)| shared.joint_col[*j].is_some())
+        .map(|(j, joint)| {
+            (
+                joint.name.clone(),
+                x.origins[j].norm() / joint.origin.t.norm(),
+            )
+        })
+        .collect();
+    let per_marker = |stats: &[MarkerStats]| -> Vec<f64> {
+        stats
+            .iter()
+            .map(|s| {
+                if s.seen > 0 {
+                    (s.sum_sq / s.seen as f64).sqrt()
+                } else {
+                    f64::NAN
+                }
+            })
+            .collect()
+    };
+    let sums = |stats: &[MarkerStats]| -> Vec<(f64, f64)> {
+        stats.iter().map(|s| (s.sum_abs, s.seen as f64)).collect()
+    };
+    let marker_rms_after = per_marker(&after);
+    let poorly_fitting = template
+        .markers
+        .iter()
+        .zip(&marker_rms_after)
+        .filter(|(_, r)| **r > o.warn_residual)
+        .map(|(mk, _)| mk.name.clone())
+        .collect();
+    Ok(Calibration {
+        model,
+        frames: chosen.to_vec(),
+        marker_rms_before: per_marker(&before),
+        marker_rms_after,
+        mean_before: mean(&sums(&before)),
+        mean_after: mean(&sums(&after)),
+        scales,
+        poorly_fitting,
+        iterations,
+    })
+}
+
+/// Each chosen frame's pose fitted on the template (the filter's robust multi-start fit).
+fn start_poses(
+    template: &Model,
+    frames: &[Vec<f64>],
+    chosen: &[usize],
+) -> Result<Vec<Vec<Element>>, CalibrationError> {
+    let config = FilterConfig {
+        // A template differs from the subject by about a centimetre per marker.
+        marker_std: 0.01,
+        ..FilterConfig::default()
+    };
+    let mut filter = Filter::new(Arc::new(template.clone()), config)
+        .map_err(|e| CalibrationError::Start(e.to_string()))?;
+    chosen
+        .iter()
+        .map(|&k| {
+            filter
+                .initialize_from_markers(&frames[k])
+                .map_err(|e| CalibrationError::Start(format!("frame {k}: {e}")))?;
+            Ok(filter.configuration().to_vec())
+        })
+        .collect()
+}
+
+fn visible(z: &[f64], i: usize) -> bool {
+    z[3 * i..3 * i + 3].iter().all(|v| v.is_finite())
+}
+
+/// Markers seen in two chosen frames or more are calibrated, and every joint below the root
+/// link with a placement (`‖t̄‖ > 0`) and a calibrated marker below it.
+fn shared_layout(model: &Model, z: &[&[f64]]) -> Shared {
+    let m = model.markers.len();
+    let mut dim = 0;
+    let mut col = || {
+        dim += 3;
+        Some(dim - 3)
+    };
+    let marker_col: Vec<Option<usize>> = (0..m)
+        .map(|i| {
+            if z.iter().filter(|f| visible(f, i)).count() >= 2 {
+                col()
+            } else {
+                None
+            }
+        })
+        .collect();
+    // Every joint (fixed ones too) above each link.
+    let chain = |link: usize| {
+        let mut out = Vec::new();
+        let mut l = link;
+        while let Some(j) = model.links[l].parent_joint {
+            out.push(j);
+            l = model.joints[j].parent;
+        }
+        out
+    };
+    let has_marker_below: Vec<bool> = (0..model.joints.len())
+        .map(|j| {
+            (0..m).any(|i| marker_col[i].is_some() && chain(model.markers[i].link).contains(&j))
+        })
+        .collect();
+    let joint_col: Vec<Option<usize>> = model
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(j, joint)| {
+            let placed = joint.origin.t.norm() > 1e-9;
+            let below_root = joint.parent != 0;
+            let base = matches!(joint.kind, JointKind::Floating);
+            if placed && below_root && !base && has_marker_below[j] {
+                col()
+            } else {
+                None
+            }
+        })
+        .collect();
+    let above = (0..m)
+        .map(|i| {
+            chain(model.markers[i].link)
+                .into_iter()
+                .filter(|&j| joint_col[j].is_some())
+                .collect()
+        })
+        .collect();
+    Shared {
+        marker_col,
+        joint_col,
+        above,
+        dim,
+    }
+}
+
+/// Writes the origins and marker positions of `x` into `model` (a clone of `template`).
+fn apply(template: &Model, model: &mut Model, x: &Params) {
+    for (j, joint) in model.joints.iter_mut().enumerate() {
+        joint.origin.t = x.origins[j];
+        debug_assert_eq!(joint.name, template.joints[j].name);
+    }
+    for (i, marker) in model.markers.iter_mut().enumerate() {
+        marker.position = x.positions[i];
+    }
+}
+
+fn huber(r: f64, delta: f64) -> f64 {
+    if r <= delta {
+        0.5 * r * r
+    } else {
+        delta * (r - 0.5 * delta)
+    }
+}
+
+/// Prior information of joint `j`'s origin: `uuᵀ/σ_along² + (I − uuᵀ)/σ_across²`, `u` along
+/// the template bone.
+fn joint_prior(template: &Model, j: usize, o: &CalibrationOptions) -> Mat3 {
+    let t = template.joints[j].origin.t;
+    let u = t / t.norm();
+    let along = (o.length_prior * t.norm()).max(1e-3);
+    let uu = u * u.transpose();
+    uu / (along * along) + (Mat3::identity() - uu) / (o.centre_prior_std * o.centre_prior_std)
+}
+
+fn total_cost(
+    template: &Model,
+    model: &mut Model,
+    data: &mut Data,
+    x: &Params,
+    z: &[&[f64]],
+    shared: &Shared,
+    o: &CalibrationOptions,
+) -> f64 {
+    apply(template, model, x);
+    let mut cost = 0.0;
+    for (q, zk) in x.poses.iter().zip(z) {
+        forward_kinematics(model, data, q);
+        marker_positions(model, data);
+        for i in 0..model.markers.len() {
+            if visible(zk, i) {
+                let e = Vec3::new(zk[3 * i], zk[3 * i + 1], zk[3 * i + 2]) - data.marker_world[i];
+                cost += huber(e.norm(), o.huber) / (o.marker_std * o.marker_std);
+            }
+        }
+    }
+    let s2 = o.marker_prior_std * o.marker_prior_std;
+    for (i, m) in template.markers.iter().enumerate() {
+        if shared.marker_col[i].is_some() {
+            cost += 0.5 * (x.positions[i] - m.position).norm_squared() / s2;
+        }
+    }
+    for (j, joint) in template.joints.iter().enumerate() {
+        if shared.joint_col[j].is_some() {
+            let d = x.origins[j] - joint.origin.t;
+            cost += 0.5 * (d.transpose() * joint_prior(template, j, o) * d)[(0, 0)];
+        }
+    }
+    cost
+}
+
+/// The Gauss–Newton normal equations (IRLS weights of the Huber loss) at `x`: per-frame blocks,
+/// the shared block `C` and its gradient `g_s` (priors included).
+fn normal_equations(
+    template: &Model,
+    model: &Model,
+    data: &mut Data,
+    x: &Params,
+    z: &[&[f64]],
+    shared: &Shared,
+    o: &CalibrationOptions,
+) -> (Vec<FrameBlocks>, DMatrix<f64>, DVector<f64>) {
+    let (p, s) = (model.dof, shared.dim);
+    let mut c = DMatrix::zeros(s, s);
+    let mut gs = DVector::zeros(s);
+    let mut blocks = Vec::with_capacity(z.len());
+    let mut cols: Vec<(usize, Mat3)> = Vec::new();
+    for (q, zk) in x.poses.iter().zip(z) {
+        forward_kinematics(model, data, q);
+        marker_positions(model, data);
+        marker_jacobians(model, data);
+        let mut fb = FrameBlocks {
+            a: DMatrix::zeros(p, p),
+            b: DMatrix::zeros(p, s),
+            g: DVector::zeros(p),
+        };
+        for i in 0..model.markers.len() {
+            if !visible(zk, i) {
+                continue;
+            }
+            let link = model.markers[i].link;
+            let e = Vec3::new(zk[3 * i], zk[3 * i + 1], zk[3 * i + 2]) - data.marker_world[i];
+            let n = e.norm();
+            let w = if n <= o.huber { 1.0 } else { o.huber / n } / (o.marker_std * o.marker_std);
+            let path = &model.path_columns[link];
+            let jq = data.marker_jac.rows(3 * i, 3);
+            for &r in path {
+                let jr = jq.column(r);
+                fb.g[r] += w * jr.dot(&e);
+                for &cc in path {
+                    fb.a[(r, cc)] += w * jr.dot(&jq.column(cc));
+                }
+            }
+            cols.clear();
+            if let Some(col) = shared.marker_col[i] {
+                cols.push((col, data.world_R_link[link]));
+            }
+            for &j in &shared.above[i] {
+                let col = shared.joint_col[j].expect("calibrated joint");
+                cols.push((col, data.world_R_link[template.joints[j].parent]));
+            }
+            for &(c1, m1) in &cols {
+                let g1 = m1.transpose() * e * w;
+                for a in 0..3 {
+                    gs[c1 + a] += g1[a];
+                }
+                for &r in path {
+                    let row = m1.transpose() * jq.column(r) * w;
+                    for a in 0..3 {
+                        fb.b[(r, c1 + a)] += row[a];
+                    }
+                }
+                for &(c2, m2) in &cols {
+                    let blk = m1.transpose() * m2 * w;
+                    for a in 0..3 {
+                        for b in 0..3 {
+                            c[(c1 + a, c2 + b)] += blk[(a, b)];
+                        }
+                    }
+                }
+            }
+        }
+        blocks.push(fb);
+    }
+    let s2 = o.marker_prior_std * o.marker_prior_std;
+    for (i, mk) in template.markers.iter().enumerate() {
+        if let Some(col) = shared.marker_col[i] {
+            let d = x.positions[i] - mk.position;
+            for a in 0..3 {
+                c[(col + a, col + a)] += 1.0 / s2;
+                gs[col + a] -= d[a] / s2;
+            }
+        }
+    }
+    for (j, joint) in template.joints.iter().enumerate() {
+        if let Some(col) = shared.joint_col[j] {
+            let w = joint_prior(template, j, o);
+            let g = w * (x.origins[j] - joint.origin.t);
+            for a in 0..3 {
+                gs[col + a] -= g[a];
+                for b in 0..3 {
+                    c[(col + a, col + b)] += w[(a, b)];
+                }
+            }
+        }
+    }
+    (blocks, c, gs)
+}
+
+/// Solves the damped normal equations by the Schur complement of the pose blocks; `None` when
+/// a block is not positive definite.
+fn solve_damped(
+    blocks: &[FrameBlocks],
+    c: &DMatrix<f64>,
+    gs: &DVector<f64>,
+    lambda: f64,
+) -> Option<(Vec<DVector<f64>>, DVector<f64>)> {
+    let damp = |m: &DMatrix<f64>| {
+        let mut d = m.clone();
+        for r in 0..d.nrows() {
+            d[(r, r)] += lambda * m[(r, r)] + 1e-6;
+        }
+        d
+    };
+    let mut schur = damp(c);
+    let mut rhs = gs.clone();
+    let mut factors = Vec::with_capacity(blocks.len());
+    for fb in blocks {
+        let chol = damp(&fb.a).cholesky()?;
+        let ainv_b = chol.solve(&fb.b);
+        let ainv_g = chol.solve(&fb.g);
+        schur -= fb.b.transpose() * &ainv_b;
+        rhs -= fb.b.transpose() * &ainv_g;
+        factors.push((ainv_b, ainv_g));
+    }
+    let ds = schur.cholesky()?.solve(&rhs);
+    let dq = factors
+        .iter()
+        .map(|(ainv_b, ainv_g)| ainv_g - ainv_b * &ds)
+        .collect();
+    Some((dq, ds))
+}
+
+fn step(
+    model: &Model,
+    x: &Params,
+    dq: &[DVector<f64>],
+    ds: &DVector<f64>,
+    shared: &Shared,
+) -> Params {
+    let mut t = x.clone();
+    for (q, d) in t.poses.iter_mut().zip(dq) {
+        for (j, joint) in model.joints.iter().enumerate() {
+            let (o, n) = (joint.offset, joint.dof());
+            if n > 0 {
+                q[j].rplus_mut(&d.as_slice()[o..o + n]);
+            }
+        }
+    }
+    for (i, col) in shared.marker_col.iter().enumerate() {
+        if let Some(c) = col {
+            t.positions[i] += Vec3::new(ds[*c], ds[c + 1], ds[c + 2]);
+        }
+    }
+    for (j, col) in shared.joint_col.iter().enumerate() {
+        if let Some(c) = col {
+            t.origins[j] += Vec3::new(ds[*c], ds[c + 1], ds[c + 2]);
+        }
+    }
+    t
+}
+
+/// Residual sums of one marker over the chosen frames.
+#[derive(Clone, Copy, Default)]
+struct MarkerStats {
+    sum_sq: f64,
+    sum_abs: f64,
+    seen: usize,
+}
+
+fn marker_rms(
+    model: &Model,
+    data: &mut Data,
+    poses: &[Vec<Element>],
+    z: &[&[f64]],
+) -> Vec<MarkerStats> {
+    let mut stats = vec![MarkerStats::default(); model.markers.len()];
+    for (q, zk) in poses.iter().zip(z) {
+        forward_kinematics(model, data, q);
+        marker_positions(model, data);
+        for (i, s) in stats.iter_mut().enumerate() {
+            if visible(zk, i) {
+                let e = Vec3::new(zk[3 * i], zk[3 * i + 1], zk[3 * i + 2]) - data.marker_world[i];
+                s.sum_sq += e.norm_squared();
+                s.sum_abs += e.norm();
+                s.seen += 1;
+            }
+        }
+    }
+    stats
+}
