@@ -336,6 +336,32 @@ typedef struct lgekf_filter lgekf_filter;
 typedef struct lgekf_model lgekf_model;
 
 /**
+ * What `lgekf_calibrate` found.
+ */
+typedef struct lgekf_calibration_report {
+  /**
+   * Frames the solve used (spread evenly over the frames where most markers are seen).
+   */
+  size_t frames_used;
+  /**
+   * Levenberg–Marquardt iterations run.
+   */
+  size_t iterations;
+  /**
+   * Mean marker residual (m) over the used frames with the template, each pose fitted.
+   */
+  double mean_before;
+  /**
+   * Mean marker residual (m) after calibration.
+   */
+  double mean_after;
+  /**
+   * Markers whose RMS residual after calibration exceeds 20 mm (they fit no segment).
+   */
+  size_t poorly_fitting;
+} lgekf_calibration_report;
+
+/**
  * Filter settings, SI units. Fill it with `lgekf_config_default`, then change fields.
  * Enum-valued fields are `int32_t` holding the enum's value; an unknown value is
  * `LGEKF_INVALID_CONFIG`.
@@ -471,6 +497,49 @@ const char *lgekf_last_error_message(void);
  * `"LGEKF_UNKNOWN_STATUS"` for a value that is not an `lgekf_status`).
  */
 const char *lgekf_status_string(int32_t status);
+
+/**
+ * Calibrates `model` (the template) to the subject seen in `frames`: `n_frames` frames of
+ * `3 × markers` world positions each (m, model marker order, NaN = occluded), `frames_len =
+ * n_frames × 3 × markers` values in all. Fits every joint centre (segment lengths, hip centres)
+ * and marker position jointly with the poses of up to `max_frames` frames (0: 40); see
+ * `docs/calibration.md`. On success `*out_model` receives the calibrated model (same joints and
+ * names; free it with `lgekf_model_destroy`) and `*out_report`, if not NULL, the figures.
+ *
+ * Errors: `LGEKF_NULL_POINTER`, `LGEKF_SIZE_MISMATCH` (`frames_len`), `LGEKF_NON_FINITE` (±inf),
+ * `LGEKF_NOT_ENOUGH_MARKERS` (no frame shows enough markers), `LGEKF_NUMERICAL_FAILURE` (a
+ * start pose could not be fitted). Nothing is written on an error.
+ */
+lgekf_status lgekf_calibrate(const struct lgekf_model *model,
+                             const double *frames,
+                             size_t frames_len,
+                             size_t n_frames,
+                             uint32_t max_frames,
+                             struct lgekf_model **out_model,
+                             struct lgekf_calibration_report *out_report);
+
+/**
+ * The model's skeleton as URDF text (what `lgekf_model_from_urdf_string` reads back: same
+ * joints, origins and link frames; sensors are in `lgekf_model_layout_json`). Writes the text
+ * and a NUL into `buf` if `capacity` is large enough and sets `*out_needed` to the size needed
+ * (bytes with the NUL); call with `buf = NULL, capacity = 0` to ask for the size.
+ *
+ * Errors: `LGEKF_NULL_POINTER`, `LGEKF_SIZE_MISMATCH` (`capacity` too small: `*out_needed` is
+ * set, `buf` untouched).
+ */
+lgekf_status lgekf_model_to_urdf(const struct lgekf_model *model,
+                                 char *buf,
+                                 size_t capacity,
+                                 size_t *out_needed);
+
+/**
+ * The model's markers and IMUs as a JSON sensor layout (the `layout_json` of
+ * `lgekf_model_from_urdf_string`). Same buffer protocol and errors as `lgekf_model_to_urdf`.
+ */
+lgekf_status lgekf_model_layout_json(const struct lgekf_model *model,
+                                     char *buf,
+                                     size_t capacity,
+                                     size_t *out_needed);
 
 /**
  * Fills `*out_config` with the defaults (human motion at 30–120 Hz; see each field).

@@ -23,11 +23,13 @@
 mod error;
 #[macro_use]
 mod ptr;
+mod calibrate;
 mod filter;
 mod model;
 #[cfg(test)]
 mod tests;
 
+pub use calibrate::*;
 pub use error::{lgekf_last_error_message, lgekf_status, lgekf_status_string};
 pub use filter::*;
 pub use model::*;

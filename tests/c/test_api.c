@@ -408,6 +408,62 @@ static void test_flow(void) {
     CHECK(dof == 10);
     lgekf_model_destroy(fb);
   }
+  /* Calibration: a subject with a 3 cm longer upper arm and moved markers, seen in 12 poses. */
+  {
+    static const char *SUBJECT_URDF =
+        "<robot name=\"arm\">"
+        "  <link name=\"torso\"/><link name=\"upper\"/><link name=\"fore\"/>"
+        "  <joint name=\"shoulder\" type=\"spherical\"><origin xyz=\"0 0 0\"/>"
+        "    <parent link=\"torso\"/><child link=\"upper\"/></joint>"
+        "  <joint name=\"elbow\" type=\"continuous\"><origin xyz=\"0.01 0 -0.33\"/>"
+        "    <axis xyz=\"0 1 0\"/><parent link=\"upper\"/><child link=\"fore\"/></joint>"
+        "</robot>";
+    static const char *SUBJECT_LAYOUT =
+        "{\"markers\": ["
+        "  {\"name\": \"u1\", \"link\": \"upper\", \"position\": [0.05, 0.01, -0.05]},"
+        "  {\"name\": \"u2\", \"link\": \"upper\", \"position\": [0.0, 0.06, -0.16]},"
+        "  {\"name\": \"u3\", \"link\": \"upper\", \"position\": [-0.05, 0.0, -0.24]},"
+        "  {\"name\": \"f1\", \"link\": \"fore\", \"position\": [0.05, 0.0, -0.06]},"
+        "  {\"name\": \"f2\", \"link\": \"fore\", \"position\": [0.0, 0.05, -0.14]},"
+        "  {\"name\": \"f3\", \"link\": \"fore\", \"position\": [-0.03, 0.01, -0.29]}]}";
+    lgekf_model *tmpl = load(ARM_URDF, ARM_LAYOUT, 0);
+    lgekf_model *subject = load(SUBJECT_URDF, SUBJECT_LAYOUT, 0);
+    enum { FRAMES = 12 };
+    double frames[FRAMES * 18], pose[4];
+    for (int k = 0; k < FRAMES; ++k) {
+      pose[0] = 0.5 * sin(1.3 * k);
+      pose[1] = 0.5 * cos(0.7 * k);
+      pose[2] = 0.4 * sin(2.1 * k + 1.0);
+      pose[3] = 0.2 + 0.1 * k;
+      OK(lgekf_model_marker_positions(subject, pose, 4, frames + 18 * k, 18));
+    }
+    lgekf_model *cal = NULL;
+    lgekf_calibration_report rep;
+    OK(lgekf_calibrate(tmpl, frames, FRAMES * 18, FRAMES, 0, &cal, &rep));
+    CHECK(cal != NULL && rep.frames_used == FRAMES);
+    CHECK(rep.mean_before > 5e-3 && rep.mean_after < 1e-4 && rep.poorly_fitting == 0);
+    /* Saved as URDF + layout and loaded back, the calibrated model explains the frames. */
+    size_t nu = 0, nl = 0;
+    OK(lgekf_model_to_urdf(cal, NULL, 0, &nu));
+    OK(lgekf_model_layout_json(cal, NULL, 0, &nl));
+    char *urdf = (char *)malloc(nu), *layout = (char *)malloc(nl);
+    CHECK(urdf != NULL && layout != NULL);
+    OK(lgekf_model_to_urdf(cal, urdf, nu, &nu));
+    OK(lgekf_model_layout_json(cal, layout, nl, &nl));
+    CHECK(strlen(urdf) + 1 == nu && strlen(layout) + 1 == nl);
+    lgekf_model *back = load(urdf, layout, 0);
+    double a[18], b[18], worst = 0.0;
+    OK(lgekf_model_marker_positions(cal, pose, 4, a, 18));
+    OK(lgekf_model_marker_positions(back, pose, 4, b, 18));
+    for (int i = 0; i < 18; ++i) worst = fmax(worst, fabs(a[i] - b[i]));
+    CHECK(worst < 1e-12);
+    free(urdf);
+    free(layout);
+    lgekf_model_destroy(back);
+    lgekf_model_destroy(cal);
+    lgekf_model_destroy(subject);
+    lgekf_model_destroy(tmpl);
+  }
   lgekf_destroy(NULL);
   lgekf_model_destroy(NULL);
 }
@@ -573,6 +629,25 @@ static void test_bad_inputs(void) {
   cfg.adapt_noise = 2;
   BAD(lgekf_create(model, &cfg, &out_filter), LGEKF_INVALID_CONFIG);
   CHECK(out_filter == NULL);
+
+  /* Calibration and the text forms of a model. */
+  {
+    double frames[18] = {0};
+    lgekf_model *cal = NULL;
+    size_t needed = 0;
+    char small[8] = "sentine";
+    BAD(lgekf_calibrate(model, frames, 17, 1, 0, &cal, NULL), LGEKF_SIZE_MISMATCH);
+    BAD(lgekf_calibrate(model, NULL, 18, 1, 0, &cal, NULL), LGEKF_NULL_POINTER);
+    BAD(lgekf_calibrate(model, frames, 18, 1, 0, NULL, NULL), LGEKF_NULL_POINTER);
+    frames[4] = INFINITY;
+    BAD(lgekf_calibrate(model, frames, 18, 1, 0, &cal, NULL), LGEKF_NON_FINITE);
+    for (int i = 0; i < 18; ++i) frames[i] = NAN;
+    BAD(lgekf_calibrate(model, frames, 18, 1, 0, &cal, NULL), LGEKF_NOT_ENOUGH_MARKERS);
+    CHECK(cal == NULL);
+    BAD(lgekf_model_to_urdf(model, small, sizeof small, &needed), LGEKF_SIZE_MISMATCH);
+    CHECK(needed > sizeof small && strcmp(small, "sentine") == 0);
+    BAD(lgekf_model_layout_json(model, small, sizeof small, NULL), LGEKF_NULL_POINTER);
+  }
   OK(lgekf_config_default(&cfg));
   CHECK(cfg.max_abs_coordinate == 1e4 && cfg.max_dt == 1.0 && cfg.auto_reinit == 1);
   CHECK(cfg.reinit_occlusion == 0.5 && cfg.reinit_nis == 100.0 && cfg.reinit_nis_time == 0.25);

@@ -17,6 +17,7 @@ filter is then unchanged. A model is immutable and may be shared by threads and 
 filter is used by one thread at a time.
 """
 
+import ctypes
 import enum
 from collections import namedtuple
 from ctypes import byref, c_char_p, c_double, c_int32, c_size_t, c_uint8, c_uint64, c_void_p
@@ -358,6 +359,38 @@ class Model:
             [n for n, f in zip(self.joint_names, ju) if f],
             [n for n, f in zip(self.marker_names, ma) if f],
         )
+
+    def calibrate(self, frames, max_frames=0):
+        """Calibrates this template to the subject in ``frames`` (array (frames, markers, 3) or
+        (frames, 3·markers), m, NaN = occluded): joint centres, segment lengths and marker
+        positions (``docs/calibration.md``). Returns ``(Model, CalibrationReport)``."""
+        a = np.ascontiguousarray(frames, dtype=np.float64)
+        n = a.shape[0] if a.ndim > 1 else (1 if a.size else 0)
+        a = a.reshape(-1)
+        out = c_void_p()
+        report = _native.CalibrationReport()
+        _check(
+            _lib.lgekf_calibrate(
+                self._h(), a.ctypes.data_as(_native._D), a.size, n, int(max_frames),
+                byref(out), byref(report),
+            )
+        )
+        return Model(out.value), report
+
+    def _text_form(self, fn):
+        needed = c_size_t()
+        _check(fn(self._h(), None, 0, byref(needed)))
+        buf = ctypes.create_string_buffer(needed.value)
+        _check(fn(self._h(), buf, needed.value, byref(needed)))
+        return buf.value.decode("utf-8")
+
+    def to_urdf(self):
+        """The skeleton as URDF text (``from_urdf_string`` reads it back; sensors: ``layout_json``)."""
+        return self._text_form(_lib.lgekf_model_to_urdf)
+
+    def layout_json(self):
+        """The markers and IMUs as a JSON sensor layout."""
+        return self._text_form(_lib.lgekf_model_layout_json)
 
     def close(self):
         """Frees the model now (filters created from it keep working)."""

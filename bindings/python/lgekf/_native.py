@@ -75,6 +75,18 @@ def _library_path():
     )
 
 
+class CalibrationReport(ctypes.Structure):
+    """``lgekf_calibration_report``: what ``lgekf_calibrate`` found (residuals in metres)."""
+
+    _fields_ = [
+        ("frames_used", c_size_t),
+        ("iterations", c_size_t),
+        ("mean_before", c_double),
+        ("mean_after", c_double),
+        ("poorly_fitting", c_size_t),
+    ]
+
+
 class Config(ctypes.Structure):
     """``lgekf_config``: filter settings in SI units (see the header for each field)."""
 
@@ -153,6 +165,12 @@ _SIGNATURES = {
         [_MODEL, _D, c_size_t, _U8, c_size_t, _SZ, _D, c_size_t, _U8, c_size_t, _U8, c_size_t],
         None,
     ),
+    "lgekf_calibrate": (
+        [_MODEL, _D, c_size_t, c_size_t, c_uint32, POINTER(_MODEL), POINTER(CalibrationReport)],
+        None,
+    ),
+    "lgekf_model_to_urdf": ([_MODEL, c_char_p, c_size_t, _SZ], None),
+    "lgekf_model_layout_json": ([_MODEL, c_char_p, c_size_t, _SZ], None),
     "lgekf_config_default": ([POINTER(Config)], None),
     "lgekf_create": ([_MODEL, POINTER(Config), POINTER(_FILTER)], None),
     "lgekf_destroy": ([_FILTER], "void"),

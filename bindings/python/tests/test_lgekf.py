@@ -346,3 +346,19 @@ def test_filter_reinitialises_itself_after_a_long_total_occlusion(arm):
         assert f.reinitialized and f.reinit_count == 1
         np.testing.assert_allclose(f.predicted_markers(), z, atol=1e-3)
         assert lgekf.Status.NUMERICAL_FAILURE == 16
+
+
+def test_calibration_fits_a_longer_arm_and_saves_as_urdf_and_layout(arm):
+    subject = lgekf.Model.from_urdf_string(ARM_URDF.replace('xyz="0 0 -0.3"', 'xyz="0.01 0 -0.33"'), ARM_LAYOUT)
+    rng = np.random.default_rng(4)
+    frames = np.stack(
+        [subject.marker_positions(np.r_[rng.uniform(-0.5, 0.5, 3), rng.uniform(0.2, 1.2)]) for _ in range(12)]
+    )
+    cal, report = arm.calibrate(frames)
+    assert report.frames_used == 12 and report.mean_before > 5e-3 and report.mean_after < 1e-4
+    back = lgekf.Model.from_urdf_string(cal.to_urdf(), cal.layout_json())
+    q = np.array([0.1, -0.2, 0.3, 0.7])
+    assert np.allclose(back.marker_positions(q), cal.marker_positions(q), atol=1e-12)
+    with pytest.raises(LgekfError) as e:
+        arm.calibrate(np.zeros(17))
+    assert e.value.status == Status.SIZE_MISMATCH
