@@ -81,6 +81,22 @@ fn loads_with_the_documented_structure() {
     let os = builtin::full_body_opensim();
     assert_eq!(os.markers.len(), 41);
     assert_eq!(os.imus.len(), 15);
+    // Plug-in Gait: 39 markers and SACR; the lower-body set is pelvis and legs (5 + 2 × 6).
+    let pig = builtin::skeleton()
+        .with_layout(&builtin::pig_layout())
+        .unwrap();
+    assert_eq!(pig.markers.len(), 40);
+    for name in [
+        "LASI", "RASI", "LPSI", "RPSI", "SACR", "LTIB", "RTIB", "RBAK",
+    ] {
+        assert!(pig.marker_index(name).is_some(), "{name}");
+    }
+    let lower = builtin::pig_lower_layout();
+    assert_eq!(lower.markers.len(), 17);
+    assert!(lower
+        .markers
+        .iter()
+        .all(|m| !m.link.contains("arm") && m.link != "torso"));
     // The embedded URDF is the file in assets/.
     let file = Model::from_urdf_file(
         concat!(

@@ -9,20 +9,26 @@ use std::path::Path;
 use lgekf_core::calibrate::{calibrate, CalibrationOptions};
 use lgekf_core::lie::{Mat3, Vec3};
 
-use super::models::load;
-use super::track::{axis_name, detect_up, match_labels, read_markers, rotation_to_z};
+use super::markerset;
+use super::models::load_for;
+use super::track::{axis_name, detect_up, read_markers, rotation_to_z};
 use super::{create_dir, CalibrateArgs, CliResult, Up};
 
 pub fn run(a: &CalibrateArgs) -> CliResult<()> {
-    let loaded = load(&a.model)?;
+    let (mut traj, warnings) = read_markers(&a.markers)?;
+    let loaded = load_for(&a.model, Some(&traj.labels))?;
     let model = loaded.model;
     outln!("model: {}", loaded.source);
-    let (mut traj, warnings) = read_markers(&a.markers)?;
+    let map = match &a.model.marker_map {
+        Some(p) => markerset::read_marker_map(p)?,
+        None => Vec::new(),
+    };
+    markerset::check_map(&model, &map)?;
     traj.occlude_exact_zeros();
     for w in &warnings {
         outln!("  reader warning: {w}");
     }
-    let matched = match_labels(&model, &traj);
+    let matched = markerset::match_labels(&model, &traj, &map);
     let n_matched = matched.iter().filter(|m| m.is_some()).count();
     outln!(
         "markers: {} — {} of the model's {} markers found, {} frames at {} Hz",

@@ -7,7 +7,6 @@
 
 use std::path::Path;
 
-use lgekf_core::model::builtin;
 use lgekf_io::c3d::{read_c3d_file, C3dFile};
 use lgekf_io::{read_trc, MarkerTrajectory};
 use serde_json::{json, Value};
@@ -23,20 +22,14 @@ struct Preset {
 }
 
 fn presets() -> Vec<Preset> {
-    let names =
-        |l: lgekf_core::model::SensorLayout| l.markers.into_iter().map(|m| m.name).collect();
-    vec![
-        Preset {
-            spec: "builtin:cmu",
-            what: "CMU 41-marker set",
-            names: names(builtin::cmu_layout()),
-        },
-        Preset {
-            spec: "builtin:opensim",
-            what: "OpenSim running marker set",
-            names: names(builtin::opensim_layout()),
-        },
-    ]
+    super::markerset::PRESETS
+        .iter()
+        .map(|p| Preset {
+            spec: p.spec,
+            what: p.what,
+            names: (p.layout)().markers.into_iter().map(|m| m.name).collect(),
+        })
+        .collect()
 }
 
 /// What the command reports of one readable file.

@@ -47,6 +47,7 @@ mod calibrate;
 mod convert;
 mod demo;
 mod inspect;
+mod markerset;
 mod models;
 mod observe;
 mod plot;
@@ -120,8 +121,10 @@ pub struct CalibrateArgs {
 /// How a model is named on the command line.
 #[derive(Args, Debug, Clone)]
 pub struct ModelArgs {
-    /// `builtin` (= `builtin:cmu`, the CMU 41-marker set), `builtin:opensim` (the OpenSim
-    /// running set), or a file: `.urdf` (with --layout), `.bioMod`, `.asf` (CMU markers placed).
+    /// `builtin` (the built-in skeleton with the marker set detected from the recording's labels:
+    /// CMU 41, Plug-in Gait full or lower body, OpenSim running), `builtin:cmu`, `builtin:pig`,
+    /// `builtin:pig-lower`, `builtin:opensim`, or a file: `.urdf` (with --layout), `.bioMod`,
+    /// `.asf` (CMU markers placed).
     #[arg(long, short = 'm', value_name = "M")]
     pub model: String,
     /// Sensor layout JSON: replaces the built-in layout, adds to a file model's sensors.
@@ -130,6 +133,10 @@ pub struct ModelArgs {
     /// Add a floating base above a URDF root: `auto` when the URDF has no floating joint.
     #[arg(long, value_enum, default_value_t = FloatingBase::Auto)]
     pub floating_base: FloatingBase,
+    /// Recording label → model marker, many-to-one allowed: JSON `{"LABEL": "MARKER"}` or lines
+    /// `LABEL MARKER`.
+    #[arg(long, value_name = "MAP")]
+    pub marker_map: Option<PathBuf>,
 }
 
 /// Whether to put a floating joint above a URDF's root link.

@@ -5,7 +5,7 @@ use std::path::Path;
 use lgekf_core::model::{builtin, JointKind, Model, SensorLayout, UrdfOptions};
 use lgekf_io::{cmu_marker_layout, read_asf, read_biomod};
 
-use super::{CliResult, FloatingBase, ModelArgs};
+use super::{markerset, CliResult, FloatingBase, ModelArgs};
 
 /// A loaded model in Lie form and a one-line description of where it came from.
 pub struct Loaded {
@@ -17,39 +17,54 @@ pub struct Loaded {
 
 /// Loads `--model` in Lie form and applies `--layout`.
 ///
-/// `builtin` / `builtin:cmu`: the built-in skeleton with the CMU set and IMUs; `builtin:opensim`:
-/// with the OpenSim running set. A layout replaces the built-in sensors. Files by extension:
+/// `builtin:<set>`: the built-in skeleton with a preset marker set ([`markerset::PRESETS`]) and
+/// IMUs; `builtin`: the CMU set, or with [`load_for`] the preset the labels match best. A layout
+/// replaces the built-in sensors. Files by extension:
 /// `.urdf` (revolute triples fused, floating base per `--floating-base`), `.biomod` (biorbd),
 /// `.asf` (Acclaim; the CMU 41-marker set is placed when the skeleton has the CMU bones);
 /// a layout adds to their sensors.
 pub fn load(args: &ModelArgs) -> CliResult<Loaded> {
+    load_for(args, None)
+}
+
+/// [`load`], with `builtin` choosing its marker set from `labels` (a recording's), if given.
+pub fn load_for(args: &ModelArgs, labels: Option<&[String]>) -> CliResult<Loaded> {
     let layout = match &args.layout {
         Some(p) => Some(SensorLayout::from_json_file(p)?),
         None => None,
     };
     let spec = args.model.as_str();
-    let (model, mut source) = match spec.to_ascii_lowercase().as_str() {
-        "builtin" | "builtin:cmu" => match &layout {
+    let lower_spec = spec.to_ascii_lowercase();
+    let chosen = match (lower_spec.as_str(), labels) {
+        ("builtin", Some(labels)) if layout.is_none() => match markerset::detect(labels) {
+            Some((p, found, size)) => Some((
+                p,
+                format!(" (detected: {found} of its {size} markers in the recording)"),
+            )),
+            None => None,
+        },
+        ("builtin", _) => markerset::preset("builtin:cmu").map(|p| (p, String::new())),
+        (s, _) => markerset::preset(s).map(|p| (p, String::new())),
+    };
+    let (model, mut source) = match (chosen, lower_spec.as_str()) {
+        (Some((preset, note)), _) => match &layout {
             Some(l) => (
                 builtin::skeleton().with_layout(l)?,
                 "built-in skeleton".to_string(),
             ),
             None => (
-                builtin::full_body(),
-                "built-in full body, CMU 41-marker set".into(),
+                builtin::skeleton().with_layout(&(preset.layout)())?,
+                format!(
+                    "built-in full body, {} (--model {}){note}",
+                    preset.what, preset.spec
+                ),
             ),
         },
-        "builtin:opensim" => match &layout {
-            Some(l) => (
-                builtin::skeleton().with_layout(l)?,
-                "built-in skeleton".to_string(),
-            ),
-            None => (
-                builtin::full_body_opensim(),
-                "built-in full body, OpenSim running marker set".into(),
-            ),
-        },
-        lower => {
+        (None, "builtin") => (
+            builtin::full_body(),
+            "built-in full body, CMU 41-marker set (no preset matches the labels)".into(),
+        ),
+        (None, lower) => {
             let path = Path::new(spec);
             let (m, what) = if lower.ends_with(".urdf") {
                 (load_urdf(path, args.floating_base)?, "URDF")
@@ -63,9 +78,11 @@ pub fn load(args: &ModelArgs) -> CliResult<Loaded> {
                     _ => m,
                 };
                 (m, "ASF")
-            } else if spec.starts_with("builtin") {
+            } else if lower.starts_with("builtin") {
+                let names: Vec<&str> = markerset::PRESETS.iter().map(|p| p.spec).collect();
                 return Err(format!(
-                    "unknown built-in model '{spec}' (builtin, builtin:cmu, builtin:opensim)"
+                    "unknown built-in model '{spec}' (builtin, {})",
+                    names.join(", ")
                 )
                 .into());
             } else {

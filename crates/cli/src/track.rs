@@ -36,7 +36,8 @@ use lgekf_io::csv::{
 };
 use lgekf_io::{read_c3d_file, read_trc, MarkerTrajectory};
 
-use super::models::{describe, load};
+use super::markerset;
+use super::models::{describe, load_for};
 use super::plot::{self, Panel, Series};
 use super::stats::{fmt, mean, quantile, table};
 use super::{create_dir, CliResult, FilterKind, TrackArgs, Up};
@@ -56,24 +57,6 @@ pub fn read_markers(path: &Path) -> CliResult<(MarkerTrajectory, Vec<String>)> {
         )
         .into())
     }
-}
-
-/// The model's marker names matched to file labels: `(model marker, file label)` per model
-/// marker, `None` when the file has no such label.
-pub(crate) fn match_labels(model: &Model, traj: &MarkerTrajectory) -> Vec<Option<String>> {
-    model
-        .markers
-        .iter()
-        .map(|mk| {
-            if traj.label_index(&mk.name).is_some() {
-                return Some(mk.name.clone());
-            }
-            traj.labels
-                .iter()
-                .find(|l| l.eq_ignore_ascii_case(&mk.name))
-                .cloned()
-        })
-        .collect()
 }
 
 /// Rotation taking the unit axis `up` to +z (the shortest one; 180° about x for −z).
@@ -96,7 +79,13 @@ pub(crate) fn detect_up(model: &Model, traj: &MarkerTrajectory) -> Option<(Vec3,
     let mut data = Data::new(model);
     forward_kinematics(model, &mut data, &model.zero_configuration());
     marker_positions(model, &mut data);
-    let mut order: Vec<usize> = (0..model.markers.len()).collect();
+    // Only markers the recording has: a lower-body or partial set has no head markers.
+    let mut order: Vec<usize> = (0..model.markers.len())
+        .filter(|&i| (0..traj.frames).any(|k| traj.is_visible(k, i)))
+        .collect();
+    if order.len() < 2 {
+        return None;
+    }
     order.sort_by(|&a, &b| data.marker_world[a].z.total_cmp(&data.marker_world[b].z));
     let q = (order.len() / 4).max(1);
     let (low, high) = (&order[..q], &order[order.len() - q..]);
@@ -173,12 +162,22 @@ pub struct Setup<'a> {
     pub marker_std_mm: f64,
     /// Where the model came from and what it is (one line).
     pub description: String,
+    /// `--marker-map`: recording label → model marker.
+    pub marker_map: Vec<(String, String)>,
 }
 
 impl<'a> Setup<'a> {
     /// Loads `--model` and checks the options shared by all trials.
     pub fn new(a: &'a TrackArgs) -> CliResult<Setup<'a>> {
-        let loaded = load(&a.model)?;
+        // `builtin` picks its marker set from the labels of the first recording.
+        let labels = if a.model.model.eq_ignore_ascii_case("builtin") && a.model.layout.is_none() {
+            first_recording(&a.markers)
+                .and_then(|p| read_markers(&p).ok())
+                .map(|(t, _)| t.labels)
+        } else {
+            None
+        };
+        let loaded = load_for(&a.model, labels.as_deref())?;
         let marker_std_mm = a
             .marker_std_mm
             .unwrap_or(if loaded.template { 20.0 } else { 5.0 });
@@ -199,12 +198,18 @@ impl<'a> Setup<'a> {
             FilterKind::Euler | FilterKind::Ukf => Arc::new(lie.euler(a.euler_order.euler())),
         };
         let description = format!("{} — {}", loaded.source, describe(&lie));
+        let marker_map = match &a.model.marker_map {
+            Some(p) => markerset::read_marker_map(p)?,
+            None => Vec::new(),
+        };
+        markerset::check_map(&lie, &marker_map)?;
         Ok(Setup {
             args: a,
             lie,
             model,
             marker_std_mm,
             description,
+            marker_map,
         })
     }
 }
@@ -292,7 +297,7 @@ pub fn trial(
     for w in &warnings {
         logln!(log, "  reader warning: {w}");
     }
-    let matched = match_labels(lie, &traj);
+    let matched = markerset::match_labels(lie, &traj, &setup.marker_map);
     let names: Vec<&str> = matched
         .iter()
         .zip(&lie.markers)
@@ -329,6 +334,39 @@ pub fn trial(
             log,
             "  file labels the model does not have (ignored): {}",
             ignored.join(" ")
+        );
+    }
+    for (link, found, total, missing) in markerset::per_segment(lie, &matched) {
+        if found < total && found < 3 {
+            logln!(
+                log,
+                "  warning: segment {link} has {found} of its {total} markers in the file \
+                 (missing: {}){}",
+                missing.join(" "),
+                if found == 0 {
+                    ": it is not observed"
+                } else {
+                    ""
+                }
+            );
+        }
+    }
+    if n_matched * 5 < lie.markers.len() * 4 && n_matched >= 3 {
+        logln!(
+            log,
+            "  warning: the labels match only {n_matched} of the model's {} markers: a \
+             different preset (--model builtin:cmu|pig|pig-lower|opensim), --layout or \
+             --marker-map may fit better",
+            lie.markers.len()
+        );
+    }
+    let unobserved = markerset::unobserved_joints(lie, &matched);
+    if !unobserved.is_empty() && n_matched >= 3 {
+        logln!(
+            log,
+            "  joints no marker of the file is below (not observed, estimated from the prior \
+             only): {}",
+            unobserved.join(" ")
         );
     }
     if n_matched < 3 {
@@ -432,8 +470,10 @@ pub fn trial(
     let mut start = None;
     let mut best: Option<(usize, f64)> = None;
     let mut tried = 0;
+    let mut too_few = 0;
     for k in 0..frames {
         if visible(k) < need {
+            too_few += 1;
             continue;
         }
         tried += 1;
@@ -463,6 +503,27 @@ pub fn trial(
             .into())
         }
     };
+    if k0 > 0 {
+        let too_few = too_few.min(k0);
+        let poor = k0 - too_few;
+        let mut why = Vec::new();
+        if too_few > 0 {
+            why.push(format!(
+                "{too_few} had fewer than {need} of the {n_matched} matched markers seen"
+            ));
+        }
+        if poor > 0 {
+            why.push(format!("{poor} fitted worse than 50 mm RMS"));
+        }
+        logln!(
+            log,
+            "start: skipped the first {k0} frames ({:.3} s): {}; the outputs start at t = {:.3} s \
+             (the recording's time base)",
+            k0 as f64 * dt,
+            why.join(", "),
+            k0 as f64 * dt
+        );
+    }
     logln!(
         log,
         "filter: {} with marker σ {marker_std_mm} mm — initialised on frame {k0} (t = {:.3} s), \
@@ -731,4 +792,28 @@ pub fn trial(
         us_per_frame: 1e6 * filter_time / tracked.max(1) as f64,
         warnings: warnings.len(),
     })
+}
+
+/// The first `.c3d`/`.trc` of `--markers` (a file, or the first such file of a folder).
+fn first_recording(paths: &[std::path::PathBuf]) -> Option<std::path::PathBuf> {
+    let is_rec = |p: &Path| {
+        let l = p.to_string_lossy().to_ascii_lowercase();
+        l.ends_with(".c3d") || l.ends_with(".trc")
+    };
+    for p in paths {
+        if p.is_dir() {
+            let mut files: Vec<_> = std::fs::read_dir(p)
+                .ok()?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|f| is_rec(f))
+                .collect();
+            files.sort();
+            if let Some(f) = files.into_iter().next() {
+                return Some(f);
+            }
+        } else if is_rec(p) {
+            return Some(p.clone());
+        }
+    }
+    None
 }

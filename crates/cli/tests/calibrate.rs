@@ -116,3 +116,170 @@ fn cmu_85_02_calibrated_from_the_trial_tracks_within_15_mm_at_40_hz() {
         "calibrated 85_02 at 40 Hz: mean residual {after} mm > 15 mm"
     );
 }
+
+/// A BTS/Davis static + dynamic pair (c3d.org sample28) through `--model builtin:pig` and a
+/// marker map: calibrated on the static trial, the dynamic trial tracks within 15 mm (mean),
+/// the y-up recording is detected from the markers it has, and the skipped start is reported.
+#[test]
+fn bts_static_and_dynamic_pair_runs_end_to_end_with_a_marker_map() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let s = root.join("../shared/data/c3d_samples_btk/c3d.org/sample28");
+    let map = root.join("docs/examples/bts_davis_to_pig.map");
+    let dir = scratch("sample28");
+    let cal = dir.join("cal");
+    let (map, cal_s) = (map.to_str().unwrap(), cal.to_str().unwrap());
+    let report = run(&[
+        "calibrate",
+        "--model",
+        "builtin:pig",
+        "--marker-map",
+        map,
+        "--markers",
+        s.join("standing.C3D").to_str().unwrap(),
+        "--out",
+        cal_s,
+    ]);
+    assert!(
+        report.contains("16 of the model's 40 markers found"),
+        "{report}"
+    );
+    let tracked = run(&[
+        "track",
+        "--model",
+        cal.join("model.urdf").to_str().unwrap(),
+        "--layout",
+        cal.join("layout.json").to_str().unwrap(),
+        "--marker-map",
+        map,
+        "--markers",
+        s.join("dynamic.C3D").to_str().unwrap(),
+        "--out",
+        dir.join("track").to_str().unwrap(),
+    ]);
+    println!("{tracked}");
+    assert!(tracked.contains("up axis: +y (detected"), "{tracked}");
+    assert!(
+        tracked.contains("start: skipped the first 27 frames"),
+        "{tracked}"
+    );
+    assert!(
+        tracked.contains("not observed"),
+        "the arms are reported unobserved:\n{tracked}"
+    );
+    let mean = number_after(&tracked, "seen samples): mean");
+    assert!(mean <= 15.0, "sample28 dynamic: mean residual {mean} mm");
+}
+
+/// The Vicon trial of the Neura sparse-IMU set holds Plug-in Gait joint centres (`LFEP`,
+/// `LFEO`, `LTIO`, …), placed by `docs/examples/neura_vicon_layout.json`: calibrated and
+/// tracked, the lower body follows within 5 mm (mean) and the upper body is reported unobserved.
+#[test]
+fn neura_vicon_joint_centres_run_end_to_end_with_a_layout() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let c3d = root
+        .join("../shared/data/imu_vicon_neura_sparse_gaittoolbox/vicon/S02-Trial-Walk-1-vicon.c3d");
+    let layout = root.join("docs/examples/neura_vicon_layout.json");
+    let dir = scratch("neura");
+    let cal = dir.join("cal");
+    run(&[
+        "calibrate",
+        "--model",
+        "builtin",
+        "--layout",
+        layout.to_str().unwrap(),
+        "--markers",
+        c3d.to_str().unwrap(),
+        "--out",
+        cal.to_str().unwrap(),
+    ]);
+    let tracked = run(&[
+        "track",
+        "--model",
+        cal.join("model.urdf").to_str().unwrap(),
+        "--layout",
+        cal.join("layout.json").to_str().unwrap(),
+        "--markers",
+        c3d.to_str().unwrap(),
+        "--out",
+        dir.join("track").to_str().unwrap(),
+    ]);
+    assert!(
+        tracked.contains("9 of the model's 9 markers found"),
+        "{tracked}"
+    );
+    assert!(
+        tracked.contains("not observed, estimated from the prior only): lumbar neck"),
+        "{tracked}"
+    );
+    let mean = number_after(&tracked, "seen samples): mean");
+    println!("neura vicon: mean residual {mean} mm");
+    assert!(mean <= 5.0, "neura vicon: mean residual {mean} mm");
+}
+
+/// `builtin` picks the marker set from the labels: CMU for a CMU trial, Plug-in Gait lower
+/// body for a trial whose labels are that set's (written here as a TRC).
+#[test]
+fn builtin_detects_the_marker_set_from_the_labels() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let dir = scratch("detect");
+    let cmu = root.join("../shared/data/cmu_c3d/85_02.c3d");
+    let out = run(&[
+        "track",
+        "--model",
+        "builtin",
+        "--markers",
+        cmu.to_str().unwrap(),
+        "--max-frames",
+        "20",
+        "--out",
+        dir.join("cmu").to_str().unwrap(),
+    ]);
+    assert!(
+        out.contains("CMU 41-marker set (--model builtin:cmu) (detected: 41 of its 41"),
+        "{out}"
+    );
+    // A lower-body Plug-in Gait TRC: the 17 marker names at a standing pose, 10 frames.
+    let names = [
+        "LASI", "RASI", "LPSI", "RPSI", "SACR", "LTHI", "LKNE", "LTIB", "LANK", "LHEE", "LTOE",
+        "RTHI", "RKNE", "RTIB", "RANK", "RHEE", "RTOE",
+    ];
+    let model = lgekf_core::model::builtin::skeleton()
+        .with_layout(&lgekf_core::model::builtin::pig_layout())
+        .unwrap();
+    let mut data = lgekf_core::kinematics::Data::new(&model);
+    lgekf_core::kinematics::forward_kinematics(&model, &mut data, &model.zero_configuration());
+    lgekf_core::kinematics::marker_positions(&model, &mut data);
+    let mut trc = format!(
+        "PathFileType\t4\t(X/Y/Z)\tlower.trc\nDataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames\n100\t100\t10\t{n}\tmm\t100\t1\t10\nFrame#\tTime\t{}\n\t\t{}\n",
+        names.join("\t\t\t"),
+        (1..=names.len()).map(|i| format!("X{i}\tY{i}\tZ{i}")).collect::<Vec<_>>().join("\t"),
+        n = names.len()
+    );
+    for k in 0..10 {
+        trc.push_str(&format!("{}\t{:.3}", k + 1, k as f64 / 100.0));
+        for n in names {
+            let p = data.marker_world[model.marker_index(n).unwrap()] * 1000.0;
+            trc.push_str(&format!("\t{:.2}\t{:.2}\t{:.2}", p.x, p.y, p.z));
+        }
+        trc.push('\n');
+    }
+    let path = dir.join("lower.trc");
+    std::fs::write(&path, trc).unwrap();
+    let out = run(&[
+        "track",
+        "--model",
+        "builtin",
+        "--markers",
+        path.to_str().unwrap(),
+        "--out",
+        dir.join("lower").to_str().unwrap(),
+    ]);
+    assert!(
+        out.contains("Plug-in Gait lower body (--model builtin:pig-lower) (detected: 17 of its 17"),
+        "{out}"
+    );
+    assert!(
+        out.contains("not observed, estimated from the prior only): lumbar neck shoulder_l"),
+        "{out}"
+    );
+}

@@ -42,7 +42,8 @@
 //!
 //! A second marker layout, [`opensim_layout`], places the 41 markers of the OpenSim
 //! full-body running set (Hamner et al.: `R.ASIS`, `V.Sacral`, thigh/shank clusters, …) on the
-//! same skeleton.
+//! same skeleton, and [`pig_layout`] / [`pig_lower_layout`] the Vicon Plug-in Gait full-body
+//! (39 markers and `SACR`) and lower-body (pelvis and legs, 17) sets.
 
 use super::{Model, SensorLayout, UrdfOptions};
 
@@ -54,6 +55,9 @@ pub const FULL_BODY_LAYOUT_JSON: &str = include_str!("../../assets/fullbody_layo
 
 /// The OpenSim full-body running marker set (41 markers, no IMUs), sensor-layout JSON.
 pub const OPENSIM_LAYOUT_JSON: &str = include_str!("../../assets/fullbody_opensim_layout.json");
+
+/// The Vicon Plug-in Gait full-body marker set (39 markers and `SACR`, no IMUs), layout JSON.
+pub const PIG_LAYOUT_JSON: &str = include_str!("../../assets/fullbody_pig_layout.json");
 
 /// The CMU 41 marker names in the CMU order (also the order of [`full_body`]'s markers).
 pub const CMU_MARKERS: [&str; 41] = [
@@ -91,6 +95,26 @@ pub fn opensim_layout() -> SensorLayout {
         markers,
         imus: cmu_layout().imus,
     }
+}
+
+/// The Vicon Plug-in Gait full-body set (head, trunk, arms, `LASI/RASI/LPSI/RPSI/SACR`, legs
+/// with `THI/KNE/TIB/ANK/HEE/TOE`) on [`skeleton`], with the IMUs of [`cmu_layout`].
+pub fn pig_layout() -> SensorLayout {
+    SensorLayout {
+        markers: SensorLayout::from_json_str(PIG_LAYOUT_JSON)
+            .expect(ASSET_DEFECT)
+            .markers,
+        imus: cmu_layout().imus,
+    }
+}
+
+/// The Plug-in Gait lower-body set: the markers of [`pig_layout`] on the pelvis and legs.
+pub fn pig_lower_layout() -> SensorLayout {
+    let lower = ["pelvis", "thigh", "shank", "foot"];
+    let mut l = pig_layout();
+    l.markers
+        .retain(|m| lower.iter().any(|s| m.link.starts_with(s)));
+    l
 }
 
 /// The built-in full-body model in Lie form: [`skeleton`] with the CMU 41-marker set and one IMU
