@@ -1,9 +1,13 @@
 //! `lgekf observability`: the rank test of eq. (24) on a model's marker set at the zero pose and
-//! at random poses, naming unobservable joints and markers on joint axes (paper III.C–D).
+//! at random poses, naming unobservable joints and markers on joint axes (paper III.C–D); with
+//! IMUs, the Lie-derivative test of all sensors at rest and at random moving states, naming the
+//! directions the layout cannot see (whole-body heading, joint twists, ...).
 
 use std::collections::BTreeMap;
 
-use lgekf_core::analysis::{observability, ObservabilityReport};
+use lgekf_core::analysis::{
+    observability, sensor_observability, ObservabilityOptions, ObservabilityReport,
+};
 use lgekf_core::lie::{Element, FactorKind, Vec3, SE3, SO3};
 use lgekf_core::model::Model;
 use rand::rngs::StdRng;
@@ -79,12 +83,112 @@ fn print_report(what: &str, r: &ObservabilityReport) {
     }
 }
 
+/// The directions the layout cannot see, from every sensor by Lie derivatives
+/// ([`sensor_observability`]), as a sentence.
+fn print_sensor_report(what: &str, r: &ObservabilityReport) {
+    outln!(
+        "{what}: rank {}/{} over the positions, {}/{} over the whole state",
+        r.rank,
+        r.dof,
+        r.state_rank,
+        r.state_dim
+    );
+    if r.directions.is_empty() {
+        outln!("  every direction observable");
+    } else {
+        let d: Vec<&str> = r
+            .directions
+            .iter()
+            .map(|d| d.description.as_str())
+            .collect();
+        outln!("  cannot see: {}", d.join("; "));
+    }
+}
+
+/// Random joint rates (rad/s, m/s, within ±1) and accelerations (within ±2).
+fn random_rates(m: &Model, rng: &mut StdRng) -> (Vec<f64>, Vec<f64>) {
+    let omega = (0..m.dof).map(|_| rng.gen_range(-1.0..1.0)).collect();
+    let alpha = (0..m.dof).map(|_| rng.gen_range(-2.0..2.0)).collect();
+    (omega, alpha)
+}
+
+/// The IMU part of the command: all sensors at rest at the zero pose, then at up to 20 random
+/// moving states.
+fn run_imus(a: &ObservabilityArgs, m: &Model) {
+    let opts = ObservabilityOptions::default();
+    let z = vec![0.0; m.dof];
+    let what = if m.markers.is_empty() {
+        format!("{} IMUs", m.imus.len())
+    } else {
+        format!("{} IMUs + {} markers", m.imus.len(), m.markers.len())
+    };
+    outln!("{what}, Lie derivatives of gyroscope, accelerometer and marker measurements:");
+    let rest = sensor_observability(m, &m.zero_configuration(), &z, &z, None, None, &opts);
+    print_sensor_report("zero pose at rest", &rest);
+    let count = a.random.min(20);
+    if count == 0 {
+        return;
+    }
+    let mut rng = StdRng::seed_from_u64(a.seed.wrapping_add(1));
+    let max_angle = a.max_angle_deg.to_radians();
+    let mut hidden: BTreeMap<String, usize> = BTreeMap::new();
+    let mut min_rank = usize::MAX;
+    for _ in 0..count {
+        let q = random_configuration(m, &mut rng, max_angle);
+        let (w, al) = random_rates(m, &mut rng);
+        let r = sensor_observability(m, &q, &w, &al, None, None, &opts);
+        min_rank = min_rank.min(r.rank);
+        for d in r.directions {
+            *hidden.entry(d.description).or_default() += 1;
+        }
+    }
+    outln!(
+        "{count} random moving states (rates within ±1, accelerations within ±2): lowest rank {min_rank}/{}",
+        m.dof
+    );
+    for (d, c) in &hidden {
+        outln!("  cannot see {d} at {c} of {count} states");
+    }
+}
+
+/// The warning of `lgekf track` when its sensors (the markers found in the recording, the IMUs in
+/// the IMU file) cannot see some direction at rest at the zero pose; `None` when they see all.
+pub fn unobservable_warning(m: &Model, markers: &[bool], imus: &[bool]) -> Option<String> {
+    let z = vec![0.0; m.dof];
+    let opts = ObservabilityOptions::default();
+    let q = m.zero_configuration();
+    let r = sensor_observability(m, &q, &z, &z, Some(markers), Some(imus), &opts);
+    if r.directions.is_empty() {
+        return None;
+    }
+    let d: Vec<&str> = r
+        .directions
+        .iter()
+        .map(|d| d.description.as_str())
+        .collect();
+    Some(format!(
+        "warning: at rest these sensors cannot see (rank {}/{}, `lgekf observability`): {}",
+        r.rank,
+        r.dof,
+        d.join("; ")
+    ))
+}
+
 pub fn run(a: &ObservabilityArgs) -> CliResult<()> {
     let loaded = load(&a.model)?;
     let m = &loaded.model;
     outln!("model: {} — {}", loaded.source, describe(m));
+    if m.markers.is_empty() && m.imus.is_empty() {
+        return Err(
+            "the model has no markers and no IMUs: give a sensor layout with --layout".into(),
+        );
+    }
     if m.markers.is_empty() {
-        return Err("the model has no markers: give a sensor layout with --layout".into());
+        run_imus(a, m);
+        return Ok(());
+    }
+    if !m.imus.is_empty() {
+        outln!("{} markers alone, positions (eq. 24):", m.markers.len());
     }
     let zero = observability(m, &m.zero_configuration(), None);
     print_report("zero pose", &zero);
@@ -136,6 +240,9 @@ pub fn run(a: &ObservabilityArgs) -> CliResult<()> {
         for ((mk, j), c) in &on_axes {
             outln!("  marker {mk} on the axis of {j} at {c} poses");
         }
+    }
+    if !m.imus.is_empty() {
+        run_imus(a, m);
     }
     Ok(())
 }

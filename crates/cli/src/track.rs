@@ -403,6 +403,15 @@ pub fn trial(
             if !s.missing.is_empty() {
                 logln!(log, "  not in the file: {}", s.missing.join(" "));
             }
+            let seen: Vec<bool> = matched.iter().map(Option::is_some).collect();
+            let imus: Vec<bool> = lie
+                .imus
+                .iter()
+                .map(|i| !s.missing.contains(&i.name))
+                .collect();
+            if let Some(w) = super::observe::unobservable_warning(lie, &seen, &imus) {
+                logln!(log, "{w}");
+            }
             Some(s)
         }
         None => None,

@@ -220,6 +220,66 @@ fn observability_of_the_builtin_sets() {
     assert!(out.contains("links without markers: hand_l, hand_r"));
 }
 
+/// A layout with the built-in IMUs and only the markers named in `keep`, written to `dir`.
+fn imu_layout(dir: &Path, keep: &[&str]) -> PathBuf {
+    let mut layout = builtin::cmu_layout();
+    layout.markers.retain(|m| keep.contains(&m.name.as_str()));
+    let path = dir.join(format!("imus_{}.json", keep.len()));
+    std::fs::write(&path, layout.to_json_string()).unwrap();
+    path
+}
+
+#[test]
+fn observability_with_imus_names_the_heading() {
+    let dir = scratch("observability_imus");
+    let only = imu_layout(&dir, &[]);
+    let out = run_ok(&[
+        "observability",
+        "--model",
+        "builtin",
+        "--layout",
+        only.to_str().unwrap(),
+        "--random",
+        "3",
+    ]);
+    print!("{out}");
+    assert!(!out.contains("no markers"), "{out}");
+    assert!(out.contains("zero pose at rest: rank 20/32"), "{out}");
+    assert!(out.contains("cannot see: whole-body heading"), "{out}");
+    assert!(
+        out.contains("lumbar twist (rotation about the vertical)"),
+        "{out}"
+    );
+    assert!(
+        out.contains(
+            "cannot see whole-body heading (rotation about the vertical) at 3 of 3 states"
+        ),
+        "{out}"
+    );
+    let pelvis = imu_layout(&dir, &["LFWT", "RFWT", "LBWT", "RBWT"]);
+    let out = run_ok(&[
+        "observability",
+        "--model",
+        "builtin",
+        "--layout",
+        pelvis.to_str().unwrap(),
+        "--random",
+        "3",
+    ]);
+    print!("{out}");
+    assert!(
+        out.contains("4 markers alone, positions (eq. 24):"),
+        "{out}"
+    );
+    assert!(!out.contains("whole-body"), "{out}");
+    assert!(
+        out.contains(
+            "3 random moving states (rates within ±1, accelerations within ±2): lowest rank 32/32"
+        ),
+        "{out}"
+    );
+}
+
 #[test]
 fn track_cmu_85_02_flips() {
     let Some(_) = common::shared_or_skip("data/cmu_c3d") else {
