@@ -435,6 +435,37 @@ fn track_with_imu_samples() {
     assert!(mean < 1.0, "{mean}");
 }
 
+#[test]
+fn track_warns_when_markers_and_imus_cannot_see_a_direction() {
+    let inputs = scratch("track_imu_pelvis_inputs");
+    let (trc, imu) = synthetic_static_inputs(&inputs);
+    // All 41 markers and the 15 IMUs see everything: no warning.
+    let extra = ["--imu", imu.to_str().unwrap(), "--max-frames", "5"];
+    let (_, out) = track("track_imu_all", "builtin", trc.to_str().unwrap(), &extra);
+    assert!(!out.contains("cannot see"), "{out}");
+    // The pelvis markers only: at rest, the IMUs cannot see the twists about the vertical.
+    let pelvis = lgekf_io::read_trc(&trc)
+        .unwrap()
+        .select(&["LFWT", "RFWT", "LBWT", "RBWT"]);
+    let trc4 = inputs.join("pelvis.trc");
+    write_trc(&pelvis, &trc4).unwrap();
+    let (_, out) = track(
+        "track_imu_pelvis",
+        "builtin",
+        trc4.to_str().unwrap(),
+        &extra,
+    );
+    assert!(
+        out.contains("warning: at rest these sensors cannot see (rank 26/32"),
+        "{out}"
+    );
+    assert!(
+        out.contains("lumbar twist (rotation about the vertical)"),
+        "{out}"
+    );
+    assert!(!out.contains("whole-body"), "{out}");
+}
+
 /// Marker world positions of `m` at its zero configuration with the base moved and one joint per
 /// kind turned, so that frames and origins all matter.
 fn markers_at_test_pose(m: &Model) -> Vec<f64> {
