@@ -836,7 +836,8 @@ lgekf_status lgekf_model_marker_positions(const struct lgekf_model *model,
 
 /**
  * Observability of the marker set at configuration `q` (paper eq. 24): the rank of the stacked
- * marker Jacobian (full rank = `dof`; a singular value below 1e-9·σ_max counts as zero).
+ * marker Jacobian (full rank = `dof`; a singular value below 1e-9·σ_max counts as zero). Markers
+ * only: with IMUs use `lgekf_model_sensor_observability`.
  *
  * `use_markers`: one byte per marker, non-zero = use it, or NULL (with length 0) for all.
  * Outputs: `*out_rank`; optional arrays (NULL with length 0 to skip): `singular_values`
@@ -856,6 +857,46 @@ lgekf_status lgekf_model_observability(const struct lgekf_model *model,
                                        size_t joint_unobservable_len,
                                        uint8_t *marker_on_axis,
                                        size_t marker_on_axis_len);
+
+/**
+ * Observability of every sensor (markers, gyroscopes, accelerometers) at the state `q`,
+ * `omega`, `alpha` from the Lie derivatives of the measurements along the constant-acceleration
+ * model (paper III.C, eq. 24 extended to IMUs; see `lgekf_core::analysis::sensor_observability`).
+ *
+ * `omega`, `alpha`: `dof` body-frame rates each, or NULL with length 0 for zero (at rest).
+ * `use_markers` / `use_imus`: one byte per marker / IMU, non-zero = use it, or NULL (length 0)
+ * for all. `gravity`: 3 doubles (world, m/s²), or NULL (length 0) for (0, 0, −9.81).
+ * Outputs: `*out_rank` (over the positions: `dof` = every configuration can be told apart,
+ * whatever the rates), `*out_state_rank` (over the whole state, of `3·dof`); optional arrays
+ * (NULL with length 0 to skip): `singular_values` (`3·dof`, descending), `joint_unobservable`
+ * (one byte per joint); `descriptions`: what the layout cannot see, one line per direction
+ * ("whole-body heading (rotation about the vertical)", "lumbar twist (rotation about the
+ * vertical)", …), NUL-terminated UTF-8. `*out_descriptions_len` receives the bytes needed
+ * including the NUL; pass `descriptions` NULL with length 0 to ask for that size only. A
+ * buffer that is too small is `LGEKF_SIZE_MISMATCH` (nothing written).
+ */
+lgekf_status lgekf_model_sensor_observability(const struct lgekf_model *model,
+                                              const double *q,
+                                              size_t q_len,
+                                              const double *omega,
+                                              size_t omega_len,
+                                              const double *alpha,
+                                              size_t alpha_len,
+                                              const uint8_t *use_markers,
+                                              size_t use_markers_len,
+                                              const uint8_t *use_imus,
+                                              size_t use_imus_len,
+                                              const double *gravity,
+                                              size_t gravity_len,
+                                              size_t *out_rank,
+                                              size_t *out_state_rank,
+                                              double *singular_values,
+                                              size_t singular_values_len,
+                                              uint8_t *joint_unobservable,
+                                              size_t joint_unobservable_len,
+                                              char *descriptions,
+                                              size_t descriptions_len,
+                                              size_t *out_descriptions_len);
 
 #ifdef __cplusplus
 }  // extern "C"

@@ -1,5 +1,5 @@
 //! `lgekf_model_*`: loading a skeleton with its sensors, queries by index and name, forward
-//! kinematics and the observability test at a given configuration.
+//! kinematics and the observability tests (markers; markers and IMUs) at a given state.
 
 use std::ffi::CString;
 use std::sync::Arc;
@@ -550,7 +550,8 @@ pub extern "C" fn lgekf_model_marker_positions(
 }
 
 /// Observability of the marker set at configuration `q` (paper eq. 24): the rank of the stacked
-/// marker Jacobian (full rank = `dof`; a singular value below 1e-9·σ_max counts as zero).
+/// marker Jacobian (full rank = `dof`; a singular value below 1e-9·σ_max counts as zero). Markers
+/// only: with IMUs use `lgekf_model_sensor_observability`.
 ///
 /// `use_markers`: one byte per marker, non-zero = use it, or NULL (with length 0) for all.
 /// Outputs: `*out_rank`; optional arrays (NULL with length 0 to skip): `singular_values`
@@ -616,6 +617,144 @@ pub extern "C" fn lgekf_model_observability(
                     .iter()
                     .any(|(name, _)| name == &mk.name),
             );
+        }
+        Ok(())
+    })
+}
+
+/// Observability of every sensor (markers, gyroscopes, accelerometers) at the state `q`,
+/// `omega`, `alpha` from the Lie derivatives of the measurements along the constant-acceleration
+/// model (paper III.C, eq. 24 extended to IMUs; see `lgekf_core::analysis::sensor_observability`).
+///
+/// `omega`, `alpha`: `dof` body-frame rates each, or NULL with length 0 for zero (at rest).
+/// `use_markers` / `use_imus`: one byte per marker / IMU, non-zero = use it, or NULL (length 0)
+/// for all. `gravity`: 3 doubles (world, m/s²), or NULL (length 0) for (0, 0, −9.81).
+/// Outputs: `*out_rank` (over the positions: `dof` = every configuration can be told apart,
+/// whatever the rates), `*out_state_rank` (over the whole state, of `3·dof`); optional arrays
+/// (NULL with length 0 to skip): `singular_values` (`3·dof`, descending), `joint_unobservable`
+/// (one byte per joint); `descriptions`: what the layout cannot see, one line per direction
+/// ("whole-body heading (rotation about the vertical)", "lumbar twist (rotation about the
+/// vertical)", …), NUL-terminated UTF-8. `*out_descriptions_len` receives the bytes needed
+/// including the NUL; pass `descriptions` NULL with length 0 to ask for that size only. A
+/// buffer that is too small is `LGEKF_SIZE_MISMATCH` (nothing written).
+#[no_mangle]
+pub extern "C" fn lgekf_model_sensor_observability(
+    model: *const lgekf_model,
+    q: *const c_double,
+    q_len: size_t,
+    omega: *const c_double,
+    omega_len: size_t,
+    alpha: *const c_double,
+    alpha_len: size_t,
+    use_markers: *const u8,
+    use_markers_len: size_t,
+    use_imus: *const u8,
+    use_imus_len: size_t,
+    gravity: *const c_double,
+    gravity_len: size_t,
+    out_rank: *mut size_t,
+    out_state_rank: *mut size_t,
+    singular_values: *mut c_double,
+    singular_values_len: size_t,
+    joint_unobservable: *mut u8,
+    joint_unobservable_len: size_t,
+    descriptions: *mut c_char,
+    descriptions_len: size_t,
+    out_descriptions_len: *mut size_t,
+) -> lgekf_status {
+    ffi_guard!({
+        let m = &c_arg!(ref model, "model")?.model;
+        let q = c_arg!(slice q, q_len, "q")?;
+        let (p, nj) = (m.dof, m.joints.len());
+        let rates = |s: &[f64], what: &str| -> Result<Vec<f64>> {
+            if s.is_empty() {
+                return Ok(vec![0.0; p]);
+            }
+            ptr::expect_len(s.len(), p, what)?;
+            ptr::finite(s, what)?;
+            Ok(s.to_vec())
+        };
+        let omega = rates(c_arg!(slice omega, omega_len, "omega")?, "omega")?;
+        let alpha = rates(c_arg!(slice alpha, alpha_len, "alpha")?, "alpha")?;
+        let mask = |bytes: &[u8], count: usize, what: &str| -> Result<Option<Vec<bool>>> {
+            if bytes.is_empty() && count > 0 {
+                return Ok(None);
+            }
+            ptr::expect_len(bytes.len(), count, what)?;
+            Ok(Some(bytes.iter().map(|&b| b != 0).collect()))
+        };
+        let markers = c_arg!(slice use_markers, use_markers_len, "use_markers")?;
+        let markers = mask(markers, m.markers.len(), "use_markers")?;
+        let imus = mask(
+            c_arg!(slice use_imus, use_imus_len, "use_imus")?,
+            m.imus.len(),
+            "use_imus",
+        )?;
+        let g = c_arg!(slice gravity, gravity_len, "gravity")?;
+        let mut options = lgekf_core::analysis::ObservabilityOptions::default();
+        if !g.is_empty() {
+            ptr::expect_len(g.len(), 3, "gravity")?;
+            ptr::finite(g, "gravity")?;
+            options.gravity = lgekf_core::lie::Vec3::new(g[0], g[1], g[2]);
+        }
+        let rank = c_arg!(mut out_rank, "out_rank")?;
+        let state_rank = c_arg!(mut out_state_rank, "out_state_rank")?;
+        let text_len = c_arg!(mut out_descriptions_len, "out_descriptions_len")?;
+        let optional = |len: usize, expected: usize, what: &str| {
+            if len == 0 {
+                Ok(())
+            } else {
+                ptr::expect_len(len, expected, what)
+            }
+        };
+        optional(singular_values_len, 3 * p, "singular_values")?;
+        optional(joint_unobservable_len, nj, "joint_unobservable")?;
+        let sv = c_arg!(out_slice singular_values, singular_values_len, singular_values_len, "singular_values")?;
+        let ju = c_arg!(out_slice joint_unobservable, joint_unobservable_len, joint_unobservable_len, "joint_unobservable")?;
+        let text =
+            c_arg!(out_slice descriptions, descriptions_len, descriptions_len, "descriptions")?;
+        let config = configuration_from_log(m, q, "q")?;
+        let report = lgekf_core::analysis::sensor_observability(
+            m,
+            &config,
+            &omega,
+            &alpha,
+            markers.as_deref(),
+            imus.as_deref(),
+            &options,
+        );
+        let lines: Vec<&str> = report
+            .directions
+            .iter()
+            .map(|d| d.description.as_str())
+            .collect();
+        let joined = lines.join("\n");
+        let needed = joined.len() + 1;
+        if !text.is_empty() && text.len() < needed {
+            return Err(Error::new(
+                LGEKF_SIZE_MISMATCH,
+                format!("descriptions: needs {needed} bytes, got {}", text.len()),
+            ));
+        }
+        if !text.is_empty() {
+            for (o, b) in text
+                .iter_mut()
+                .zip(joined.bytes().chain(std::iter::once(0)))
+            {
+                *o = b as c_char;
+            }
+        }
+        *rank = report.rank;
+        *state_rank = report.state_rank;
+        *text_len = needed;
+        for (o, s) in sv
+            .iter_mut()
+            .zip(report.singular_values.iter().chain(std::iter::repeat(&0.0)))
+        {
+            *o = *s;
+        }
+        for (o, j) in ju.iter_mut().zip(&m.joints) {
+            *o = u8::from(report.unobservable_joints.contains(&j.name));
         }
         Ok(())
     })

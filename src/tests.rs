@@ -146,3 +146,64 @@ fn success_clears_the_last_error() {
     assert_eq!(lgekf_config_default(c.as_mut_ptr()), LGEKF_OK);
     assert_eq!(last_error(), "");
 }
+
+#[test]
+fn sensor_observability_names_the_heading_of_an_imu_only_ball() {
+    let layout =
+        c"{\"imus\": [{\"name\": \"i\", \"link\": \"body\", \"position\": [0.1, 0.0, 0.0]}]}";
+    let mut model = null_mut();
+    let s = lgekf_model_from_urdf_string(URDF.as_ptr(), layout.as_ptr(), 0, &mut model);
+    assert_eq!(s, LGEKF_OK, "{}", last_error());
+    let q = [0.0; 3];
+    let call = |text: &mut [libc::c_char], rank: &mut usize, needed: &mut usize| {
+        let mut state_rank = 0;
+        let mut sv = [0.0; 9];
+        lgekf_model_sensor_observability(
+            model,
+            q.as_ptr(),
+            3,
+            std::ptr::null(),
+            0,
+            std::ptr::null(),
+            0,
+            std::ptr::null(),
+            0,
+            std::ptr::null(),
+            0,
+            std::ptr::null(),
+            0,
+            rank,
+            &mut state_rank,
+            sv.as_mut_ptr(),
+            9,
+            null_mut(),
+            0,
+            if text.is_empty() {
+                null_mut()
+            } else {
+                text.as_mut_ptr()
+            },
+            text.len(),
+            needed,
+        )
+    };
+    let (mut rank, mut needed) = (99, 0);
+    assert_eq!(call(&mut [], &mut rank, &mut needed), LGEKF_OK);
+    assert_eq!(rank, 2);
+    let heading = "whole-body heading (rotation about the vertical)";
+    assert_eq!(needed, heading.len() + 1);
+    // Too small: an error, nothing written.
+    let mut small = [7 as libc::c_char; 8];
+    rank = 99;
+    assert_eq!(
+        call(&mut small, &mut rank, &mut needed),
+        LGEKF_SIZE_MISMATCH
+    );
+    assert!(last_error().contains("needs"), "{}", last_error());
+    assert_eq!((rank, small[0]), (99, 7));
+    let mut text = vec![0 as libc::c_char; needed];
+    assert_eq!(call(&mut text, &mut rank, &mut needed), LGEKF_OK);
+    let text = c_arg!(str text.as_ptr(), "text").unwrap();
+    assert_eq!(text, heading);
+    lgekf_model_destroy(model);
+}
