@@ -19,7 +19,17 @@ filter is used by one thread at a time.
 
 import enum
 from collections import namedtuple
-from ctypes import byref, c_char_p, c_double, c_int32, c_size_t, c_uint8, c_uint64, c_void_p
+from ctypes import (
+    byref,
+    c_char_p,
+    c_double,
+    c_int32,
+    c_size_t,
+    c_uint8,
+    c_uint64,
+    c_void_p,
+    create_string_buffer,
+)
 
 import numpy as np
 
@@ -168,10 +178,14 @@ Joint = namedtuple("Joint", "name kind dof offset parent child")
 Joint.__doc__ = "A joint: kind is a JointKind; its coordinates are [offset, offset + dof)."
 
 Observability = namedtuple(
-    "Observability", "rank dof singular_values unobservable_joints markers_on_axes"
+    "Observability",
+    "rank dof singular_values unobservable_joints markers_on_axes state_rank directions",
+    defaults=(0, ()),
 )
 Observability.__doc__ = (
-    "Rank test of the stacked marker Jacobian (paper eq. 24); joint and marker names listed."
+    "Observability of markers and IMUs (paper eq. 24 with the gyroscope and accelerometer Lie "
+    "derivatives): rank over the positions (of dof) and over the state (of 3 dof), joint and "
+    "marker names, and the directions the layout cannot see in words."
 )
 
 
@@ -331,32 +345,66 @@ class Model:
         _check(_lib.lgekf_model_marker_positions(self._h(), qp, qn, op, out.size))
         return out.reshape(-1, 3)
 
-    def observability(self, q, use_markers=None):
-        """Observability of the marker set at ``q`` (all markers, or the boolean mask given)."""
+    def observability(self, q, use_markers=None, omega=None, alpha=None, use_imus=None,
+                      gravity=None):
+        """Observability of the markers and IMUs at positions ``q`` and rates ``omega``,
+        ``alpha`` (zero = at rest when omitted); boolean masks select sensors (all by default).
+        """
         qa, qp, qn = _input(q)
-        rank = c_size_t()
-        sv, svp = _out(self.dof)
+        u8 = _native._U8
+
+        def mask(values):
+            if values is None:
+                return None, None, 0
+            a = np.ascontiguousarray(values, dtype=np.uint8).reshape(-1)
+            return a, a.ctypes.data_as(u8), a.size
+
+        def optional(values):
+            if values is None:
+                return None, None, 0
+            return _input(values)
+
+        um, ump, umn = mask(use_markers)
+        ui, uip, uin = mask(use_imus)
+        wa, wp, wn = optional(omega)
+        aa, ap, an = optional(alpha)
+        ga, gp, gn = optional(gravity)
+        rank, state_rank, needed = c_size_t(), c_size_t(), c_size_t()
+        sv, svp = _out(3 * self.dof)
         nj, nm = len(self.joint_names), len(self.marker_names)
         ju = np.zeros(nj, dtype=np.uint8)
-        ma = np.zeros(nm, dtype=np.uint8)
-        u8 = _native._U8
-        if use_markers is None:
-            use, use_p, use_n = None, None, 0
-        else:
-            use = np.ascontiguousarray(use_markers, dtype=np.uint8).reshape(-1)
-            use_p, use_n = use.ctypes.data_as(u8), use.size
+        args = [self._h(), qp, qn, wp, wn, ap, an, ump, umn, uip, uin, gp, gn]
         _check(
-            _lib.lgekf_model_observability(
-                self._h(), qp, qn, use_p, use_n, byref(rank), svp, sv.size,
-                ju.ctypes.data_as(u8), nj, ma.ctypes.data_as(u8), nm,
+            _lib.lgekf_model_sensor_observability(
+                *args, byref(rank), byref(state_rank), None, 0, None, 0, None, 0,
+                byref(needed),
             )
         )
+        text = create_string_buffer(needed.value)
+        _check(
+            _lib.lgekf_model_sensor_observability(
+                *args, byref(rank), byref(state_rank), svp, sv.size,
+                ju.ctypes.data_as(u8), nj, text, needed.value, byref(needed),
+            )
+        )
+        ma = np.zeros(nm, dtype=np.uint8)
+        if nm > 0:
+            mr = c_size_t()
+            _check(
+                _lib.lgekf_model_observability(
+                    self._h(), qp, qn, ump, umn, byref(mr), None, 0, None, 0,
+                    ma.ctypes.data_as(u8), nm,
+                )
+            )
+        lines = text.value.decode("utf-8")
         return Observability(
             rank.value,
             self.dof,
             sv,
             [n for n, f in zip(self.joint_names, ju) if f],
             [n for n, f in zip(self.marker_names, ma) if f],
+            state_rank.value,
+            tuple(lines.split("\n")) if lines else (),
         )
 
     def close(self):

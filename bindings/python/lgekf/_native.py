@@ -145,6 +145,11 @@ _SIGNATURES = {
         [_MODEL, _D, c_size_t, _U8, c_size_t, _SZ, _D, c_size_t, _U8, c_size_t, _U8, c_size_t],
         None,
     ),
+    "lgekf_model_sensor_observability": (
+        [_MODEL, _D, c_size_t, _D, c_size_t, _D, c_size_t, _U8, c_size_t, _U8, c_size_t, _D,
+         c_size_t, _SZ, _SZ, _D, c_size_t, _U8, c_size_t, c_char_p, c_size_t, _SZ],
+        None,
+    ),
     "lgekf_config_default": ([POINTER(Config)], None),
     "lgekf_create": ([_MODEL, POINTER(Config), POINTER(_FILTER)], None),
     "lgekf_destroy": ([_FILTER], "void"),

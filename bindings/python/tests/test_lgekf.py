@@ -95,8 +95,25 @@ def test_observability(arm):
     full = arm.observability(Q_TRUE)
     assert full.rank == 4 and full.unobservable_joints == [] and full.markers_on_axes == []
     assert np.all(np.diff(full.singular_values) <= 0)
-    upper_only = arm.observability(Q_TRUE, use_markers=[1, 1, 1, 0, 0, 0])
+    upper_only = arm.observability(Q_TRUE, use_markers=[1, 1, 1, 0, 0, 0], use_imus=[0])
     assert upper_only.rank == 3 and upper_only.unobservable_joints == ["elbow"]
+    assert upper_only.state_rank == 9 and upper_only.directions == ("elbow (rotation about its axis)",)
+
+
+def test_observability_with_imus_only():
+    """An IMU-only layout is not rank 0 (issue 20): the arm's IMUs see all but the heading."""
+    layout = """{"imus": [{"name": "u", "link": "upper", "position": [0.03, 0.0, -0.1]},
+        {"name": "f", "link": "fore", "position": [0.0, 0.03, -0.1]}]}"""
+    with lgekf.Model.from_urdf_string(ARM_URDF, layout) as m:
+        rest = m.observability(np.zeros(4))
+        assert (rest.rank, rest.dof) == (3, 4) and rest.markers_on_axes == []
+        assert rest.directions == ("whole-body heading (rotation about the vertical)",)
+        assert rest.unobservable_joints == ["shoulder"]
+        moving = m.observability(Q_TRUE, omega=[0.5, -0.3, 0.2, 1.0], alpha=[0.1, 0.2, 0.0, -0.5])
+        assert moving.directions[0].startswith("whole-body heading")
+        with pytest.raises(LgekfError) as e:
+            m.observability(Q_TRUE, omega=[0.5])
+        assert e.value.status == Status.SIZE_MISMATCH
 
 
 def test_config_defaults_and_overrides():
