@@ -121,6 +121,19 @@ namespace Lgekf
         public string[] MarkersOnAxes;
     }
 
+    /// <summary>Observability of markers and IMUs from the Lie derivatives of their measurements
+    /// (paper eq. 24 with gyroscopes and accelerometers): rank over the positions and the state,
+    /// and what the layout cannot see, in words (e.g. "whole-body heading ...").</summary>
+    public class SensorObservabilityReport
+    {
+        public int Rank;
+        public int Dof;
+        public int StateRank;
+        public double[] SingularValues;
+        public string[] UnobservableJoints;
+        public string[] Directions;
+    }
+
     public sealed class ModelHandle : SafeHandle
     {
         public ModelHandle() : base(IntPtr.Zero, true) { }
@@ -238,6 +251,12 @@ namespace Lgekf
         internal static extern int lgekf_model_observability(ModelHandle m, double[] q, UIntPtr qLen, byte[] useMarkers, UIntPtr useLen,
             out UIntPtr rank, [Out] double[] sv, UIntPtr svLen, [Out] byte[] jointUnobservable, UIntPtr juLen,
             [Out] byte[] markerOnAxis, UIntPtr maLen);
+
+        [DllImport(Lib, CallingConvention = C)]
+        internal static extern int lgekf_model_sensor_observability(ModelHandle m, double[] q, UIntPtr qLen, double[] omega, UIntPtr omegaLen,
+            double[] alpha, UIntPtr alphaLen, byte[] useMarkers, UIntPtr useMarkersLen, byte[] useImus, UIntPtr useImusLen,
+            double[] gravity, UIntPtr gravityLen, out UIntPtr rank, out UIntPtr stateRank, [Out] double[] sv, UIntPtr svLen,
+            [Out] byte[] jointUnobservable, UIntPtr juLen, [Out] byte[] descriptions, UIntPtr descriptionsLen, out UIntPtr needed);
 
         [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_config_default(out Config config);
         [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_create(ModelHandle m, ref Config config, out FilterHandle filter);
@@ -400,6 +419,39 @@ namespace Lgekf
                 Rank = (int)rank, Dof = Dof, SingularValues = sv,
                 UnobservableJoints = Flagged(JointNames, ju), MarkersOnAxes = Flagged(MarkerNames, ma),
             };
+        }
+
+        /// <summary>Observability of the markers and IMUs at q with rates omega, alpha (null = at rest),
+        /// sensors selected by the masks (null = all).</summary>
+        public SensorObservabilityReport SensorObservability(double[] q, double[] omega = null, double[] alpha = null,
+            bool[] useMarkers = null, bool[] useImus = null)
+        {
+            byte[] um = Bytes(useMarkers), ui = Bytes(useImus);
+            UIntPtr rank, stateRank, needed;
+            Native.Check(Native.lgekf_model_sensor_observability(Handle, q, Native.Len(q), omega, Native.Len(omega),
+                alpha, Native.Len(alpha), um, Native.Len(um), ui, Native.Len(ui), null, UIntPtr.Zero,
+                out rank, out stateRank, null, UIntPtr.Zero, null, UIntPtr.Zero, null, UIntPtr.Zero, out needed));
+            double[] sv = new double[3 * Dof];
+            byte[] ju = new byte[JointNames.Length];
+            byte[] text = new byte[(int)needed];
+            Native.Check(Native.lgekf_model_sensor_observability(Handle, q, Native.Len(q), omega, Native.Len(omega),
+                alpha, Native.Len(alpha), um, Native.Len(um), ui, Native.Len(ui), null, UIntPtr.Zero,
+                out rank, out stateRank, sv, Native.Len(sv), ju, Native.Len(ju), text, Native.Len(text), out needed));
+            string joined = System.Text.Encoding.UTF8.GetString(text, 0, text.Length - 1);
+            return new SensorObservabilityReport
+            {
+                Rank = (int)rank, Dof = Dof, StateRank = (int)stateRank, SingularValues = sv,
+                UnobservableJoints = Flagged(JointNames, ju),
+                Directions = joined.Length == 0 ? new string[0] : joined.Split('\n'),
+            };
+        }
+
+        private static byte[] Bytes(bool[] flags)
+        {
+            if (flags == null) return null;
+            byte[] b = new byte[flags.Length];
+            for (int i = 0; i < flags.Length; i++) b[i] = flags[i] ? (byte)1 : (byte)0;
+            return b;
         }
 
         private static string[] Flagged(string[] names, byte[] flags)

@@ -198,6 +198,16 @@ public static class LgekfTest
                 Check(full.Rank == 4 && full.UnobservableJoints.Length == 0, "full rank");
                 ObservabilityReport upper = m.Observability(QTrue, new bool[] { true, true, true, false, false, false });
                 Check(upper.Rank == 3 && upper.UnobservableJoints.Length == 1 && upper.UnobservableJoints[0] == "elbow", "elbow unseen");
+                SensorObservabilityReport all = m.SensorObservability(QTrue);
+                Check(all.Rank == 4 && all.StateRank == 12 && all.Directions.Length == 0, "markers + IMU see all");
+            }
+            string imuOnly = "{\"imus\": [{\"name\": \"u\", \"link\": \"upper\", \"position\": [0.03, 0.0, -0.1]}, "
+                + "{\"name\": \"f\", \"link\": \"fore\", \"position\": [0.0, 0.03, -0.1]}]}";
+            using (Model m = Model.FromUrdfString(ArmUrdf, imuOnly))
+            {
+                SensorObservabilityReport r = m.SensorObservability(new double[4]);
+                Check(r.Rank == 3 && r.Directions.Length == 1 && r.Directions[0] == "whole-body heading (rotation about the vertical)",
+                    "IMU-only arm: heading unseen, not rank 0 (" + r.Rank + ": " + string.Join("; ", r.Directions) + ")");
             }
         });
 
