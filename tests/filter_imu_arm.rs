@@ -1,7 +1,13 @@
 //! DESIGN §5.4 (paper V.B): IMU-only arm (shoulder SO(3), elbow flexion + pronation) with IMUs on
 //! the upper arm and forearm, 100 Hz, 60 s of figure-eights through the shoulder's Euler gimbal
-//! lock, realistic gyro/accelerometer noise. The Euler EKF accumulates more error, in particular
-//! about world z; LG-EKF's shoulder covariance stays smooth.
+//! lock (30 passes), realistic gyro/accelerometer noise.
+//!
+//! Both filters start alike: from the true pose with zero rates, or with the true rates (the
+//! Euler rates solved from the Lie rates), exactly at the lock or 0.5 s off it, in three noise
+//! seeds. What holds in every case is the covariance result: the LG-EKF's shoulder covariance
+//! stays smooth (det max/min ≈ 1.5) where the Euler EKF's swings by 30× and more. The paper's
+//! accuracy advantage does not reproduce here: off the lock the Euler EKF is as accurate or more
+//! (docs/imu.md has the table); the test pins the measured order so a change shows.
 
 mod common;
 
@@ -10,9 +16,12 @@ use std::sync::Arc;
 use common::*;
 use lgekf_core::analysis::frobenius_rotation_error;
 use lgekf_core::filter::FilterConfig;
-use lgekf_core::kinematics::{forward_kinematics, forward_velocities, imu_predictions, Data};
+use lgekf_core::kinematics::{
+    forward_kinematics, forward_velocities, imu_predictions, joint_twists, Data,
+};
 use lgekf_core::lie::{Element, Mat3, Vec3, SO2, SO3};
 use lgekf_core::model::{EulerOrder, Model};
+use nalgebra::{DMatrix, DVector};
 
 const GYRO_STD: f64 = 0.01;
 const ACCEL_STD: f64 = 0.05;
@@ -74,7 +83,51 @@ struct Outcome {
     det_ratio: f64,
 }
 
-fn run(euler: bool) -> Outcome {
+/// How both filters start.
+#[derive(Clone, Copy, Debug)]
+enum Start {
+    /// True pose, zero rates.
+    ZeroRates,
+    /// True pose and velocities, zero accelerations (the Euler accelerations are undefined at the
+    /// lock, so neither filter gets them).
+    TrueRates,
+}
+
+/// The map from rates of `m` to the stacked world spatial velocities of the links named `links`
+/// (`6·links × dof`) at the configuration in `data` (after FK and joint twists):
+/// `Σ_{c ∈ path(L)} twist_c·w_c`.
+fn link_twists(m: &Model, data: &Data, links: &[String]) -> DMatrix<f64> {
+    let mut a = DMatrix::zeros(6 * links.len(), m.dof);
+    for (r, name) in links.iter().enumerate() {
+        let l = m.link_index(name).unwrap();
+        for &c in &m.path_columns[l] {
+            a.view_mut((6 * r, c), (6, 1))
+                .copy_from(&data.twists.column(c));
+        }
+    }
+    a
+}
+
+/// Euler rates with the same link velocities as the Lie rates `w` at `q` (least squares, minimum
+/// norm: exact off the lock, the smallest Euler rates that fit at it).
+fn euler_rates(lie: &Model, euler: &Model, q: &[Element], w: &[f64]) -> DVector<f64> {
+    let mut dl = Data::new(lie);
+    forward_kinematics(lie, &mut dl, q);
+    joint_twists(lie, &mut dl);
+    let links: Vec<String> = lie.links.iter().map(|l| l.name.clone()).collect();
+    let target = link_twists(lie, &dl, &links) * DVector::from_column_slice(w);
+    let qe = lie.configuration_to_euler(euler, q);
+    let mut de = Data::new(euler);
+    forward_kinematics(euler, &mut de, &qe);
+    joint_twists(euler, &mut de);
+    link_twists(euler, &de, &links)
+        .svd(true, true)
+        .solve(&target, 1e-9)
+        .unwrap()
+}
+
+/// Runs one filter over 60 s from `t0` with noise `seed`.
+fn run(euler: bool, start: Start, t0: f64, seed: u64) -> Outcome {
     let lie = imu_arm();
     let model = Arc::new(if euler {
         lie.euler(EulerOrder::XYZ)
@@ -91,17 +144,25 @@ fn run(euler: bool) -> Outcome {
         ..FilterConfig::default()
     };
     let mut f = filter(&model, config.clone());
-    // Start both filters at the truth.
-    let (q0, w0, a0) = state(0.0);
-    if euler {
-        let qe = lie.configuration_to_euler(&model, &q0);
-        let zeros = vec![0.0; model.dof];
-        f.set_state(&qe, &zeros, &zeros, None).unwrap();
-    } else {
-        f.set_state(&q0, &w0, &a0, None).unwrap();
+    let (q0, w0, _) = state(t0);
+    let zeros = vec![0.0; model.dof];
+    match (euler, start) {
+        (false, Start::ZeroRates) => f.set_state(&q0, &zeros, &zeros, None).unwrap(),
+        (false, Start::TrueRates) => f.set_state(&q0, &w0, &zeros, None).unwrap(),
+        (true, start) => {
+            let qe = lie.configuration_to_euler(&model, &q0);
+            let (we, ae) = match start {
+                Start::ZeroRates => (zeros.clone(), zeros.clone()),
+                Start::TrueRates => {
+                    let w = euler_rates(&lie, &model, &q0, &w0);
+                    (w.as_slice().to_vec(), zeros.clone())
+                }
+            };
+            f.set_state(&qe, &we, &ae, None).unwrap();
+        }
     }
     let mut data = Data::new(&lie);
-    let mut noise = rng(21);
+    let mut noise = rng(21 + seed);
     let g = config.gravity;
     let (mut sum, mut count) = (0.0, 0);
     let (mut det_min, mut det_max) = (f64::INFINITY, 0.0f64);
@@ -112,7 +173,7 @@ fn run(euler: bool) -> Outcome {
         .flat_map(|j| model.joints[j].offset..model.joints[j].offset + model.joints[j].dof())
         .collect();
     for k in 1..=6000 {
-        let t = k as f64 * dt;
+        let t = t0 + k as f64 * dt;
         let (q, w, a) = state(t);
         forward_kinematics(&lie, &mut data, &q);
         forward_velocities(&lie, &mut data, &q, &w, &a);
@@ -132,7 +193,7 @@ fn run(euler: bool) -> Outcome {
             .log()
             .z
             .powi(2);
-        if t >= 1.0 {
+        if k as f64 * dt >= 1.0 {
             let cov = f.covariance();
             let block = Mat3::from_fn(|r, c| cov[(shoulder_dofs[r], shoulder_dofs[c])]);
             let det = block.determinant();
@@ -148,14 +209,38 @@ fn run(euler: bool) -> Outcome {
 }
 
 #[test]
-fn lie_ekf_drifts_less_than_euler_ekf_through_the_shoulder_lock() {
-    let lie = run(false);
-    let euler = run(true);
-    println!(
-        "IMU-only arm, 60 s: shoulder RMS D_F LG-EKF {:.3e} vs Euler {:.3e}; RMS heading error about world z LG-EKF {:.3e} rad vs Euler {:.3e} rad; shoulder covariance det max/min LG-EKF {:.3e} vs Euler {:.3e}",
-        lie.shoulder_rms, euler.shoulder_rms, lie.heading_drift, euler.heading_drift, lie.det_ratio, euler.det_ratio
-    );
-    assert!(lie.shoulder_rms < euler.shoulder_rms);
-    assert!(lie.heading_drift < euler.heading_drift);
-    assert!(lie.det_ratio < euler.det_ratio);
+fn figure_eight_started_alike() {
+    for start in [Start::ZeroRates, Start::TrueRates] {
+        for (at_lock, t0) in [(true, 0.0), (false, 0.5)] {
+            for seed in 0..3 {
+                let lie = run(false, start, t0, seed);
+                let euler = run(true, start, t0, seed);
+                let ratio = euler.shoulder_rms / lie.shoulder_rms;
+                let case = format!(
+                    "{start:?} {} seed {seed}",
+                    if at_lock {
+                        "at the lock"
+                    } else {
+                        "off the lock"
+                    }
+                );
+                println!(
+                    "{case}: shoulder RMS D_F LG-EKF {:.2e} Euler {:.2e} (Euler/LG {ratio:.2}); heading RMS LG-EKF {:.2e} Euler {:.2e} rad; det max/min LG-EKF {:.2} Euler {:.1}",
+                    lie.shoulder_rms, euler.shoulder_rms, lie.heading_drift, euler.heading_drift,
+                    lie.det_ratio, euler.det_ratio
+                );
+                // What holds in every case: the covariance (measured 1.53–1.54 vs 29–41).
+                assert!(lie.det_ratio < 2.0, "{case}: {}", lie.det_ratio);
+                assert!(euler.det_ratio > 20.0, "{case}: {}", euler.det_ratio);
+                assert!(lie.shoulder_rms < 0.02, "{case}: {}", lie.shoulder_rms);
+                // Accuracy, as measured (docs/imu.md): started at the lock the Euler EKF is 1.9–9×
+                // worse; started 0.5 s off it, 1.3–3× better. A change here means the docs change.
+                if at_lock {
+                    assert!(ratio > 1.5, "{case}: Euler/LG {ratio}");
+                } else {
+                    assert!(ratio < 1.0, "{case}: Euler/LG {ratio} (update docs/imu.md)");
+                }
+            }
+        }
+    }
 }
