@@ -261,6 +261,28 @@ static void test_flow(void) {
     OK(lgekf_model_observability(model, q_true, dof, use, nm, &k, NULL, 0, unobs, nj, NULL, 0));
     CHECK(k == 3 && unobs[0] == 0 && unobs[1] == 1);
   }
+  { /* markers + IMU: all seen; the forearm IMU alone at rest cannot see the heading */
+    uint8_t none[6] = {0, 0, 0, 0, 0, 0};
+    size_t state_rank = 0, needed = 0;
+    char text[512], tiny[4] = {'x', 'x', 'x', 'x'};
+    OK(lgekf_model_sensor_observability(model, q_true, dof, NULL, 0, NULL, 0, NULL, 0, NULL, 0,
+                                        NULL, 0, &k, &state_rank, NULL, 0, NULL, 0, NULL, 0,
+                                        &needed));
+    CHECK(k == dof && state_rank == 3 * dof && needed == 1);
+    OK(lgekf_model_sensor_observability(model, q_true, dof, NULL, 0, NULL, 0, none, nm, NULL, 0,
+                                        NULL, 0, &k, &state_rank, NULL, 0, unobs, nj, NULL, 0,
+                                        &needed));
+    CHECK(k < dof && needed > 1 && needed <= sizeof text && unobs[0] == 1);
+    BAD(lgekf_model_sensor_observability(model, q_true, dof, NULL, 0, NULL, 0, none, nm, NULL, 0,
+                                         NULL, 0, &k, &state_rank, NULL, 0, NULL, 0, tiny,
+                                         sizeof tiny, &needed),
+        LGEKF_SIZE_MISMATCH);
+    CHECK(tiny[0] == 'x');
+    OK(lgekf_model_sensor_observability(model, q_true, dof, NULL, 0, NULL, 0, none, nm, NULL, 0,
+                                        NULL, 0, &k, &state_rank, NULL, 0, NULL, 0, text,
+                                        sizeof text, &needed));
+    CHECK(strncmp(text, "whole-body heading", 18) == 0 && strlen(text) + 1 == needed);
+  }
 
   /* Track a static pose from the zero pose. */
   OK(lgekf_config_default(&cfg));
