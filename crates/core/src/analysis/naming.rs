@@ -24,6 +24,9 @@ pub(crate) fn name_directions(
 ) -> Vec<UnobservableDirection> {
     let p = model.dof;
     let mut out = Vec::new();
+    if theta_null.ncols() == 0 && null.is_none_or(|n| n.ncols() == 0) {
+        return out;
+    }
     let mut named: Vec<DVector<f64>> = Vec::new();
     let up = (-gravity).try_normalize(1e-12).unwrap_or_else(Vec3::z);
     let h1 = up
