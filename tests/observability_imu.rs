@@ -179,3 +179,13 @@ fn markers_only_agrees_with_eq_24() {
     assert_eq!(r.unobservable_joints, eq24.unobservable_joints);
     println!("{:?} / {:?}", names(&r), names(&eq24));
 }
+
+#[test]
+fn the_euler_form_names_the_same_whole_body_directions() {
+    let m = layout(&[]).euler(lgekf_core::model::EulerOrder::XYZ);
+    let r = at_rest(&m);
+    let n = names(&r);
+    assert!(n[0].starts_with("whole-body heading"), "{n:?}");
+    assert!(n.contains(&"whole-body position"), "{n:?}");
+    assert_eq!((r.rank, r.dof), (20, 32), "{n:?}");
+}
