@@ -171,6 +171,11 @@ _SIGNATURES = {
     ),
     "lgekf_model_to_urdf": ([_MODEL, c_char_p, c_size_t, _SZ], None),
     "lgekf_model_layout_json": ([_MODEL, c_char_p, c_size_t, _SZ], None),
+    "lgekf_model_sensor_observability": (
+        [_MODEL, _D, c_size_t, _D, c_size_t, _D, c_size_t, _U8, c_size_t, _U8, c_size_t, _D,
+         c_size_t, _SZ, _SZ, _D, c_size_t, _U8, c_size_t, c_char_p, c_size_t, _SZ],
+        None,
+    ),
     "lgekf_config_default": ([POINTER(Config)], None),
     "lgekf_create": ([_MODEL, POINTER(Config), POINTER(_FILTER)], None),
     "lgekf_destroy": ([_FILTER], "void"),
