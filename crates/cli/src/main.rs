@@ -42,6 +42,7 @@ macro_rules! out {
     }};
 }
 
+mod anatomical;
 mod batch;
 mod calibrate;
 mod convert;

@@ -36,6 +36,7 @@ use lgekf_io::csv::{
 };
 use lgekf_io::{read_c3d_file, read_trc, MarkerTrajectory};
 
+use super::anatomical::{self, AnatomicalCsv};
 use super::markerset;
 use super::models::{describe, load_for};
 use super::plot::{self, Panel, Series};
@@ -556,6 +557,11 @@ pub fn trial(
     };
     let mut angles = JointAngleCsv::new(file("joint_angles.csv")?, model, order)?;
     let mut rotations = RotationCsv::new(file("joint_rotations.csv")?, model)?;
+    let mut anatomical = if anatomical::applies(lie) {
+        AnatomicalCsv::new(lie, file("joint_angles_anatomical.csv")?)?
+    } else {
+        None
+    };
     let mut residuals_csv = MarkerResidualCsv::new(file("marker_residuals.csv")?, model)?;
     let mut bvh = BvhWriter::new(model, BvhOptions::default())?;
 
@@ -661,6 +667,10 @@ pub fn trial(
         })?;
         angles.write_frame(t, filter.configuration())?;
         rotations.write_frame(t, filter.configuration())?;
+        if let Some(w) = anatomical.as_mut() {
+            filter.joint_rotations(w.rotations_mut())?;
+            w.write_row(t)?;
+        }
         bvh.push_frame(filter.configuration())?;
         if let Some(b) = &bar {
             b.inc(1);
@@ -671,6 +681,13 @@ pub fn trial(
     }
     angles.finish()?;
     rotations.finish()?;
+    let wrote_anatomical = match anatomical {
+        Some(w) => {
+            w.finish()?;
+            true
+        }
+        None => false,
+    };
     residuals_csv.finish()?;
     bvh.write_file(out.join("motion.bvh"), dt)?;
     let tracked = frames - k0;
@@ -769,9 +786,14 @@ pub fn trial(
     s.push_str("largest mean residuals:\n");
     s.push_str(&table(&["marker", "link", "mean mm", "95th mm"], &rows));
     s.push_str(&format!(
-        "wrote {}/: joint_angles.csv, joint_rotations.csv, marker_residuals.csv, motion.bvh, \
+        "wrote {}/: joint_angles.csv{}, joint_rotations.csv, marker_residuals.csv, motion.bvh, \
          residuals.svg, summary.txt ({:.2} s)\n",
         out.display(),
+        if wrote_anatomical {
+            ", joint_angles_anatomical.csv"
+        } else {
+            ""
+        },
         started.elapsed().as_secs_f64()
     ));
     for l in s.lines() {
