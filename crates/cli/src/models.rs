@@ -36,13 +36,14 @@ pub fn load_for(args: &ModelArgs, labels: Option<&[String]>) -> CliResult<Loaded
     let spec = args.model.as_str();
     let lower_spec = spec.to_ascii_lowercase();
     let chosen = match (lower_spec.as_str(), labels) {
-        ("builtin", Some(labels)) if layout.is_none() => match markerset::detect(labels) {
-            Some((p, found, size)) => Some((
-                p,
-                format!(" (detected: {found} of its {size} markers in the recording)"),
-            )),
-            None => None,
-        },
+        ("builtin", Some(labels)) if layout.is_none() => {
+            markerset::detect(labels).map(|(p, found, size)| {
+                (
+                    p,
+                    format!(" (detected: {found} of its {size} markers in the recording)"),
+                )
+            })
+        }
         ("builtin", _) => markerset::preset("builtin:cmu").map(|p| (p, String::new())),
         (s, _) => markerset::preset(s).map(|p| (p, String::new())),
     };
