@@ -179,3 +179,32 @@ fn fmt(v: &[f64]) -> String {
         .collect::<Vec<_>>()
         .join(" ")
 }
+
+/// The paper's setting (noise-free markers, η = jerk 1, σ 0.01, P₀ = I, plain EKF with one
+/// step): from the zero pose over 10 s at 100 Hz the plain LG-EKF reaches D_F < 0.01 on every
+/// joint from 26 of 30 random poses (9 of the first 10; `cargo run --release -p
+/// lgekf-experiments --bin paper` prints them). The bounds (≥ 24/30, ≥ 8/10) fail when the
+/// covariance reset of eq. (12) is removed (see docs/paper-experiments.md).
+#[test]
+fn paper_setting_plain_lie_ekf_converges_from_most_random_starts() {
+    use lgekf_experiments::paper::{chain3_pose, observability_config, run_observability, Setting};
+    let (config, noise) = observability_config(Setting::Paper, 1);
+    let (mut all, mut first10) = (0, 0);
+    for seed in 1..=30u64 {
+        let run = run_observability(config.clone(), noise, false, &chain3_pose(seed, 0.0), 10.0);
+        let ok = run.converged(0.01);
+        all += ok as usize;
+        first10 += (ok && seed <= 10) as usize;
+        println!(
+            "paper setting, seed {seed}: D_F per joint {}{}",
+            fmt(&run.final_df),
+            if ok { "" } else { "  (not converged)" }
+        );
+    }
+    println!("paper setting, plain LG-EKF: {all}/30 converged ({first10}/10 of seeds 1–10)");
+    assert!(all >= 24, "only {all}/30 converged (measured 26)");
+    assert!(
+        first10 >= 8,
+        "only {first10}/10 of seeds 1–10 converged (measured 9)"
+    );
+}

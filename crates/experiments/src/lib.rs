@@ -3,6 +3,7 @@
 //! here so that the libraries carry neither its data paths nor `rand`.
 
 pub mod cmu;
+pub mod paper;
 pub mod support;
 
 /// `../shared/data/cmu_asf_amc` beside the checkout: the CMU skeletons (ASF) and motions (AMC).

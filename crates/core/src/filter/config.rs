@@ -42,6 +42,11 @@ pub struct FilterConfig {
     pub gravity: Vec3,
     /// EKF or UKF marker update.
     pub marker_update: MarkerUpdate,
+    /// Weight κ of the UKF's centre sigma point (Julier's unscented transform, `n` = state size):
+    /// points `μ` and `μ ⊕ ±√(n+κ)·Lₖ`, weights `κ/(n+κ)` and `1/(2(n+κ))`. Default 0: the
+    /// spherical cubature set (`2n` points, no centre); κ > 0 gives the paper's `2n + 1` points
+    /// (181 forward kinematics per frame for its 90-dimensional state). Range 0–1e6.
+    pub ukf_kappa: f64,
     /// Gauss–Newton iterations of the EKF marker update (iterated EKF); 1 is the plain EKF of the
     /// paper. 2–3 help at low frame rates and when converging from far away, at 2–3× the cost.
     pub marker_iterations: usize,
@@ -113,6 +118,7 @@ impl Default for FilterConfig {
             gate_chi2: 16.27,
             gravity: Vec3::new(0.0, 0.0, -9.81),
             marker_update: MarkerUpdate::Ekf,
+            ukf_kappa: 0.0,
             marker_iterations: 1,
             adapt_noise: true,
             max_abs_coordinate: 1e4,
@@ -184,6 +190,12 @@ impl FilterConfig {
             return Err(format!(
                 "marker_iterations must be 1..=50, got {}",
                 self.marker_iterations
+            ));
+        }
+        if !(self.ukf_kappa >= 0.0 && self.ukf_kappa <= 1e6) {
+            return Err(format!(
+                "ukf_kappa must be in [0, 1e6], got {}",
+                self.ukf_kappa
             ));
         }
         if self.gate_chi2.is_nan() || self.gate_chi2 <= 0.0 {

@@ -174,12 +174,12 @@ impl Filter {
         config.validate().map_err(FilterError::InvalidConfig)?;
         let p = model.dof;
         let n = 3 * p;
-        // n×n: P, its backup and the scratch; n×p: BG; rows×n: W, rows²: S; UKF 3m×2n.
+        // n×n: P, its backup and the scratch; n×p: BG; rows×n: W, rows²: S; UKF 3m×(2n+1).
         let m3 = 3 * model.markers.len();
         let rows = m3.max(6 * model.imus.len());
         let values = (3 * n * n + n * p + rows * n + rows * rows + 6 * n).saturating_add(
             if config.marker_update == MarkerUpdate::Ukf {
-                m3 * 2 * n
+                m3 * (2 * n + 1)
             } else {
                 0
             },

@@ -1,7 +1,9 @@
-//! The UKF marker update (the paper's third filter): sigma points `μ ⊕ ±√n·Lₖ` through forward
-//! kinematics (spherical cubature set: λ = 0, equal weights `1/2n`), with the same gate, the same
-//! tail as the EKF and the same covariance reset. It is a reference baseline, not a production
-//! path: it costs `2n` forward kinematics per frame and allocates a few small buffers per frame.
+//! The UKF marker update (the paper's third filter): sigma points `μ ⊕ ±√(n+κ)·Lₖ` through
+//! forward kinematics, weights `1/(2(n+κ))`, plus the centre `μ` with weight `κ/(n+κ)` when
+//! `ukf_kappa` = κ > 0 (Julier's unscented transform, `2n + 1` points as in the paper); κ = 0 is
+//! the spherical cubature set (`2n` points, equal weights `1/2n`). Same gate, same tail as the
+//! EKF and the same covariance reset. It is a reference baseline, not a production path: it
+//! costs `2n (+1)` forward kinematics per frame and allocates a few small buffers per frame.
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -15,8 +17,12 @@ impl Filter {
         let model = self.model.clone();
         let (p, m) = (model.dof, model.markers.len());
         let n = 3 * p;
-        let scale = (n as f64).sqrt();
-        let w = 1.0 / (2 * n) as f64;
+        let kappa = self.config.ukf_kappa;
+        let scale = (n as f64 + kappa).sqrt();
+        let w = 0.5 / (n as f64 + kappa);
+        // The centre point (column 2n of Z) and its weight, when κ > 0.
+        let w0 = kappa / (n as f64 + kappa);
+        let cols = if kappa > 0.0 { 2 * n + 1 } else { 2 * n };
         // Sigma points from L = chol(P) (in nn).
         self.ukf_ws.L.copy_from(&self.P);
         if !cholesky_in_place(&mut self.ukf_ws.L, n) {
@@ -49,7 +55,21 @@ impl Filter {
                 *mi += pm * w;
             }
         }
-        for s in 0..2 * n {
+        if cols > 2 * n {
+            forward_kinematics(&model, &mut self.data, &self.q);
+            marker_positions(&model, &mut self.data);
+            for (i, mi) in mean.iter_mut().enumerate() {
+                let pm = self.data.marker_world[i];
+                self.ukf_ws
+                    .Z
+                    .fixed_view_mut::<3, 1>(3 * i, 2 * n)
+                    .copy_from(&pm);
+                *mi += pm * w0;
+            }
+        }
+        // Weight of column c of Z.
+        let wc = |c: usize| if c < 2 * n { w } else { w0 };
+        for s in 0..cols {
             for (i, mi) in mean.iter().enumerate() {
                 let c = self.ukf_ws.Z.fixed_view::<3, 1>(3 * i, s) - mi;
                 self.ukf_ws.Z.fixed_view_mut::<3, 1>(3 * i, s).copy_from(&c);
@@ -60,9 +80,9 @@ impl Filter {
         }
         let used = self.gate_markers(z, |f, i| {
             let mut s = Matrix3::identity() * f.marker_var();
-            for c in 0..2 * n {
+            for c in 0..cols {
                 let d = f.ukf_ws.Z.fixed_view::<3, 1>(3 * i, c);
-                s += d * d.transpose() * w;
+                s += d * d.transpose() * wc(c);
             }
             s
         });
@@ -78,7 +98,8 @@ impl Filter {
         if used == 0 {
             return Ok(0);
         }
-        // Used rows: S = Σw·ZZᵀ + R, W = Cov(z, x) = Σw·Z·δᵀ with δ = ±√n·Lₖ, residual z − z̄.
+        // Used rows: S = Σw·ZZᵀ + R, W = Cov(z, x) = Σw·Z·δᵀ with δ = ±√(n+κ)·Lₖ (the centre
+        // has δ = 0), residual z − z̄.
         let rows: Vec<usize> = (0..m)
             .filter(|&i| self.stats.status[i] == MarkerStatus::Used)
             .flat_map(|i| 3 * i..3 * i + 3)
@@ -93,7 +114,12 @@ impl Filter {
                 for c in 0..2 * n {
                     acc += ws.Z[(ra, c)] * ws.Z[(rb, c)];
                 }
-                ws.S[(a, b)] = acc * w + if a == b { sigma2 } else { 0.0 };
+                let centre = if cols > 2 * n {
+                    w0 * ws.Z[(ra, 2 * n)] * ws.Z[(rb, 2 * n)]
+                } else {
+                    0.0
+                };
+                ws.S[(a, b)] = acc * w + centre + if a == b { sigma2 } else { 0.0 };
             }
             for x in 0..n {
                 let mut acc = 0.0;

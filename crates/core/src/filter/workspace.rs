@@ -145,7 +145,8 @@ impl ImuStep {
 pub(super) struct UkfStep {
     /// `L`, the Cholesky factor of `P` (n×n; sigma points `μ ⊕ ±√n·L_k`).
     pub L: DMatrix<f64>,
-    /// Centred sigma-point predictions of the marker rows (3m × 2n).
+    /// Centred sigma-point predictions of the marker rows (3m × (2n + 1); the last column is the
+    /// centre point, used when `ukf_kappa > 0`).
     pub Z: DMatrix<f64>,
     /// Innovation covariance `S` of the used rows (rows × rows), factored in place to `Ls`.
     pub S: DMatrix<f64>,
@@ -169,7 +170,7 @@ impl UkfStep {
         }
         UkfStep {
             L: DMatrix::zeros(n, n),
-            Z: DMatrix::zeros(3 * m, 2 * n),
+            Z: DMatrix::zeros(3 * m, 2 * n + 1),
             S: DMatrix::zeros(3 * m, 3 * m),
             W: DMatrix::zeros(3 * m, n),
             y: DVector::zeros(3 * m),
