@@ -11,10 +11,10 @@
 //! cores; the sequences are shared by the tests through a `OnceLock`).
 //!
 //! What is asserted, and why that and not more:
-//! - Table I: the LG-EKF diverges at the same or a lower rate than the Euler EKF on at least 5 of
-//!   the 6 sequences (6 of 6 with the README's seeds and with every other seed and prior strength
-//!   tried; the rates are often equal because both filters meet the same limit of the
-//!   constant-acceleration model on a kick or a spin).
+//! - Table I: the LG-EKF diverges at the same or a lower rate than the Euler EKF on all 6
+//!   sequences (as docs/paper-experiments.md states; 6 of 6 with the README's seeds and with every
+//!   other seed and prior strength tried; the rates are often equal because both filters meet the
+//!   same limit of the constant-acceleration model on a kick or a spin).
 //! - Tables III–IV: inside gimbal-lock regions the LG-EKF's marker MAE (markers the locked joint
 //!   moves, pooled over the sequence's regions) is lower than the Euler EKF's on every sequence
 //!   with a region, at 120 Hz and at 40 Hz — except where both filters have diverged at that rate
@@ -146,7 +146,7 @@ fn both_filters_track_every_sequence_at_120_hz() {
 }
 
 #[test]
-fn lg_ekf_diverges_at_the_same_or_a_lower_rate_on_5_of_6_sequences() {
+fn lg_ekf_diverges_at_the_same_or_a_lower_rate_on_every_sequence() {
     let Some(_) = common::shared_or_skip("data/cmu_asf_amc") else {
         return;
     };
@@ -163,7 +163,7 @@ fn lg_ekf_diverges_at_the_same_or_a_lower_rate_on_5_of_6_sequences() {
             holds += 1;
         }
     }
-    assert!(holds >= 5, "holds on {holds} of 6 sequences");
+    assert_eq!(holds, 6, "holds on {holds} of 6 sequences");
 }
 
 #[test]

@@ -507,7 +507,8 @@ pub fn run(a: &DemoArgs) -> CliResult<()> {
             }
         }
         sweep.push(row);
-        if !tracking[1] && tracking[0] && first_lost.is_none() {
+        // At the capture rate itself the loss is in `demo_error.svg` already (no copy of it).
+        if !tracking[1] && tracking[0] && first_lost.is_none() && rate != a.rate {
             first_lost = Some((rate, s));
         }
     }
