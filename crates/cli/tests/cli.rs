@@ -460,3 +460,111 @@ fn convert_round_trips() {
         );
     }
 }
+
+/// Cells of a Markdown table row `| a | b |` or of a printed row (columns 2+ spaces apart).
+fn row_cells(line: &str) -> Vec<String> {
+    let line = line.trim();
+    if let Some(inner) = line.strip_prefix('|') {
+        inner
+            .trim_end_matches('|')
+            .split('|')
+            .map(|c| c.trim().to_string())
+            .collect()
+    } else {
+        line.split("  ")
+            .map(str::trim)
+            .filter(|c| !c.is_empty())
+            .map(str::to_string)
+            .collect()
+    }
+}
+
+/// Two cells agree: equal text, or numbers equal to 1.5 units of the last printed digit (so a
+/// last-digit rounding difference between machines passes, a changed result does not).
+fn cells_agree(a: &str, b: &str) -> bool {
+    if a == b {
+        return true;
+    }
+    let num = |s: &str| {
+        s.split_whitespace()
+            .next()
+            .and_then(|x| x.parse::<f64>().ok())
+    };
+    let (Some(x), Some(y)) = (num(a), num(b)) else {
+        return false;
+    };
+    let decimals = a
+        .split_whitespace()
+        .next()
+        .and_then(|t| t.split('.').nth(1))
+        .map_or(0, str::len);
+    let tail = |s: &str| s.split_whitespace().skip(1).collect::<Vec<_>>().join(" ");
+    tail(a) == tail(b) && (x - y).abs() <= 1.5 * 10f64.powi(-(decimals as i32))
+}
+
+/// The demo tables quoted in docs/cli.md are this build's: `lgekf demo` with its defaults is rerun
+/// and every row of its D_F table and of its frame-rate table must appear in the docs with the
+/// same numbers (issue 21: the docs' numbers dated from the demo's first commit).
+#[test]
+fn docs_demo_tables_match_a_fresh_run() {
+    let dir = scratch("demo_docs");
+    let out = run_ok(&["demo", "--out", dir.to_str().unwrap()]);
+    // The lower-rate plot is a different run, never a copy of the main one.
+    let main_svg = std::fs::read(dir.join("demo_error.svg")).unwrap();
+    let mut low = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        let name = p.file_name().unwrap().to_string_lossy().into_owned();
+        if name.starts_with("demo_error_") && name.ends_with("hz.svg") {
+            assert_ne!(
+                std::fs::read(&p).unwrap(),
+                main_svg,
+                "{name} is a copy of demo_error.svg"
+            );
+            assert_ne!(
+                name, "demo_error_120hz.svg",
+                "the capture rate has no extra plot"
+            );
+            low += 1;
+        }
+    }
+    assert_eq!(
+        low, 1,
+        "one lower-rate plot (the Euler EKF is lost at 20 Hz)"
+    );
+    let docs = std::fs::read_to_string(common::workspace_root().join("docs/cli.md")).unwrap();
+    let section = &docs[docs
+        .find("The demo, as printed by")
+        .expect("demo section in docs/cli.md")..];
+    let section = &section[..section.find("**Real markers").unwrap_or(section.len())];
+    let doc_rows: Vec<Vec<String>> = section
+        .lines()
+        .filter(|l| l.starts_with('|') && !l.starts_with("|---"))
+        .map(row_cells)
+        .collect();
+    let lines: Vec<&str> = out.lines().collect();
+    let mut checked = 0;
+    for header in ["joint ", "rate (Hz)"] {
+        let start = lines
+            .iter()
+            .position(|l| l.starts_with(header))
+            .unwrap_or_else(|| panic!("no {header:?} table in\n{out}"));
+        for line in lines[start + 2..]
+            .iter()
+            .take_while(|l| !l.trim().is_empty() && !l.starts_with("tracks at"))
+        {
+            let fresh = row_cells(line);
+            let doc = doc_rows
+                .iter()
+                .find(|r| r.first() == fresh.first())
+                .unwrap_or_else(|| panic!("docs/cli.md has no demo row {:?}", fresh[0]));
+            assert!(
+                doc.len() == fresh.len() && doc.iter().zip(&fresh).all(|(a, b)| cells_agree(a, b)),
+                "docs/cli.md demo row differs from a fresh run:\n docs:  {doc:?}\n fresh: {fresh:?}\n(paste the new demo tables into docs/cli.md)"
+            );
+            checked += 1;
+        }
+    }
+    println!("{checked} demo rows of docs/cli.md match a fresh run");
+    assert_eq!(checked, 12, "7 joints + 5 rates");
+}
