@@ -67,9 +67,8 @@ impl Baseline {
     }
 }
 
-/// κ of the paper-mode UKF (`2n + 1` points): `n + κ = 3n/2`, centre weight 1/3.
-pub const PAPER_UKF_KAPPA_FACTOR: f64 = 0.5;
-/// κ for the gimbal joint's state (n = 9): [`PAPER_UKF_KAPPA_FACTOR`]·n.
+/// κ of the paper-mode UKF (`2n + 1` points) on the gimbal joint's Euler state (n = 9): κ = n/2,
+/// so `n + κ = 3n/2` and the centre weighs 1/3 (the paper does not state its κ).
 pub const PAPER_UKF_KAPPA: f64 = 4.5;
 /// Rotational white-jerk intensity of the paper-mode gimbal run ((rad/s³)²·s).
 pub const PAPER_GIMBAL_JERK: f64 = 1e6;
@@ -104,12 +103,11 @@ pub fn gimbal_markers(seed: u64) -> [[f64; 3]; 2] {
     let mut r = StdRng::seed_from_u64(seed);
     loop {
         let mut draw = || {
-            let v = Vec3::new(
+            Vec3::new(
                 r.gen_range(-0.3..0.3),
                 r.gen_range(-0.3..0.3),
                 r.gen_range(-0.3..0.3),
-            );
-            v
+            )
         };
         let (a, b) = (draw(), draw());
         if a.norm() >= 0.1 && b.norm() >= 0.1 && a.cross(&b).norm() >= 0.3 * a.norm() * b.norm() {

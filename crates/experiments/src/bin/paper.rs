@@ -75,7 +75,7 @@ fn sorted(mut v: Vec<f64>) -> Vec<f64> {
 /// Figs. 3–4: D_F over time through the lock, both settings, four filters, `seeds` layouts.
 fn gimbal(out: &Path, seeds: u64) -> CliResult<()> {
     println!(
-        "## Figs. 3–4: gimbal lock (IV.A), max D_F over 2 s at 100 Hz, {seeds} marker layouts\n"
+        "### Figs. 3–4: gimbal lock (IV.A), max D_F over 2 s at 100 Hz, {seeds} marker layouts\n"
     );
     println!("| setting | filter | lost (D_F > {LOST_DF}) | max D_F min / median / max | final D_F median |");
     println!("|---|---|---|---|---|");
@@ -149,7 +149,7 @@ fn fig5(out: &Path) -> CliResult<()> {
         5,
     );
     println!(
-        "\n## Fig. 5: 1 mm marker noise seen through the angles (first-order fit, 2000 draws)\n"
+        "\n### Fig. 5: 1 mm marker noise seen through the angles (first-order fit, 2000 draws)\n"
     );
     println!("| second Euler angle | worst Euler-angle σ (deg) | worst Lie-tangent σ (deg) |");
     println!("|---|---|---|");
@@ -195,7 +195,7 @@ fn fig10(out: &Path) -> CliResult<()> {
         .map(|&t| projected_covariance_eigenvalues(t, sigma))
         .collect();
     println!(
-        "\n## Fig. 10: eigenvalues of σ²(HᵀH)⁻¹, σ = 0.01 m, along the IV.A trajectory (rad²)\n"
+        "\n### Fig. 10: eigenvalues of σ²(HᵀH)⁻¹, σ = 0.01 m, along the IV.A trajectory (rad²)\n"
     );
     println!("| t (s) | Euler: λ_min / λ_max | Lie: λ_min / λ_max |");
     println!("|---|---|---|");
@@ -260,7 +260,7 @@ fn fig10(out: &Path) -> CliResult<()> {
 
 /// Figs. 6–7: convergence from the zero pose, observable and unobservable marker sets.
 fn observability_figs(out: &Path, poses: u64) -> CliResult<()> {
-    println!("\n## Figs. 6–7: observability (IV.B), converged = D_F < 0.01 on every joint at the end (paper settings 10 s, project 30 s at 100 Hz)\n");
+    println!("\n### Figs. 6–7: observability (IV.B), converged = D_F < 0.01 on every joint at the end (paper settings 10 s, project 30 s at 100 Hz)\n");
     println!("| setting | filter | converged | of seeds 1–10 |");
     println!("|---|---|---|---|");
     for setting in [Setting::Paper, Setting::Project] {
@@ -396,7 +396,7 @@ fn cmu(out: &Path) -> CliResult<()> {
 }
 
 fn table1(reports: &[SequenceReport]) {
-    println!("\n## Table I on the fine grid (120/n Hz, n = 1…8): marker MAE (mm), LG-EKF / Euler EKF; div. = diverged\n");
+    println!("\n### Table I on the fine grid (120/n Hz, n = 1…8): marker MAE (mm), LG-EKF / Euler EKF; div. = diverged\n");
     let mut head = "| sequence |".to_string();
     for s in FINE_STEPS {
         head += &format!(" {:.1} Hz |", 120.0 / s as f64);
@@ -436,7 +436,7 @@ fn table1(reports: &[SequenceReport]) {
 }
 
 fn tables3_4(reports: &[SequenceReport]) {
-    println!("\n## Tables III–IV with peak columns: inside gimbal-lock regions (second ASF angle within 9° of ±90°)\n");
+    println!("\n### Tables III–IV with peak columns: inside gimbal-lock regions (second ASF angle within 9° of ±90°)\n");
     println!("| sequence | rate | joint | frames | MAE LG-EKF | MAE EKF | peak LG-EKF | peak EKF | D_F max LG-EKF | D_F max EKF |");
     println!("|---|---|---|---|---|---|---|---|---|---|");
     for r in reports {
