@@ -578,17 +578,12 @@ pub fn run_sequence(
         .collect();
 
     // Common start: the true first frame and the true velocity over the first capture interval.
-    let q0_lie = truth[0].clone();
-    let q0_euler = lie
-        .try_configuration_to_euler(euler, &q0_lie)
-        .map_err(|e| e.to_string())?;
-    let q1_lie = truth.get(1).unwrap_or(&truth[0]);
-    let mut q1_euler = lie
-        .try_configuration_to_euler(euler, q1_lie)
-        .map_err(|e| e.to_string())?;
-    nearest_euler_branch(euler, &q0_euler, &mut q1_euler);
-    let w0_lie = finite_difference(lie, &q0_lie, q1_lie, rate);
-    let w0_euler = finite_difference(euler, &q0_euler, &q1_euler, rate);
+    let StartState {
+        q0_lie,
+        w0_lie,
+        q0_euler,
+        w0_euler,
+    } = start_state(lie, euler, truth, rate)?;
 
     // Truth rotations of the compared joints and their slots in `joint_rotations` of each form.
     let slot = |model: &Model, name: &str| -> Result<usize, String> {
@@ -657,6 +652,77 @@ pub fn run_sequence(
         regions,
         runs,
     })
+}
+
+/// The protocol's common start of both filters (see the module docs).
+#[derive(Clone, Debug)]
+pub struct StartState {
+    /// The true frame 0, Lie form.
+    pub q0_lie: Vec<Element>,
+    /// `(q₁ ⊖ q₀)·rate` in the Lie form (body twists).
+    pub w0_lie: Vec<f64>,
+    /// The true frame 0, Euler form.
+    pub q0_euler: Vec<Element>,
+    /// The angle and translation rates over the first interval (frame 1 on frame 0's branch).
+    pub w0_euler: Vec<f64>,
+}
+
+/// [`StartState`] of `truth` (Lie form, at `rate` Hz) for both forms.
+pub fn start_state(
+    lie: &Model,
+    euler: &Model,
+    truth: &[Vec<Element>],
+    rate: f64,
+) -> Result<StartState, String> {
+    let q0_lie = truth.first().ok_or("no frames")?.clone();
+    let q0_euler = lie
+        .try_configuration_to_euler(euler, &q0_lie)
+        .map_err(|e| e.to_string())?;
+    let q1_lie = truth.get(1).unwrap_or(&truth[0]);
+    let mut q1_euler = lie
+        .try_configuration_to_euler(euler, q1_lie)
+        .map_err(|e| e.to_string())?;
+    nearest_euler_branch(euler, &q0_euler, &mut q1_euler);
+    let w0_lie = finite_difference(lie, &q0_lie, q1_lie, rate);
+    let w0_euler = finite_difference(euler, &q0_euler, &q1_euler, rate);
+    Ok(StartState {
+        q0_lie,
+        w0_lie,
+        q0_euler,
+        w0_euler,
+    })
+}
+
+/// `truth` (Lie form at `rate` Hz) resampled to `new_rate` Hz: joint by joint on the group,
+/// `q(t) = q_k·Exp(s·(q_{k+1} ⊖ q_k))` between the frames around `t` (`s` ∈ [0, 1)), over the
+/// same time span. For the paper's rate grid (15–49 Hz) from a 120 Hz capture.
+pub fn resample(truth: &[Vec<Element>], rate: f64, new_rate: f64) -> Vec<Vec<Element>> {
+    let Some(last) = truth.len().checked_sub(1) else {
+        return Vec::new();
+    };
+    let span = last as f64 / rate;
+    let n = (span * new_rate).floor() as usize + 1;
+    let mut tau = [0.0; 6];
+    (0..n)
+        .map(|k| {
+            let x = k as f64 / new_rate * rate;
+            let i = (x.floor() as usize).min(last);
+            let s = x - i as f64;
+            if i == last || s <= 0.0 {
+                return truth[i].clone();
+            }
+            truth[i]
+                .iter()
+                .zip(&truth[i + 1])
+                .map(|(a, b)| {
+                    let d = a.dim();
+                    b.rminus(a, &mut tau[..d]);
+                    tau[..d].iter_mut().for_each(|v| *v *= s);
+                    a.rplus(&tau[..d])
+                })
+                .collect()
+        })
+        .collect()
 }
 
 /// Per dof: `(q1 ⊖ q0)·rate`, the body-frame velocity (Lie form) or the angle and

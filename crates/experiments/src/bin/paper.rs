@@ -18,7 +18,13 @@ use std::time::Instant;
 use plot::{Panel, Series, C_BLUE, C_ORANGE, C_RED};
 use plotters::style::RGBColor;
 
-use lgekf_experiments::cmu::{run_sequence, ExperimentConfig, SequenceReport, SEQUENCES};
+use lgekf_core::lie::Element;
+use lgekf_core::model::Model;
+use lgekf_experiments::cmu::{
+    divergence_onset, experiment_filter_config, prior_joints, resample, run_markers_only,
+    run_sequence, simulate_markers, start_state, ExperimentConfig, SequenceReport,
+    DIVERGENCE_MIN_TAIL_S, PRIOR_JERK, SEQUENCES,
+};
 use lgekf_experiments::paper::*;
 use lgekf_experiments::{arg_value, CMU_DATA};
 use lgekf_io::{cmu_marker_layout, read_amc, read_asf};
@@ -347,6 +353,7 @@ fn cmu(out: &Path) -> CliResult<()> {
         ..ExperimentConfig::default()
     };
     let mut reports = Vec::new();
+    let mut inputs = Vec::new();
     for (k, (name, asf, amc)) in SEQUENCES.iter().enumerate() {
         let skel = read_asf(format!("{CMU_DATA}/{asf}"))?;
         let motion = read_amc(format!("{CMU_DATA}/{amc}"), &skel)?;
@@ -361,8 +368,10 @@ fn cmu(out: &Path) -> CliResult<()> {
             ..cfg.clone()
         };
         reports.push(run_sequence(name, &lie, &euler, &truth, motion.rate, &c)?);
+        inputs.push((lie, euler, truth, motion.rate, c.seed));
     }
     table1(&reports);
+    fine_grid(&reports, &inputs)?;
     tables3_4(&reports);
     // Fig. 8: per-frame MAE at 30 Hz (step 4), one panel per sequence.
     let panels: Vec<Panel> = reports
@@ -433,6 +442,96 @@ fn table1(reports: &[SequenceReport]) {
         "\nLG-EKF diverges at the same or a lower rate on {holds} of {} sequences.",
         reports.len()
     );
+}
+
+/// One sequence's models, Lie-form truth, capture rate and noise seed.
+type Input = (Arc<Model>, Arc<Model>, Vec<Vec<Element>>, f64, u64);
+
+/// Table I on the paper's grid, every integer rate 15–49 Hz: the truth resampled on the group
+/// (`cmu::resample`), fresh 1 mm noise (the sequence's seed), the protocol's start (velocity of
+/// the first 120 Hz interval) and settings; diverged = per-frame MAE above twice the same
+/// filter's 120 Hz MAE to the end, for at least 0.5 s (as `cmu`).
+fn fine_grid(reports: &[SequenceReport], inputs: &[Input]) -> CliResult<()> {
+    println!(
+        "\n### Table I on the paper's grid, 15–49 Hz (every integer rate, resampled motion)\n"
+    );
+    println!("| sequence | lowest rate LG-EKF | lowest rate EKF | rates 15–49 Hz diverged, LG-EKF / EKF |");
+    println!("|---|---|---|---|");
+    let mut holds = 0;
+    for (r, (lie, euler, truth, rate, seed)) in reports.iter().zip(inputs) {
+        let (base_l, base_e) = r.at(1).expect("step 1");
+        let start = start_state(lie, euler, truth, *rate)?;
+        let prior = prior_joints(lie, &truth[0]);
+        let fcfg = experiment_filter_config(0.001, &prior, PRIOR_JERK);
+        let mut diverged = [Vec::new(), Vec::new()];
+        for hz in (15..=49).rev() {
+            let f = hz as f64;
+            let t = resample(truth, *rate, f);
+            let (clean, noisy) = simulate_markers(lie, &t, 0.001, *seed)?;
+            for (i, (model, q0, w0, base)) in [
+                (lie, &start.q0_lie, &start.w0_lie, base_l),
+                (euler, &start.q0_euler, &start.w0_euler, base_e),
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                let run = run_markers_only(model, &fcfg, q0, w0, &noisy, &clean, f, 1)?;
+                let min_len = (DIVERGENCE_MIN_TAIL_S * f).ceil() as usize;
+                if run.failure.is_some()
+                    || divergence_onset(&run.mae_per_frame(), 2.0 * base.mae(None), min_len)
+                        .is_some()
+                {
+                    diverged[i].push(hz);
+                }
+            }
+        }
+        // Lowest rate such that neither it nor a higher rate of the grid diverged.
+        let lowest = |d: &[u32]| -> Option<u32> {
+            let first = d.iter().copied().max();
+            match first {
+                None => Some(15),
+                Some(49) => None,
+                Some(x) => Some(x + 1),
+            }
+        };
+        let (l, e) = (lowest(&diverged[0]), lowest(&diverged[1]));
+        holds += (l.unwrap_or(u32::MAX) <= e.unwrap_or(u32::MAX)) as usize;
+        // The diverged rates as descending ranges, e.g. `33, 31–15`.
+        let list = |d: &[u32]| {
+            if d.is_empty() {
+                return "none".to_string();
+            }
+            let mut parts: Vec<String> = Vec::new();
+            let mut i = 0;
+            while i < d.len() {
+                let mut j = i;
+                while j + 1 < d.len() && d[j + 1] + 1 == d[j] {
+                    j += 1;
+                }
+                parts.push(if j == i {
+                    format!("{}", d[i])
+                } else {
+                    format!("{}–{}", d[i], d[j])
+                });
+                i = j + 1;
+            }
+            parts.join(", ")
+        };
+        let hz = |v: Option<u32>| v.map_or("above 49 Hz".to_string(), |x| format!("{x} Hz"));
+        println!(
+            "| {} | {} | {} | {} / {} |",
+            r.name,
+            hz(l),
+            hz(e),
+            list(&diverged[0]),
+            list(&diverged[1])
+        );
+    }
+    println!(
+        "\nLG-EKF diverges at the same or a lower rate on {holds} of {} sequences (15–49 Hz).",
+        reports.len()
+    );
+    Ok(())
 }
 
 fn tables3_4(reports: &[SequenceReport]) {
