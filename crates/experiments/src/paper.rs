@@ -3,10 +3,12 @@
 //! `src/bin/paper.rs` prints and plots them; `tests/filter_gimbal_lock.rs` and
 //! `tests/filter_observability.rs` assert on them.
 //!
-//! Paper settings, where the paper states them: 100 Hz, noise-free markers, marker noise
-//! `R = 0.01·I` read as σ = 0.01 m (IV.B), identity initial covariance, a textbook filter (fixed
-//! noise, no gate, no re-initialisation), one Gauss–Newton step (η = 1), the UKF with `2n + 1`
-//! sigma points. The jerk intensity is not stated; the gimbal-lock run uses [`PAPER_GIMBAL_JERK`].
+//! Paper settings, where the paper states them: 100 Hz, noise-free markers, marker noise 0.01
+//! read as σ = 0.01 m (IV.B), identity initial covariance, a textbook filter (fixed noise, no
+//! gate, no re-initialisation, one update step), the UKF with `2n + 1` sigma points. The
+//! observability run reads η = 1 as the white-jerk intensity ([`PAPER_OBSERVABILITY_JERK`]); the
+//! gimbal-lock run's is not stated and uses [`PAPER_GIMBAL_JERK`] (the one tuning of 20 tried
+//! in issue 21 where a baseline loses track).
 
 use std::sync::Arc;
 

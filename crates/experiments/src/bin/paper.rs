@@ -284,7 +284,7 @@ fn observability_figs(out: &Path, poses: u64) -> CliResult<()> {
             println!(
                 "| {setting:?} | {} | {all}/{poses} | {first}/10 |",
                 if iterations == 1 {
-                    "plain LG-EKF (η = 1 step)".to_string()
+                    "plain LG-EKF (1 step)".to_string()
                 } else {
                     format!("iterated LG-EKF ({iterations} steps)")
                 }
