@@ -466,6 +466,11 @@ typedef struct lgekf_config {
    * How long the NIS must stay above `reinit_nis` before re-initialising, s (0–3600). Default 0.25.
    */
   double reinit_nis_time;
+  /**
+   * UKF sigma points: 0 (default) the 2n cubature points; κ > 0 adds the centre point with
+   * weight κ/(n+κ) (2n+1 points, the paper's UKF), 0–1e6.
+   */
+  double ukf_kappa;
 } lgekf_config;
 
 #ifdef __cplusplus

@@ -110,6 +110,9 @@ pub struct lgekf_config {
     pub reinit_nis: c_double,
     /// How long the NIS must stay above `reinit_nis` before re-initialising, s (0–3600). Default 0.25.
     pub reinit_nis_time: c_double,
+    /// UKF sigma points: 0 (default) the 2n cubature points; κ > 0 adds the centre point with
+    /// weight κ/(n+κ) (2n+1 points, the paper's UKF), 0–1e6.
+    pub ukf_kappa: c_double,
 }
 
 impl lgekf_config {
@@ -141,6 +144,7 @@ impl lgekf_config {
             reinit_occlusion: c.reinit_occlusion,
             reinit_nis: c.reinit_nis,
             reinit_nis_time: c.reinit_nis_time,
+            ukf_kappa: c.ukf_kappa,
         }
     }
 
@@ -199,6 +203,7 @@ impl lgekf_config {
             reinit_occlusion: self.reinit_occlusion,
             reinit_nis: self.reinit_nis,
             reinit_nis_time: self.reinit_nis_time,
+            ukf_kappa: self.ukf_kappa,
         };
         Ok((config, representation, order))
     }

@@ -160,6 +160,7 @@ fn config_round_trips_every_field_through_c() {
         reinit_occlusion: 2.0,
         reinit_nis: 40.0,
         reinit_nis_time: 1.5,
+        ukf_kappa: 2.0,
         ..FilterConfig::default()
     };
     let c = crate::filter::lgekf_config::from_rust(&rust);

@@ -106,6 +106,8 @@ namespace Lgekf
         public double ReinitNis;
         /// <summary>How long the NIS must stay above ReinitNis, s (default 0.25).</summary>
         public double ReinitNisTime;
+        /// <summary>UKF sigma points: 0 (default) 2n cubature points; κ &gt; 0 adds the centre (2n+1).</summary>
+        public double UkfKappa;
 
         /// <summary>The library defaults (human motion at 30–120 Hz).</summary>
         public static Config Default()

@@ -114,6 +114,7 @@ class Config(ctypes.Structure):
         ("reinit_occlusion", c_double),
         ("reinit_nis", c_double),
         ("reinit_nis_time", c_double),
+        ("ukf_kappa", c_double),
     ]
 
 
