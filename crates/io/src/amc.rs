@@ -287,7 +287,7 @@ pub fn read_amc_str(text: &str, asf: &AsfSkeleton) -> Result<AmcMotion, IoError>
                 .map_err(|_| err(ln, format!("frame number `{head}` is not an integer")))?;
             if frames > 0 {
                 close_frame(&seen, &mut first_set, frame_no, frame_line, &channels)?;
-                if n != frame_no + 1 {
+                if frame_no.checked_add(1) != Some(n) {
                     return Err(err(
                         ln,
                         format!("frame number {n} does not follow frame {frame_no}"),
