@@ -90,10 +90,26 @@ pub enum ModelError {
     ConfigurationMismatch { message: String },
 }
 
+/// One line: a line break quoted from the input (a name, an XML or JSON excerpt) is written as
+/// `\n` (`\r`), so that a message is always one line.
 impl fmt::Display for ModelError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let text = Raw(self).to_string();
+        if text.contains(['\n', '\r']) {
+            f.write_str(&text.replace('\n', "\\n").replace('\r', "\\r"))
+        } else {
+            f.write_str(&text)
+        }
+    }
+}
+
+/// The message as composed, before line breaks are escaped.
+struct Raw<'a>(&'a ModelError);
+
+impl fmt::Display for Raw<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         use ModelError::*;
-        match self {
+        match self.0 {
             Xml { message } => write!(f, "malformed XML: {message}"),
             MissingParentLink { joint, link } => {
                 write!(f, "joint '{joint}': parent link '{link}' does not exist")
