@@ -6,6 +6,7 @@ use std::collections::{HashMap, HashSet};
 
 use super::{
     EulerSpec, FusedLink, Imu, Joint, JointKind, Link, Marker, Model, ModelError, Representation,
+    MAX_MODEL_LENGTH,
 };
 use crate::lie::{Mat3, Vec3};
 
@@ -37,7 +38,7 @@ impl Model {
     /// Validates and assembles a model.
     ///
     /// Checks: at least one link; unique link, joint, marker and IMU names; joint parent/child
-    /// indices in range; finite numbers; unit revolute/prismatic axes (the loaders normalise,
+    /// indices in range; finite numbers, translations within ±[`MAX_MODEL_LENGTH`]; unit revolute/prismatic axes (the loaders normalise,
     /// this does not); rotations that are rotations; `lower ≤ upper` limits; Euler
     /// decompositions that fit their joints; one parent joint per link; exactly one root; no
     /// cycle; sensors on existing links.
@@ -135,11 +136,11 @@ pub(crate) fn build(p: Parts) -> Result<Model, ModelError> {
     }
     for m in &markers {
         check_sensor_link("marker", &m.name, m.link, nl)?;
-        check_vec("marker", &m.name, "position", &m.position)?;
+        check_length("marker", &m.name, "position", &m.position)?;
     }
     for m in &imus {
         check_sensor_link("IMU", &m.name, m.link, nl)?;
-        check_vec("IMU", &m.name, "position", &m.link_T_sensor.t)?;
+        check_length("IMU", &m.name, "position", &m.link_T_sensor.t)?;
         check_rotation("IMU", &m.name, "orientation", m.link_T_sensor.rot.matrix())?;
     }
 
@@ -508,7 +509,7 @@ pub(crate) fn orthogonal(axes: &[Vec3]) -> bool {
 }
 
 fn validate_joint(j: &Joint, representation: Representation) -> Result<(), ModelError> {
-    check_vec("joint", &j.name, "origin translation", &j.origin.t)?;
+    check_length("joint", &j.name, "origin translation", &j.origin.t)?;
     check_rotation("joint", &j.name, "origin rotation", j.origin.rot.matrix())?;
     check_rotation("joint", &j.name, "post rotation", &j.post)?;
     match &j.kind {
@@ -648,6 +649,20 @@ pub(crate) fn check_vec(
     v: &Vec3,
 ) -> Result<(), ModelError> {
     v.iter().try_for_each(|&x| check_num(what, name, field, x))
+}
+
+/// [`check_vec`], and every coordinate within ±[`MAX_MODEL_LENGTH`].
+fn check_length(what: &'static str, name: &str, field: &str, v: &Vec3) -> Result<(), ModelError> {
+    check_vec(what, name, field, v)?;
+    match v.iter().find(|x| x.abs() > MAX_MODEL_LENGTH) {
+        Some(&value) => Err(ModelError::OutOfRange {
+            what,
+            name: name.to_string(),
+            field: field.to_string(),
+            value,
+        }),
+        None => Ok(()),
+    }
 }
 
 fn check_rotation(what: &'static str, name: &str, field: &str, r: &Mat3) -> Result<(), ModelError> {

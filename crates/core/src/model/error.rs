@@ -54,6 +54,14 @@ pub enum ModelError {
         name: String,
         field: String,
     },
+    /// A translation (joint origin, marker or IMU position) is longer than
+    /// [`MAX_MODEL_LENGTH`] in one coordinate.
+    OutOfRange {
+        what: &'static str,
+        name: String,
+        field: String,
+        value: f64,
+    },
     /// A number could not be parsed, or a vector has the wrong number of components.
     BadNumber {
         what: &'static str,
@@ -148,6 +156,11 @@ impl fmt::Display for Raw<'_> {
             NonFinite { what, name, field } => {
                 write!(f, "{what} '{name}': {field} is not a finite number (NaN or infinite)")
             }
+            OutOfRange { what, name, field, value } => write!(
+                f,
+                "{what} '{name}': {field} has a coordinate of {value:e} m, beyond the plausible \
+                 ±{MAX_MODEL_LENGTH:e} m"
+            ),
             BadNumber { what, name, field, value } => {
                 write!(f, "{what} '{name}': {field} = \"{value}\" is not a valid number list")
             }
@@ -188,6 +201,11 @@ fn list(names: &[String]) -> String {
         .collect::<Vec<_>>()
         .join(", ")
 }
+
+/// Largest coordinate of a joint origin, marker or IMU position in a model: 10 km (a body is
+/// metres; a model in millimetres by mistake is 10³ m). Beyond it the forward kinematics can
+/// overflow, so that every update would fail.
+pub const MAX_MODEL_LENGTH: f64 = 1e4;
 
 /// Largest URDF or sensor-layout file read: 64 MiB (a full-body URDF is tens of kilobytes).
 pub const MAX_MODEL_FILE_BYTES: u64 = 64 << 20;

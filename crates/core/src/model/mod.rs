@@ -19,7 +19,7 @@ mod euler;
 mod layout;
 mod urdf;
 
-pub use error::{ModelError, MAX_MODEL_FILE_BYTES};
+pub use error::{ModelError, MAX_MODEL_FILE_BYTES, MAX_MODEL_LENGTH};
 pub use layout::{ImuSpec, MarkerSpec, SensorLayout};
 pub use urdf::UrdfOptions;
 
