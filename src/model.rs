@@ -9,7 +9,7 @@ use libc::{c_char, c_double, size_t};
 use super::error::{lgekf_status, lgekf_status::*, Error, Result};
 use super::ptr;
 use lgekf_core::analysis::observability;
-use lgekf_core::kinematics::{forward_kinematics, marker_positions, Data};
+use lgekf_core::kinematics::{forward_kinematics, marker_jacobians, marker_positions, Data};
 use lgekf_core::lie::Element;
 use lgekf_core::model::{JointKind, Model, ModelError, Representation, SensorLayout, UrdfOptions};
 
@@ -94,14 +94,29 @@ impl lgekf_model {
 pub(crate) fn configuration_from_log(model: &Model, q: &[f64], what: &str) -> Result<Vec<Element>> {
     ptr::expect_len(q.len(), model.dof, what)?;
     ptr::finite(q, what)?;
-    Ok(model
+    let config: Vec<Element> = model
         .joints
         .iter()
         .map(|j| match j.kind.factor() {
             Some(k) => Element::exp(k, &q[j.offset..j.offset + j.dof()]),
             None => Element::R(0.0),
         })
-        .collect())
+        .collect();
+    // A rotation vector of norm beyond 1e154 overflows |φ|² in the exponential: a NaN element.
+    for (e, j) in config.iter().zip(&model.joints) {
+        let mut log = [0.0; 6];
+        e.log(&mut log[..e.dim()]);
+        if !log.iter().all(|v| v.is_finite()) {
+            return Err(Error::new(
+                LGEKF_NON_FINITE,
+                format!(
+                    "{what}: joint '{}' has a tangent too large to exponentiate (not finite)",
+                    j.name
+                ),
+            ));
+        }
+    }
+    Ok(config)
 }
 
 /// Writes the per-joint tangent logs of `config` into `out` (length `dof`).
@@ -598,6 +613,17 @@ pub extern "C" fn lgekf_model_observability(
         let ju = c_arg!(out_slice joint_unobservable, joint_unobservable_len, joint_unobservable_len, "joint_unobservable")?;
         let ma = c_arg!(out_slice marker_on_axis, marker_on_axis_len, marker_on_axis_len, "marker_on_axis")?;
         let config = configuration_from_log(m, q, "q")?;
+        // The SVD does not return on a NaN or infinite Jacobian (huge but finite q can make one).
+        let mut data = Data::new(m);
+        forward_kinematics(m, &mut data, &config);
+        marker_positions(m, &mut data);
+        marker_jacobians(m, &mut data);
+        if !data.marker_jac.iter().all(|v| v.is_finite()) {
+            return Err(Error::new(
+                LGEKF_NON_FINITE,
+                "q: the marker Jacobian at this configuration is not finite (a coordinate too large)",
+            ));
+        }
         let report = observability(m, &config, use_markers.as_deref());
         *rank = report.rank;
         for (o, s) in sv
