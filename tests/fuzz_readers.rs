@@ -221,10 +221,10 @@ fn fuzz_urdf_reader() {
     let small: Vec<_> = small.into_iter().map(|s| s.0).collect();
     let large: Vec<_> = large.into_iter().map(|s| s.0).collect();
     let target = |text: &str| {
-        let floating = text.len() % 2 == 0;
+        let floating = text.len().is_multiple_of(2);
         let opts = UrdfOptions {
             floating_base: floating,
-            fuse: text.len() % 3 != 0,
+            fuse: !text.len().is_multiple_of(3),
         };
         model_outcome(Model::from_urdf_str(text, &opts))
     };

@@ -23,9 +23,16 @@ pub fn cases(default: usize) -> usize {
 pub struct Rng(StdRng);
 
 impl Rng {
-    /// A generator from a fixed seed.
+    /// A generator from a fixed seed, mixed with `LGEKF_FUZZ_SEED` when set (another run of
+    /// cases; the default 0 is the CI run).
     pub fn new(seed: u64) -> Rng {
-        Rng(StdRng::seed_from_u64(seed))
+        let extra: u64 = std::env::var("LGEKF_FUZZ_SEED")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(0);
+        Rng(StdRng::seed_from_u64(
+            seed ^ extra.wrapping_mul(0x9E37_79B9_7F4A_7C15),
+        ))
     }
     /// 64 random bits.
     pub fn next(&mut self) -> u64 {
