@@ -125,6 +125,32 @@ impl Filter {
                 .all(|v| v.is_finite())
             && all_finite(self.P.as_slice())
             && (0..self.P.nrows()).all(|i| self.P[(i, i)] > 0.0)
+            && self.settled_diagonal_ok()
+    }
+
+    /// While a reset `J·P·Jᵀ` is pending, the diagonal of the reset position blocks is positive
+    /// too (`jᵢᵀ·P_jj·jᵢ` per row `jᵢ` of a joint's `J_r`; an update on an ill-conditioned P can
+    /// leave P with a positive diagonal and these negative). O(Σ d³), no allocation.
+    fn settled_diagonal_ok(&self) -> bool {
+        if !self.reset_pending {
+            return true;
+        }
+        self.model.joints.iter().enumerate().all(|(j, joint)| {
+            let (o, d) = (joint.offset, joint.dof());
+            if d < 3 {
+                return true;
+            }
+            let jr = &self.J_reset[j];
+            (0..d).all(|i| {
+                let mut s = 0.0;
+                for a in 0..d {
+                    for b in 0..d {
+                        s += jr[(i, a)] * self.P[(o + a, o + b)] * jr[(i, b)];
+                    }
+                }
+                s > 0.0
+            })
+        })
     }
 
     /// Runs `call` as a transaction (see the module docs).
