@@ -647,8 +647,15 @@ fn predicted(f: *mut lgekf_filter, m: &Model) -> Vec<f64> {
     }
 }
 
-/// A short description of an input array: its length and its unusual values.
+/// Set for the sequence named by `LGEKF_FUZZ_TRACE_SEQ`: inputs print whole, calls as they go.
+static TRACE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// A short description of an input array: its length and its unusual values (all of it when
+/// tracing).
 fn brief(v: &[f64]) -> String {
+    if TRACE.load(std::sync::atomic::Ordering::Relaxed) {
+        return format!("{v:?}");
+    }
     let odd: Vec<String> = v
         .iter()
         .enumerate()
@@ -671,6 +678,12 @@ fn sequence(rng: &mut Rng, m: &Model, calls: usize, t: &mut Tally, dog: &Watchdo
     let mut f = null_mut();
     let cp: *const lgekf_config = if rng.one_in(5) { null() } else { &config };
     let s = lgekf_create(m.handle, cp, &mut f);
+    if TRACE.load(std::sync::atomic::Ordering::Relaxed) {
+        println!(
+            "TRACE create({}, {config:?}) -> {s:?}",
+            if cp.is_null() { "NULL" } else { "config" }
+        );
+    }
     if s != LGEKF_OK {
         if let Err(e) = check_message(&last_error()) {
             t.failures.push(format!("seq {seq}: create: {e}"));
@@ -709,6 +722,9 @@ fn sequence(rng: &mut Rng, m: &Model, calls: usize, t: &mut Tally, dog: &Watchdo
             }
         };
         history.push(format!("{what} -> {status:?}"));
+        if TRACE.load(std::sync::atomic::Ordering::Relaxed) {
+            println!("TRACE {what} -> {status:?} {message}");
+        }
         let after = snapshot(f, m);
         let fail = |t: &mut Tally, e: String| {
             let recent = &history[history.len().saturating_sub(6)..history.len() - 1];
@@ -806,7 +822,12 @@ fn fuzz_c_api_call_sequences() {
         // One sequence in ten on the full body (its updates cost 20× the chain's).
         let m = if rng.one_in(10) { &body } else { &chain };
         let calls = 1 + rng.below(64);
+        let trace = std::env::var("LGEKF_FUZZ_TRACE_SEQ").is_ok_and(|v| v == seq.to_string());
+        TRACE.store(trace, std::sync::atomic::Ordering::Relaxed);
         sequence(&mut rng, m, calls, &mut t, &dog, seq);
+        if trace {
+            return;
+        }
         seq += 1;
     }
     let secs = started.elapsed().as_secs_f64();
@@ -896,5 +917,77 @@ fn fuzz_c_api_regression_observability_at_huge_q() {
     );
     assert_eq!(s, LGEKF_NON_FINITE, "{}", last_error());
     assert!(out.iter().all(|v| v.to_bits() == MARK.to_bits()));
+    lgekf_model_destroy(chain.handle);
+}
+
+/// Found by this test (`LGEKF_FUZZ_SEED=7`, sequence 4325; what changed the state, replayed):
+/// after 29.6 s of predicts without a measurement (P ~ 1e10) and one IMU sample, a marker update
+/// returned OK with an indefinite covariance: positive diagonal, but `P[1,1] = −1.7e−7` once the
+/// pending reset `J·P·Jᵀ` is applied. Now the update is refused (`LGEKF_NUMERICAL_FAILURE`, the
+/// filter unchanged) or leaves a healthy state, and the filter takes the next good frame.
+#[test]
+fn fuzz_c_api_regression_update_after_long_coast() {
+    let chain = model("chain", CHAIN_URDF, CHAIN_LAYOUT, LGEKF_MODEL_FLOATING_BASE);
+    let mut config = unsafe_default_config();
+    config.marker_std = 0.001;
+    let mut f = null_mut();
+    assert_eq!(lgekf_create(chain.handle, &config, &mut f), LGEKF_OK);
+    // 300 in the fuzz sequence, 4 of them with a NULL filter.
+    for _ in 0..296 {
+        assert_eq!(lgekf_predict(f, 0.1), LGEKF_OK, "{}", last_error());
+    }
+    let (g, a) = ([0.1, -0.2, 0.05], [0.3, 0.1, 9.81]);
+    assert_eq!(
+        lgekf_update_imu(f, g.as_ptr(), 3, a.as_ptr(), 3, null_mut()),
+        LGEKF_OK
+    );
+    assert_eq!(lgekf_predict(f, 0.01), LGEKF_OK);
+    let z = [
+        0.20460343653816032,
+        -1.4041980296126513,
+        -1.9223577647078363,
+        0.004954113404149965,
+        -1.374682448244599,
+        -2.017891527000063,
+        0.10469371979804191,
+        -1.3398217992056443,
+        -1.7963094450797186,
+        0.15626684320962045,
+        -1.4240053014949003,
+        -2.232469114026521,
+        0.10664335384912038,
+        -1.3762299759558672,
+        -2.3330776719352624,
+        0.1744568249692927,
+        -1.428961492983308,
+        -2.6276563905226893,
+        0.08539741202364834,
+        -1.3892142136921486,
+        -2.53531965317072,
+        0.16642972854018667,
+        -1.4221186939679828,
+        -2.8788947583418616,
+    ];
+    let before = snapshot(f, &chain);
+    let s = lgekf_update_markers(f, z.as_ptr(), z.len(), null_mut());
+    let message = last_error();
+    let after = snapshot(f, &chain);
+    println!("update after the coast: {s:?} {message}");
+    match s {
+        LGEKF_OK => healthy(&after, &chain).unwrap(),
+        _ => assert!(after == before, "{s:?} changed the filter"),
+    }
+    let zero = &chain.zero_frame;
+    assert_eq!(
+        lgekf_initialize_from_markers(f, zero.as_ptr(), zero.len()),
+        LGEKF_OK
+    );
+    assert_eq!(lgekf_predict(f, 0.01), LGEKF_OK);
+    assert_eq!(
+        lgekf_update_markers(f, zero.as_ptr(), zero.len(), null_mut()),
+        LGEKF_OK
+    );
+    healthy(&snapshot(f, &chain), &chain).unwrap();
+    lgekf_destroy(f);
     lgekf_model_destroy(chain.handle);
 }
