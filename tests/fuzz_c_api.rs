@@ -15,7 +15,8 @@
 //! - after every sequence the filter takes a good frame (`initialize_from_markers`, `predict`,
 //!   `update_markers` at the zero pose) with `LGEKF_OK`.
 //!
-//! 100 000 calls by default (`LGEKF_FUZZ_CASES=N` changes it):
+//! 100 000 calls by default (`LGEKF_FUZZ_CASES=N` changes it, `LGEKF_FUZZ_SEED=S` draws other
+//! sequences, `LGEKF_FUZZ_TRACE_SEQ=K` prints sequence K's calls with whole inputs and stops):
 //! `cargo test --release --test fuzz_c_api -- --nocapture`.
 
 mod fuzz_support;
