@@ -54,6 +54,14 @@ pub enum ModelError {
         name: String,
         field: String,
     },
+    /// A translation (joint origin, marker or IMU position) is longer than
+    /// [`MAX_MODEL_LENGTH`] in one coordinate.
+    OutOfRange {
+        what: &'static str,
+        name: String,
+        field: String,
+        value: f64,
+    },
     /// A number could not be parsed, or a vector has the wrong number of components.
     BadNumber {
         what: &'static str,
@@ -90,10 +98,26 @@ pub enum ModelError {
     ConfigurationMismatch { message: String },
 }
 
+/// One line: a line break quoted from the input (a name, an XML or JSON excerpt) is written as
+/// `\n` (`\r`), so that a message is always one line.
 impl fmt::Display for ModelError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let text = Raw(self).to_string();
+        if text.contains(['\n', '\r']) {
+            f.write_str(&text.replace('\n', "\\n").replace('\r', "\\r"))
+        } else {
+            f.write_str(&text)
+        }
+    }
+}
+
+/// The message as composed, before line breaks are escaped.
+struct Raw<'a>(&'a ModelError);
+
+impl fmt::Display for Raw<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         use ModelError::*;
-        match self {
+        match self.0 {
             Xml { message } => write!(f, "malformed XML: {message}"),
             MissingParentLink { joint, link } => {
                 write!(f, "joint '{joint}': parent link '{link}' does not exist")
@@ -132,6 +156,11 @@ impl fmt::Display for ModelError {
             NonFinite { what, name, field } => {
                 write!(f, "{what} '{name}': {field} is not a finite number (NaN or infinite)")
             }
+            OutOfRange { what, name, field, value } => write!(
+                f,
+                "{what} '{name}': {field} has a coordinate of {value:e} m, beyond the plausible \
+                 ±{MAX_MODEL_LENGTH:e} m"
+            ),
             BadNumber { what, name, field, value } => {
                 write!(f, "{what} '{name}': {field} = \"{value}\" is not a valid number list")
             }
@@ -172,6 +201,11 @@ fn list(names: &[String]) -> String {
         .collect::<Vec<_>>()
         .join(", ")
 }
+
+/// Largest coordinate of a joint origin, marker or IMU position in a model: 10 km (a body is
+/// metres; a model in millimetres by mistake is 10³ m). Beyond it the forward kinematics can
+/// overflow, so that every update would fail.
+pub const MAX_MODEL_LENGTH: f64 = 1e4;
 
 /// Largest URDF or sensor-layout file read: 64 MiB (a full-body URDF is tens of kilobytes).
 pub const MAX_MODEL_FILE_BYTES: u64 = 64 << 20;

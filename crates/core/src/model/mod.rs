@@ -20,7 +20,7 @@ mod layout;
 mod urdf;
 mod urdf_write;
 
-pub use error::{ModelError, MAX_MODEL_FILE_BYTES};
+pub use error::{ModelError, MAX_MODEL_FILE_BYTES, MAX_MODEL_LENGTH};
 pub use layout::{ImuSpec, MarkerSpec, SensorLayout};
 pub use urdf::UrdfOptions;
 
