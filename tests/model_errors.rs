@@ -490,6 +490,7 @@ fn joint(name: &str, kind: JointKind, parent: usize, child: usize) -> Joint {
         euler: None,
         offset: 0,
         lie_joint: (0, 0),
+        coupling: None,
     }
 }
 

@@ -479,11 +479,24 @@ pub(crate) struct Part {
     pub name: String,
     pub kind: JointKind,
     pub limits: Option<Limits>,
+    /// Fixed rotation before this part's motion (its origin rotation; identity by default).
+    pub pre: Mat3,
+    /// Fixed rotation after this part's motion (identity by default).
+    pub post: Mat3,
+    /// Coupled translation of a revolute part (the `.osim` knee), `None` by default.
+    pub coupling: Option<lgekf_core::model::CoupledTranslation>,
 }
 
 impl Part {
     pub(crate) fn new(name: String, kind: JointKind, limits: Option<Limits>) -> Part {
-        Part { name, kind, limits }
+        Part {
+            name,
+            kind,
+            limits,
+            pre: Mat3::identity(),
+            post: Mat3::identity(),
+            coupling: None,
+        }
     }
 }
 
@@ -535,6 +548,7 @@ impl ChainBuilder {
                 euler: None,
                 offset: 0,
                 lie_joint: (self.next_lie, 0),
+                coupling: None,
             });
             self.next_lie += 1;
             return child;
@@ -553,8 +567,18 @@ impl ChainBuilder {
                         lie[start + p] = (self.next_lie, p);
                     }
                     let members = &parts[start..start + len];
+                    // Axes in the first part's frame, through the fixed rotations between.
+                    let mut c = Mat3::identity();
+                    let mut axes = Vec::with_capacity(len);
+                    for (i, p) in members.iter().enumerate() {
+                        if i > 0 {
+                            c *= p.pre;
+                        }
+                        axes.push(c * part_axis(&p.kind));
+                        c *= p.post;
+                    }
                     spec_at[start] = Some(EulerSpec {
-                        axes: members.iter().map(|p| part_axis(&p.kind)).collect(),
+                        axes,
                         names: members.iter().map(|p| p.name.clone()).collect(),
                         limits: members.iter().map(|p| p.limits).collect(),
                     });
@@ -579,16 +603,36 @@ impl ChainBuilder {
                 kind: part.kind,
                 parent: prev,
                 child,
-                origin: if k == 0 { origin } else { SE3::identity() },
-                post: if k + 1 == n { post } else { Mat3::identity() },
+                origin: if k == 0 {
+                    SE3::new(
+                        lgekf_core::lie::SO3::from_matrix_unchecked(origin.rotation() * part.pre),
+                        origin.t,
+                    )
+                } else {
+                    SE3::new(
+                        lgekf_core::lie::SO3::from_matrix_unchecked(part.pre),
+                        Vec3::zeros(),
+                    )
+                },
+                post: if k + 1 == n {
+                    part.post * post
+                } else {
+                    part.post
+                },
                 limits: part.limits,
                 euler: spec_at[k].take(),
                 offset: 0,
                 lie_joint: lie[k],
+                coupling: part.coupling,
             });
             prev = child;
         }
         prev
+    }
+
+    /// The index the next chain's first Lie joint gets.
+    pub(crate) fn next_lie(&self) -> usize {
+        self.next_lie
     }
 
     /// The Euler model (validated by [`Model::new`]).

@@ -9,7 +9,8 @@
 //! |---|---|---|
 //! | [`c3d`] | C3D motion capture (points; parameters, analog and force-plate descriptions) | [`MarkerTrajectory`], [`C3dFile`] |
 //! | [`trc`] | OpenSim TRC marker trajectories (read and write) | [`MarkerTrajectory`] |
-//! | [`mot`] | OpenSim `.mot` / `.sto` tables (e.g. inverse-kinematics results) | [`JointAngleTable`] |
+//! | [`mot`] | OpenSim `.mot` / `.sto` tables (e.g. inverse-kinematics results; read and write) | [`JointAngleTable`] |
+//! | [`osim`] | OpenSim `.osim` models and marker sets | [`OsimModel`] |
 //! | [`markers`] | the in-memory marker trajectory, resampling and label selection | |
 //! | [`csv`] | joint angles, rotations, marker residuals/NIS (write); IMU samples (read and write) | CSV text |
 //! | [`bvh`] | Biovision hierarchy of an estimated motion (write; read back for checks) | BVH text |
@@ -24,6 +25,7 @@ pub mod c3d;
 pub mod csv;
 pub mod markers;
 pub mod mot;
+pub mod osim;
 pub mod trc;
 
 pub use amc::{read_amc, read_amc_str, AmcMotion};
@@ -32,6 +34,7 @@ pub use biomod::{read_biomod, read_biomod_str, BioMod};
 pub use c3d::{read_c3d, read_c3d_bytes, read_c3d_file, C3dFile};
 pub use markers::MarkerTrajectory;
 pub use mot::{read_mot, read_mot_str, JointAngleTable};
+pub use osim::{read_marker_set, read_osim, read_osim_str, FromOsim, OsimCoordinate, OsimModel};
 pub use trc::{read_trc, read_trc_str, write_trc, write_trc_string};
 
 use std::fmt;

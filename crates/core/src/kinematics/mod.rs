@@ -50,6 +50,10 @@ pub struct Data {
     pub joint_rel_w: Vec<Vec3>,
     /// Linear velocity of each joint's moving-frame origin relative to its parent frame.
     pub joint_rel_v: Vec<Vec3>,
+    /// Per joint: `world_R_joint·t′(q)`, the world velocity of the moving-frame origin per unit
+    /// angle of a revolute joint with a coupled translation (eq. C2; zero for every other joint).
+    /// Set by [`forward_kinematics`].
+    pub joint_coupled_tc: Vec<Vec3>,
     /// Spatial twist of every position-tangent column in the world frame (Pinocchio's `data.J`):
     /// column `c` of joint `j` is `[Tc − Tφ × c_j; Tφ]` (see [`joint_motion_axes`]), so a point
     /// `p` below `j` moves by `[I, −[p]×]·column` per unit of that coordinate. Filled by
@@ -84,6 +88,7 @@ impl Data {
             link_a: vec![Vec3::zeros(); nl],
             joint_rel_w: vec![Vec3::zeros(); nj],
             joint_rel_v: vec![Vec3::zeros(); nj],
+            joint_coupled_tc: vec![Vec3::zeros(); nj],
             twists: Matrix6xX::zeros(p),
             marker_world: vec![Vec3::zeros(); model.markers.len()],
             marker_jac: DMatrix::zeros(3 * model.markers.len(), p),
@@ -127,7 +132,13 @@ pub fn forward_kinematics(model: &Model, data: &mut Data, q: &[Element]) {
         );
         let world_R_joint = pr * joint.origin.rotation();
         let world_p_joint = pp + pr * joint.origin.t;
-        let (m_r, m_t) = joint_motion(&joint.kind, &q[j]);
+        let (m_r, mut m_t) = joint_motion(&joint.kind, &q[j]);
+        if let (Some(c), Element::SO2(r)) = (&joint.coupling, &q[j]) {
+            // Eq. C1: the moving frame slides by t(q) in the joint frame.
+            let (t, dt, _) = c.eval(r.angle());
+            m_t = t;
+            data.joint_coupled_tc[j] = world_R_joint * dt;
+        }
         let world_R_moving = world_R_joint * m_r;
         data.world_R_moving[j] = world_R_moving;
         data.world_R_link[joint.child] = world_R_moving * joint.post;
@@ -143,7 +154,8 @@ pub fn joint_motion_axes(model: &Model, data: &Data, j: usize, k: usize) -> (Vec
     let joint = &model.joints[j];
     let parent_R = data.world_R_link[joint.parent] * joint.origin.rotation();
     match &joint.kind {
-        JointKind::Revolute { axis } => (Vec3::zeros(), parent_R * axis),
+        // Eq. C2: a coupled translation adds t′(q) (zero without coupling).
+        JointKind::Revolute { axis } => (data.joint_coupled_tc[j], parent_R * axis),
         JointKind::Prismatic { axis } => (parent_R * axis, Vec3::zeros()),
         JointKind::Spherical => (Vec3::zeros(), data.world_R_moving[j].column(k).into()),
         JointKind::Floating => {
@@ -209,9 +221,18 @@ pub fn forward_velocities(
         let parent_R = data.world_R_link[p] * joint.origin.rotation();
         let rm = data.world_R_moving[j];
         let (rel_w, rel_dw, rel_v, rel_a) = match (&joint.kind, &q[j]) {
-            (JointKind::Revolute { axis }, _) => {
+            (JointKind::Revolute { axis }, q_j) => {
                 let u = parent_R * axis;
-                (u * omega[o], u * alpha[o], Vec3::zeros(), Vec3::zeros())
+                let (v, a) = match (&joint.coupling, q_j) {
+                    // d/dt t(q) = t′·q̇, d²/dt² t(q) = t″·q̇² + t′·q̈ (eq. C2).
+                    (Some(c), Element::SO2(r)) => {
+                        let (_, dt, ddt) = c.eval(r.angle());
+                        let (dt, ddt) = (parent_R * dt, parent_R * ddt);
+                        (dt * omega[o], ddt * (omega[o] * omega[o]) + dt * alpha[o])
+                    }
+                    _ => (Vec3::zeros(), Vec3::zeros()),
+                };
+                (u * omega[o], u * alpha[o], v, a)
             }
             (JointKind::Prismatic { axis }, _) => {
                 let u = parent_R * axis;

@@ -413,6 +413,12 @@ fn check_euler_group(
         ));
     }
     for (k, j) in parts.iter().enumerate() {
+        if j.coupling.is_some() {
+            return Err(bad(
+                j,
+                "a joint with a coupled translation cannot be part of an expanded joint".into(),
+            ));
+        }
         if k > 0 && j.origin.t.norm() > ZERO_TRANSLATION {
             return Err(bad(
                 j,
@@ -511,6 +517,20 @@ fn validate_joint(j: &Joint, representation: Representation) -> Result<(), Model
     check_vec("joint", &j.name, "origin translation", &j.origin.t)?;
     check_rotation("joint", &j.name, "origin rotation", j.origin.rot.matrix())?;
     check_rotation("joint", &j.name, "post rotation", &j.post)?;
+    if let Some(c) = &j.coupling {
+        if !matches!(j.kind, JointKind::Revolute { .. }) {
+            return Err(ModelError::InvalidLieMapping {
+                joint: j.name.clone(),
+                message: format!(
+                    "a {} joint cannot carry a coupled translation",
+                    j.kind.name()
+                ),
+            });
+        }
+        for (axis, _) in &c.terms {
+            check_vec("joint", &j.name, "coupled translation axis", axis)?;
+        }
+    }
     match &j.kind {
         JointKind::Revolute { axis } | JointKind::Prismatic { axis } => {
             check_vec("joint", &j.name, "axis", axis)?;

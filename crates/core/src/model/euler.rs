@@ -180,6 +180,7 @@ impl Model {
                     euler: if k == 0 { j.euler.clone() } else { None },
                     offset: 0,
                     lie_joint: (i, k),
+                    coupling: None,
                 });
             }
         }

@@ -14,11 +14,13 @@
 
 mod build;
 pub mod builtin;
+mod coupling;
 mod error;
 mod euler;
 mod layout;
 mod urdf;
 
+pub use coupling::{CoupledTranslation, CouplingFunction, CubicSpline};
 pub use error::{ModelError, MAX_MODEL_FILE_BYTES};
 pub use layout::{ImuSpec, MarkerSpec, SensorLayout};
 pub use urdf::UrdfOptions;
@@ -148,6 +150,10 @@ pub struct Joint {
     /// Which joint of the Lie form this joint is (part of), and which part (0 for whole joints,
     /// 0..3 or 0..6 for the pieces of an expanded spherical/floating joint).
     pub lie_joint: (usize, usize),
+    /// Revolute joints only: a translation of the moving frame that follows the angle,
+    /// `joint_T_moving(q) = [Rot(axis, q), t(q)]` (OpenSim's knee; eq. C1 in `coupling.rs`).
+    /// `None` everywhere else.
+    pub coupling: Option<CoupledTranslation>,
 }
 
 impl Joint {

@@ -248,6 +248,7 @@ fn convert_joint(
         euler: None,
         offset: 0,
         lie_joint: (index, 0),
+        coupling: None,
     })
 }
 
@@ -769,6 +770,7 @@ fn add_floating_base(m: Model) -> Result<Model, ModelError> {
         euler: None,
         offset: 0,
         lie_joint: (0, 0),
+        coupling: None,
     });
     joints.extend(m.joints);
     build(Parts {
@@ -974,6 +976,7 @@ pub(crate) fn fuse_groups(
             euler: grp.spec.clone(),
             offset: 0,
             lie_joint: (0, 0),
+            coupling: None,
         });
     }
     let sensor_link = |what: &'static str, name: &str, l: usize| -> Result<usize, ModelError> {

@@ -1,0 +1,973 @@
+//! OpenSim `.osim` models (format 4.x: `BodySet`, `JointSet` with `PhysicalOffsetFrame`s,
+//! `MarkerSet`) and OpenSim marker-set files, as an lgekf [`Model`] plus the table of OpenSim
+//! coordinates. See `docs/opensim.md` for what is read, the approximations and the conventions.
+//!
+//! Frames: link `B` of the lgekf model is the joint's child frame `M` (the body's
+//! `PhysicalOffsetFrame` of its parent joint; the body frame itself when the joint has no child
+//! offset). Markers and child joints are re-expressed in it: `M_T_B = (B_T_M)⁻¹` (eq. O1).
+//! A joint's motion is OpenSim's `X_PM = [R₁(θ₁)·R₂(θ₂)·R₃(θ₃), Σ tᵢ·bᵢ]` (eq. O2: body-fixed
+//! rotations, translations in the parent frame `P`), built as prismatic parts, then revolute
+//! parts (a revolute whose coordinate also drives translations gets them as a coupled
+//! translation, eq. C1 of the core), then fused: 3 prismatic + 3 revolute → floating, three
+//! orthogonal revolutes → spherical, as for URDF revolute triples.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use lgekf_core::lie::{Element, Mat3, Vec3, SE3, SO2, SO3};
+use lgekf_core::model::{
+    CoupledTranslation, CouplingFunction, CubicSpline, EulerOrder, JointKind, Limits, Marker,
+    Model, ModelError,
+};
+use roxmltree::{Document, Node};
+
+use super::asf::{ChainBuilder, Part};
+use super::{read_file_text, IoError};
+
+/// One OpenSim generalised coordinate and where it lives in the lgekf model.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OsimCoordinate {
+    /// OpenSim name (`knee_angle_r`).
+    pub name: String,
+    /// Whether it is a translation (m); otherwise an angle (rad).
+    pub translational: bool,
+    /// `range` (rad or m).
+    pub range: Limits,
+    /// `default_value`.
+    pub default: f64,
+    /// `locked`: the coordinate is fixed at its default in the lgekf model.
+    pub locked: bool,
+    /// The one-dof joint of the Euler form ([`OsimModel::euler`]) that carries it (named after
+    /// the coordinate), `None` when locked or not driving any axis.
+    pub joint: Option<String>,
+    /// The joint's angle (distance) is `slope·value + intercept` (OpenSim `LinearFunction`).
+    pub slope: f64,
+    /// See `slope`.
+    pub intercept: f64,
+}
+
+/// An `.osim` model read into lgekf.
+#[derive(Clone, Debug)]
+pub struct OsimModel {
+    /// The Lie form (fused SO(3)/SE(3) joints), with the model's markers.
+    pub model: Model,
+    /// Its Euler form (one joint per coordinate; the coordinates' names).
+    pub euler: Model,
+    /// The OpenSim coordinates in file order.
+    pub coordinates: Vec<OsimCoordinate>,
+    /// What is approximated, one line each, with the size over the coordinate's range.
+    pub warnings: Vec<String>,
+    /// Per body (link) name: `M_T_B`, the body frame in its link frame (eq. O1).
+    pub body_offsets: HashMap<String, SE3>,
+}
+
+/// A marker of an OpenSim marker set: body name and location in the body frame (m).
+#[derive(Clone, Debug, PartialEq)]
+pub struct OsimMarker {
+    /// Marker name.
+    pub name: String,
+    /// Body (or frame) name.
+    pub body: String,
+    /// Location in the body frame (m).
+    pub location: Vec3,
+}
+
+/// `Model::from_osim_file` and friends (the core crate cannot read OpenSim files itself).
+pub trait FromOsim: Sized {
+    /// Reads an `.osim` file into the Lie form of the model (see [`read_osim`]).
+    fn from_osim_file(path: impl AsRef<Path>) -> Result<Self, IoError>;
+}
+
+impl FromOsim for Model {
+    fn from_osim_file(path: impl AsRef<Path>) -> Result<Model, IoError> {
+        Ok(read_osim(path)?.model)
+    }
+}
+
+/// Reads an `.osim` file (see the module docs and `docs/opensim.md`).
+pub fn read_osim(path: impl AsRef<Path>) -> Result<OsimModel, IoError> {
+    let path = path.as_ref();
+    let text = read_file_text(path)?;
+    read_osim_str(&text).map_err(|e| e.in_file(path))
+}
+
+/// Reads an OpenSim marker-set file (`<MarkerSet>` of `<Marker>` with `<body>` or
+/// `<socket_parent_frame>` and `<location>`), e.g. `gait2392_Scale_MarkerSet.xml`.
+pub fn read_marker_set(path: impl AsRef<Path>) -> Result<Vec<OsimMarker>, IoError> {
+    let path = path.as_ref();
+    let text = read_file_text(path)?;
+    let doc = Document::parse(&text).map_err(|e| xml_err(e).in_file(path))?;
+    markers_of(doc.root_element()).map_err(|e| e.in_file(path))
+}
+
+fn xml_err(e: roxmltree::Error) -> IoError {
+    IoError::new(format!("malformed XML: {e}"))
+}
+
+fn model_err(e: ModelError) -> IoError {
+    IoError::new(format!(
+        "the OpenSim model does not make a valid lgekf model: {e}"
+    ))
+}
+
+fn child<'a, 'i>(n: Node<'a, 'i>, tag: &str) -> Option<Node<'a, 'i>> {
+    n.children().find(|c| c.is_element() && c.has_tag_name(tag))
+}
+
+fn text_of(n: Node, tag: &str) -> Option<String> {
+    child(n, tag).map(|c| c.text().unwrap_or("").trim().to_string())
+}
+
+fn numbers(n: Node, tag: &str, what: &str) -> Result<Vec<f64>, IoError> {
+    let Some(t) = text_of(n, tag) else {
+        return Ok(Vec::new());
+    };
+    t.split_whitespace()
+        .map(|s| {
+            s.parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| {
+                    IoError::new(format!("{what}: <{tag}> holds '{s}', not a finite number"))
+                })
+        })
+        .collect()
+}
+
+fn vec3(n: Node, tag: &str, what: &str) -> Result<Vec3, IoError> {
+    let v = numbers(n, tag, what)?;
+    match v.len() {
+        0 => Ok(Vec3::zeros()),
+        3 => Ok(Vec3::new(v[0], v[1], v[2])),
+        k => Err(IoError::new(format!(
+            "{what}: <{tag}> holds {k} numbers, expected 3"
+        ))),
+    }
+}
+
+/// OpenSim `orientation`: body-fixed X-Y-Z angles, `R = Rx(a)·Ry(b)·Rz(c)`.
+fn xyz_rotation(v: &Vec3) -> Mat3 {
+    let r = |axis: Vec3, a: f64| *SO3::exp(&(axis * a)).matrix();
+    r(Vec3::x(), v.x) * r(Vec3::y(), v.y) * r(Vec3::z(), v.z)
+}
+
+fn pose(rot: Mat3, t: Vec3) -> SE3 {
+    SE3::new(SO3::from_matrix_unchecked(rot), t)
+}
+
+fn name_of(n: Node) -> String {
+    n.attribute("name").unwrap_or("").to_string()
+}
+
+/// Last segment of an OpenSim component path (`/bodyset/femur_r` → `femur_r`).
+fn last_segment(p: &str) -> &str {
+    p.trim()
+        .trim_end_matches('/')
+        .rsplit('/')
+        .next()
+        .unwrap_or("")
+}
+
+/// A function of one coordinate (or a constant).
+#[derive(Clone, Debug)]
+enum Func {
+    Constant(f64),
+    Linear(f64, f64),
+    Spline(CubicSpline),
+    /// A function lgekf does not model, sampled into a spline over the coordinate's range.
+    Other,
+}
+
+impl Func {
+    fn scaled(self, k: f64) -> Func {
+        match self {
+            Func::Constant(v) => Func::Constant(k * v),
+            Func::Linear(a, b) => Func::Linear(k * a, k * b),
+            Func::Spline(s) => Func::Spline(s.scaled(k)),
+            o => o,
+        }
+    }
+    fn eval(&self, q: f64) -> f64 {
+        match self {
+            Func::Constant(v) => *v,
+            Func::Linear(a, b) => a * q + b,
+            Func::Spline(s) => s.eval(q).0,
+            Func::Other => 0.0,
+        }
+    }
+    fn coupling(&self) -> Option<CouplingFunction> {
+        match self {
+            Func::Constant(v) => Some(CouplingFunction::Linear {
+                slope: 0.0,
+                intercept: *v,
+            }),
+            Func::Linear(a, b) => Some(CouplingFunction::Linear {
+                slope: *a,
+                intercept: *b,
+            }),
+            Func::Spline(s) => Some(CouplingFunction::Spline(s.clone())),
+            Func::Other => None,
+        }
+    }
+}
+
+fn parse_function(n: Node, what: &str) -> Result<Func, IoError> {
+    let tag = n.tag_name().name();
+    Ok(match tag {
+        "Constant" => Func::Constant(numbers(n, "value", what)?.first().copied().unwrap_or(0.0)),
+        "LinearFunction" => {
+            let c = numbers(n, "coefficients", what)?;
+            if c.len() != 2 {
+                return Err(IoError::new(format!(
+                    "{what}: LinearFunction needs 2 coefficients, has {}",
+                    c.len()
+                )));
+            }
+            Func::Linear(c[0], c[1])
+        }
+        "SimmSpline" | "NaturalCubicSpline" | "GCVSpline" => {
+            let (x, y) = (numbers(n, "x", what)?, numbers(n, "y", what)?);
+            if x.len() == 1 && y.len() == 1 {
+                Func::Constant(y[0])
+            } else {
+                Func::Spline(
+                    CubicSpline::new(x, y).map_err(|m| IoError::new(format!("{what}: {m}")))?,
+                )
+            }
+        }
+        "MultiplierFunction" => {
+            let inner = child(n, "function")
+                .and_then(|f| f.children().find(|c| c.is_element()))
+                .ok_or_else(|| {
+                    IoError::new(format!("{what}: MultiplierFunction without a function"))
+                })?;
+            let scale = numbers(n, "scale", what)?.first().copied().unwrap_or(1.0);
+            parse_function(inner, what)?.scaled(scale)
+        }
+        _ => Func::Other,
+    })
+}
+
+/// One axis of a `SpatialTransform` (or of a standard joint).
+#[derive(Clone, Debug)]
+struct Axis {
+    rotation: bool,
+    axis: Vec3,
+    coordinate: Option<String>,
+    func: Func,
+}
+
+/// A joint in OpenSim's terms, before it becomes lgekf parts.
+struct RawJoint {
+    name: String,
+    parent: String,
+    parent_offset: SE3,
+    child: String,
+    child_offset: SE3,
+    axes: Vec<Axis>,
+}
+
+fn ident_axis(rotation: bool, axis: Vec3, c: Option<&OsimCoordinate>) -> Axis {
+    Axis {
+        rotation,
+        axis,
+        coordinate: c.map(|c| c.name.clone()),
+        func: Func::Linear(1.0, 0.0),
+    }
+}
+
+fn parse_coordinate(n: Node, translational_hint: Option<bool>) -> Result<OsimCoordinate, IoError> {
+    let name = name_of(n);
+    let what = format!("coordinate '{name}'");
+    let range = numbers(n, "range", &what)?;
+    let default = numbers(n, "default_value", &what)?
+        .first()
+        .copied()
+        .unwrap_or(0.0);
+    let locked = text_of(n, "locked").is_some_and(|t| t.eq_ignore_ascii_case("true"));
+    let mt = text_of(n, "motion_type").unwrap_or_default();
+    let range = match range.as_slice() {
+        [a, b] if a <= b => Limits {
+            lower: *a,
+            upper: *b,
+        },
+        _ => Limits {
+            lower: -std::f64::consts::PI,
+            upper: std::f64::consts::PI,
+        },
+    };
+    Ok(OsimCoordinate {
+        name,
+        translational: translational_hint.unwrap_or(mt == "translational"),
+        range,
+        default,
+        locked,
+        joint: None,
+        slope: 1.0,
+        intercept: 0.0,
+    })
+}
+
+/// Offset frames: name → (parent path, `parent_T_frame`).
+fn offset_frames(n: Node) -> Result<HashMap<String, (String, SE3)>, IoError> {
+    let mut out = HashMap::new();
+    for f in n
+        .descendants()
+        .filter(|d| d.has_tag_name("PhysicalOffsetFrame"))
+    {
+        let name = name_of(f);
+        let what = format!("frame '{name}'");
+        let parent = text_of(f, "socket_parent").unwrap_or_default();
+        let t = vec3(f, "translation", &what)?;
+        let o = vec3(f, "orientation", &what)?;
+        out.insert(name, (parent, pose(xyz_rotation(&o), t)));
+    }
+    Ok(out)
+}
+
+/// `(body, body_T_frame)` of a frame path: a body, the ground or an offset frame (recursively).
+fn resolve(
+    path: &str,
+    local: &HashMap<String, (String, SE3)>,
+    global: &HashMap<String, (String, SE3)>,
+    bodies: &[String],
+) -> Result<(String, SE3), IoError> {
+    let mut name = last_segment(path).to_string();
+    let mut acc = SE3::identity();
+    for _ in 0..32 {
+        if let Some((parent, t)) = local.get(&name).or_else(|| global.get(&name)) {
+            acc = t.compose(&acc);
+            name = last_segment(parent).to_string();
+            continue;
+        }
+        if bodies.contains(&name) {
+            return Ok((name, acc));
+        }
+        return Err(IoError::new(format!(
+            "frame '{path}' names no body, ground or offset frame"
+        )));
+    }
+    Err(IoError::new(format!(
+        "frame '{path}': offset frames nest too deeply or form a loop"
+    )))
+}
+
+/// Parses an `.osim` document (see [`read_osim`]).
+pub fn read_osim_str(text: &str) -> Result<OsimModel, IoError> {
+    let doc = Document::parse(text).map_err(xml_err)?;
+    let root = doc.root_element();
+    let model_node = if root.has_tag_name("Model") {
+        root
+    } else {
+        child(root, "Model").ok_or_else(|| IoError::new("no <Model> element"))?
+    };
+    let mname = name_of(model_node);
+    let ground = child(model_node, "Ground")
+        .map(name_of)
+        .filter(|n| !n.is_empty())
+        .unwrap_or_else(|| "ground".to_string());
+    let mut bodies = vec![ground.clone()];
+    if let Some(bs) = child(model_node, "BodySet") {
+        for b in bs.descendants().filter(|d| d.has_tag_name("Body")) {
+            bodies.push(name_of(b));
+        }
+    }
+    let global = offset_frames(model_node)?;
+    let js = child(model_node, "JointSet")
+        .ok_or_else(|| IoError::new("no <JointSet>: OpenSim 3 models (joints inside bodies) are not read; open and save the model in OpenSim 4 first"))?;
+    let jobjs = child(js, "objects").unwrap_or(js);
+    let mut coordinates: Vec<OsimCoordinate> = Vec::new();
+    let mut raw = Vec::new();
+    let mut warnings = Vec::new();
+    for j in jobjs.children().filter(|c| c.is_element()) {
+        let kind = j.tag_name().name().to_string();
+        let name = name_of(j);
+        let local = child(j, "frames")
+            .map(offset_frames)
+            .transpose()?
+            .unwrap_or_default();
+        let pf = text_of(j, "socket_parent_frame").unwrap_or_default();
+        let cf = text_of(j, "socket_child_frame").unwrap_or_default();
+        let (parent, parent_offset) = resolve(&pf, &local, &global, &bodies)
+            .map_err(|e| IoError::new(format!("joint '{name}': {}", e.problem())))?;
+        let (child_b, child_offset) = resolve(&cf, &local, &global, &bodies)
+            .map_err(|e| IoError::new(format!("joint '{name}': {}", e.problem())))?;
+        let mut coords = Vec::new();
+        if let Some(cs) = child(j, "coordinates") {
+            for c in cs.children().filter(|c| c.has_tag_name("Coordinate")) {
+                coords.push(parse_coordinate(c, None)?);
+            }
+        }
+        let z = Vec3::z();
+        let (x, y) = (Vec3::x(), Vec3::y());
+        let c = |k: usize| coords.get(k);
+        let axes: Vec<Axis> = match kind.as_str() {
+            "CustomJoint" => {
+                let st = child(j, "SpatialTransform").ok_or_else(|| {
+                    IoError::new(format!(
+                        "joint '{name}': CustomJoint without SpatialTransform"
+                    ))
+                })?;
+                let mut axes = Vec::new();
+                for ta in st.children().filter(|c| c.has_tag_name("TransformAxis")) {
+                    let an = name_of(ta);
+                    let what = format!("joint '{name}' axis '{an}'");
+                    let axis = vec3(ta, "axis", &what)?;
+                    let cn: Vec<String> = text_of(ta, "coordinates")
+                        .unwrap_or_default()
+                        .split_whitespace()
+                        .map(str::to_string)
+                        .collect();
+                    if cn.len() > 1 {
+                        return Err(IoError::new(format!(
+                            "{what}: a function of {} coordinates is not supported",
+                            cn.len()
+                        )));
+                    }
+                    let func = match ta
+                        .children()
+                        .find(|c| c.is_element() && c.attribute("name") == Some("function"))
+                    {
+                        Some(f) => parse_function(f, &what)?,
+                        None => match ta.children().find(|c| c.has_tag_name("function")) {
+                            Some(f) => match f.children().find(|c| c.is_element()) {
+                                Some(g) => parse_function(g, &what)?,
+                                None => Func::Constant(0.0),
+                            },
+                            None => Func::Linear(1.0, 0.0),
+                        },
+                    };
+                    let (func, coordinate) = match (cn.first(), func) {
+                        (None, Func::Linear(_, b)) => (Func::Constant(b), None),
+                        (None, Func::Spline(s)) => (Func::Constant(s.eval(0.0).0), None),
+                        (None, f) => (f, None),
+                        (Some(c), f) => (f, Some(c.clone())),
+                    };
+                    let norm = axis.norm();
+                    if norm == 0.0 {
+                        if matches!(func, Func::Constant(v) if v == 0.0) {
+                            continue;
+                        }
+                        return Err(IoError::new(format!("{what}: zero axis")));
+                    }
+                    axes.push(Axis {
+                        rotation: an.starts_with("rotation"),
+                        axis: axis / norm,
+                        coordinate,
+                        func,
+                    });
+                }
+                axes
+            }
+            "PinJoint" => vec![ident_axis(true, z, c(0))],
+            "SliderJoint" => vec![ident_axis(false, x, c(0))],
+            "UniversalJoint" => vec![ident_axis(true, x, c(0)), ident_axis(true, y, c(1))],
+            "BallJoint" | "GimbalJoint" => vec![
+                ident_axis(true, x, c(0)),
+                ident_axis(true, y, c(1)),
+                ident_axis(true, z, c(2)),
+            ],
+            "PlanarJoint" => vec![
+                ident_axis(true, z, c(0)),
+                ident_axis(false, x, c(1)),
+                ident_axis(false, y, c(2)),
+            ],
+            "FreeJoint" => vec![
+                ident_axis(true, x, c(0)),
+                ident_axis(true, y, c(1)),
+                ident_axis(true, z, c(2)),
+                ident_axis(false, x, c(3)),
+                ident_axis(false, y, c(4)),
+                ident_axis(false, z, c(5)),
+            ],
+            "WeldJoint" => Vec::new(),
+            other => {
+                return Err(IoError::new(format!(
+                    "joint '{name}': unsupported joint type {other}"
+                )))
+            }
+        };
+        for a in &axes {
+            if let Some(cn) = &a.coordinate {
+                if let Some(c) = coords.iter_mut().find(|c| &c.name == cn) {
+                    if !a.rotation && a.func.coupling().is_some() {
+                        // A coordinate that only drives translations is a translation.
+                        c.translational |= !axes
+                            .iter()
+                            .any(|b| b.rotation && b.coordinate.as_ref() == Some(cn));
+                    }
+                } else {
+                    return Err(IoError::new(format!(
+                        "joint '{name}': an axis names coordinate '{cn}' of another joint"
+                    )));
+                }
+            }
+        }
+        coordinates.extend(coords);
+        raw.push(RawJoint {
+            name,
+            parent,
+            parent_offset,
+            child: child_b,
+            child_offset,
+            axes,
+        });
+    }
+    let coord_index: HashMap<String, usize> = coordinates
+        .iter()
+        .enumerate()
+        .map(|(i, c)| (c.name.clone(), i))
+        .collect();
+    for cons in model_node
+        .descendants()
+        .filter(|d| d.has_tag_name("CoordinateCouplerConstraint"))
+    {
+        let isolated = text_of(cons, "isActive").is_some_and(|t| t == "false");
+        if isolated {
+            continue;
+        }
+        let dep = text_of(cons, "dependent_coordinate_name").unwrap_or_default();
+        let ind = text_of(cons, "independent_coordinate_names").unwrap_or_default();
+        let size = child(cons, "coupled_coordinates_function")
+            .and_then(|f| f.children().find(|c| c.is_element()))
+            .and_then(|f| parse_function(f, "constraint").ok())
+            .zip(coord_index.get(ind.trim()).map(|&i| coordinates[i].range))
+            .map(|(f, r)| {
+                let v: Vec<f64> = (0..=100)
+                    .map(|k| f.eval(r.lower + (r.upper - r.lower) * k as f64 / 100.0))
+                    .collect();
+                v.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+                    - v.iter().cloned().fold(f64::INFINITY, f64::min)
+            });
+        warnings.push(format!(
+            "CoordinateCouplerConstraint '{}': '{dep}' follows '{}' in OpenSim (over a range of {}); \
+             lgekf estimates '{dep}' as a free coordinate",
+            name_of(cons),
+            ind.trim(),
+            size.map_or("unknown size".into(), |s| format!("{s:.4}")),
+        ));
+    }
+    for b in &bodies {
+        if b.to_ascii_lowercase().contains("patella") {
+            warnings.push(format!(
+                "body '{b}': the patella is kept as a body on its own joint (its constraint to \
+                 the knee is not modelled)"
+            ));
+        }
+    }
+
+    // Build the Euler model: every joint a chain of parts.
+    let mut builder = ChainBuilder::default();
+    let mut link_of: HashMap<String, (usize, SE3)> = HashMap::new(); // body → (link, M_T_B)
+    let g = builder.add_link(ground.clone());
+    link_of.insert(ground.clone(), (g, SE3::identity()));
+    let mut lie_names: Vec<(usize, String)> = Vec::new();
+    let mut pending: Vec<&RawJoint> = raw.iter().collect();
+    let mut progress = true;
+    while !pending.is_empty() && progress {
+        progress = false;
+        let mut rest = Vec::new();
+        for rj in pending {
+            let Some(&(plink, m_t_b)) = link_of.get(&rj.parent) else {
+                rest.push(rj);
+                continue;
+            };
+            progress = true;
+            let origin = m_t_b.compose(&rj.parent_offset);
+            let (parts, groups, origin) =
+                joint_parts(rj, origin, &mut coordinates, &coord_index, &mut warnings)?;
+            let first_lie = builder_next_lie(&builder);
+            let end = builder.chain(
+                plink,
+                &rj.child,
+                &rj.name,
+                origin,
+                Mat3::identity(),
+                parts,
+                &groups,
+            );
+            for &(start, len) in &groups {
+                if len > 1 {
+                    lie_names.push((first_lie + start_to_lie(&groups, start), rj.name.clone()));
+                }
+            }
+            if link_of
+                .insert(rj.child.clone(), (end, rj.child_offset.inverse()))
+                .is_some()
+            {
+                return Err(IoError::new(format!(
+                    "body '{}' is the child of two joints (closed loops are not supported)",
+                    rj.child
+                )));
+            }
+        }
+        pending = rest;
+    }
+    if let Some(rj) = pending.first() {
+        return Err(IoError::new(format!(
+            "joint '{}': parent body '{}' is not connected to the ground",
+            rj.name, rj.parent
+        )));
+    }
+    let mut markers = Vec::new();
+    let set = model_node.children().find(|c| c.has_tag_name("MarkerSet"));
+    if let Some(set) = set {
+        for m in markers_of(set)? {
+            markers.push(place_marker(&m, &link_of, &global, &bodies)?);
+        }
+    }
+    let mut euler = builder
+        .finish(mname, markers, Vec::new())
+        .map_err(model_err)?;
+    for (lie, name) in lie_names {
+        if let Some(slot) = euler.lie_joint_names.get_mut(lie) {
+            *slot = name;
+        }
+    }
+    let model = euler.try_lie().map_err(model_err)?;
+    let euler = model.try_euler(EulerOrder::XYZ).map_err(model_err)?;
+    let body_offsets = link_of.into_iter().map(|(b, (_, t))| (b, t)).collect();
+    Ok(OsimModel {
+        model,
+        euler,
+        coordinates,
+        warnings,
+        body_offsets,
+    })
+}
+
+/// The Lie-joint index of the group starting at part `start` relative to the chain's first.
+fn start_to_lie(groups: &[(usize, usize)], start: usize) -> usize {
+    // Parts before `start` outside groups count one Lie joint each, groups one each.
+    let mut lie = 0;
+    let mut k = 0;
+    while k < start {
+        match groups.iter().find(|g| g.0 == k) {
+            Some(&(_, len)) => k += len,
+            None => k += 1,
+        }
+        lie += 1;
+    }
+    lie
+}
+
+fn builder_next_lie(b: &ChainBuilder) -> usize {
+    b.next_lie()
+}
+
+fn place_marker(
+    m: &OsimMarker,
+    link_of: &HashMap<String, (usize, SE3)>,
+    global: &HashMap<String, (String, SE3)>,
+    bodies: &[String],
+) -> Result<Marker, IoError> {
+    let (body, b_t_f) = resolve(&m.body, &HashMap::new(), global, bodies)
+        .map_err(|e| IoError::new(format!("marker '{}': {}", m.name, e.problem())))?;
+    let (link, m_t_b) = link_of.get(&body).copied().ok_or_else(|| {
+        IoError::new(format!(
+            "marker '{}': body '{body}' is not connected to the ground",
+            m.name
+        ))
+    })?;
+    Ok(Marker {
+        name: m.name.clone(),
+        link,
+        position: m_t_b.compose(&b_t_f).act(&m.location),
+    })
+}
+
+fn markers_of(set: Node) -> Result<Vec<OsimMarker>, IoError> {
+    let mut out = Vec::new();
+    for m in set.descendants().filter(|d| d.has_tag_name("Marker")) {
+        let name = name_of(m);
+        let what = format!("marker '{name}'");
+        let body = text_of(m, "socket_parent_frame")
+            .or_else(|| text_of(m, "body"))
+            .ok_or_else(|| IoError::new(format!("{what}: no parent frame or body")))?;
+        out.push(OsimMarker {
+            name,
+            body: last_segment(&body).to_string(),
+            location: vec3(m, "location", &what)?,
+        });
+    }
+    Ok(out)
+}
+
+/// The parts of one joint (eq. O2), the groups to fuse, and the origin with constant
+/// translations folded in.
+fn joint_parts(
+    rj: &RawJoint,
+    mut origin: SE3,
+    coordinates: &mut [OsimCoordinate],
+    coord_index: &HashMap<String, usize>,
+    warnings: &mut Vec<String>,
+) -> Result<(Vec<Part>, Vec<(usize, usize)>, SE3), IoError> {
+    // A coordinate is "free" when unlocked; locked ones and constant axes are evaluated.
+    let value = |c: &Option<String>, coords: &[OsimCoordinate]| -> Option<f64> {
+        match c {
+            None => Some(0.0),
+            Some(n) => {
+                let co = &coords[coord_index[n]];
+                co.locked.then_some(co.default)
+            }
+        }
+    };
+    // The rotation coordinate that carries each coupled translation.
+    let rot_coord = |n: &str| {
+        rj.axes
+            .iter()
+            .filter(|a| a.rotation && a.coordinate.as_deref() == Some(n))
+            .count()
+    };
+    let mut parts: Vec<Part> = Vec::new();
+    let mut const_t = Vec3::zeros();
+    let mut coupled: HashMap<String, Vec<(Vec3, CouplingFunction)>> = HashMap::new();
+    let mut n_trans = 0;
+    for a in rj.axes.iter().filter(|a| !a.rotation) {
+        if let Some(v) = value(&a.coordinate, coordinates) {
+            const_t += a.axis * a.func.eval(v);
+            continue;
+        }
+        let cn = a.coordinate.clone().unwrap_or_default();
+        let ci = coord_index[&cn];
+        match &a.func {
+            Func::Linear(k, b) if rot_coord(&cn) == 0 && *k != 0.0 => {
+                parts.push(Part::new(
+                    cn.clone(),
+                    JointKind::Prismatic { axis: a.axis },
+                    Some(limits_of(&coordinates[ci], *k, *b)),
+                ));
+                let c = &mut coordinates[ci];
+                c.joint = Some(cn.clone());
+                (c.slope, c.intercept) = (*k, *b);
+                c.translational = true;
+                n_trans += 1;
+            }
+            f if rot_coord(&cn) > 0 && f.coupling().is_some() => {
+                coupled.entry(cn.clone()).or_default().push((
+                    a.axis,
+                    f.coupling().unwrap_or(CouplingFunction::Linear {
+                        slope: 0.0,
+                        intercept: 0.0,
+                    }),
+                ));
+            }
+            f => {
+                let co = &coordinates[ci];
+                let (lo, hi) = (f.eval(co.range.lower), f.eval(co.range.upper));
+                warnings.push(format!(
+                    "joint '{}': translation along {:?} as {:?} of '{cn}' is evaluated at its \
+                     default {} (varies by {:.4} m over the range)",
+                    rj.name,
+                    a.axis.as_slice(),
+                    f,
+                    co.default,
+                    (hi - lo).abs()
+                ));
+                const_t += a.axis * f.eval(co.default);
+            }
+        }
+    }
+    origin = SE3::new(origin.rot, origin.t + origin.rotation() * const_t);
+    let mut pre = Mat3::identity();
+    let mut first_rot = true;
+    let mut n_rot = 0;
+    let mut rot_parts_start = parts.len();
+    let mut post_rot = Mat3::identity();
+    let rev = std::env::var("OSIM_REV").is_ok();
+    let mut rots: Vec<&Axis> = rj.axes.iter().filter(|a| a.rotation).collect();
+    if rev {
+        rots.reverse();
+    }
+    for a in rots {
+        let fixed_angle = value(&a.coordinate, coordinates).map(|v| a.func.eval(v));
+        let cn = a.coordinate.clone().unwrap_or_default();
+        let (k, b) = match (&a.func, fixed_angle) {
+            (_, Some(angle)) => {
+                pre *= rot(&a.axis, angle);
+                continue;
+            }
+            (Func::Linear(k, b), None) if *k != 0.0 => (*k, *b),
+            (f, None) => {
+                let co = &coordinates[coord_index[&cn]];
+                let d = f.eval(co.default);
+                warnings.push(format!(
+                    "joint '{}': rotation {:?} of '{cn}' is not linear; fixed at {d:.4} rad",
+                    rj.name, f
+                ));
+                pre *= rot(&a.axis, d);
+                continue;
+            }
+        };
+        let ci = coord_index[&cn];
+        if coordinates[ci].joint.is_some() {
+            warnings.push(format!(
+                "joint '{}': coordinate '{cn}' drives two rotation axes; the second is fixed at \
+                 its default",
+                rj.name
+            ));
+            pre *= rot(&a.axis, a.func.eval(coordinates[ci].default));
+            continue;
+        }
+        let mut part = Part::new(
+            cn.clone(),
+            JointKind::Revolute { axis: a.axis },
+            Some(limits_of(&coordinates[ci], k, b)),
+        );
+        part.pre = pre;
+        pre = Mat3::identity();
+        if let Some(terms) = coupled.remove(&cn) {
+            if first_rot && (k - 1.0).abs() < 1e-12 && b == 0.0 {
+                part.coupling = Some(CoupledTranslation { terms });
+            } else {
+                let co = &coordinates[ci];
+                warnings.push(format!(
+                    "joint '{}': translations that follow '{cn}' are fixed at its default {} \
+                     (it is not the first rotation or not the identity function)",
+                    rj.name, co.default
+                ));
+                let t: Vec3 = terms.iter().map(|(ax, f)| ax * f.eval(co.default).0).sum();
+                origin = SE3::new(origin.rot, origin.t + origin.rotation() * t);
+            }
+        }
+        if first_rot {
+            rot_parts_start = parts.len();
+        }
+        first_rot = false;
+        let c = &mut coordinates[ci];
+        c.joint = Some(cn.clone());
+        (c.slope, c.intercept) = (k, b);
+        c.translational = false;
+        parts.push(part);
+        n_rot += 1;
+    }
+    post_rot *= pre;
+    for (cn, terms) in coupled {
+        let co = &coordinates[coord_index[&cn]];
+        let t: Vec3 = terms.iter().map(|(ax, f)| ax * f.eval(co.default).0).sum();
+        origin = SE3::new(origin.rot, origin.t + origin.rotation() * t);
+    }
+    if let Some(last) = parts.last_mut() {
+        last.post = post_rot;
+    } else {
+        origin = SE3::new(
+            SO3::from_matrix_unchecked(origin.rotation() * post_rot),
+            origin.t,
+        );
+    }
+    // Groups to fuse: 3 prismatic + 3 orthogonal revolutes (floating) or 3 orthogonal
+    // revolutes without coupling (spherical).
+    let rot_ok = n_rot == 3
+        && parts[rot_parts_start..]
+            .iter()
+            .all(|p| p.coupling.is_none())
+        && orthogonal_chain(&parts[rot_parts_start..]);
+    let groups = if rot_ok && n_trans == 3 && rot_parts_start == 3 {
+        vec![(0, 6)]
+    } else if rot_ok {
+        vec![(rot_parts_start, 3)]
+    } else {
+        Vec::new()
+    };
+    Ok((parts, groups, origin))
+}
+
+fn rot(axis: &Vec3, angle: f64) -> Mat3 {
+    *SO3::exp(&(axis * angle)).matrix()
+}
+
+/// Whether the revolute parts' axes, folded through their `pre` rotations, are orthogonal.
+fn orthogonal_chain(parts: &[Part]) -> bool {
+    let mut c = Mat3::identity();
+    let mut axes = Vec::new();
+    for (k, p) in parts.iter().enumerate() {
+        if k > 0 {
+            c *= p.pre;
+        }
+        if let JointKind::Revolute { axis } = &p.kind {
+            axes.push(c * axis);
+        }
+        c *= p.post;
+    }
+    (0..axes.len()).all(|i| (i + 1..axes.len()).all(|k| axes[i].dot(&axes[k]).abs() < 1e-6))
+}
+
+/// The joint limits for `angle = k·coordinate + b` over the coordinate's range.
+fn limits_of(c: &OsimCoordinate, k: f64, b: f64) -> Limits {
+    let (x, y) = (k * c.range.lower + b, k * c.range.upper + b);
+    Limits {
+        lower: x.min(y),
+        upper: x.max(y),
+    }
+}
+
+impl OsimModel {
+    /// OpenSim coordinate values (rad, m; file order) of a configuration of [`Self::model`].
+    /// Locked coordinates report their default.
+    pub fn coordinates_of(&self, q: &[Element]) -> Vec<f64> {
+        let qe = self.model.configuration_to_euler(&self.euler, q);
+        self.coordinates
+            .iter()
+            .map(
+                |c| match c.joint.as_deref().and_then(|j| self.euler.joint_index(j)) {
+                    Some(j) => {
+                        let v = match &qe[j] {
+                            Element::SO2(r) => r.angle(),
+                            Element::R(d) => *d,
+                            _ => 0.0,
+                        };
+                        (v - c.intercept) / c.slope
+                    }
+                    None => c.default,
+                },
+            )
+            .collect()
+    }
+
+    /// The configuration of [`Self::model`] at OpenSim coordinate values `values` (rad, m),
+    /// given by name; coordinates not named take their default.
+    pub fn configuration_at(&self, values: &HashMap<String, f64>) -> Vec<Element> {
+        let mut qe = self.euler.zero_configuration();
+        for c in &self.coordinates {
+            let Some(j) = c.joint.as_deref().and_then(|j| self.euler.joint_index(j)) else {
+                continue;
+            };
+            let v = values.get(&c.name).copied().unwrap_or(c.default);
+            let x = c.slope * v + c.intercept;
+            qe[j] = match self.euler.joints[j].kind {
+                JointKind::Revolute { .. } => Element::SO2(SO2::exp(x)),
+                _ => Element::R(x),
+            };
+        }
+        self.euler.configuration_to_lie(&self.model, &qe)
+    }
+
+    /// This model with the markers of a marker set (e.g. `gait2392_Scale_MarkerSet.xml`) added;
+    /// a marker whose name the model already has is replaced.
+    pub fn with_marker_set(self, set: &[OsimMarker]) -> Result<OsimModel, IoError> {
+        let mut layout = lgekf_core::model::SensorLayout::default();
+        for s in set {
+            let m_t_b = self.body_offsets.get(&s.body).ok_or_else(|| {
+                IoError::new(format!("marker '{}': unknown body '{}'", s.name, s.body))
+            })?;
+            // Eq. O1: body-frame location into the link (joint child) frame.
+            let p = m_t_b.act(&s.location);
+            layout.markers.push(lgekf_core::model::MarkerSpec {
+                name: s.name.clone(),
+                link: s.body.clone(),
+                position: [p.x, p.y, p.z],
+            });
+        }
+        let mut model = self.model;
+        model
+            .markers
+            .retain(|m| !set.iter().any(|s| s.name == m.name));
+        let model = model.with_layout(&layout).map_err(model_err)?;
+        let euler = model.try_euler(EulerOrder::XYZ).map_err(model_err)?;
+        Ok(OsimModel {
+            model,
+            euler,
+            ..self
+        })
+    }
+}

@@ -1,0 +1,222 @@
+//! The `.osim` reader against OpenSim itself: the shared scaled models load, and at the angles of
+//! OpenSim's own IK (`*_ik.mot`) lgekf's forward kinematics puts the model markers where the
+//! measured TRC markers are, no farther than OpenSim's IK residual.
+
+mod common;
+
+use std::collections::HashMap;
+
+use lgekf_core::kinematics::{forward_kinematics, marker_positions, Data};
+use lgekf_io::{read_marker_set, read_mot, read_osim, read_trc, OsimModel};
+
+/// `(model, trc, mot)` of a shared trial.
+pub struct Trial {
+    pub osim: OsimModel,
+    pub trc: lgekf_io::MarkerTrajectory,
+    pub mot: lgekf_io::JointAngleTable,
+}
+
+fn hamner(dir: &std::path::Path) -> Trial {
+    Trial {
+        osim: read_osim(
+            dir.join(std::env::var("OSIM_H").unwrap_or("subject02_scaled.osim".into())),
+        )
+        .expect("Hamner model loads"),
+        trc: {
+            let mut t = read_trc(dir.join("subject02_running.trc")).expect("TRC");
+            t.occlude_exact_zeros();
+            t
+        },
+        mot: read_mot(dir.join("subject02_running_ik.mot")).expect("mot"),
+    }
+}
+
+fn gait(dir: &std::path::Path) -> Trial {
+    Trial {
+        osim: read_osim(dir.join("subject01_simbody.osim")).expect("gait2392 model loads"),
+        trc: read_trc(dir.join("subject01_walk1.trc")).expect("TRC"),
+        mot: read_mot(dir.join("subject01_walk1_ik.mot")).expect("mot"),
+    }
+}
+
+/// The coordinate values (rad, m) of row `r` of an IK table.
+fn row_values(osim: &OsimModel, mot: &lgekf_io::JointAngleTable, r: usize) -> HashMap<String, f64> {
+    let row = mot.row(r).unwrap();
+    let mut out = HashMap::new();
+    for c in &osim.coordinates {
+        if let Some(k) = mot.column_index(&c.name) {
+            let v = row[k];
+            let v = if mot.in_degrees && !c.translational {
+                v.to_radians()
+            } else {
+                v
+            };
+            out.insert(c.name.clone(), v);
+        }
+    }
+    out
+}
+
+/// RMS (m) and worst per-marker RMS of FK markers at the IK angles against the TRC, over the
+/// rows of the IK table that the TRC covers.
+fn fk_rms(t: &Trial) -> (f64, f64, usize) {
+    let model = &t.osim.model;
+    let mut data = Data::new(model);
+    let pairs: Vec<(usize, usize)> = model
+        .markers
+        .iter()
+        .enumerate()
+        .filter_map(|(i, m)| t.trc.label_index(&m.name).map(|k| (i, k)))
+        .collect();
+    let (mut sum, mut n) = (0.0, 0usize);
+    let mut per = vec![(0.0, 0usize); pairs.len()];
+    for r in 0..t.mot.rows() {
+        let time = t.mot.time[r];
+        let k = ((time - t.trc.time(0)) * t.trc.rate).round()
+            + std::env::var("OSIM_OFF")
+                .ok()
+                .and_then(|s| s.parse::<f64>().ok())
+                .unwrap_or(0.0);
+        if k < 0.0 || k as usize >= t.trc.frames {
+            continue;
+        }
+        let q = t.osim.configuration_at(&row_values(&t.osim, &t.mot, r));
+        forward_kinematics(model, &mut data, &q);
+        marker_positions(model, &mut data);
+        for (p, &(i, m)) in pairs.iter().enumerate() {
+            let Some(x) = t.trc.point(k as usize, m) else {
+                continue;
+            };
+            if x.iter().any(|v| !v.is_finite()) {
+                continue;
+            }
+            let d = (data.marker_world[i] - nalgebra::Vector3::from(x)).norm_squared();
+            sum += d;
+            n += 1;
+            per[p].0 += d;
+            per[p].1 += 1;
+        }
+    }
+    if std::env::var("OSIM_DEBUG").is_ok() {
+        let missing: Vec<&str> = t
+            .osim
+            .coordinates
+            .iter()
+            .filter(|c| t.mot.column_index(&c.name).is_none())
+            .map(|c| c.name.as_str())
+            .collect();
+        println!("coordinates not in the mot: {missing:?}");
+        for c in &t.osim.coordinates {
+            println!(
+                "  {} {:?} k={} b={} tr={} locked={}",
+                c.name, c.joint, c.slope, c.intercept, c.translational, c.locked
+            );
+        }
+        for (p, &(i, _)) in pairs.iter().enumerate() {
+            println!(
+                "  {:20} {:.1} mm",
+                model.markers[i].name,
+                (per[p].0 / per[p].1.max(1) as f64).sqrt() * 1e3
+            );
+        }
+    }
+    let worst = per
+        .iter()
+        .filter(|p| p.1 > 0)
+        .map(|p| (p.0 / p.1 as f64).sqrt())
+        .fold(0.0, f64::max);
+    ((sum / n as f64).sqrt(), worst, pairs.len())
+}
+
+#[test]
+fn hamner_model_markers_at_opensim_ik_angles_match_the_trc() {
+    let Some(dir) = common::shared_or_skip("data/opensim_hamner_run") else {
+        return;
+    };
+    let t = hamner(&dir);
+    println!("warnings: {:#?}", t.osim.warnings);
+    println!(
+        "model: {} dof, {} joints, {} markers",
+        t.osim.model.dof,
+        t.osim.model.joints.len(),
+        t.osim.model.markers.len()
+    );
+    let (rms, worst, n) = fk_rms(&t);
+    println!(
+        "Hamner: {n} markers, FK at IK angles vs TRC: RMS {:.1} mm, worst marker {:.1} mm",
+        rms * 1e3,
+        worst * 1e3
+    );
+    assert!(rms < 0.02, "RMS {rms}");
+}
+
+#[test]
+fn gait2392_model_markers_at_opensim_ik_angles_match_the_trc() {
+    let Some(dir) = common::shared_or_skip("data/opensim_gait2392_walk") else {
+        return;
+    };
+    let t = gait(&dir);
+    println!("warnings: {:#?}", t.osim.warnings);
+    let (rms, worst, n) = fk_rms(&t);
+    println!(
+        "gait2392: {n} markers, FK at IK angles vs TRC: RMS {:.1} mm, worst marker {:.1} mm",
+        rms * 1e3,
+        worst * 1e3
+    );
+    assert!(rms < 0.02, "RMS {rms}");
+    let set = read_marker_set(dir.join("gait2392_Scale_MarkerSet.xml")).expect("marker set");
+    assert_eq!(set.len(), 39);
+}
+
+/// The coupled knee (translation = spline of the angle): the analytic marker Jacobian, whose knee
+/// column carries the extra linear velocity t′(q) (eq. C2), against central differences.
+#[test]
+fn coupled_knee_marker_jacobian_matches_central_differences() {
+    let Some(dir) = common::shared_or_skip("data/opensim_gait2392_walk") else {
+        return;
+    };
+    use lgekf_core::kinematics::marker_jacobians;
+    let t = gait(&dir);
+    let model = &t.osim.model;
+    let knee = model.require_joint("knee_angle_r").unwrap();
+    assert!(
+        model.joints[knee].coupling.is_some(),
+        "the knee carries its spline translation"
+    );
+    let mut values = HashMap::new();
+    for (k, c) in t.osim.coordinates.iter().enumerate() {
+        let mid = 0.5 * (c.range.lower + c.range.upper);
+        values.insert(c.name.clone(), mid + 0.1 * (k as f64).sin());
+    }
+    let q = t.osim.configuration_at(&values);
+    let mut data = Data::new(model);
+    forward_kinematics(model, &mut data, &q);
+    marker_positions(model, &mut data);
+    marker_jacobians(model, &mut data);
+    let mut scratch = Data::new(model);
+    let h = 1e-6;
+    let mut worst: f64 = 0.0;
+    for (j, joint) in model.joints.iter().enumerate() {
+        for k in 0..joint.dof() {
+            let mut at = |s: f64| {
+                let mut tau = vec![0.0; joint.dof()];
+                tau[k] = s * h;
+                let mut qq = q.clone();
+                qq[j] = qq[j].rplus(&tau);
+                forward_kinematics(model, &mut scratch, &qq);
+                marker_positions(model, &mut scratch);
+                scratch.marker_world.clone()
+            };
+            let (p, m) = (at(1.0), at(-1.0));
+            for i in 0..model.markers.len() {
+                let fd = (p[i] - m[i]) / (2.0 * h);
+                for e in 0..3 {
+                    let err = (fd[e] - data.marker_jac[(3 * i + e, joint.offset + k)]).abs();
+                    worst = worst.max(err);
+                }
+            }
+        }
+    }
+    println!("coupled knee model: worst |analytic − central difference| = {worst:.2e} m/rad");
+    assert!(worst < 1e-7, "{worst}");
+}
