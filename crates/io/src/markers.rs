@@ -266,4 +266,153 @@ impl MarkerTrajectory {
             .map(|l| l.to_string())
             .collect()
     }
+
+    /// Gap filling: this (measured) trajectory with every occluded sample replaced by the same
+    /// sample of `predicted` (same labels, rate and frames, e.g. a filter's estimates) plus the
+    /// measured − predicted offset at the gap's edges, linearly interpolated across the gap
+    /// (eq. G1: `p̂ₖ = predₖ + (1−s)·r_a + s·r_b`, `s` the fraction of the gap elapsed, `r_a`/`r_b`
+    /// the offsets on the last seen frame before / first after; one edge: its offset; none:
+    /// zero), so a model marker placed a little off its measured marker does not jump at the
+    /// gap. Returns per sample (`frames × labels`, frame-major) whether it was filled. Samples
+    /// occluded in both stay `NaN` and are not flagged.
+    pub fn gap_filled(
+        &self,
+        predicted: &MarkerTrajectory,
+    ) -> Result<(MarkerTrajectory, Vec<bool>), IoError> {
+        self.gap_filled_in_frames(predicted, None)
+    }
+
+    /// [`Self::gap_filled`] with the edge offsets carried in each marker's own (segment) frame:
+    /// `rotations[k · labels + i]` is the world rotation of the body marker `i` sits on at frame
+    /// `k` (e.g. `world_R_link` from the filter's estimate), and eq. G1 becomes
+    /// `p̂ₖ = predₖ + Rₖ·((1−s)·R_aᵀ·r_a + s·R_bᵀ·r_b)`, so the offset turns with the segment.
+    pub fn gap_filled_in_frames(
+        &self,
+        predicted: &MarkerTrajectory,
+        rotations: Option<&[lgekf_core::lie::Mat3]>,
+    ) -> Result<(MarkerTrajectory, Vec<bool>), IoError> {
+        self.fill(predicted, None, rotations, None)
+    }
+
+    /// Two-way gap filling from a forward pass and a backward pass (a filter run over
+    /// [`Self::reversed`], its output reversed back), each with optional segment rotations:
+    /// `p̂ₖ = (1−s)·(fwdₖ + R^f_k·r^f_a) + s·(bwdₖ + R^b_k·r^b_b)` (eq. G2), each pass corrected
+    /// by its own offset at the edge it starts from, blended by the fraction `s` of the gap
+    /// elapsed; a gap open at one end uses the pass that reaches it from the other.
+    pub fn gap_filled_two_way(
+        &self,
+        forward: &MarkerTrajectory,
+        backward: &MarkerTrajectory,
+        rotations: Option<(&[lgekf_core::lie::Mat3], &[lgekf_core::lie::Mat3])>,
+    ) -> Result<(MarkerTrajectory, Vec<bool>), IoError> {
+        self.fill(
+            forward,
+            Some(backward),
+            rotations.map(|r| r.0),
+            rotations.map(|r| r.1),
+        )
+    }
+
+    /// The recording played backwards (frame `k` becomes frame `frames − 1 − k`).
+    pub fn reversed(&self) -> MarkerTrajectory {
+        let n = 3 * self.labels.len();
+        let mut xyz = Vec::with_capacity(self.xyz.len());
+        for k in (0..self.frames).rev() {
+            xyz.extend_from_slice(&self.xyz[k * n..(k + 1) * n]);
+        }
+        MarkerTrajectory {
+            xyz,
+            ..self.clone()
+        }
+    }
+
+    fn fill(
+        &self,
+        predicted: &MarkerTrajectory,
+        backward: Option<&MarkerTrajectory>,
+        rotations: Option<&[lgekf_core::lie::Mat3]>,
+        back_rotations: Option<&[lgekf_core::lie::Mat3]>,
+    ) -> Result<(MarkerTrajectory, Vec<bool>), IoError> {
+        use lgekf_core::lie::{Mat3, Vec3};
+        let n = self.frames * self.labels.len();
+        if rotations.is_some_and(|r| r.len() != n) || back_rotations.is_some_and(|r| r.len() != n) {
+            return Err(IoError::new(
+                "gap filling: one rotation per marker sample is needed",
+            ));
+        }
+        for p in std::iter::once(predicted).chain(backward) {
+            if p.labels != self.labels || p.frames != self.frames {
+                return Err(IoError::new(format!(
+                    "gap filling needs predictions for the same {} markers × {} frames (got {} × \
+                     {})",
+                    self.labels.len(),
+                    self.frames,
+                    p.labels.len(),
+                    p.frames
+                )));
+            }
+        }
+        let m = self.labels.len();
+        let rot = |r: Option<&[Mat3]>, k: usize, i: usize| -> Mat3 {
+            r.map_or(Mat3::identity(), |r| r[k * m + i])
+        };
+        let at = |t: &MarkerTrajectory, k: usize, i: usize| -> Option<Vec3> {
+            let p = &t.xyz[3 * (k * m + i)..3 * (k * m + i) + 3];
+            p.iter()
+                .all(|v| v.is_finite())
+                .then(|| Vec3::new(p[0], p[1], p[2]))
+        };
+        // Offset of a pass at an edge frame, in the marker's segment frame.
+        let offset = |t: &MarkerTrajectory, r: Option<&[Mat3]>, k: usize, i: usize| {
+            Some(rot(r, k, i).transpose() * (at(self, k, i)? - at(t, k, i)?))
+        };
+        let mut out = self.clone();
+        let mut filled = vec![false; n];
+        for i in 0..m {
+            let mut k = 0;
+            while k < self.frames {
+                if at(self, k, i).is_some() {
+                    k += 1;
+                    continue;
+                }
+                let start = k;
+                while k < self.frames && at(self, k, i).is_none() {
+                    k += 1;
+                }
+                let edge_a = start.checked_sub(1);
+                let edge_b = (k < self.frames).then_some(k);
+                let len = (k - start + 1) as f64;
+                for f in start..k {
+                    let s = (f - start + 1) as f64 / len;
+                    let fwd = at(predicted, f, i).map(|p| {
+                        let ra = edge_a.and_then(|e| offset(predicted, rotations, e, i));
+                        let rb = edge_b.and_then(|e| offset(predicted, rotations, e, i));
+                        let r = match (ra, rb, backward) {
+                            (Some(a), _, Some(_)) => a,
+                            (Some(a), Some(b), None) => a * (1.0 - s) + b * s,
+                            (Some(a), None, None) | (None, Some(a), None) => a,
+                            _ => Vec3::zeros(),
+                        };
+                        p + rot(rotations, f, i) * r
+                    });
+                    let bwd = backward.and_then(|bp| {
+                        let p = at(bp, f, i)?;
+                        let r = edge_b
+                            .and_then(|e| offset(bp, back_rotations, e, i))
+                            .unwrap_or_else(Vec3::zeros);
+                        Some(p + rot(back_rotations, f, i) * r)
+                    });
+                    let v = match (fwd, bwd, edge_a, edge_b) {
+                        (Some(a), Some(b), Some(_), Some(_)) => a * (1.0 - s) + b * s,
+                        (Some(a), _, Some(_), None) | (Some(a), None, _, _) => a,
+                        (_, Some(b), _, _) => b,
+                        (None, None, _, _) => continue,
+                    };
+                    out.xyz[3 * (f * m + i)..3 * (f * m + i) + 3].copy_from_slice(v.as_slice());
+                    filled[f * m + i] = true;
+                }
+            }
+        }
+        Ok((out, filled))
+    }
 }

@@ -241,3 +241,69 @@ pub fn read_mot_str(text: &str) -> Result<JointAngleTable, IoError> {
         in_degrees: in_degrees.unwrap_or(false),
     })
 }
+
+/// Writes a table as an OpenSim `.mot` file (header as OpenSim writes it: the table name,
+/// `version=1`, `nRows`, `nColumns` with time, `inDegrees`, `endheader`; tab-separated columns).
+///
+/// Numbers are written in Rust's shortest round-trip form, so [`read_mot`] gives back exactly
+/// the same table. Column names must be non-empty and free of whitespace.
+pub fn write_mot(table: &JointAngleTable, path: impl AsRef<Path>) -> Result<(), IoError> {
+    let path = path.as_ref();
+    let text = write_mot_string(table).map_err(|e| e.in_file(path))?;
+    std::fs::write(path, text).map_err(|e| IoError::from_io(path, "write the file", e))
+}
+
+/// The text [`write_mot`] writes.
+pub fn write_mot_string(table: &JointAngleTable) -> Result<String, IoError> {
+    use std::fmt::Write;
+    let n = table.columns.len();
+    if table.values.len() != n * table.time.len() {
+        return Err(IoError::new(format!(
+            "a .mot table of {} rows and {n} columns needs {} values, has {}",
+            table.time.len(),
+            n * table.time.len(),
+            table.values.len()
+        )));
+    }
+    for c in &table.columns {
+        if c.is_empty() || c.chars().any(char::is_whitespace) || c == "time" {
+            return Err(IoError::new(format!(
+                "cannot write column name {c:?} to .mot (empty, `time`, or has whitespace)"
+            )));
+        }
+    }
+    let mut s = String::with_capacity(256 + table.values.len() * 12);
+    let _ = writeln!(
+        s,
+        "Coordinates\nversion=1\nnRows={}\nnColumns={}",
+        table.rows(),
+        n + 1
+    );
+    let _ = writeln!(
+        s,
+        "inDegrees={}\n\nUnits are S.I. units (second, meters, Newtons, ...)\n{}\n\nendheader",
+        if table.in_degrees { "yes" } else { "no" },
+        if table.in_degrees {
+            "Angles are in degrees."
+        } else {
+            "Angles are in radians."
+        }
+    );
+    s.push_str("time");
+    for c in &table.columns {
+        let _ = write!(s, "\t{c}");
+    }
+    s.push('\n');
+    for (r, t) in table.time.iter().enumerate() {
+        let _ = write!(s, "{t:?}");
+        for v in &table.values[r * n..(r + 1) * n] {
+            if v.is_finite() {
+                let _ = write!(s, "\t{v:?}");
+            } else {
+                s.push_str("\tnan");
+            }
+        }
+        s.push('\n');
+    }
+    Ok(s)
+}

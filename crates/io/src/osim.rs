@@ -924,6 +924,28 @@ impl OsimModel {
             .collect()
     }
 
+    /// An empty `.mot` table with one column per coordinate (OpenSim names, `inDegrees=yes`),
+    /// to fill with [`Self::push_mot_row`] and write with [`crate::mot::write_mot`].
+    pub fn mot_table(&self) -> crate::JointAngleTable {
+        crate::JointAngleTable {
+            columns: self.coordinates.iter().map(|c| c.name.clone()).collect(),
+            time: Vec::new(),
+            values: Vec::new(),
+            in_degrees: true,
+        }
+    }
+
+    /// Appends the coordinates of configuration `q` at `time` to `table` (degrees for angles,
+    /// metres for translations).
+    pub fn push_mot_row(&self, table: &mut crate::JointAngleTable, time: f64, q: &[Element]) {
+        table.time.push(time);
+        for (v, c) in self.coordinates_of(q).into_iter().zip(&self.coordinates) {
+            table
+                .values
+                .push(if c.translational { v } else { v.to_degrees() });
+        }
+    }
+
     /// The configuration of [`Self::model`] at OpenSim coordinate values `values` (rad, m),
     /// given by name; coordinates not named take their default.
     pub fn configuration_at(&self, values: &HashMap<String, f64>) -> Vec<Element> {

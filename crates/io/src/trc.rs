@@ -233,6 +233,40 @@ pub fn write_trc(traj: &MarkerTrajectory, path: impl AsRef<Path>) -> Result<(), 
     std::fs::write(path, text).map_err(|e| IoError::from_io(path, "write the file", e))
 }
 
+/// Writes the side file of a gap-filled TRC ([`MarkerTrajectory::gap_filled`]): CSV with
+/// `frame,time` and one column per marker, `1` where the sample was filled (predicted), `0`
+/// where it was measured (or occluded in both).
+pub fn write_fill_flags(
+    traj: &MarkerTrajectory,
+    filled: &[bool],
+    path: impl AsRef<Path>,
+) -> Result<(), IoError> {
+    use std::fmt::Write;
+    let path = path.as_ref();
+    let m = traj.labels.len();
+    if filled.len() != traj.frames * m {
+        return Err(IoError::new(format!(
+            "{} fill flags for {} frames × {m} markers",
+            filled.len(),
+            traj.frames
+        ))
+        .in_file(path));
+    }
+    let mut s = String::from("frame,time");
+    for l in &traj.labels {
+        let _ = write!(s, ",{}", l.replace(',', "_"));
+    }
+    s.push('\n');
+    for k in 0..traj.frames {
+        let _ = write!(s, "{},{:.6}", k + 1, traj.time(k));
+        for f in &filled[k * m..(k + 1) * m] {
+            s.push_str(if *f { ",1" } else { ",0" });
+        }
+        s.push('\n');
+    }
+    std::fs::write(path, s).map_err(|e| IoError::from_io(path, "write the file", e))
+}
+
 /// The TRC text [`write_trc`] would write (with `trajectory.trc` as the file name on line 1).
 pub fn write_trc_string(traj: &MarkerTrajectory) -> Result<String, IoError> {
     format_trc(traj, "trajectory.trc")
