@@ -417,21 +417,8 @@ fn gap_filled_trc_recovers_removed_markers() {
     }
     // One pass forward and one over the reversed recording: both predict every gap.
     let pass = |traj: &lgekf_io::MarkerTrajectory| {
-        let mut filter = Filter::new(
-            std::sync::Arc::new(model.clone()),
-            FilterConfig {
-                marker_std: std::env::var("GF_STD")
-                    .ok()
-                    .and_then(|s| s.parse().ok())
-                    .unwrap_or(0.005),
-                jerk_rotation: std::env::var("GF_JR")
-                    .ok()
-                    .and_then(|s| s.parse().ok())
-                    .unwrap_or(1e4),
-                ..FilterConfig::default()
-            },
-        )
-        .unwrap();
+        let mut filter =
+            Filter::new(std::sync::Arc::new(model.clone()), FilterConfig::default()).unwrap();
         filter.initialize_from_markers(traj.frame(0)).unwrap();
         let mut predicted = traj.clone();
         let mut rotations = vec![lgekf_core::lie::Mat3::identity(); traj.frames * nm];
