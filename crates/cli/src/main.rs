@@ -92,10 +92,12 @@ enum Command {
 #[derive(Args, Debug, Clone)]
 pub struct ModelArgs {
     /// `builtin` (= `builtin:cmu`, the CMU 41-marker set), `builtin:opensim` (the OpenSim
-    /// running set), or a file: `.urdf` (with --layout), `.bioMod`, `.asf` (CMU markers placed).
+    /// running set), or a file: `.urdf` (with --layout), `.bioMod`, `.asf` (CMU markers placed),
+    /// `.osim` (OpenSim 4, its MarkerSet; `track` then also writes `coordinates.mot`).
     #[arg(long, short = 'm', value_name = "M")]
     pub model: String,
-    /// Sensor layout JSON: replaces the built-in layout, adds to a file model's sensors.
+    /// Sensor layout JSON: replaces the built-in layout, adds to a file model's sensors; with an
+    /// `.osim` model an OpenSim marker-set `.xml` (e.g. gait2392_Scale_MarkerSet.xml) instead.
     #[arg(long, value_name = "L.json")]
     pub layout: Option<PathBuf>,
     /// Add a floating base above a URDF root: `auto` when the URDF has no floating joint.

@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use lgekf_core::model::{builtin, JointKind, Model, SensorLayout, UrdfOptions};
-use lgekf_io::{cmu_marker_layout, read_asf, read_biomod};
+use lgekf_io::{cmu_marker_layout, read_asf, read_biomod, read_marker_set, read_osim, OsimModel};
 
 use super::{CliResult, FloatingBase, ModelArgs};
 
@@ -13,6 +13,8 @@ pub struct Loaded {
     pub source: String,
     /// Whether the skeleton is the built-in template (not fitted to the subject).
     pub template: bool,
+    /// For an OpenSim `.osim` model: its coordinates (for the `.mot` output) and warnings.
+    pub osim: Option<OsimModel>,
 }
 
 /// Loads `--model` in Lie form and applies `--layout`.
@@ -21,13 +23,43 @@ pub struct Loaded {
 /// with the OpenSim running set. A layout replaces the built-in sensors. Files by extension:
 /// `.urdf` (revolute triples fused, floating base per `--floating-base`), `.biomod` (biorbd),
 /// `.asf` (Acclaim; the CMU 41-marker set is placed when the skeleton has the CMU bones);
-/// a layout adds to their sensors.
+/// `.osim` (OpenSim 4; its `MarkerSet`, and with a `--layout` ending in `.xml` an OpenSim
+/// marker-set file instead); a layout adds to their sensors.
 pub fn load(args: &ModelArgs) -> CliResult<Loaded> {
+    let spec = args.model.as_str();
+    let marker_set = args
+        .layout
+        .as_ref()
+        .filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("xml")));
+    if spec.to_ascii_lowercase().ends_with(".osim") {
+        let mut osim = read_osim(spec)?;
+        let mut source = format!("OpenSim {spec}");
+        if let Some(p) = marker_set {
+            osim = osim.with_marker_set(&read_marker_set(p)?)?;
+            source.push_str(&format!(" + marker set {}", p.display()));
+        } else if let Some(p) = &args.layout {
+            let l = SensorLayout::from_json_file(p)?;
+            osim.model = osim.model.with_layout(&l)?;
+            source.push_str(&format!(" + layout {}", p.display()));
+        }
+        return Ok(Loaded {
+            model: osim.model.clone(),
+            source,
+            template: false,
+            osim: Some(osim),
+        });
+    }
+    if let Some(p) = marker_set {
+        return Err(format!(
+            "an OpenSim marker set ({}) goes with an .osim model only",
+            p.display()
+        )
+        .into());
+    }
     let layout = match &args.layout {
         Some(p) => Some(SensorLayout::from_json_file(p)?),
         None => None,
     };
-    let spec = args.model.as_str();
     let (model, mut source) = match spec.to_ascii_lowercase().as_str() {
         "builtin" | "builtin:cmu" => match &layout {
             Some(l) => (
@@ -71,7 +103,7 @@ pub fn load(args: &ModelArgs) -> CliResult<Loaded> {
             } else {
                 return Err(format!(
                     "cannot tell the format of model '{spec}': use builtin, builtin:opensim, or a \
-                     .urdf, .bioMod or .asf file"
+                     .urdf, .bioMod, .asf or .osim file"
                 )
                 .into());
             };
@@ -90,6 +122,7 @@ pub fn load(args: &ModelArgs) -> CliResult<Loaded> {
         model,
         source,
         template,
+        osim: None,
     })
 }
 

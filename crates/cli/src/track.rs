@@ -1,6 +1,8 @@
 //! `lgekf track`: a marker recording (and optional IMU samples) through the LG-EKF, the Euler EKF
-//! or the UKF; writes joint angles, rotations, marker residuals (CSV), the motion (BVH) and a
-//! residual plot (SVG), and prints a summary. [`trial`] is one recording, used once here and
+//! or the UKF; writes joint angles, rotations, marker residuals (CSV), the motion (BVH), a
+//! residual plot (SVG), the model's markers and the gap-filled measured markers (TRC, with a
+//! fill-flag CSV), for an `.osim` model its coordinates (`coordinates.mot`), and prints a
+//! summary. [`trial`] is one recording, used once here and
 //! per recording by the batch form ([`super::batch`]), which shares one [`Setup`].
 //!
 //! Steps:
@@ -35,6 +37,7 @@ use lgekf_io::csv::{
     marker_residual_mm, read_imu_csv, JointAngleCsv, MarkerFrame, MarkerResidualCsv, RotationCsv,
 };
 use lgekf_io::{read_c3d_file, read_trc, MarkerTrajectory};
+use lgekf_io::{write_fill_flags, write_mot, write_trc};
 
 use super::models::{describe, load};
 use super::plot::{self, Panel, Series};
@@ -173,6 +176,8 @@ pub struct Setup<'a> {
     pub marker_std_mm: f64,
     /// Where the model came from and what it is (one line).
     pub description: String,
+    /// An OpenSim model's coordinates (`.mot` output) and approximation warnings.
+    pub osim: Option<lgekf_io::OsimModel>,
 }
 
 impl<'a> Setup<'a> {
@@ -198,13 +203,20 @@ impl<'a> Setup<'a> {
             FilterKind::Lie => lie.clone(),
             FilterKind::Euler | FilterKind::Ukf => Arc::new(lie.euler(a.euler_order.euler())),
         };
-        let description = format!("{} — {}", loaded.source, describe(&lie));
+        let mut description = format!("{} — {}", loaded.source, describe(&lie));
+        let osim = loaded.osim;
+        if let Some(o) = &osim {
+            for w in &o.warnings {
+                description.push_str(&format!("\n  approximation: {w}"));
+            }
+        }
         Ok(Setup {
             args: a,
             lie,
             model,
             marker_std_mm,
             description,
+            osim,
         })
     }
 }
@@ -340,6 +352,14 @@ pub fn trial(
     let mut traj = traj.select(&names);
     traj.labels = lie.markers.iter().map(|m| m.name.clone()).collect();
     let up = match a.up {
+        // An OpenSim model's ground is the lab frame of its TRC files: keep the file's axes.
+        Up::Auto if setup.osim.is_some() => {
+            logln!(
+                log,
+                "up axis: the file's own (OpenSim model: ground = lab frame)"
+            );
+            Vec3::z()
+        }
         Up::Auto => match detect_up(lie, &traj) {
             Some((u, k)) => {
                 logln!(log, "up axis: {} (detected on frame {k})", axis_name(&u));
@@ -488,6 +508,13 @@ pub fn trial(
     let mut rotations = RotationCsv::new(file("joint_rotations.csv")?, model)?;
     let mut residuals_csv = MarkerResidualCsv::new(file("marker_residuals.csv")?, model)?;
     let mut bvh = BvhWriter::new(model, BvhOptions::default())?;
+    // OpenSim outputs: coordinates (.mot), model markers and gap-filled markers (.trc, in the
+    // file's axes), the segment rotation of every marker sample for the gap filling.
+    let mut mot = setup.osim.as_ref().map(|o| o.mot_table());
+    let mut model_markers = traj.clone();
+    model_markers.xyz.fill(f64::NAN);
+    let mut marker_rot = vec![Mat3::identity(); traj.frames * lie.markers.len()];
+    let mut kin = Data::new(model);
 
     let nm = lie.markers.len();
     let mut est = vec![0.0; 3 * nm];
@@ -591,6 +618,25 @@ pub fn trial(
         })?;
         angles.write_frame(t, filter.configuration())?;
         rotations.write_frame(t, filter.configuration())?;
+        if let (Some(o), Some(table)) = (&setup.osim, mot.as_mut()) {
+            if model.representation == lie.representation {
+                o.push_mot_row(table, t, filter.configuration());
+            } else {
+                o.push_mot_row(
+                    table,
+                    t,
+                    &model.configuration_to_lie(lie, filter.configuration()),
+                );
+            }
+        }
+        forward_kinematics(model, &mut kin, filter.configuration());
+        let nmk = lie.markers.len();
+        for (i, m) in model.markers.iter().enumerate().take(nmk) {
+            marker_rot[k * nmk + i] = r_up.transpose() * kin.world_R_link[m.link];
+            let p = r_up.transpose() * Vec3::new(est[3 * i], est[3 * i + 1], est[3 * i + 2]);
+            model_markers.xyz[3 * (k * nmk + i)..3 * (k * nmk + i) + 3]
+                .copy_from_slice(p.as_slice());
+        }
         bvh.push_frame(filter.configuration())?;
         if let Some(b) = &bar {
             b.inc(1);
@@ -603,6 +649,21 @@ pub fn trial(
     rotations.finish()?;
     residuals_csv.finish()?;
     bvh.write_file(out.join("motion.bvh"), dt)?;
+    let mut measured = traj.clone();
+    for p in measured.xyz.chunks_exact_mut(3) {
+        let v = r_up.transpose() * Vec3::new(p[0], p[1], p[2]);
+        p.copy_from_slice(v.as_slice());
+    }
+    let mut opensim_files =
+        String::from("markers_model.trc, markers_filled.trc, markers_filled_flags.csv");
+    write_trc(&model_markers, out.join("markers_model.trc"))?;
+    let (filled, flags) = measured.gap_filled_in_frames(&model_markers, Some(&marker_rot))?;
+    write_trc(&filled, out.join("markers_filled.trc"))?;
+    write_fill_flags(&filled, &flags, out.join("markers_filled_flags.csv"))?;
+    if let Some(table) = &mot {
+        write_mot(table, out.join("coordinates.mot"))?;
+        opensim_files.push_str(", coordinates.mot");
+    }
     let tracked = frames - k0;
     let samples = tracked * nm;
     let pct = |n: usize| 100.0 * n as f64 / samples.max(1) as f64;
@@ -700,7 +761,7 @@ pub fn trial(
     s.push_str(&table(&["marker", "link", "mean mm", "95th mm"], &rows));
     s.push_str(&format!(
         "wrote {}/: joint_angles.csv, joint_rotations.csv, marker_residuals.csv, motion.bvh, \
-         residuals.svg, summary.txt ({:.2} s)\n",
+         residuals.svg, {opensim_files}, summary.txt ({:.2} s)\n",
         out.display(),
         started.elapsed().as_secs_f64()
     ));

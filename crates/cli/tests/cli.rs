@@ -460,3 +460,47 @@ fn convert_round_trips() {
         );
     }
 }
+
+/// `track --model subject.osim`: the OpenSim outputs (`coordinates.mot` in the model's
+/// coordinates, model and gap-filled TRC with the fill flags) are written and read back, with the
+/// gait2392 marker-set file as the layout.
+#[test]
+fn track_with_an_osim_model_writes_mot_and_trc() {
+    let Some(dir) = common::shared_or_skip("data/opensim_gait2392_walk") else {
+        return;
+    };
+    let out = scratch("osim");
+    let (model, trc, set) = (
+        dir.join("subject01_simbody.osim"),
+        dir.join("subject01_walk1.trc"),
+        dir.join("gait2392_Scale_MarkerSet.xml"),
+    );
+    let text = run_ok(&[
+        "track",
+        "--model",
+        model.to_str().unwrap(),
+        "--layout",
+        set.to_str().unwrap(),
+        "--markers",
+        trc.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--max-frames",
+        "40",
+    ]);
+    println!("{}", text.lines().next().unwrap_or(""));
+    assert!(text.contains("coordinates.mot"));
+    let mot = lgekf_io::read_mot(out.join("coordinates.mot")).unwrap();
+    assert!(mot.in_degrees);
+    assert_eq!(mot.rows(), 40);
+    assert!(mot.column_index("knee_angle_r").is_some());
+    assert!(mot.column_index("pelvis_ty").is_some());
+    let filled = lgekf_io::read_trc(out.join("markers_filled.trc")).unwrap();
+    let model_markers = lgekf_io::read_trc(out.join("markers_model.trc")).unwrap();
+    assert_eq!(filled.labels, model_markers.labels);
+    let flags = std::fs::read_to_string(out.join("markers_filled_flags.csv")).unwrap();
+    assert!(flags.starts_with("frame,time,"));
+    // The knee markers are in the marker set, not in the trial: filled from the model.
+    let k = filled.label_index("R.Knee.Lat").unwrap();
+    assert!(filled.is_visible(10, k));
+}
