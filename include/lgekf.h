@@ -120,7 +120,8 @@ enum lgekf_status
    */
   LGEKF_INDEX_OUT_OF_RANGE = 7,
   /**
-   * The URDF text is malformed or describes an invalid tree (the message says where).
+   * The URDF text (or OpenSim model) is malformed or describes an invalid tree (the message
+   * says where).
    */
   LGEKF_INVALID_URDF = 8,
   /**
@@ -662,6 +663,19 @@ lgekf_status lgekf_model_from_urdf_string(const char *urdf,
 lgekf_status lgekf_model_from_urdf_file(const char *urdf_path,
                                         const char *layout_path,
                                         uint32_t flags,
+                                        struct lgekf_model **out_model);
+
+/**
+ * Loads an OpenSim 4 `.osim` model (bodies, joints incl. CustomJoint splines, its MarkerSet)
+ * and, when `marker_set_path` is not NULL, an OpenSim marker-set XML whose markers are added
+ * (replacing same-named ones). Paths are NUL-terminated UTF-8. The model is the Lie form
+ * (revolute triples fused into SO(3), the ground joint into SE(3)); joint names are the
+ * OpenSim coordinate names for one-dof joints and the OpenSim joint names for fused ones.
+ * Errors: `LGEKF_IO_ERROR` for a file that cannot be read, `LGEKF_INVALID_URDF` for a
+ * malformed or unsupported model or marker set (the message says what).
+ */
+lgekf_status lgekf_model_from_osim_file(const char *osim_path,
+                                        const char *marker_set_path,
                                         struct lgekf_model **out_model);
 
 /**

@@ -33,7 +33,8 @@ pub enum lgekf_status {
     LGEKF_UNKNOWN_NAME = 6,
     /// An index is not below the corresponding count.
     LGEKF_INDEX_OUT_OF_RANGE = 7,
-    /// The URDF text is malformed or describes an invalid tree (the message says where).
+    /// The URDF text (or OpenSim model) is malformed or describes an invalid tree (the message
+    /// says where).
     LGEKF_INVALID_URDF = 8,
     /// The sensor-layout JSON is malformed or does not fit the model (unknown link, duplicate
     /// name, …).

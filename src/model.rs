@@ -195,6 +195,43 @@ pub extern "C" fn lgekf_model_from_urdf_file(
     })
 }
 
+/// Loads an OpenSim 4 `.osim` model (bodies, joints incl. CustomJoint splines, its MarkerSet)
+/// and, when `marker_set_path` is not NULL, an OpenSim marker-set XML whose markers are added
+/// (replacing same-named ones). Paths are NUL-terminated UTF-8. The model is the Lie form
+/// (revolute triples fused into SO(3), the ground joint into SE(3)); joint names are the
+/// OpenSim coordinate names for one-dof joints and the OpenSim joint names for fused ones.
+/// Errors: `LGEKF_IO_ERROR` for a file that cannot be read, `LGEKF_INVALID_URDF` for a
+/// malformed or unsupported model or marker set (the message says what).
+#[no_mangle]
+pub extern "C" fn lgekf_model_from_osim_file(
+    osim_path: *const c_char,
+    marker_set_path: *const c_char,
+    out_model: *mut *mut lgekf_model,
+) -> lgekf_status {
+    ffi_guard!({
+        let out = c_arg!(mut out_model, "out_model")?;
+        let path = c_arg!(str osim_path, "osim_path")?;
+        let set = c_arg!(opt_str marker_set_path, "marker_set_path")?;
+        let io_err = |e: lgekf_io::IoError| {
+            let unreadable = e
+                .file()
+                .is_some_and(|f| !f.is_file() || std::fs::File::open(f).is_err());
+            if unreadable {
+                Error::new(LGEKF_IO_ERROR, e.to_string())
+            } else {
+                Error::new(LGEKF_INVALID_URDF, format!("OpenSim model: {e}"))
+            }
+        };
+        let mut osim = lgekf_io::read_osim(path).map_err(io_err)?;
+        if let Some(set) = set {
+            let markers = lgekf_io::read_marker_set(set).map_err(io_err)?;
+            osim = osim.with_marker_set(&markers).map_err(io_err)?;
+        }
+        *out = Box::into_raw(Box::new(lgekf_model::new(Arc::new(osim.model))?));
+        Ok(())
+    })
+}
+
 /// Frees a model handle. NULL is a no-op. Filters created from it are not affected (each
 /// keeps its own reference); names obtained from it become invalid.
 #[no_mangle]

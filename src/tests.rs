@@ -146,3 +146,34 @@ fn success_clears_the_last_error() {
     assert_eq!(lgekf_config_default(c.as_mut_ptr()), LGEKF_OK);
     assert_eq!(last_error(), "");
 }
+
+#[test]
+fn an_osim_model_loads_through_the_c_api_and_bad_paths_are_io_errors() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/data/opensim_gait2392_walk");
+    let mut model = null_mut();
+    let missing = c"/nonexistent/model.osim";
+    assert_eq!(
+        lgekf_model_from_osim_file(missing.as_ptr(), std::ptr::null(), &mut model),
+        LGEKF_IO_ERROR
+    );
+    assert!(model.is_null());
+    let bad = std::ffi::CString::new(file!()).unwrap();
+    let s = lgekf_model_from_osim_file(bad.as_ptr(), std::ptr::null(), &mut model);
+    assert_ne!(s, LGEKF_OK);
+    if !dir.exists() {
+        return;
+    }
+    let osim =
+        std::ffi::CString::new(dir.join("subject01_simbody.osim").to_str().unwrap()).unwrap();
+    let set =
+        std::ffi::CString::new(dir.join("gait2392_Scale_MarkerSet.xml").to_str().unwrap()).unwrap();
+    assert_eq!(
+        lgekf_model_from_osim_file(osim.as_ptr(), set.as_ptr(), &mut model),
+        LGEKF_OK
+    );
+    let mut dof = 0;
+    assert_eq!(lgekf_model_dof(model, &mut dof), LGEKF_OK);
+    assert_eq!(dof, 23);
+    lgekf_model_destroy(model);
+}

@@ -209,6 +209,8 @@ namespace Lgekf
         internal static extern int lgekf_model_from_urdf_string(byte[] urdf, byte[] layoutJson, uint flags, out ModelHandle model);
         [DllImport(Lib, CallingConvention = C)]
         internal static extern int lgekf_model_from_urdf_file(byte[] urdfPath, byte[] layoutPath, uint flags, out ModelHandle model);
+        [DllImport(Lib, CallingConvention = C)]
+        internal static extern int lgekf_model_from_osim_file(byte[] osimPath, byte[] markerSetPath, out ModelHandle model);
         [DllImport(Lib, CallingConvention = C)] internal static extern void lgekf_model_destroy(IntPtr model);
         [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_model_dof(ModelHandle m, out UIntPtr dof);
         [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_model_representation(ModelHandle m, out int r);
@@ -347,6 +349,14 @@ namespace Lgekf
         {
             ModelHandle h;
             Native.Check(Native.lgekf_model_from_urdf_file(Native.Utf8(urdfPath), Native.Utf8(layoutPath), flags, out h));
+            return new Model(h);
+        }
+
+        /// <summary>Loads an OpenSim 4 .osim model, optionally adding an OpenSim marker-set XML.</summary>
+        public static Model FromOsimFile(string osimPath, string markerSetPath = null)
+        {
+            ModelHandle h;
+            Native.Check(Native.lgekf_model_from_osim_file(Native.Utf8(osimPath), Native.Utf8(markerSetPath), out h));
             return new Model(h);
         }
 

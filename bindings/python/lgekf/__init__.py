@@ -246,6 +246,19 @@ class Model:
         )
         return cls(out.value)
 
+    @classmethod
+    def from_osim_file(cls, osim_path, marker_set_path=None):
+        """Loads an OpenSim 4 .osim model, optionally adding an OpenSim marker-set XML."""
+        out = c_void_p()
+        _check(
+            _lib.lgekf_model_from_osim_file(
+                _text(str(osim_path), "osim_path"),
+                _text(None if marker_set_path is None else str(marker_set_path), "marker_set_path"),
+                byref(out),
+            )
+        )
+        return cls(out.value)
+
     def _names(self, count_fn, name_fn):
         out = []
         for i in range(_size(count_fn, self._handle)):

@@ -117,6 +117,7 @@ _SIGNATURES = {
     "lgekf_status_string": ([c_int32], c_char_p),
     "lgekf_model_from_urdf_string": ([c_char_p, c_char_p, c_uint32, POINTER(_MODEL)], None),
     "lgekf_model_from_urdf_file": ([c_char_p, c_char_p, c_uint32, POINTER(_MODEL)], None),
+    "lgekf_model_from_osim_file": ([c_char_p, c_char_p, POINTER(_MODEL)], None),
     "lgekf_model_destroy": ([_MODEL], "void"),
     "lgekf_model_dof": ([_MODEL, _SZ], None),
     "lgekf_model_representation": ([_MODEL, _I32], None),

@@ -218,6 +218,7 @@ def test_bad_inputs_raise_with_status_and_message_and_change_nothing(arm):
         '{"markers": [{"name": "m", "link": "nowhere", "position": [0, 0, 0]}]}',
     )
     fails(Status.IO_ERROR, lgekf.Model.from_urdf_file, "/nonexistent.urdf")
+    fails(Status.IO_ERROR, lgekf.Model.from_osim_file, "/nonexistent.osim")
     fails(Status.INVALID_ARGUMENT, lgekf.Model.from_urdf_string, b"<robot name='\xff'/>")
     # queries
     fails(Status.UNKNOWN_NAME, arm.joint_index, "knee")
