@@ -344,10 +344,26 @@ fn tracking_reproduces_opensim_flexion_angles() {
     for (c, r) in &rms {
         assert!(*r <= 5.0, "gait2392: {c} RMS {r:.2}°");
     }
-    // Not asserted: the shared Hamner model's cluster markers are the generic set, not placed on
-    // this subject (OpenSim's IK used another, registered model; docs/opensim.md).
-    let rms = track_against_ik(&hamner(&h));
-    println!("Hamner run (markers not placed, not asserted): {rms:.2?}");
+    // The shared Hamner model's markers are the generic set, not placed on this subject (its IK
+    // used another, registered model): place them from the static trial first, as OpenSim's
+    // ScaleTool does (docs/opensim.md).
+    let mut t = hamner(&h);
+    let rms = track_against_ik(&t);
+    println!("Hamner run, markers as in the file: {rms:.2?}");
+    let mut st = read_trc(h.join("subject02_static.trc")).unwrap();
+    st.occlude_exact_zeros();
+    let (placed, report) = t.osim.place_markers(&st, 3, None).unwrap();
+    println!("Hamner marker placement: {report:?}");
+    t.osim = placed;
+    let (fk, _, n) = fk_rms(&t, None);
+    println!(
+        "Hamner, placed markers: FK at IK angles vs TRC over {n} markers: RMS {:.1} mm",
+        fk * 1e3
+    );
+    let rms = track_against_ik(&t);
+    println!(
+        "Hamner run, placed markers (not asserted): flexion RMS vs OpenSim IK (deg): {rms:.2?}"
+    );
 }
 
 /// A `.mot` of tracked coordinates written by lgekf reads back identically through its reader.

@@ -59,6 +59,8 @@ pub struct OsimModel {
     pub warnings: Vec<String>,
     /// Per body (link) name: `M_T_B`, the body frame in its link frame (eq. O1).
     pub body_offsets: HashMap<String, SE3>,
+    /// Markers marked `<fixed>true</fixed>` (not moved by [`OsimModel::place_markers`]).
+    pub fixed_markers: Vec<String>,
 }
 
 /// A marker of an OpenSim marker set: body name and location in the body frame (m).
@@ -70,6 +72,8 @@ pub struct OsimMarker {
     pub body: String,
     /// Location in the body frame (m).
     pub location: Vec3,
+    /// `<fixed>`: kept where it is by marker placement.
+    pub fixed: bool,
 }
 
 /// `Model::from_osim_file` and friends (the core crate cannot read OpenSim files itself).
@@ -610,9 +614,13 @@ pub fn read_osim_str(text: &str) -> Result<OsimModel, IoError> {
         )));
     }
     let mut markers = Vec::new();
+    let mut fixed_markers = Vec::new();
     let set = model_node.children().find(|c| c.has_tag_name("MarkerSet"));
     if let Some(set) = set {
         for m in markers_of(set)? {
+            if m.fixed {
+                fixed_markers.push(m.name.clone());
+            }
             markers.push(place_marker(&m, &link_of, &global, &bodies)?);
         }
     }
@@ -633,6 +641,7 @@ pub fn read_osim_str(text: &str) -> Result<OsimModel, IoError> {
         coordinates,
         warnings,
         body_offsets,
+        fixed_markers,
     })
 }
 
@@ -688,6 +697,7 @@ fn markers_of(set: Node) -> Result<Vec<OsimMarker>, IoError> {
             name,
             body: last_segment(&body).to_string(),
             location: vec3(m, "location", &what)?,
+            fixed: text_of(m, "fixed").is_some_and(|t| t.eq_ignore_ascii_case("true")),
         });
     }
     Ok(out)
@@ -984,12 +994,115 @@ impl OsimModel {
         model
             .markers
             .retain(|m| !set.iter().any(|s| s.name == m.name));
+        let mut fixed_markers = self.fixed_markers.clone();
+        fixed_markers.retain(|f| !set.iter().any(|s| &s.name == f));
+        fixed_markers.extend(set.iter().filter(|s| s.fixed).map(|s| s.name.clone()));
         let model = model.with_layout(&layout).map_err(model_err)?;
         let euler = model.try_euler(EulerOrder::XYZ).map_err(model_err)?;
         Ok(OsimModel {
             model,
             euler,
+            fixed_markers,
             ..self
         })
+    }
+}
+
+/// What [`OsimModel::place_markers`] did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlacementReport {
+    /// Markers moved (seen in the static trial).
+    pub moved: usize,
+    /// RMS marker fit (m) of the static pose before placement and after each pass.
+    pub rms: Vec<f64>,
+    /// Largest distance (m) a marker moved.
+    pub largest_move: f64,
+}
+
+impl OsimModel {
+    /// Marker placement from a static trial, as OpenSim's ScaleTool does after scaling: the
+    /// static pose is solved from the mean of the static frames (the filter's initial fit), and
+    /// every marker the trial sees is moved to where it was measured, in its link frame (eq. O3:
+    /// `r = R_Lᵀ·(z − p_L)`); `passes` times, each solving the pose with the moved markers.
+    /// With `pose_markers`, only those markers (the anatomical ones the scaling placed, as in
+    /// OpenSim's marker-placer task set) fix the static pose; all seen markers are moved.
+    pub fn place_markers(
+        &self,
+        static_trial: &crate::MarkerTrajectory,
+        passes: usize,
+        pose_markers: Option<&[&str]>,
+    ) -> Result<(OsimModel, PlacementReport), IoError> {
+        use lgekf_core::filter::{Filter, FilterConfig};
+        use lgekf_core::kinematics::{forward_kinematics, Data};
+        let names: Vec<&str> = self.model.markers.iter().map(|m| m.name.as_str()).collect();
+        let t = static_trial.select(&names);
+        let n = names.len();
+        let mut mean = vec![f64::NAN; 3 * n];
+        for i in 0..n {
+            let seen: Vec<[f64; 3]> = (0..t.frames)
+                .filter_map(|k| t.point(k, i))
+                .filter(|p| p.iter().all(|v| v.is_finite()))
+                .collect();
+            if !seen.is_empty() {
+                for e in 0..3 {
+                    mean[3 * i + e] = seen.iter().map(|p| p[e]).sum::<f64>() / seen.len() as f64;
+                }
+            }
+        }
+        let mut model = self.model.clone();
+        let mut report = PlacementReport {
+            moved: 0,
+            rms: Vec::new(),
+            largest_move: 0.0,
+        };
+        let original: Vec<Vec3> = model.markers.iter().map(|m| m.position).collect();
+        for pass in 0..=passes {
+            let mut filter =
+                Filter::new(std::sync::Arc::new(model.clone()), FilterConfig::default())
+                    .map_err(|e| IoError::new(format!("marker placement: {e}")))?;
+            let mut z = mean.clone();
+            if let Some(keep) = pose_markers {
+                for (i, name) in names.iter().enumerate() {
+                    if !keep.contains(name) {
+                        z[3 * i..3 * i + 3].fill(f64::NAN);
+                    }
+                }
+            }
+            let fit = filter
+                .initialize_from_markers(&z)
+                .map_err(|e| IoError::new(format!("marker placement: static pose: {e}")))?;
+            report.rms.push(fit.rms);
+            if pass == passes {
+                break;
+            }
+            let mut data = Data::new(&model);
+            forward_kinematics(&model, &mut data, filter.configuration());
+            let mut moved = 0;
+            for (i, m) in model.markers.iter_mut().enumerate() {
+                let z = Vec3::new(mean[3 * i], mean[3 * i + 1], mean[3 * i + 2]);
+                if !z.iter().all(|v| v.is_finite()) || self.fixed_markers.contains(&m.name) {
+                    continue;
+                }
+                m.position =
+                    data.world_R_link[m.link].transpose() * (z - data.world_p_link[m.link]);
+                moved += 1;
+            }
+            report.moved = moved;
+        }
+        report.largest_move = model
+            .markers
+            .iter()
+            .zip(&original)
+            .map(|(m, o)| (m.position - o).norm())
+            .fold(0.0, f64::max);
+        let euler = model.try_euler(EulerOrder::XYZ).map_err(model_err)?;
+        Ok((
+            OsimModel {
+                model,
+                euler,
+                ..self.clone()
+            },
+            report,
+        ))
     }
 }
