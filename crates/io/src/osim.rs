@@ -703,6 +703,9 @@ fn markers_of(set: Node) -> Result<Vec<OsimMarker>, IoError> {
     Ok(out)
 }
 
+/// Parts, fusion groups `(start, len)` and origin of one joint.
+type JointParts = (Vec<Part>, Vec<(usize, usize)>, SE3);
+
 /// The parts of one joint (eq. O2), the groups to fuse, and the origin with constant
 /// translations folded in.
 fn joint_parts(
@@ -711,7 +714,7 @@ fn joint_parts(
     coordinates: &mut [OsimCoordinate],
     coord_index: &HashMap<String, usize>,
     warnings: &mut Vec<String>,
-) -> Result<(Vec<Part>, Vec<(usize, usize)>, SE3), IoError> {
+) -> Result<JointParts, IoError> {
     // A coordinate is "free" when unlocked; locked ones and constant axes are evaluated.
     let value = |c: &Option<String>, coords: &[OsimCoordinate]| -> Option<f64> {
         match c {
