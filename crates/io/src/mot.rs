@@ -307,3 +307,29 @@ pub fn write_mot_string(table: &JointAngleTable) -> Result<String, IoError> {
     }
     Ok(s)
 }
+
+#[cfg(test)]
+mod write_tests {
+    use super::*;
+
+    #[test]
+    fn written_tables_read_back_and_bad_tables_are_refused() {
+        let t = JointAngleTable {
+            columns: vec!["knee_angle_r".into(), "pelvis_tx".into()],
+            time: vec![0.0, 1.0 / 60.0],
+            values: vec![-12.345678901234567, 0.1, f64::NAN, 1e-9],
+            in_degrees: true,
+        };
+        let back = read_mot_str(&write_mot_string(&t).unwrap()).unwrap();
+        assert_eq!(back.columns, t.columns);
+        assert_eq!(back.time, t.time);
+        assert_eq!(back.values[0], t.values[0]);
+        assert!(back.values[2].is_nan());
+        let mut bad = t.clone();
+        bad.columns[0] = "knee angle".into();
+        assert!(write_mot_string(&bad).is_err());
+        bad = t.clone();
+        bad.values.pop();
+        assert!(write_mot_string(&bad).is_err());
+    }
+}

@@ -1109,3 +1109,79 @@ impl OsimModel {
         ))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TWO_LINK: &str = r#"<OpenSimDocument Version="40000"><Model name="m">
+      <Ground name="ground"/>
+      <BodySet><objects><Body name="a"/><Body name="b"/></objects></BodySet>
+      <JointSet><objects>
+        <FreeJoint name="free"><socket_parent_frame>/ground</socket_parent_frame>
+          <socket_child_frame>a</socket_child_frame>
+          <coordinates><Coordinate name="rx"/><Coordinate name="ry"/><Coordinate name="rz"/>
+            <Coordinate name="tx"/><Coordinate name="ty"/><Coordinate name="tz"/></coordinates>
+        </FreeJoint>
+        <PinJoint name="pin"><socket_parent_frame>a_off</socket_parent_frame>
+          <socket_child_frame>b</socket_child_frame>
+          <coordinates><Coordinate name="elbow"><range>-1 2</range></Coordinate></coordinates>
+          <frames><PhysicalOffsetFrame name="a_off"><socket_parent>/bodyset/a</socket_parent>
+            <translation>0 -0.3 0</translation><orientation>0 0 0</orientation></PhysicalOffsetFrame></frames>
+        </PinJoint>
+      </objects></JointSet>
+      <MarkerSet><objects><Marker name="M"><socket_parent_frame>/bodyset/b</socket_parent_frame>
+        <location>0.1 0 0</location></Marker></objects></MarkerSet>
+    </Model></OpenSimDocument>"#;
+
+    #[test]
+    fn standard_joints_and_offset_frames_build_the_expected_tree() {
+        let m = read_osim_str(TWO_LINK).unwrap();
+        assert_eq!(m.model.dof, 7);
+        let pin = m.model.require_joint("elbow").unwrap();
+        assert!((m.model.joints[pin].origin.t - Vec3::new(0.0, -0.3, 0.0)).norm() < 1e-12);
+        assert_eq!(
+            m.model.joints[pin].limits,
+            Some(Limits {
+                lower: -1.0,
+                upper: 2.0
+            })
+        );
+        assert_eq!(m.model.markers.len(), 1);
+        let q = m.configuration_at(&HashMap::from([("elbow".to_string(), 0.5)]));
+        let c = m.coordinates_of(&q);
+        let k = m
+            .coordinates
+            .iter()
+            .position(|c| c.name == "elbow")
+            .unwrap();
+        assert!((c[k] - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn bad_documents_are_clear_errors() {
+        let bad = |text: &str, needle: &str| {
+            let e = read_osim_str(text).unwrap_err().to_string();
+            assert!(e.contains(needle), "{e}");
+        };
+        bad("<OpenSimDocument><Model", "malformed XML");
+        bad(
+            &TWO_LINK.replace("PinJoint", "EllipsoidJoint"),
+            "unsupported joint type",
+        );
+        bad(
+            &TWO_LINK.replace("<range>-1 2</range>", "<range>-1 x</range>"),
+            "not a finite number",
+        );
+        bad(
+            &TWO_LINK.replace("/bodyset/a</socket_parent>", "/bodyset/zz</socket_parent>"),
+            "names no body",
+        );
+        bad(
+            &TWO_LINK
+                .replace("<JointSet>", "<Nope>")
+                .replace("</JointSet>", "</Nope>"),
+            "no <JointSet>",
+        );
+    }
+}
