@@ -520,3 +520,93 @@ fn gap_filled_trc_recovers_removed_markers() {
     // holds the measured figure with a small margin.
     assert!(rms <= 0.0105, "RMS {rms}");
 }
+
+/// IMUs below the coupled knee: the analytic IMU Jacobian (θ, ω, α), with the coupled
+/// translation's t″ and t‴ terms, against central differences.
+#[test]
+fn coupled_knee_imu_jacobian_matches_central_differences() {
+    let Some(dir) = common::shared_or_skip("data/opensim_gait2392_walk") else {
+        return;
+    };
+    use lgekf_core::kinematics::{forward_velocities, imu_jacobians, imu_predictions};
+    use lgekf_core::lie::Vec3;
+    use lgekf_core::model::SensorLayout;
+    let t = gait(&dir);
+    let layout = SensorLayout::from_json_str(
+        r#"{"imus": [
+            {"name": "shank", "link": "tibia_r", "position": [0.03, -0.2, 0.02], "rpy": [0.1, 0.2, 0.3]},
+            {"name": "foot", "link": "calcn_r", "position": [0.1, 0.02, 0.0]}
+        ]}"#,
+    )
+    .unwrap();
+    let model = t.osim.model.clone().with_layout(&layout).unwrap();
+    let mut values = HashMap::new();
+    for (k, c) in t.osim.coordinates.iter().enumerate() {
+        let mid = 0.5 * (c.range.lower + c.range.upper);
+        values.insert(c.name.clone(), mid + 0.1 * (k as f64).sin());
+    }
+    let q = t.osim.configuration_at(&values);
+    let p = model.dof;
+    let w: Vec<f64> = (0..p).map(|i| 1.3 * (0.7 * i as f64).sin()).collect();
+    let a: Vec<f64> = (0..p).map(|i| 4.0 * (1.1 * i as f64).cos()).collect();
+    let g = Vec3::new(0.0, -9.81, 0.0);
+    let eval = |data: &mut Data, q: &[lgekf_core::lie::Element], w: &[f64], a: &[f64]| {
+        forward_kinematics(&model, data, q);
+        forward_velocities(&model, data, q, w, a);
+        imu_predictions(&model, data, &g);
+        let mut out: Vec<f64> = Vec::new();
+        for i in 0..model.imus.len() {
+            out.extend(data.gyro[i].iter());
+            out.extend(data.accel[i].iter());
+        }
+        out
+    };
+    let mut data = Data::new(&model);
+    eval(&mut data, &q, &w, &a);
+    imu_jacobians(&model, &mut data, &g);
+    let mut s = Data::new(&model);
+    let h = 1e-6;
+    let mut worst: f64 = 0.0;
+    for (j, joint) in model.joints.iter().enumerate() {
+        for k in 0..joint.dof() {
+            let col = joint.offset + k;
+            let mut tau = vec![0.0; joint.dof()];
+            let mut at = |sg: f64| {
+                tau[k] = sg * h;
+                let mut qq = q.clone();
+                qq[j] = qq[j].rplus(&tau);
+                eval(&mut s, &qq, &w, &a)
+            };
+            let (pl, mi) = (at(1.0), at(-1.0));
+            for r in 0..pl.len() {
+                let e = ((pl[r] - mi[r]) / (2.0 * h) - data.imu_jac[(r, col)]).abs();
+                if e > 1e-5 {
+                    println!("theta {} row {r}: {e:.2e}", joint.name);
+                }
+                worst = worst.max(e);
+            }
+            for (block, base) in [(1, &w), (2, &a)] {
+                let mut at2 = |sg: f64| {
+                    let mut v = base.clone();
+                    v[col] += sg * h;
+                    if block == 1 {
+                        eval(&mut s, &q, &v, &a)
+                    } else {
+                        eval(&mut s, &q, &w, &v)
+                    }
+                };
+                let (pl, mi) = (at2(1.0), at2(-1.0));
+                for r in 0..pl.len() {
+                    let fd = (pl[r] - mi[r]) / (2.0 * h);
+                    let e = (fd - data.imu_jac[(r, block * p + col)]).abs();
+                    if e > 1e-5 {
+                        println!("block {block} {} row {r}: {e:.2e}", joint.name);
+                    }
+                    worst = worst.max(e);
+                }
+            }
+        }
+    }
+    println!("coupled knee IMUs: worst |analytic − central difference| = {worst:.2e}");
+    assert!(worst < 1e-5, "{worst}");
+}

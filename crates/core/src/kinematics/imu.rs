@@ -49,6 +49,10 @@ pub fn imu_predictions(model: &Model, data: &mut Data, gravity: &Vec3) {
 /// - ω: `δgyro = Rᵀ Tφ`; `δaccel = Rᵀ(w_P × J + w_P × Tc + (w_P × Tφ) × r + Tφ × (v_S − v_c)
 ///   + Ω_j × (Tφ × r) + Tφ × v_below)` (+ `Tφ × V_j + Ω_j × Tc` for floating joints), with
 ///   `J = Tc + Tφ × r` and `v_below` the velocity of `S` relative to the moving frame.
+/// - a revolute with a coupled translation (eq. C2, `u₂ = R·t″`, `u₃ = R·t‴`) adds
+///   `Rᵀ(u₃ω² + u₂α + 2 w_P × u₂ω − 2 w_P × (Tφ × Tc ω) − Tφ × (u₂ω² + Tc α))` to the θ column
+///   (the origin's own relative motion does not turn with the joint) and `Rᵀ·2u₂ω` to the ω
+///   column.
 /// - α: `δaccel = Rᵀ J`, `δgyro = 0`.
 pub fn imu_jacobians(model: &Model, data: &mut Data, gravity: &Vec3) {
     let p = model.dof;
@@ -85,7 +89,7 @@ pub fn imu_jacobians(model: &Model, data: &mut Data, gravity: &Vec3) {
                     + wp.cross(&wp.cross(&ds))
                     + 2.0 * wp.cross(&tphi.cross(&v_rel))
                     + tphi.cross(&a_rel);
-                let d_acc_theta = rt * (da + a_minus_g.cross(&tphi));
+                let mut d_acc_theta = rt * (da + a_minus_g.cross(&tphi));
                 let d_gyro_theta = rt * wp.cross(&tphi);
                 // ω column.
                 let mut da_w = wp.cross(&jac)
@@ -99,6 +103,24 @@ pub fn imu_jacobians(model: &Model, data: &mut Data, gravity: &Vec3) {
                 }
                 let d_acc_w = rt * da_w;
                 let d_gyro_w = rt * tphi;
+                // A coupled translation (eq. C2): rel_v = t′·ω and rel_a = t″·ω² + t′·α change
+                // with θ through t″ and t‴, and rel_a with ω through 2·t″·ω.
+                let mut d_acc_w = d_acc_w;
+                if joint.coupling.is_some() {
+                    let (u2, u3) = data.joint_coupled_dd[j];
+                    // The joint's rate and acceleration from the link motion: rel_w = u·ω,
+                    // ẇ_C − ẇ_P − w_P × rel_w = u·α (u = Tφ, unit).
+                    let w = tphi.dot(&rel_w);
+                    let al = tphi.dot(&(data.link_dw[cl] - dwp - wp.cross(&rel_w)));
+                    // The origin's own relative velocity and acceleration (t′ω, t″ω² + t′α) do
+                    // not turn with the joint: take them out of the rotated relative motion.
+                    let (cv, ca) = (tc * w, u2 * (w * w) + tc * al);
+                    d_acc_theta += rt
+                        * (u3 * (w * w) + u2 * al + 2.0 * wp.cross(&(u2 * w))
+                            - 2.0 * wp.cross(&tphi.cross(&cv))
+                            - tphi.cross(&ca));
+                    d_acc_w += rt * (u2 * (2.0 * w));
+                }
                 // α column.
                 let d_acc_a = rt * jac;
                 let col = joint.offset + k;

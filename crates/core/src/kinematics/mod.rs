@@ -54,6 +54,9 @@ pub struct Data {
     /// angle of a revolute joint with a coupled translation (eq. C2; zero for every other joint).
     /// Set by [`forward_kinematics`].
     pub joint_coupled_tc: Vec<Vec3>,
+    /// Per joint: `world_R_joint·t″(q)` and `world_R_joint·t‴(q)` of a coupled translation (the
+    /// IMU Jacobian's extra terms; zero for every other joint). Set by [`forward_kinematics`].
+    pub joint_coupled_dd: Vec<(Vec3, Vec3)>,
     /// Spatial twist of every position-tangent column in the world frame (Pinocchio's `data.J`):
     /// column `c` of joint `j` is `[Tc − Tφ × c_j; Tφ]` (see [`joint_motion_axes`]), so a point
     /// `p` below `j` moves by `[I, −[p]×]·column` per unit of that coordinate. Filled by
@@ -89,6 +92,7 @@ impl Data {
             joint_rel_w: vec![Vec3::zeros(); nj],
             joint_rel_v: vec![Vec3::zeros(); nj],
             joint_coupled_tc: vec![Vec3::zeros(); nj],
+            joint_coupled_dd: vec![(Vec3::zeros(), Vec3::zeros()); nj],
             twists: Matrix6xX::zeros(p),
             marker_world: vec![Vec3::zeros(); model.markers.len()],
             marker_jac: DMatrix::zeros(3 * model.markers.len(), p),
@@ -135,9 +139,10 @@ pub fn forward_kinematics(model: &Model, data: &mut Data, q: &[Element]) {
         let (m_r, mut m_t) = joint_motion(&joint.kind, &q[j]);
         if let (Some(c), Element::SO2(r)) = (&joint.coupling, &q[j]) {
             // Eq. C1: the moving frame slides by t(q) in the joint frame.
-            let (t, dt, _) = c.eval(r.angle());
+            let (t, dt, ddt) = c.eval(r.angle());
             m_t = t;
             data.joint_coupled_tc[j] = world_R_joint * dt;
+            data.joint_coupled_dd[j] = (world_R_joint * ddt, world_R_joint * c.third(r.angle()));
         }
         let world_R_moving = world_R_joint * m_r;
         data.world_R_moving[j] = world_R_moving;

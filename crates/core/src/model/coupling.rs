@@ -24,6 +24,14 @@ impl CouplingFunction {
         }
     }
 
+    /// `f‴(q)` (piecewise constant for a spline, zero outside its knots).
+    pub fn third(&self, q: f64) -> f64 {
+        match self {
+            CouplingFunction::Linear { .. } => 0.0,
+            CouplingFunction::Spline(s) => s.third(q),
+        }
+    }
+
     /// This function multiplied by `k`.
     pub fn scaled(&self, k: f64) -> CouplingFunction {
         match self {
@@ -154,6 +162,20 @@ impl CubicSpline {
         )
     }
 
+    /// `s‴(x)`: `6·dᵢ` inside the knots, zero outside.
+    pub fn third(&self, x: f64) -> f64 {
+        let n = self.x.len();
+        if x <= self.x[0] || x >= self.x[n - 1] {
+            return 0.0;
+        }
+        let i = self
+            .x
+            .partition_point(|&k| k <= x)
+            .saturating_sub(1)
+            .min(n - 2);
+        6.0 * self.d[i]
+    }
+
     /// This spline with every value multiplied by `k`.
     pub fn scaled(&self, k: f64) -> CubicSpline {
         let s = |v: &[f64]| v.iter().map(|a| a * k).collect::<Vec<f64>>();
@@ -186,6 +208,11 @@ impl CoupledTranslation {
             out.2 += axis * ddv;
         }
         out
+    }
+
+    /// `t‴(q)` in the joint frame.
+    pub fn third(&self, q: f64) -> Vec3 {
+        self.terms.iter().map(|(axis, f)| axis * f.third(q)).sum()
     }
 }
 
