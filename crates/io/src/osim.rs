@@ -526,8 +526,10 @@ pub fn read_osim_str(text: &str) -> Result<OsimModel, IoError> {
         .descendants()
         .filter(|d| d.has_tag_name("CoordinateCouplerConstraint"))
     {
-        let isolated = text_of(cons, "isActive").is_some_and(|t| t == "false");
-        if isolated {
+        // OpenSim 4 `isEnforced`, OpenSim 3 `isDisabled`.
+        let off = text_of(cons, "isEnforced").is_some_and(|t| t.eq_ignore_ascii_case("false"))
+            || text_of(cons, "isDisabled").is_some_and(|t| t.eq_ignore_ascii_case("true"));
+        if off {
             continue;
         }
         let dep = text_of(cons, "dependent_coordinate_name").unwrap_or_default();
