@@ -1161,6 +1161,27 @@ mod tests {
     }
 
     #[test]
+    fn coupler_constraints_are_listed_with_their_size() {
+        let text = TWO_LINK.replace(
+            "<MarkerSet>",
+            "<ConstraintSet><objects><CoordinateCouplerConstraint name=\"c\">\
+             <coupled_coordinates_function><LinearFunction><coefficients>0.5 0</coefficients>\
+             </LinearFunction></coupled_coordinates_function>\
+             <independent_coordinate_names>elbow</independent_coordinate_names>\
+             <dependent_coordinate_name>rx</dependent_coordinate_name>\
+             </CoordinateCouplerConstraint></objects></ConstraintSet><MarkerSet>",
+        );
+        let m = read_osim_str(&text).unwrap();
+        assert_eq!(m.warnings.len(), 1);
+        assert!(
+            m.warnings[0].contains("'rx' follows 'elbow'"),
+            "{}",
+            m.warnings[0]
+        );
+        assert!(m.warnings[0].contains("1.5000"), "{}", m.warnings[0]);
+    }
+
+    #[test]
     fn bad_documents_are_clear_errors() {
         let bad = |text: &str, needle: &str| {
             let e = read_osim_str(text).unwrap_err().to_string();
