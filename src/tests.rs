@@ -227,5 +227,35 @@ fn sensor_observability_names_the_heading_of_an_imu_only_ball() {
     assert_eq!(call(&mut text, &mut rank, &mut needed), LGEKF_OK);
     let text = c_arg!(str text.as_ptr(), "text").unwrap();
     assert_eq!(text, heading);
+}
+
+#[test]
+fn an_osim_model_loads_through_the_c_api_and_bad_paths_are_io_errors() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/data/opensim_gait2392_walk");
+    let mut model = null_mut();
+    let missing = c"/nonexistent/model.osim";
+    assert_eq!(
+        lgekf_model_from_osim_file(missing.as_ptr(), std::ptr::null(), &mut model),
+        LGEKF_IO_ERROR
+    );
+    assert!(model.is_null());
+    let bad = std::ffi::CString::new(file!()).unwrap();
+    let s = lgekf_model_from_osim_file(bad.as_ptr(), std::ptr::null(), &mut model);
+    assert_ne!(s, LGEKF_OK);
+    if !dir.exists() {
+        return;
+    }
+    let osim =
+        std::ffi::CString::new(dir.join("subject01_simbody.osim").to_str().unwrap()).unwrap();
+    let set =
+        std::ffi::CString::new(dir.join("gait2392_Scale_MarkerSet.xml").to_str().unwrap()).unwrap();
+    assert_eq!(
+        lgekf_model_from_osim_file(osim.as_ptr(), set.as_ptr(), &mut model),
+        LGEKF_OK
+    );
+    let mut dof = 0;
+    assert_eq!(lgekf_model_dof(model, &mut dof), LGEKF_OK);
+    assert_eq!(dof, 23);
     lgekf_model_destroy(model);
 }

@@ -125,10 +125,12 @@ pub struct ModelArgs {
     /// `builtin` (the built-in skeleton with the marker set detected from the recording's labels:
     /// CMU 41, Plug-in Gait full or lower body, OpenSim running), `builtin:cmu`, `builtin:pig`,
     /// `builtin:pig-lower`, `builtin:opensim`, or a file: `.urdf` (with --layout), `.bioMod`,
-    /// `.asf` (CMU markers placed).
+    /// `.asf` (CMU markers placed), `.osim` (OpenSim 4, its MarkerSet; `track` then also writes
+    /// `coordinates.mot`).
     #[arg(long, short = 'm', value_name = "M")]
     pub model: String,
-    /// Sensor layout JSON: replaces the built-in layout, adds to a file model's sensors.
+    /// Sensor layout JSON: replaces the built-in layout, adds to a file model's sensors; with an
+    /// `.osim` model an OpenSim marker-set `.xml` (e.g. gait2392_Scale_MarkerSet.xml) instead.
     #[arg(long, value_name = "L.json")]
     pub layout: Option<PathBuf>,
     /// Add a floating base above a URDF root: `auto` when the URDF has no floating joint.

@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use lgekf_core::model::{builtin, JointKind, Model, SensorLayout, UrdfOptions};
-use lgekf_io::{cmu_marker_layout, read_asf, read_biomod};
+use lgekf_io::{cmu_marker_layout, read_asf, read_biomod, read_marker_set, read_osim, OsimModel};
 
 use super::{markerset, CliResult, FloatingBase, ModelArgs};
 
@@ -13,6 +13,8 @@ pub struct Loaded {
     pub source: String,
     /// Whether the skeleton is the built-in template (not fitted to the subject).
     pub template: bool,
+    /// For an OpenSim `.osim` model: its coordinates (for the `.mot` output) and warnings.
+    pub osim: Option<OsimModel>,
 }
 
 /// Loads `--model` in Lie form and applies `--layout`.
@@ -22,18 +24,48 @@ pub struct Loaded {
 /// replaces the built-in sensors. Files by extension:
 /// `.urdf` (revolute triples fused, floating base per `--floating-base`), `.biomod` (biorbd),
 /// `.asf` (Acclaim; the CMU 41-marker set is placed when the skeleton has the CMU bones);
-/// a layout adds to their sensors.
+/// `.osim` (OpenSim 4; its `MarkerSet`, and with a `--layout` ending in `.xml` an OpenSim
+/// marker-set file instead); a layout adds to their sensors.
 pub fn load(args: &ModelArgs) -> CliResult<Loaded> {
     load_for(args, None)
 }
 
 /// [`load`], with `builtin` choosing its marker set from `labels` (a recording's), if given.
 pub fn load_for(args: &ModelArgs, labels: Option<&[String]>) -> CliResult<Loaded> {
+    let spec = args.model.as_str();
+    let marker_set = args
+        .layout
+        .as_ref()
+        .filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("xml")));
+    if spec.to_ascii_lowercase().ends_with(".osim") {
+        let mut osim = read_osim(spec)?;
+        let mut source = format!("OpenSim {spec}");
+        if let Some(p) = marker_set {
+            osim = osim.with_marker_set(&read_marker_set(p)?)?;
+            source.push_str(&format!(" + marker set {}", p.display()));
+        } else if let Some(p) = &args.layout {
+            let l = SensorLayout::from_json_file(p)?;
+            osim.model = osim.model.with_layout(&l)?;
+            source.push_str(&format!(" + layout {}", p.display()));
+        }
+        return Ok(Loaded {
+            model: osim.model.clone(),
+            source,
+            template: false,
+            osim: Some(osim),
+        });
+    }
+    if let Some(p) = marker_set {
+        return Err(format!(
+            "an OpenSim marker set ({}) goes with an .osim model only",
+            p.display()
+        )
+        .into());
+    }
     let layout = match &args.layout {
         Some(p) => Some(SensorLayout::from_json_file(p)?),
         None => None,
     };
-    let spec = args.model.as_str();
     let lower_spec = spec.to_ascii_lowercase();
     let chosen = match (lower_spec.as_str(), labels) {
         ("builtin", Some(labels)) if layout.is_none() => {
@@ -89,7 +121,7 @@ pub fn load_for(args: &ModelArgs, labels: Option<&[String]>) -> CliResult<Loaded
             } else {
                 return Err(format!(
                     "cannot tell the format of model '{spec}': use builtin, builtin:opensim, or a \
-                     .urdf, .bioMod or .asf file"
+                     .urdf, .bioMod, .asf or .osim file"
                 )
                 .into());
             };
@@ -108,6 +140,7 @@ pub fn load_for(args: &ModelArgs, labels: Option<&[String]>) -> CliResult<Loaded
         model,
         source,
         template,
+        osim: None,
     })
 }
 
