@@ -7,7 +7,7 @@ use super::linalg::{cholesky_in_place, solve_lower_in_place, solve_lower_transpo
 use super::{Filter, FilterError};
 use crate::kinematics::{forward_kinematics, marker_jacobians, marker_positions};
 use crate::lie::{Element, Vec3, SE3, SO2, SO3};
-use crate::model::JointKind;
+use crate::model::{JointKind, Model};
 
 /// What [`Filter::initialize_from_markers`] did.
 #[derive(Clone, Debug, PartialEq)]
@@ -49,76 +49,52 @@ impl Filter {
                 visible: visible.len(),
             });
         }
-        let mut q = model.zero_configuration();
-        self.align_floating_base(&mut q, z, &visible);
         let sigma0_2 = self.config.initial_position_std.powi(2);
-        let (mut cost, mut iterations) = self.levenberg_marquardt(&mut q, z, &visible, None, 100);
-        // A residual above the marker noise may mean a local minimum (a limb turned the wrong way):
-        // rebuild the pose joint by joint from the root, each joint from a few starting rotations
-        // fitted to the markers below it, then refine everything again and keep the better pose.
-        // Only joints above a marker whose residual exceeds 3σ are rebuilt (noise alone rarely
-        // does that), so noisy but correct fits stay cheap. σ is the configured one or, when the
-        // markers are noisier than configured, the fit's own robust scale (median squared
-        // residual / 2.366, the χ²₃ median), at most 3× the configured σ: a limb turned the wrong
-        // way moves a minority of the markers and leaves the median alone.
-        forward_kinematics(&model, &mut self.data, &q);
-        marker_positions(&model, &mut self.data);
-        let residual2 = |i: usize| -> f64 {
-            let h = self.data.marker_world[i];
-            (0..3).map(|e| (z[3 * i + e] - h[e]).powi(2)).sum()
-        };
-        let mut r2: Vec<f64> = visible.iter().map(|&i| residual2(i)).collect();
-        let mid = r2.len() / 2;
-        let median = *r2.select_nth_unstable_by(mid, f64::total_cmp).1;
-        let configured = self.config.marker_std;
-        let sigma = (median / 2.366).sqrt().clamp(configured, 3.0 * configured);
-        let tolerance = visible.len() as f64 * sigma.powi(2);
-        let outlying: Vec<bool> = (0..m).map(|i| residual2(i) > 9.0 * sigma * sigma).collect();
-        if cost > tolerance {
-            let mut qh = model.zero_configuration();
-            self.align_floating_base(&mut qh, z, &visible);
-            for j in model.moving_joints() {
-                let joint = &model.joints[j];
-                if joint.kind == JointKind::Floating {
-                    continue;
-                }
-                let below: Vec<usize> = visible
-                    .iter()
-                    .copied()
-                    .filter(|&i| model.link_path[model.markers[i].link].contains(&j))
-                    .collect();
-                if below.is_empty() || !below.iter().any(|&i| outlying[i]) {
-                    continue;
-                }
-                let mut best: Option<(f64, Element)> = None;
-                for start in starting_rotations(&joint.kind) {
-                    let mut qs = qh.clone();
-                    qs[j] = start;
-                    let (c, it) = self.levenberg_marquardt(&mut qs, z, &below, Some(j), 15);
-                    iterations += it;
-                    if best.as_ref().is_none_or(|(bc, _)| c < *bc) {
-                        best = Some((c, qs[j]));
-                    }
-                }
-                if let Some((_, e)) = best {
-                    qh[j] = e;
-                }
+        // Candidate starts, each refined by Levenberg–Marquardt on every joint, the floating base
+        // placed by Kabsch first: the caller's pose (recovery: the last pose that tracked), the
+        // zero pose with every joint aligned to its markers from the root outward (eq. I3), the
+        // plain zero pose. The first fit that passes the χ² test (eq. I1) ends the search.
+        let seen: Vec<bool> = (0..m).map(|i| visible.binary_search(&i).is_ok()).collect();
+        let mut candidates: Vec<(Vec<Element>, bool)> = Vec::with_capacity(3);
+        if let Some(start) = start {
+            candidates.push((start.to_vec(), false));
+        }
+        candidates.push((model.zero_configuration(), true));
+        candidates.push((model.zero_configuration(), false));
+        let mut best: Option<(f64, Vec<Element>)> = None;
+        let mut iterations = 0;
+        for (mut qc, aligned) in candidates {
+            self.align_floating_base(&mut qc, z, &visible);
+            if aligned {
+                self.align_descendants(None, &mut qc, z, &seen);
             }
-            let (c2, it2) = self.levenberg_marquardt(&mut qh, z, &visible, None, 100);
-            iterations += it2;
-            if c2 < cost {
-                q = qh;
-                cost = c2;
+            let (c, it) = self.levenberg_marquardt(&mut qc, z, &visible, None, 100);
+            iterations += it;
+            if best.as_ref().is_none_or(|(bc, _)| c < *bc) {
+                best = Some((c, qc));
+            }
+            let (bc, bq) = best.as_ref().expect("set above");
+            if self.fit_accepted(bq, *bc, z, &visible) {
+                break;
             }
         }
-        if let Some(start) = start {
-            let mut qs = start.to_vec();
-            self.align_floating_base(&mut qs, z, &visible);
-            let (c3, it3) = self.levenberg_marquardt(&mut qs, z, &visible, None, 100);
-            iterations += it3;
-            if c3 < cost {
-                q = qs;
-                cost = c3;
+        let (mut cost, mut q) = best.expect("at least one candidate");
+        // A fit the χ² test rejects is a local minimum (a limb turned the wrong way) or noisier
+        // markers than configured: rebuild it branch by branch from the root outward (eq. I2)
+        // and refine everything again, at most twice, keeping the best pose.
+        for _ in 0..2 {
+            if self.fit_accepted(&q, cost, z, &visible) {
+                break;
+            }
+            let mut qh = q.clone();
+            iterations += self.rebuild_branches(&mut qh, z, &visible);
+            let (c2, it2) = self.levenberg_marquardt(&mut qh, z, &visible, None, 100);
+            iterations += it2;
+            if c2 < cost * (1.0 - 1e-9) {
+                q = qh;
+                cost = c2;
+            } else {
+                break;
             }
         }
         let mut jtj = DMatrix::zeros(p, p);
@@ -155,66 +131,291 @@ impl Filter {
         })
     }
 
-    /// Levenberg–Marquardt on the group over the markers `visible`, on every joint or `only` one;
-    /// updates `q`, returns (final cost, iterations).
+    /// Whether the fit `q` (cost `cost`) is as good as the true pose would be (eq. I1): the cost
+    /// within the 99.9 % quantile of `σ²·χ²_ν`, `ν = 3·|visible| − (columns the visible markers
+    /// touch)`, and no marker residual above `5σ`; `σ` is [`Filter::fit_scale`].
+    fn fit_accepted(&mut self, q: &[Element], cost: f64, z: &[f64], visible: &[usize]) -> bool {
+        let sigma = self.fit_scale(q, z, visible);
+        let model = self.model.clone();
+        let mut touched = vec![false; model.dof];
+        for &i in visible {
+            for &c in &model.path_columns[model.markers[i].link] {
+                touched[c] = true;
+            }
+        }
+        let nu = (3 * visible.len()).saturating_sub(touched.iter().filter(|&&t| t).count());
+        let bound = chi2_quantile(nu.max(1) as f64, 3.09) * sigma * sigma;
+        let worst = visible
+            .iter()
+            .map(|&i| self.residual2(z, i))
+            .fold(0.0, f64::max);
+        cost <= bound && worst <= 25.0 * sigma * sigma
+    }
+
+    /// The noise scale the fit `q` is judged by: the configured `marker_std` or, when the markers
+    /// are noisier than configured, the fit's robust scale (median squared residual / 2.366, the
+    /// χ²₃ median), at most 3× `marker_std`: a limb turned the wrong way moves a minority of the
+    /// markers and leaves the median alone. Leaves `self.data` at `q`.
+    fn fit_scale(&mut self, q: &[Element], z: &[f64], visible: &[usize]) -> f64 {
+        forward_kinematics(&self.model, &mut self.data, q);
+        marker_positions(&self.model, &mut self.data);
+        let mut r2: Vec<f64> = visible.iter().map(|&i| self.residual2(z, i)).collect();
+        let mid = r2.len() / 2;
+        let median = *r2.select_nth_unstable_by(mid, f64::total_cmp).1;
+        let configured = self.config.marker_std;
+        (median / 2.366).sqrt().clamp(configured, 3.0 * configured)
+    }
+
+    /// `‖z_i − h_i‖²` at the pose last passed to `marker_positions`.
+    fn residual2(&self, z: &[f64], i: usize) -> f64 {
+        (Vector3::from_column_slice(&z[3 * i..3 * i + 3]) - self.data.marker_world[i])
+            .norm_squared()
+    }
+
+    /// Branch-by-branch rebuild of `q` (eq. I2): for each joint from the root outward whose
+    /// subtree holds a marker with a residual above `√χ²₃(0.999)·σ` (σ from
+    /// [`Filter::fit_scale`]), the subtree is re-solved (Levenberg–Marquardt on the subtree's
+    /// joints over the subtree's markers, ancestors fixed) from each of [`branch_starts`] and the
+    /// best subtree fit is kept if it beats the current one. Returns the iterations run.
+    fn rebuild_branches(&mut self, q: &mut [Element], z: &[f64], visible: &[usize]) -> usize {
+        let model = self.model.clone();
+        let sigma = self.fit_scale(q, z, visible);
+        let threshold = 16.27 * sigma * sigma;
+        let mut outlying = vec![false; model.markers.len()];
+        for &i in visible {
+            outlying[i] = self.residual2(z, i) > threshold;
+        }
+        let seen: Vec<bool> = (0..model.markers.len())
+            .map(|i| visible.binary_search(&i).is_ok())
+            .collect();
+        let mut iterations = 0;
+        for j in model.moving_joints() {
+            if !matches!(
+                model.joints[j].kind,
+                JointKind::Spherical | JointKind::Revolute { .. }
+            ) {
+                continue;
+            }
+            let sub: Vec<usize> = model.subtree_markers[j]
+                .iter()
+                .copied()
+                .filter(|&i| seen[i])
+                .collect();
+            // A joint whose own segment fits (the markers of the first marked link below it) and
+            // whose outlying markers lie further down is left to the joints below.
+            let segment = segment_markers(&model, j);
+            let confirmed = segment.iter().any(|&i| seen[i])
+                && segment.iter().all(|&i| !seen[i] || !outlying[i]);
+            if confirmed || !sub.iter().any(|&i| outlying[i]) {
+                continue;
+            }
+            let cols: Vec<usize> = model
+                .joints
+                .iter()
+                .filter(|k| k.dof() > 0 && model.link_path[k.child].contains(&j))
+                .flat_map(|k| k.offset..k.offset + k.dof())
+                .collect();
+            let current = self.marker_cost(q, z, &sub);
+            let starts = self.branch_starts(j, q, z, &seen);
+            let mut best: Option<(f64, Vec<Element>)> = None;
+            for s in starts {
+                let mut qs = q.to_vec();
+                qs[j] = s;
+                self.align_descendants(Some(j), &mut qs, z, &seen);
+                let (c, it) = self.levenberg_marquardt(&mut qs, z, &sub, Some(&cols), 30);
+                iterations += it;
+                if c < current && best.as_ref().is_none_or(|(bc, _)| c < *bc) {
+                    best = Some((c, qs));
+                }
+            }
+            if let Some((_, qs)) = best {
+                q.copy_from_slice(&qs);
+                forward_kinematics(&model, &mut self.data, q);
+                marker_positions(&model, &mut self.data);
+                for &i in &sub {
+                    outlying[i] = self.residual2(z, i) > threshold;
+                }
+            }
+        }
+        iterations
+    }
+
+    /// Sets every joint below `j` (in model order, parents first) to its aligned rotation
+    /// ([`Filter::aligned_rotation`]) given the pose above it: the geometric branch build that
+    /// gives each start of `j` a consistent limb below it before the subtree refinement.
+    fn align_descendants(&mut self, j: Option<usize>, q: &mut [Element], z: &[f64], seen: &[bool]) {
+        let model = self.model.clone();
+        for k in j.map_or(0, |j| j + 1)..model.joints.len() {
+            let joint = &model.joints[k];
+            if j.is_some_and(|j| !model.link_path[joint.child].contains(&j))
+                || !model.subtree_markers[k].iter().any(|&i| seen[i])
+            {
+                continue;
+            }
+            if let Some(e) = self.aligned_rotation(k, q, z, seen) {
+                q[k] = e;
+            }
+        }
+    }
+
+    /// The rotation of joint `j` about its centre that best aligns the predicted markers with
+    /// the measured ones, the rest of `q` fixed (eq. I3: Wahba/Kabsch with the centre fixed for
+    /// a spherical joint, its closed form about the axis for a revolute one); on the child
+    /// link's visible markers when it has two or more, else on the visible markers of the
+    /// subtree. `None` for other joints or without a visible marker.
+    fn aligned_rotation(
+        &mut self,
+        j: usize,
+        q: &[Element],
+        z: &[f64],
+        seen: &[bool],
+    ) -> Option<Element> {
+        let model = self.model.clone();
+        let joint = &model.joints[j];
+        forward_kinematics(&model, &mut self.data, q);
+        marker_positions(&model, &mut self.data);
+        // The nearest markers that fix the rotation: the child link's, else the segment's,
+        // else the subtree's (two needed for a spherical joint, one for a revolute joint).
+        let need = if joint.kind == JointKind::Spherical {
+            2
+        } else {
+            1
+        };
+        let count = |set: &[usize]| set.iter().filter(|&&i| seen[i]).count();
+        let set = [
+            &model.link_markers[joint.child][..],
+            segment_markers(&model, j),
+        ]
+        .into_iter()
+        .find(|set| count(set) >= need)
+        .unwrap_or(&model.subtree_markers[j]);
+        let centre = self.data.world_p_link[joint.child];
+        let m = self.data.world_R_moving[j];
+        let (mut h, mut c, mut s, mut n) = (Matrix3::zeros(), 0.0, 0.0, 0);
+        let axis = match &joint.kind {
+            JointKind::Revolute { axis } => m * axis,
+            _ => Vec3::zeros(),
+        };
+        for &i in set.iter().filter(|&&i| seen[i]) {
+            let a = self.data.marker_world[i] - centre;
+            let b = Vector3::from_column_slice(&z[3 * i..3 * i + 3]) - centre;
+            h += a * b.transpose();
+            c += b.dot(&(a - axis * axis.dot(&a)));
+            s += b.dot(&axis.cross(&a));
+            n += 1;
+        }
+        if n == 0 {
+            return None;
+        }
+        match (&joint.kind, &q[j]) {
+            (JointKind::Spherical, Element::SO3(r)) => {
+                let turn = SO3::from_matrix_unchecked(m.transpose() * wahba(&h) * m);
+                Some(Element::SO3(r.compose(&turn)))
+            }
+            (JointKind::Revolute { .. }, Element::SO2(r)) => {
+                Some(Element::SO2(SO2::exp(r.angle() + s.atan2(c))))
+            }
+            _ => None,
+        }
+    }
+
+    /// Starting values of joint `j` for [`Filter::rebuild_branches`], given the pose `q`: its
+    /// aligned rotation ([`Filter::aligned_rotation`]), the identity, and the current rotation
+    /// turned by a half turn (about each axis of the moving frame for a spherical joint, about
+    /// the axis for a revolute one), and for a revolute joint the aligned angle plus a half turn.
+    fn branch_starts(&mut self, j: usize, q: &[Element], z: &[f64], seen: &[bool]) -> Vec<Element> {
+        let pi = std::f64::consts::PI;
+        let aligned = self.aligned_rotation(j, q, z, seen);
+        let mut out = Vec::with_capacity(5);
+        match &q[j] {
+            Element::SO3(r) => {
+                out.extend((0..3).map(|a| Element::SO3(r.compose(&SO3::exp(&Vec3::ith(a, pi))))));
+                out.push(Element::SO3(SO3::identity()));
+            }
+            Element::SO2(r) => {
+                out.push(Element::SO2(SO2::exp(r.angle() + pi)));
+                out.push(Element::SO2(SO2::identity()));
+                if let Some(Element::SO2(b)) = &aligned {
+                    out.push(Element::SO2(SO2::exp(b.angle() + pi)));
+                }
+            }
+            _ => {}
+        }
+        out.extend(aligned);
+        out
+    }
+
+    /// Levenberg–Marquardt on the group over the markers `visible`, on every column or on the
+    /// columns `cols` only (the others fixed); updates `q`, returns (final cost, iterations).
     fn levenberg_marquardt(
         &mut self,
         q: &mut [Element],
         z: &[f64],
         visible: &[usize],
-        only: Option<usize>,
+        cols: Option<&[usize]>,
         max_iterations: usize,
     ) -> (f64, usize) {
         let model = self.model.clone();
         let p = model.dof;
-        let free = |c: usize| {
-            only.is_none_or(|j| {
-                (model.joints[j].offset..model.joints[j].offset + model.joints[j].dof())
-                    .contains(&c)
-            })
+        let all: Vec<usize>;
+        let cols = match cols {
+            Some(c) => c,
+            None => {
+                all = (0..p).collect();
+                &all
+            }
         };
+        let k = cols.len();
         let mut jtj = DMatrix::zeros(p, p);
         let mut jty = DVector::zeros(p);
+        let mut a = DMatrix::zeros(k, k);
+        let mut d = DMatrix::zeros(k, 1);
+        let mut delta = vec![0.0; p];
         let mut lambda = 1e-3;
+        // A cost decrease below 10⁻⁶·σ² is a χ² change nobody can see: converged.
+        let tolerance = 1e-6 * self.config.marker_std.powi(2);
         let mut cost = self.marker_cost(q, z, visible);
         let mut iterations = 0;
         let mut trial = q.to_vec();
+        let mut fresh = true;
         for _ in 0..max_iterations {
             iterations += 1;
-            self.normal_equations(q, z, visible, &mut jtj, &mut jty);
-            let mut a = jtj.clone();
-            for r in 0..p {
-                for c in 0..p {
-                    if !(free(r) && free(c)) {
-                        a[(r, c)] = if r == c { 1.0 } else { 0.0 };
-                    }
-                }
-                if !free(r) {
-                    jty[r] = 0.0;
-                }
-                a[(r, r)] += lambda * (jtj[(r, r)] + 1e-6);
+            if fresh {
+                self.normal_equations(q, z, visible, &mut jtj, &mut jty);
+                fresh = false;
             }
-            if !cholesky_in_place(&mut a, p) {
+            for (r, &cr) in cols.iter().enumerate() {
+                for (c, &cc) in cols.iter().enumerate() {
+                    a[(r, c)] = jtj[(cr, cc)];
+                }
+                a[(r, r)] += lambda * (jtj[(cr, cr)] + 1e-6);
+                d[r] = jty[cr];
+            }
+            if !cholesky_in_place(&mut a, k) {
                 lambda *= 10.0;
                 continue;
             }
-            let mut d = DMatrix::from_column_slice(p, 1, jty.as_slice());
-            solve_lower_in_place(&a, &mut d, p, 1);
-            solve_lower_transpose_in_place(&a, &mut d, p, 1);
+            solve_lower_in_place(&a, &mut d, k, 1);
+            solve_lower_transpose_in_place(&a, &mut d, k, 1);
+            for (r, &cr) in cols.iter().enumerate() {
+                delta[cr] = d[r];
+            }
             trial.copy_from_slice(q);
             for (j, joint) in model.joints.iter().enumerate() {
                 let (o, dof) = (joint.offset, joint.dof());
-                if dof > 0 {
-                    trial[j].rplus_mut(&d.as_slice()[o..o + dof]);
+                if dof > 0 && delta[o..o + dof].iter().any(|v| *v != 0.0) {
+                    trial[j].rplus_mut(&delta[o..o + dof]);
                 }
             }
+            let step = d.norm();
             let new_cost = self.marker_cost(&trial, z, visible);
             if new_cost < cost {
                 let gain = cost - new_cost;
                 q.copy_from_slice(&trial);
                 cost = new_cost;
+                fresh = true;
                 lambda = (lambda / 3.0).max(1e-9);
-                if gain < 1e-14 * (1.0 + cost) || d.norm() < 1e-10 {
+                if gain < tolerance || step < 1e-10 {
                     break;
                 }
             } else {
@@ -312,19 +513,40 @@ impl Filter {
     }
 }
 
-/// Starting values tried for one joint when rebuilding a pose: the identity and the half turns
-/// about each axis (a limb the wrong way round is the typical local minimum).
-fn starting_rotations(kind: &JointKind) -> Vec<Element> {
-    let pi = std::f64::consts::PI;
-    match kind {
-        JointKind::Spherical => std::iter::once(Vec3::zeros())
-            .chain((0..3).map(|a| Vec3::ith(a, pi)))
-            .map(|v| Element::SO3(SO3::exp(&v)))
-            .collect(),
-        JointKind::Revolute { .. } => vec![Element::SO2(SO2::exp(0.0)), Element::SO2(SO2::exp(pi))],
-        JointKind::Prismatic { .. } => vec![Element::R(0.0)],
-        _ => Vec::new(),
+/// The markers of the first link with markers below joint `j`, following the chain of links
+/// with one child joint (empty when the chain branches or ends first).
+fn segment_markers(model: &Model, j: usize) -> &[usize] {
+    let mut link = model.joints[j].child;
+    loop {
+        if !model.link_markers[link].is_empty() {
+            return &model.link_markers[link];
+        }
+        let mut children = model.joints.iter().filter(|k| k.parent == link);
+        match (children.next(), children.next()) {
+            (Some(k), None) => link = k.child,
+            _ => return &[],
+        }
     }
+}
+
+/// The rotation `R` maximising `tr(R·H)`, `H = Σ aᵢ·bᵢᵀ`: the minimiser of `Σ‖R·aᵢ − bᵢ‖²`
+/// (Wahba's problem, by SVD with the reflection guard).
+fn wahba(h: &Matrix3<f64>) -> Matrix3<f64> {
+    let svd = h.svd(true, true);
+    let (Some(u), Some(vt)) = (svd.u, svd.v_t) else {
+        return Matrix3::identity();
+    };
+    let mut d = Matrix3::identity();
+    if (vt.transpose() * u.transpose()).determinant() < 0.0 {
+        d[(2, 2)] = -1.0;
+    }
+    vt.transpose() * d * u.transpose()
+}
+
+/// Upper quantile of χ²_ν at the standard normal quantile `z` (Wilson–Hilferty).
+fn chi2_quantile(nu: f64, z: f64) -> f64 {
+    let a = 2.0 / (9.0 * nu);
+    nu * (1.0 - a + z * a.sqrt()).powi(3)
 }
 
 /// Rigid transform `(R, t)` minimising Σ‖R·src + t − dst‖² (Kabsch, with reflection guard).
@@ -336,12 +558,6 @@ fn kabsch(src: &[Vector3<f64>], dst: &[Vector3<f64>]) -> (Matrix3<f64>, Vector3<
     for (s, d) in src.iter().zip(dst) {
         h += (s - cs) * (d - cd).transpose();
     }
-    let svd = h.svd(true, true);
-    let (u, vt) = (svd.u.unwrap(), svd.v_t.unwrap());
-    let mut d = Matrix3::identity();
-    if (vt.transpose() * u.transpose()).determinant() < 0.0 {
-        d[(2, 2)] = -1.0;
-    }
-    let r = vt.transpose() * d * u.transpose();
+    let r = wahba(&h);
     (r, cd - r * cs)
 }
