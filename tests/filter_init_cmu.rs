@@ -1,7 +1,8 @@
 //! Regression: `initialize_from_markers` used to end in local minima on real CMU poses (e.g. 02_01
 //! frame 0 at 9.4 mm RMS with the left humerus turned 180°; 30 of 35 sampled walk frames above
-//! 0.1 mm). A residual far above the marker noise now triggers a joint-by-joint rebuild from a few
-//! starting rotations per joint before the global refinement.
+//! 0.1 mm). The start is now the limbs aligned to their markers from the root outward, and a fit
+//! that fails the χ² test triggers a branch-by-branch rebuild from several starts per joint; the
+//! noisy version over every CMU sequence is `tests/filter_init_all_cmu.rs`.
 
 mod common;
 

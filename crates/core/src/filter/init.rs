@@ -1,5 +1,29 @@
-//! Initialisation from the first marker frame: Kabsch for a floating base, then
-//! Levenberg–Marquardt on the group over the same marker Jacobians.
+//! Initialisation from one marker frame: Kabsch for a floating base, a geometric build of the
+//! limbs, Levenberg–Marquardt on the group over the same marker Jacobians, a χ² test of the fit
+//! and, when it fails, a branch-by-branch rebuild with several starts per joint.
+//!
+//! Notation: `V` the visible markers, `zᵢ` measured, `hᵢ(q)` predicted, cost
+//! `C(q) = Σ_{i∈V} ‖zᵢ − hᵢ(q)‖²`, σ the noise scale of [`Filter::fit_scale`].
+//!
+//! - (I1) acceptance: a fit is as good as the true pose would be iff
+//!   `C ≤ σ²·χ²_ν(0.999)` with `ν = 3|V| − (columns the visible markers touch)` (Wilson–Hilferty
+//!   quantile) and `max_i ‖zᵢ − hᵢ‖² ≤ 25σ²`.
+//! - (I2) branch rebuild: for each spherical/revolute joint `j` from the root outward whose subtree
+//!   holds a marker with `‖zᵢ − hᵢ‖² > χ²₃(0.999)·σ² = 16.27σ²` and whose own segment does not fit,
+//!   `min C_j(q_sub(j))` over the subtree's joints and markers (ancestors fixed) from each start of
+//!   [`Filter::branch_starts`], the joints below each start re-aligned by (I3); the best subtree
+//!   fit replaces the current one if lower. Then a global refinement; at most two rounds.
+//! - (I3) alignment of joint `j` about its centre `c` (ancestors fixed), `aᵢ = hᵢ − c`,
+//!   `bᵢ = zᵢ − c` over the nearest markers that fix it: spherical `R* = argmax tr(R·Σ aᵢbᵢᵀ)`
+//!   (Wahba, by SVD), applied as `Q ← Q·(Mᵀ R* M)` with `M = world_R_moving`; revolute about the
+//!   world axis `k`: `θ* = atan2(Σ bᵢ·(k×aᵢ), Σ bᵢ·(aᵢ − k(k·aᵢ)))`.
+//!
+//! Starts, in order, until one passes (I1): the caller's pose (recovery: the last pose that
+//! tracked), the zero pose built by (I3) from the root outward, the plain zero pose; then (I2).
+//! On the six 62-dof CMU ASF/AMC sequences of ../shared/data (every 20th frame, 1 mm noise, 3
+//! seeds, 492 starts: `cargo run --release -p lgekf-experiments --bin init_survey`) every start is
+//! within 1.40 mm RMS of the true markers, 15–18 iterations and 1.3 ms on average, 12 ms at worst
+//! (optimised build); the zero-pose solve alone ended 8–18 mm off (a limb turned 145–175°) on 48.
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
@@ -24,16 +48,17 @@ impl Filter {
     /// Solves for the pose that best explains one marker frame (`3·markers` values, NaN triple =
     /// occluded) and resets the state to it with zero velocity and acceleration. The position
     /// covariance is the solve's posterior `(HᵀH/σ² + I/σ₀²)⁻¹` (σ₀ = `initial_position_std`), so
-    /// directions no marker sees keep the prior. On error the filter is unchanged. On the 54-dof
-    /// human with 105 markers: 7–8 iterations, about 2 ms (optimised build).
+    /// directions no marker sees keep the prior. On error the filter is unchanged. The pose is
+    /// the first start whose fit passes a χ² test against `marker_std`, or the branch-by-branch
+    /// rebuild of the best one (module docs, eqs. I1–I3). On the 62-dof CMU skeletons with their
+    /// 41 markers: 15–18 iterations, about 1.3 ms, at worst 12 ms (optimised build).
     pub fn initialize_from_markers(&mut self, z: &[f64]) -> Result<InitReport, FilterError> {
         self.check_marker_frame(z)?;
         self.transaction(|f| f.initialize_inner(z, None))
     }
 
     /// [`Filter::initialize_from_markers`] without the transaction; with `start`, the solve from
-    /// the zero pose is compared with one from `start` (its floating base re-aligned), and the
-    /// better fit is kept.
+    /// `start` (its floating base re-aligned) is the first candidate, kept if it passes (I1).
     pub(super) fn initialize_inner(
         &mut self,
         z: &[f64],

@@ -5,8 +5,9 @@
 //! its covariance (white jerk grows it as `t⁵`) are meaningless, and when the visible markers'
 //! NIS stays far above its expectation the linearisation no longer holds. Then the marker update
 //! re-initialises from the current frame instead ([`Filter::initialize_from_markers`]'s
-//! Levenberg–Marquardt fit, started from the zero pose and from the last pose that tracked, the
-//! better fit kept), counts it ([`Filter::reinit_count`]) and flags the frame
+//! Levenberg–Marquardt fit, started from the last pose that tracked and, unless that fit passes
+//! its χ² test, from the zero pose and a branch-by-branch rebuild), counts it
+//! ([`Filter::reinit_count`]) and flags the frame
 //! ([`Filter::reinitialized`]).
 //!
 //! Divergence statistic: `m̄_k`, the mean NIS per coordinate of the visible markers that the
@@ -125,8 +126,8 @@ impl Filter {
         }
     }
 
-    /// Re-initialises from `z` (zero-pose and last-good starts, the better fit kept) and
-    /// records it. Returns the number of visible markers used.
+    /// Re-initialises from `z` (the last-good start first, see [`Filter::initialize_from_markers`])
+    /// and records it. Returns the number of visible markers used.
     pub(super) fn reinitialize(&mut self, z: &[f64]) -> Result<usize, super::FilterError> {
         let start = self.recovery.last_good.clone();
         let report = self.initialize_inner(z, Some(&start))?;
