@@ -3,9 +3,10 @@
 //! `--seeds` seeds (default 3), `marker_std = σ` and library defaults otherwise. Per sequence:
 //! frames, worst RMS of the initial pose's markers against the TRUE markers, frames above 1.5σ,
 //! worst fit RMS against the noisy markers beside the noise-only RMS (the true pose's fit), worst
-//!
 //! orientation error of a link with ≥ 2 markers, the slowest and mean init time (fastest of
 //! `--repeat` identical solves, default 3) and the mean Levenberg–Marquardt iterations.
+//!
+//! `--euler` runs the same on the Euler form of the skeletons.
 //!
 //! `cargo run --release -p lgekf-experiments --bin init_survey [-- --step 20 --seeds 3 --repeat 3]`
 
@@ -61,6 +62,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         arg("--seeds", 3) as u64,
         arg("--repeat", 3),
     );
+    let euler = args.iter().any(|a| a == "--euler");
     let sigma = 0.001;
     let root = concat!(
         env!("CARGO_MANIFEST_DIR"),
@@ -79,7 +81,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let skel = lgekf_io::read_asf(format!("{root}/{asf}"))?;
         let motion = lgekf_io::read_amc(format!("{root}/{amc}"), &skel)?;
         let layout = lgekf_io::cmu_marker_layout(&skel)?;
-        let lie: Arc<Model> = Arc::new(skel.lie_model()?.with_layout(&layout)?);
+        let model = if euler {
+            skel.euler_model()?
+        } else {
+            skel.lie_model()?
+        };
+        let lie: Arc<Model> = Arc::new(model.with_layout(&layout)?);
         let frames: Vec<usize> = (0..motion.frames).step_by(step).collect();
         let truth: Vec<_> = frames
             .iter()
