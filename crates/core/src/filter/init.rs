@@ -287,7 +287,8 @@ impl Filter {
     /// the measured ones, the rest of `q` fixed (eq. I3: Wahba/Kabsch with the centre fixed for
     /// a spherical joint, its closed form about the axis for a revolute one); on the child
     /// link's visible markers when it has two or more, else on the visible markers of the
-    /// subtree. `None` for other joints or without a visible marker.
+    /// subtree. A prismatic joint (the Euler form's base) moves the subtree's markers' centroid
+    /// onto theirs along its axis. `None` for a floating joint or without a visible marker.
     fn aligned_rotation(
         &mut self,
         j: usize,
@@ -312,13 +313,14 @@ impl Filter {
             segment_markers(&model, j),
         ]
         .into_iter()
-        .find(|set| count(set) >= need)
+        .find(|set| count(set) >= need && !matches!(joint.kind, JointKind::Prismatic { .. }))
         .unwrap_or(&model.subtree_markers[j]);
         let centre = self.data.world_p_link[joint.child];
         let m = self.data.world_R_moving[j];
         let (mut h, mut c, mut s, mut n) = (Matrix3::zeros(), 0.0, 0.0, 0);
+        let mut shift = Vec3::zeros();
         let axis = match &joint.kind {
-            JointKind::Revolute { axis } => m * axis,
+            JointKind::Revolute { axis } | JointKind::Prismatic { axis } => m * axis,
             _ => Vec3::zeros(),
         };
         for &i in set.iter().filter(|&&i| seen[i]) {
@@ -327,6 +329,7 @@ impl Filter {
             h += a * b.transpose();
             c += b.dot(&(a - axis * axis.dot(&a)));
             s += b.dot(&axis.cross(&a));
+            shift += b - a;
             n += 1;
         }
         if n == 0 {
@@ -339,6 +342,9 @@ impl Filter {
             }
             (JointKind::Revolute { .. }, Element::SO2(r)) => {
                 Some(Element::SO2(SO2::exp(r.angle() + s.atan2(c))))
+            }
+            (JointKind::Prismatic { .. }, Element::R(d)) => {
+                Some(Element::R(d + axis.dot(&shift) / n as f64))
             }
             _ => None,
         }
