@@ -112,6 +112,12 @@ pub fn run(a: &CalibrateArgs) -> CliResult<()> {
             c.poorly_fitting.join(" ")
         );
     }
+    if c.model.joints.iter().any(|j| j.coupling.is_some()) {
+        outln!(
+            "warning: the model's coupled translations (an OpenSim knee) are not calibrated and \
+             a URDF cannot hold them: model.urdf has them at zero; track the .osim model instead"
+        );
+    }
     create_dir(&a.out)?;
     let urdf = a.out.join("model.urdf");
     let layout = a.out.join("layout.json");

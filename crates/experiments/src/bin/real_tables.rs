@@ -183,11 +183,11 @@ fn main() {
                 let frames = frames_of(&traj.resample(rate));
                 let r = run(model, &frames, rate);
                 let per = r.mae_per_frame();
-                above += per.iter().filter(|v| !(**v <= bound)).count();
+                above += per.iter().filter(|v| v.is_nan() || **v > bound).count();
                 total += per.len();
                 let tail = (rate as usize).min(per.len());
                 let tail_mae = per[per.len() - tail..].iter().sum::<f64>() / tail.max(1) as f64;
-                if !(tail_mae <= bound) {
+                if tail_mae.is_nan() || tail_mae > bound {
                     diverged.push(rate);
                 }
                 rates_row += &format!(" {:.1} |", r.mae(None));
