@@ -147,7 +147,7 @@ pub extern "C" fn lgekf_model_to_urdf(
 ) -> lgekf_status {
     ffi_guard!({
         let m = c_arg!(ref model, "model")?;
-        write_text(&m.model.to_urdf_string(), buf, capacity, out_needed)
+        write_text(&m.model.to_urdf().0, buf, capacity, out_needed)
     })
 }
 
@@ -163,7 +163,7 @@ pub extern "C" fn lgekf_model_layout_json(
     ffi_guard!({
         let m = c_arg!(ref model, "model")?;
         write_text(
-            &m.model.sensor_layout().to_json_string(),
+            &m.model.to_urdf().1.to_json_string(),
             buf,
             capacity,
             out_needed,

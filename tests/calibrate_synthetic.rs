@@ -164,9 +164,10 @@ fn bad_frames_are_refused_with_a_clear_error() {
 }
 
 fn round_trip(model: &Model) {
-    let back = Model::from_urdf_str(&model.to_urdf_string(), &UrdfOptions::default())
+    let (urdf, layout) = model.to_urdf();
+    let back = Model::from_urdf_str(&urdf, &UrdfOptions::default())
         .unwrap()
-        .with_layout(&model.sensor_layout())
+        .with_layout(&layout)
         .unwrap();
     assert_eq!(back.dof, model.dof);
     let mut rng = rand::rngs::StdRng::seed_from_u64(3);

@@ -121,8 +121,9 @@ pub fn run(a: &CalibrateArgs) -> CliResult<()> {
     create_dir(&a.out)?;
     let urdf = a.out.join("model.urdf");
     let layout = a.out.join("layout.json");
-    write(&urdf, &c.model.to_urdf_string())?;
-    write(&layout, &c.model.sensor_layout().to_json_string())?;
+    let (urdf_text, layout_json) = c.model.to_urdf();
+    write(&urdf, &urdf_text)?;
+    write(&layout, &layout_json.to_json_string())?;
     let mut csv = String::from("marker,link,seen,rms_before_mm,rms_after_mm\n");
     for (i, mk) in c.model.markers.iter().enumerate() {
         let _ = writeln!(

@@ -1,268 +1,20 @@
 //! `lgekf convert`: a model (built-in, URDF, bioMod, ASF) written as URDF + sensor-layout JSON.
 //!
-//! What is written, from the model's Lie form:
-//! - link frames are the joints' moving frames: a fixed rotation a joint applies after its motion
-//!   (`post`, e.g. an ASF bone's axis frame) is folded into the child's link frame, its child
-//!   joints' origins and its sensors, so the kinematics (marker and IMU poses at every
-//!   configuration) are exactly those of the source;
-//! - a spherical joint becomes three `continuous` (or `revolute`, with limits) joints about its
-//!   Euler axes (its own decomposition, else XYZ) named `<joint>_rx/_ry/_rz` (or the
-//!   decomposition's names), with massless intermediate links `<joint>_link1/2`: the standard
-//!   URDF every tool reads (KDL, ROS, Pinocchio), which lgekf's loader fuses back into one SO(3)
-//!   joint; a floating base stays a URDF `floating` joint;
-//! - the layout JSON holds the markers and IMUs (IMU orientation as `quaternion_wxyz`).
+//! What is written: [`Model::to_urdf`] (standard URDF, `post` rotations folded into the link
+//! frames, spherical joints as revolute triples) and its sensor layout.
 //!
 //! After writing, the files are loaded back and their marker and IMU poses compared with the
 //! source's at random configurations; the largest difference is printed.
 
-use std::fmt::Write as _;
-
 use lgekf_core::kinematics::{forward_kinematics, marker_positions, Data};
-use lgekf_core::lie::{Element, Mat3, Vec3, SE3, SO3};
-use lgekf_core::model::{ImuSpec, JointKind, MarkerSpec, Model, SensorLayout, UrdfOptions};
+use lgekf_core::lie::{Element, Vec3};
+use lgekf_core::model::{Model, UrdfOptions};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 
 use super::models::{describe, load};
 use super::observe::random_configuration;
 use super::{create_dir, CliResult, ConvertArgs};
-
-/// URDF roll, pitch, yaw of `r` (`R = Rz(y)·Ry(p)·Rx(r)`).
-fn rpy(r: &Mat3) -> [f64; 3] {
-    let sp = (-r[(2, 0)]).clamp(-1.0, 1.0);
-    let p = sp.asin();
-    if sp.abs() < 1.0 - 1e-12 {
-        [r[(2, 1)].atan2(r[(2, 2)]), p, r[(1, 0)].atan2(r[(0, 0)])]
-    } else {
-        // Pitch ±90°: only roll ∓ yaw is defined; put it all in yaw.
-        [0.0, p, (-r[(0, 1)]).atan2(r[(1, 1)])]
-    }
-}
-
-fn origin_xml(x: &SE3) -> String {
-    let t = x.translation();
-    let a = rpy(x.rotation());
-    let z = |v: f64| if v.abs() < 1e-15 { 0.0 } else { v };
-    format!(
-        "<origin xyz=\"{} {} {}\" rpy=\"{} {} {}\"/>",
-        z(t.x),
-        z(t.y),
-        z(t.z),
-        z(a[0]),
-        z(a[1]),
-        z(a[2])
-    )
-}
-
-fn axis_xml(a: &Vec3) -> String {
-    format!("<axis xyz=\"{} {} {}\"/>", a.x, a.y, a.z)
-}
-
-fn xml_escape(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('"', "&quot;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-}
-
-/// The model (Lie form) as URDF text and sensor layout; see the module docs.
-pub fn to_urdf(m: &Model) -> (String, SensorLayout) {
-    // moving_R_link per link: the post rotation of its parent joint (identity at the root).
-    let s: Vec<Mat3> = m
-        .links
-        .iter()
-        .map(|l| {
-            l.parent_joint
-                .map_or(Mat3::identity(), |j| m.joints[j].post)
-        })
-        .collect();
-    let mut links: Vec<String> = m.links.iter().map(|l| l.name.clone()).collect();
-    let mut joints = String::new();
-    let mut taken: std::collections::HashSet<String> = links.iter().cloned().collect();
-    let fresh = |base: String, taken: &mut std::collections::HashSet<String>| {
-        let mut name = base.clone();
-        let mut k = 2;
-        while taken.contains(&name) {
-            name = format!("{base}_{k}");
-            k += 1;
-        }
-        taken.insert(name.clone());
-        name
-    };
-    for j in &m.joints {
-        let sp = s[j.parent];
-        let origin = SE3::new(
-            SO3::from_matrix_unchecked(sp * j.origin.rotation()),
-            sp * j.origin.t,
-        );
-        let parent = xml_escape(&m.links[j.parent].name);
-        let child = xml_escape(&m.links[j.child].name);
-        let name = xml_escape(&j.name);
-        let limit = |l: Option<lgekf_core::model::Limits>| match l {
-            Some(l) => format!(
-                "\n    <limit lower=\"{}\" upper=\"{}\" effort=\"0\" velocity=\"0\"/>",
-                l.lower, l.upper
-            ),
-            None => String::new(),
-        };
-        let one = |out: &mut String,
-                   name: &str,
-                   kind: &str,
-                   parent: &str,
-                   child: &str,
-                   o: &str,
-                   extra: &str| {
-            let _ = write!(
-                out,
-                "  <joint name=\"{name}\" type=\"{kind}\">\n    <parent link=\"{parent}\"/>\n    \
-                 <child link=\"{child}\"/>\n    {o}{extra}\n  </joint>\n"
-            );
-        };
-        match &j.kind {
-            JointKind::Fixed => one(
-                &mut joints,
-                &name,
-                "fixed",
-                &parent,
-                &child,
-                &origin_xml(&origin),
-                "",
-            ),
-            JointKind::Floating => one(
-                &mut joints,
-                &name,
-                "floating",
-                &parent,
-                &child,
-                &origin_xml(&origin),
-                "",
-            ),
-            JointKind::Revolute { axis } => {
-                let kind = if j.limits.is_some() {
-                    "revolute"
-                } else {
-                    "continuous"
-                };
-                let extra = format!("\n    {}{}", axis_xml(axis), limit(j.limits));
-                one(
-                    &mut joints,
-                    &name,
-                    kind,
-                    &parent,
-                    &child,
-                    &origin_xml(&origin),
-                    &extra,
-                )
-            }
-            JointKind::Prismatic { axis } => {
-                let l = j.limits.or(Some(lgekf_core::model::Limits {
-                    lower: -1e3,
-                    upper: 1e3,
-                }));
-                let extra = format!("\n    {}{}", axis_xml(axis), limit(l));
-                one(
-                    &mut joints,
-                    &name,
-                    "prismatic",
-                    &parent,
-                    &child,
-                    &origin_xml(&origin),
-                    &extra,
-                )
-            }
-            JointKind::Spherical => {
-                let spec = j
-                    .euler
-                    .as_ref()
-                    .filter(|e| e.axes.len() == 3 && e.names.len() == 3);
-                let axes: Vec<Vec3> = match spec {
-                    Some(e) => e.axes.clone(),
-                    None => vec![Vec3::x(), Vec3::y(), Vec3::z()],
-                };
-                let names: Vec<String> = match spec {
-                    Some(e) => e.names.clone(),
-                    None => ["rx", "ry", "rz"]
-                        .iter()
-                        .map(|a| format!("{}_{a}", j.name))
-                        .collect(),
-                };
-                let lims: Vec<Option<lgekf_core::model::Limits>> = (0..3)
-                    .map(|k| spec.and_then(|e| e.limits.get(k).copied().flatten()))
-                    .collect();
-                let l1 = fresh(format!("{}_link1", j.name), &mut taken);
-                let l2 = fresh(format!("{}_link2", j.name), &mut taken);
-                links.push(l1.clone());
-                links.push(l2.clone());
-                let chain = [
-                    m.links[j.parent].name.clone(),
-                    l1,
-                    l2,
-                    m.links[j.child].name.clone(),
-                ];
-                for k in 0..3 {
-                    let o = if k == 0 { origin } else { SE3::identity() };
-                    let kind = if lims[k].is_some() {
-                        "revolute"
-                    } else {
-                        "continuous"
-                    };
-                    let extra = format!("\n    {}{}", axis_xml(&axes[k]), limit(lims[k]));
-                    one(
-                        &mut joints,
-                        &xml_escape(&names[k]),
-                        kind,
-                        &xml_escape(&chain[k]),
-                        &xml_escape(&chain[k + 1]),
-                        &origin_xml(&o),
-                        &extra,
-                    );
-                }
-            }
-        }
-    }
-    let mut urdf = format!(
-        "<?xml version=\"1.0\"?>\n<!-- Written by `lgekf convert` from model '{}'. -->\n<robot name=\"{}\">\n",
-        xml_escape(&m.name).replace("--", "- -"),
-        xml_escape(&m.name)
-    );
-    for l in &links {
-        let _ = writeln!(urdf, "  <link name=\"{}\"/>", xml_escape(l));
-    }
-    urdf.push_str(&joints);
-    urdf.push_str("</robot>\n");
-
-    let layout = SensorLayout {
-        markers: m
-            .markers
-            .iter()
-            .map(|mk| {
-                let p = s[mk.link] * mk.position;
-                MarkerSpec {
-                    name: mk.name.clone(),
-                    link: m.links[mk.link].name.clone(),
-                    position: [p.x, p.y, p.z],
-                }
-            })
-            .collect(),
-        imus: m
-            .imus
-            .iter()
-            .map(|imu| {
-                let sl = s[imu.link];
-                let p = sl * imu.link_T_sensor.t;
-                let r = SO3::from_matrix_unchecked(sl * imu.link_T_sensor.rotation());
-                ImuSpec {
-                    name: imu.name.clone(),
-                    link: m.links[imu.link].name.clone(),
-                    position: [p.x, p.y, p.z],
-                    rpy: None,
-                    quaternion_wxyz: Some(r.to_quaternion_wxyz()),
-                }
-            })
-            .collect(),
-    };
-    (urdf, layout)
-}
 
 /// World positions of the markers and IMU origins of `m` at `q`.
 fn sensor_points(m: &Model, q: &[Element]) -> Vec<Vec3> {
@@ -285,7 +37,7 @@ pub fn run(a: &ConvertArgs) -> CliResult<()> {
     let loaded = load(&a.model)?;
     let m = &loaded.model;
     outln!("model: {} — {}", loaded.source, describe(m));
-    let (urdf, layout) = to_urdf(m);
+    let (urdf, layout) = m.to_urdf();
     create_dir(&a.out)?;
     let stem: String = m
         .name

@@ -1,113 +1,54 @@
-//! Writing a model back as URDF (the dialect [`Model::from_urdf_str`] reads: `spherical` and
-//! `floating` joints as they are, a fused joint's fixed `post` rotation as a fixed joint).
+//! Writing a model as URDF + sensor layout, from its Lie form:
+//! - link frames are the joints' moving frames: a fixed rotation a joint applies after its motion
+//!   (`post`, e.g. an ASF bone's axis frame) is folded into the child's link frame, its child
+//!   joints' origins and its sensors, so the kinematics (marker and IMU poses at every
+//!   configuration) are exactly those of the source;
+//! - a spherical joint becomes three `continuous` (or `revolute`, with limits) joints about its
+//!   Euler axes (its own decomposition, else XYZ) named `<joint>_rx/_ry/_rz` (or the
+//!   decomposition's names), with massless intermediate links `<joint>_link1/2`: the standard
+//!   URDF every tool reads (KDL, ROS, Pinocchio), which the loader fuses back into one SO(3)
+//!   joint; a floating base stays a URDF `floating` joint;
+//! - the layout holds the markers and IMUs (IMU orientation as `quaternion_wxyz`).
+//!
+//! A coupled translation (an OpenSim knee) has no URDF form and is not written.
 
 use std::fmt::Write as _;
 
-use super::{JointKind, Model};
-use crate::lie::{Mat3, Vec3};
+use super::{ImuSpec, JointKind, Limits, MarkerSpec, Model, SensorLayout};
+use crate::lie::{Mat3, Vec3, SE3, SO3};
 
-impl Model {
-    /// The skeleton as URDF text (links and joints; sensors belong in a layout, see
-    /// [`Model::sensor_layout`]). Reading it back with fusion gives the same joints, origins and
-    /// link frames; a joint whose `post` rotation is not the identity gets an extra link
-    /// `<child>__moving` and a fixed joint `<joint>__post`.
-    pub fn to_urdf_string(&self) -> String {
-        let mut s = String::new();
-        let _ = writeln!(s, "<?xml version=\"1.0\"?>");
-        let _ = writeln!(s, "<robot name=\"{}\">", escape(&self.name));
-        for link in &self.links {
-            let _ = writeln!(s, "  <link name=\"{}\"/>", escape(&link.name));
-        }
-        for j in &self.joints {
-            let (rotation, translation) = (j.origin.rotation(), j.origin.t);
-            let child = &self.links[j.child].name;
-            let post = !is_identity(&j.post);
-            let moving = if post {
-                let m = format!("{child}__moving");
-                let _ = writeln!(s, "  <link name=\"{}\"/>", escape(&m));
-                m
-            } else {
-                child.clone()
-            };
-            let kind = match &j.kind {
-                JointKind::Fixed => "fixed",
-                JointKind::Revolute { .. } if j.limits.is_none() => "continuous",
-                JointKind::Revolute { .. } => "revolute",
-                JointKind::Prismatic { .. } => "prismatic",
-                JointKind::Spherical => "spherical",
-                JointKind::Floating => "floating",
-            };
-            let _ = writeln!(s, "  <joint name=\"{}\" type=\"{kind}\">", escape(&j.name));
-            let _ = writeln!(
-                s,
-                "    <parent link=\"{}\"/>\n    <child link=\"{}\"/>",
-                escape(&self.links[j.parent].name),
-                escape(&moving)
-            );
-            let _ = writeln!(
-                s,
-                "    <origin xyz=\"{}\" rpy=\"{}\"/>",
-                triple(&translation),
-                triple(&rpy(rotation))
-            );
-            if let JointKind::Revolute { axis } | JointKind::Prismatic { axis } = &j.kind {
-                let _ = writeln!(s, "    <axis xyz=\"{}\"/>", triple(axis));
-            }
-            if let Some(l) = j.limits {
-                if matches!(
-                    j.kind,
-                    JointKind::Revolute { .. } | JointKind::Prismatic { .. }
-                ) {
-                    let _ = writeln!(
-                        s,
-                        "    <limit lower=\"{:e}\" upper=\"{:e}\" effort=\"0\" velocity=\"0\"/>",
-                        l.lower, l.upper
-                    );
-                }
-            }
-            let _ = writeln!(s, "  </joint>");
-            if post {
-                let _ = writeln!(
-                    s,
-                    "  <joint name=\"{}__post\" type=\"fixed\">\n    <parent link=\"{}\"/>\n    \
-                     <child link=\"{}\"/>\n    <origin xyz=\"0 0 0\" rpy=\"{}\"/>\n  </joint>",
-                    escape(&j.name),
-                    escape(&moving),
-                    escape(child),
-                    triple(&rpy(&j.post))
-                );
-            }
-        }
-        let _ = writeln!(s, "</robot>");
-        s
-    }
-}
-
-/// URDF roll, pitch, yaw of `r = Rz(y)·Ry(p)·Rx(r)`.
-fn rpy(r: &Mat3) -> Vec3 {
+/// URDF roll, pitch, yaw of `r` (`R = Rz(y)·Ry(p)·Rx(r)`).
+fn rpy(r: &Mat3) -> [f64; 3] {
     let sp = (-r[(2, 0)]).clamp(-1.0, 1.0);
+    let p = sp.asin();
     if sp.abs() < 1.0 - 1e-12 {
-        Vec3::new(
-            r[(2, 1)].atan2(r[(2, 2)]),
-            sp.asin(),
-            r[(1, 0)].atan2(r[(0, 0)]),
-        )
+        [r[(2, 1)].atan2(r[(2, 2)]), p, r[(1, 0)].atan2(r[(0, 0)])]
     } else {
-        // Gimbal lock of the rpy triple itself: only y − r (or y + r) is defined; take r = 0.
-        Vec3::new(0.0, sp.asin(), (-r[(0, 1)]).atan2(r[(1, 1)]))
+        // Pitch ±90°: only roll ∓ yaw is defined; put it all in yaw.
+        [0.0, p, (-r[(0, 1)]).atan2(r[(1, 1)])]
     }
 }
 
-fn is_identity(r: &Mat3) -> bool {
-    (r - Mat3::identity()).amax() < 1e-15
+fn origin_xml(x: &SE3) -> String {
+    let t = x.translation();
+    let a = rpy(x.rotation());
+    let z = |v: f64| if v.abs() < 1e-15 { 0.0 } else { v };
+    format!(
+        "<origin xyz=\"{} {} {}\" rpy=\"{} {} {}\"/>",
+        z(t.x),
+        z(t.y),
+        z(t.z),
+        z(a[0]),
+        z(a[1]),
+        z(a[2])
+    )
 }
 
-/// Three numbers with every significant digit (`{:e}` prints the shortest exact form).
-fn triple(v: &Vec3) -> String {
-    format!("{:e} {:e} {:e}", v.x, v.y, v.z)
+fn axis_xml(a: &Vec3) -> String {
+    format!("<axis xyz=\"{} {} {}\"/>", a.x, a.y, a.z)
 }
 
-fn escape(s: &str) -> String {
+fn xml_escape(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('"', "&quot;")
         .replace('<', "&lt;")
@@ -115,34 +56,207 @@ fn escape(s: &str) -> String {
 }
 
 impl Model {
-    /// The model's markers and IMUs as a sensor layout (the inverse of [`Model::with_layout`]).
-    pub fn sensor_layout(&self) -> super::SensorLayout {
-        let link = |l: usize| self.links[l].name.clone();
-        super::SensorLayout {
-            markers: self
-                .markers
-                .iter()
-                .map(|m| super::MarkerSpec {
-                    name: m.name.clone(),
-                    link: link(m.link),
-                    position: [m.position.x, m.position.y, m.position.z],
-                })
-                .collect(),
-            imus: self
-                .imus
-                .iter()
-                .map(|i| super::ImuSpec {
-                    name: i.name.clone(),
-                    link: link(i.link),
-                    position: [
-                        i.link_T_sensor.t.x,
-                        i.link_T_sensor.t.y,
-                        i.link_T_sensor.t.z,
-                    ],
-                    rpy: None,
-                    quaternion_wxyz: Some(i.link_T_sensor.rot.to_quaternion_wxyz()),
-                })
-                .collect(),
+    /// The model (Lie form) as standard URDF text and the matching sensor layout (module docs):
+    /// loaded back with fusion, the markers and IMUs move exactly as the source's.
+    pub fn to_urdf(&self) -> (String, SensorLayout) {
+        to_urdf(self)
+    }
+}
+
+fn to_urdf(m: &Model) -> (String, SensorLayout) {
+    // moving_R_link per link: the post rotation of its parent joint (identity at the root).
+    let s: Vec<Mat3> = m
+        .links
+        .iter()
+        .map(|l| {
+            l.parent_joint
+                .map_or(Mat3::identity(), |j| m.joints[j].post)
+        })
+        .collect();
+    let mut links: Vec<String> = m.links.iter().map(|l| l.name.clone()).collect();
+    let mut joints = String::new();
+    let mut taken: std::collections::HashSet<String> = links.iter().cloned().collect();
+    let fresh = |base: String, taken: &mut std::collections::HashSet<String>| {
+        let mut name = base.clone();
+        let mut k = 2;
+        while taken.contains(&name) {
+            name = format!("{base}_{k}");
+            k += 1;
+        }
+        taken.insert(name.clone());
+        name
+    };
+    for j in &m.joints {
+        let sp = s[j.parent];
+        let origin = SE3::new(
+            SO3::from_matrix_unchecked(sp * j.origin.rotation()),
+            sp * j.origin.t,
+        );
+        let parent = xml_escape(&m.links[j.parent].name);
+        let child = xml_escape(&m.links[j.child].name);
+        let name = xml_escape(&j.name);
+        let limit = |l: Option<Limits>| match l {
+            Some(l) => format!(
+                "\n    <limit lower=\"{}\" upper=\"{}\" effort=\"0\" velocity=\"0\"/>",
+                l.lower, l.upper
+            ),
+            None => String::new(),
+        };
+        let one = |out: &mut String,
+                   name: &str,
+                   kind: &str,
+                   parent: &str,
+                   child: &str,
+                   o: &str,
+                   extra: &str| {
+            let _ = write!(
+                out,
+                "  <joint name=\"{name}\" type=\"{kind}\">\n    <parent link=\"{parent}\"/>\n    \
+                 <child link=\"{child}\"/>\n    {o}{extra}\n  </joint>\n"
+            );
+        };
+        match &j.kind {
+            JointKind::Fixed => one(
+                &mut joints,
+                &name,
+                "fixed",
+                &parent,
+                &child,
+                &origin_xml(&origin),
+                "",
+            ),
+            JointKind::Floating => one(
+                &mut joints,
+                &name,
+                "floating",
+                &parent,
+                &child,
+                &origin_xml(&origin),
+                "",
+            ),
+            JointKind::Revolute { axis } => {
+                let kind = if j.limits.is_some() {
+                    "revolute"
+                } else {
+                    "continuous"
+                };
+                let extra = format!("\n    {}{}", axis_xml(axis), limit(j.limits));
+                one(
+                    &mut joints,
+                    &name,
+                    kind,
+                    &parent,
+                    &child,
+                    &origin_xml(&origin),
+                    &extra,
+                )
+            }
+            JointKind::Prismatic { axis } => {
+                let l = j.limits.or(Some(Limits {
+                    lower: -1e3,
+                    upper: 1e3,
+                }));
+                let extra = format!("\n    {}{}", axis_xml(axis), limit(l));
+                one(
+                    &mut joints,
+                    &name,
+                    "prismatic",
+                    &parent,
+                    &child,
+                    &origin_xml(&origin),
+                    &extra,
+                )
+            }
+            JointKind::Spherical => {
+                let spec = j
+                    .euler
+                    .as_ref()
+                    .filter(|e| e.axes.len() == 3 && e.names.len() == 3);
+                let axes: Vec<Vec3> = match spec {
+                    Some(e) => e.axes.clone(),
+                    None => vec![Vec3::x(), Vec3::y(), Vec3::z()],
+                };
+                let names: Vec<String> = match spec {
+                    Some(e) => e.names.clone(),
+                    None => ["rx", "ry", "rz"]
+                        .iter()
+                        .map(|a| format!("{}_{a}", j.name))
+                        .collect(),
+                };
+                let lims: Vec<Option<Limits>> = (0..3)
+                    .map(|k| spec.and_then(|e| e.limits.get(k).copied().flatten()))
+                    .collect();
+                let l1 = fresh(format!("{}_link1", j.name), &mut taken);
+                let l2 = fresh(format!("{}_link2", j.name), &mut taken);
+                links.push(l1.clone());
+                links.push(l2.clone());
+                let chain = [
+                    m.links[j.parent].name.clone(),
+                    l1,
+                    l2,
+                    m.links[j.child].name.clone(),
+                ];
+                for k in 0..3 {
+                    let o = if k == 0 { origin } else { SE3::identity() };
+                    let kind = if lims[k].is_some() {
+                        "revolute"
+                    } else {
+                        "continuous"
+                    };
+                    let extra = format!("\n    {}{}", axis_xml(&axes[k]), limit(lims[k]));
+                    one(
+                        &mut joints,
+                        &xml_escape(&names[k]),
+                        kind,
+                        &xml_escape(&chain[k]),
+                        &xml_escape(&chain[k + 1]),
+                        &origin_xml(&o),
+                        &extra,
+                    );
+                }
+            }
         }
     }
+    let mut urdf = format!(
+        "<?xml version=\"1.0\"?>\n<!-- Written by lgekf from model '{}'. -->\n<robot name=\"{}\">\n",
+        xml_escape(&m.name).replace("--", "- -"),
+        xml_escape(&m.name)
+    );
+    for l in &links {
+        let _ = writeln!(urdf, "  <link name=\"{}\"/>", xml_escape(l));
+    }
+    urdf.push_str(&joints);
+    urdf.push_str("</robot>\n");
+
+    let layout = SensorLayout {
+        markers: m
+            .markers
+            .iter()
+            .map(|mk| {
+                let p = s[mk.link] * mk.position;
+                MarkerSpec {
+                    name: mk.name.clone(),
+                    link: m.links[mk.link].name.clone(),
+                    position: [p.x, p.y, p.z],
+                }
+            })
+            .collect(),
+        imus: m
+            .imus
+            .iter()
+            .map(|imu| {
+                let sl = s[imu.link];
+                let p = sl * imu.link_T_sensor.t;
+                let r = SO3::from_matrix_unchecked(sl * imu.link_T_sensor.rotation());
+                ImuSpec {
+                    name: imu.name.clone(),
+                    link: m.links[imu.link].name.clone(),
+                    position: [p.x, p.y, p.z],
+                    rpy: None,
+                    quaternion_wxyz: Some(r.to_quaternion_wxyz()),
+                }
+            })
+            .collect(),
+    };
+    (urdf, layout)
 }
