@@ -19,29 +19,10 @@ use common::cmu_sequence;
 use lgekf_core::filter::{Filter, FilterConfig};
 use lgekf_core::lie::{Element, Vec3, SO3};
 use lgekf_core::model::Model;
-use lgekf_experiments::cmu::simulate_markers;
+use lgekf_experiments::cmu::{simulate_markers, SEQUENCES};
 
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/cmu_asf_amc");
 const SIGMA: f64 = 0.001;
-
-/// Every ASF/AMC pair of ../shared/data/cmu_asf_amc.
-const SEQUENCES: [(&str, &str); 6] = [
-    ("terryum_athletic/10.asf", "terryum_athletic/10_01.amc"),
-    ("terryum_athletic/10.asf", "terryum_athletic/10_02.amc"),
-    ("terryum_athletic/10.asf", "terryum_athletic/10_03.amc"),
-    (
-        "gsimchoni_mocap/pirouette.asf",
-        "gsimchoni_mocap/pirouette.amc",
-    ),
-    (
-        "gsimchoni_mocap/charleston.asf",
-        "gsimchoni_mocap/charleston1.amc",
-    ),
-    (
-        "taiyoshoe_motioncapturepy/02.asf",
-        "taiyoshoe_motioncapturepy/02_01.amc",
-    ),
-];
 
 fn config() -> FilterConfig {
     FilterConfig {
@@ -67,7 +48,7 @@ fn every_cmu_skeleton_starts_within_one_and_a_half_sigma() {
         return;
     };
     let (mut total, mut failures, mut slowest) = (0, Vec::new(), 0.0f64);
-    for (asf, amc) in SEQUENCES {
+    for (_, asf, amc) in SEQUENCES {
         let (motion, lie) = cmu_sequence(&format!("{DATA}/{asf}"), &format!("{DATA}/{amc}"));
         let frames: Vec<usize> = (0..motion.frames).step_by(20).collect();
         let truth: Vec<_> = frames
@@ -131,7 +112,7 @@ fn a_start_with_both_humeri_turned_155_degrees_comes_back() {
     let Some(_) = common::shared_or_skip("data/cmu_asf_amc") else {
         return;
     };
-    for (asf, amc) in [SEQUENCES[3], SEQUENCES[4]] {
+    for (_, asf, amc) in [SEQUENCES[3], SEQUENCES[4]] {
         let (motion, lie): (_, Arc<Model>) =
             cmu_sequence(&format!("{DATA}/{asf}"), &format!("{DATA}/{amc}"));
         let k = motion.frames / 2;

@@ -8,28 +8,13 @@ use std::sync::Arc;
 use common::*;
 use lgekf_core::analysis::{frobenius_rotation_error, marker_mae_mm, observability};
 use lgekf_core::filter::FilterConfig;
-use lgekf_core::lie::{Element, Mat3, Vec3, SO3};
-use rand::Rng;
+use lgekf_core::lie::{Element, Mat3};
+use lgekf_experiments::paper::chain3_model;
 
-/// A random static pose, every joint rotation vector of norm ≤ 1 rad; joint 2 gets an extra
-/// twist `twist` about its link axis (z), the joint 2–3 axis.
+/// A random static pose (joint 2 twisted by `twist` about the joint 2–3 axis): the paper
+/// module's draws.
 fn pose(seed: u64, twist: f64) -> Vec<Element> {
-    let mut r = rng(seed);
-    (0..3)
-        .map(|j| {
-            let axis = Vec3::new(
-                r.gen_range(-1.0..1.0),
-                r.gen_range(-1.0..1.0),
-                r.gen_range(-1.0..1.0),
-            )
-            .normalize();
-            let mut rot = SO3::exp(&(axis * r.gen_range(0.3..1.0)));
-            if j == 1 {
-                rot = rot.compose(&SO3::exp(&Vec3::new(0.0, 0.0, twist)));
-            }
-            Element::SO3(rot)
-        })
-        .collect()
+    lgekf_experiments::paper::chain3_pose(seed, twist)
 }
 
 /// Runs 30 s at 100 Hz; returns (D_F per joint, final marker MAE in mm against clean markers).

@@ -303,7 +303,7 @@ fn bvh_options_and_euler_input() {
 #[test]
 fn bvh_of_a_fixed_base_model() {
     // No floating joint: the root is the fixed base link, its position channels stay at zero.
-    let m = common::chain3_model(false);
+    let m = lgekf_experiments::paper::chain3_model(false);
     let mut w = BvhWriter::new(&m, BvhOptions::default()).unwrap();
     let mut q = m.zero_configuration();
     q[1] = Element::SO3(SO3::exp(&Vec3::new(0.3, -0.2, 0.5)));

@@ -89,30 +89,6 @@ pub fn gimbal_model() -> Model {
     model_from(urdf, layout)
 }
 
-/// Three SO(3) joints stacked upright, links 0.5 m (the observability scenario, DESIGN §5.2).
-/// `second_on_axis` moves the link-2 marker onto the joint 2–3 axis.
-pub fn chain3_model(second_on_axis: bool) -> Model {
-    let urdf = r#"<robot name="chain3">
-      <link name="base"/><link name="l1"/><link name="l2"/><link name="l3"/>
-      <joint name="j1" type="spherical"><origin xyz="0 0 0"/><parent link="base"/><child link="l1"/></joint>
-      <joint name="j2" type="spherical"><origin xyz="0 0 0.5"/><parent link="l1"/><child link="l2"/></joint>
-      <joint name="j3" type="spherical"><origin xyz="0 0 0.5"/><parent link="l2"/><child link="l3"/></joint>
-    </robot>"#;
-    let m2 = if second_on_axis {
-        "[0.0, 0.0, 0.25]"
-    } else {
-        "[0.1, 0.0, 0.25]"
-    };
-    let layout = format!(
-        r#"{{"markers": [
-        {{"name": "m1", "link": "l1", "position": [0.1, 0.0, 0.3]}},
-        {{"name": "m2", "link": "l2", "position": {m2}}},
-        {{"name": "m3", "link": "l3", "position": [0.1, 0.0, 0.2]}},
-        {{"name": "m4", "link": "l3", "position": [-0.1, 0.0, 0.2]}}]}}"#
-    );
-    model_from(urdf, &layout)
-}
-
 /// Seeded random generator.
 pub fn rng(seed: u64) -> StdRng {
     StdRng::seed_from_u64(seed)

@@ -17,26 +17,7 @@ use lgekf_core::filter::{Filter, FilterConfig};
 use lgekf_core::kinematics::{forward_kinematics, marker_positions, Data};
 use lgekf_core::lie::Mat3;
 use lgekf_core::model::Model;
-use lgekf_experiments::cmu::simulate_markers;
-
-/// Every ASF/AMC pair of ../shared/data/cmu_asf_amc.
-const SEQUENCES: [(&str, &str); 6] = [
-    ("terryum_athletic/10.asf", "terryum_athletic/10_01.amc"),
-    ("terryum_athletic/10.asf", "terryum_athletic/10_02.amc"),
-    ("terryum_athletic/10.asf", "terryum_athletic/10_03.amc"),
-    (
-        "gsimchoni_mocap/pirouette.asf",
-        "gsimchoni_mocap/pirouette.amc",
-    ),
-    (
-        "gsimchoni_mocap/charleston.asf",
-        "gsimchoni_mocap/charleston1.amc",
-    ),
-    (
-        "taiyoshoe_motioncapturepy/02.asf",
-        "taiyoshoe_motioncapturepy/02_01.amc",
-    ),
-];
+use lgekf_experiments::cmu::{simulate_markers, SEQUENCES};
 
 fn rms(a: &[f64], b: &[f64]) -> f64 {
     let s: f64 = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum();
@@ -77,7 +58,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     println!("|---|---|---|---|---|---|---|---|");
     let (mut all_worst_ms, mut all_ms, mut all_n) = (0.0f64, 0.0, 0usize);
-    for (asf, amc) in SEQUENCES {
+    for (_, asf, amc) in SEQUENCES {
         let skel = lgekf_io::read_asf(format!("{root}/{asf}"))?;
         let motion = lgekf_io::read_amc(format!("{root}/{amc}"), &skel)?;
         let layout = lgekf_io::cmu_marker_layout(&skel)?;
