@@ -114,8 +114,9 @@ pub fn run(a: &CalibrateArgs) -> CliResult<()> {
     }
     if c.model.joints.iter().any(|j| j.coupling.is_some()) {
         outln!(
-            "warning: the model's coupled translations (an OpenSim knee) are not calibrated and \
-             a URDF cannot hold them: model.urdf has them at zero; track the .osim model instead"
+            "warning: the model's coupled translations (an OpenSim knee) are calibrated (the \
+             \"coupled translation\" factors above) but have no URDF form: model.urdf leaves \
+             them out; the calibrated model of the Rust/C/Python API keeps them"
         );
     }
     create_dir(&a.out)?;

@@ -15,8 +15,13 @@ use crate::model::{JointKind, Model};
 struct Shared {
     marker_col: Vec<Option<usize>>,
     joint_col: Vec<Option<usize>>,
+    /// Per joint with a coupled translation: the column of its scale (a 3-wide block whose
+    /// last two columns only carry a prior, so that every block is 3 wide).
+    coupled_col: Vec<Option<usize>>,
     /// Per marker: the calibrated joints above its link (their origins move it).
     above: Vec<Vec<usize>>,
+    /// Per marker: the coupled joints above its link (their translation scale moves it).
+    above_coupled: Vec<Vec<usize>>,
     dim: usize,
 }
 
@@ -26,6 +31,8 @@ struct Params {
     poses: Vec<Vec<Element>>,
     origins: Vec<Vec3>,
     positions: Vec<Vec3>,
+    /// Per joint: the factor on its coupled translation `t(q)` (1 without one).
+    coupled_scale: Vec<f64>,
 }
 
 /// Per-frame blocks of the normal equations: `A_k` (p×p), `B_k` (p×S), `g_k` (p).
@@ -48,6 +55,7 @@ pub(super) fn run(
         poses: start,
         origins: template.joints.iter().map(|j| j.origin.t).collect(),
         positions: template.markers.iter().map(|m| m.position).collect(),
+        coupled_scale: vec![1.0; template.joints.len()],
     };
     let mut model = template.clone();
     let mut data = Data::new(template);
@@ -102,6 +110,19 @@ pub(super) fn run(
                 x.origins[j].norm() / joint.origin.t.norm(),
             )
         })
+        .chain(
+            template
+                .joints
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| shared.coupled_col[*j].is_some())
+                .map(|(j, joint)| {
+                    (
+                        format!("{} (coupled translation)", joint.name),
+                        x.coupled_scale[j],
+                    )
+                }),
+        )
         .collect();
     let per_marker = |stats: &[MarkerStats]| -> Vec<f64> {
         stats
@@ -215,18 +236,36 @@ fn shared_layout(model: &Model, z: &[&[f64]]) -> Shared {
             }
         })
         .collect();
-    let above = (0..m)
-        .map(|i| {
-            chain(model.markers[i].link)
-                .into_iter()
-                .filter(|&j| joint_col[j].is_some())
-                .collect()
+    let coupled_col: Vec<Option<usize>> = model
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(j, joint)| {
+            if joint.coupling.is_some() && has_marker_below[j] {
+                col()
+            } else {
+                None
+            }
         })
         .collect();
+    let above_of = |cols: &[Option<usize>]| -> Vec<Vec<usize>> {
+        (0..m)
+            .map(|i| {
+                chain(model.markers[i].link)
+                    .into_iter()
+                    .filter(|&j| cols[j].is_some())
+                    .collect()
+            })
+            .collect()
+    };
+    let above = above_of(&joint_col);
+    let above_coupled = above_of(&coupled_col);
     Shared {
         marker_col,
         joint_col,
+        coupled_col,
         above,
+        above_coupled,
         dim,
     }
 }
@@ -236,6 +275,13 @@ fn apply(template: &Model, model: &mut Model, x: &Params) {
     for (j, joint) in model.joints.iter_mut().enumerate() {
         joint.origin.t = x.origins[j];
         debug_assert_eq!(joint.name, template.joints[j].name);
+        if let Some(c) = &template.joints[j].coupling {
+            let mut scaled = c.clone();
+            for (_, f) in scaled.terms.iter_mut() {
+                *f = f.scaled(x.coupled_scale[j]);
+            }
+            joint.coupling = Some(scaled);
+        }
     }
     for (i, marker) in model.markers.iter_mut().enumerate() {
         marker.position = x.positions[i];
@@ -292,6 +338,9 @@ fn total_cost(
             let d = x.origins[j] - joint.origin.t;
             cost += 0.5 * (d.transpose() * joint_prior(template, j, o) * d)[(0, 0)];
         }
+        if shared.coupled_col[j].is_some() {
+            cost += 0.5 * ((x.coupled_scale[j] - 1.0) / o.length_prior).powi(2);
+        }
     }
     cost
 }
@@ -346,6 +395,23 @@ fn normal_equations(
                 let col = shared.joint_col[j].expect("calibrated joint");
                 cols.push((col, data.world_R_link[template.joints[j].parent]));
             }
+            for &j in &shared.above_coupled[i] {
+                // ∂p/∂κ = world_R_joint·t̄(q): the template's translation at this angle.
+                let col = shared.coupled_col[j].expect("coupled joint");
+                let joint = &template.joints[j];
+                let angle = match &q[j] {
+                    Element::SO2(r) => r.angle(),
+                    _ => 0.0,
+                };
+                let t = joint
+                    .coupling
+                    .as_ref()
+                    .map_or(Vec3::zeros(), |c| c.eval(angle).0);
+                let g = data.world_R_link[joint.parent] * joint.origin.rotation() * t;
+                let mut block = Mat3::zeros();
+                block.set_column(0, &g);
+                cols.push((col, block));
+            }
             for &(c1, m1) in &cols {
                 let g1 = m1.transpose() * e * w;
                 for a in 0..3 {
@@ -377,6 +443,16 @@ fn normal_equations(
                 c[(col + a, col + a)] += 1.0 / s2;
                 gs[col + a] -= d[a] / s2;
             }
+        }
+    }
+    for (j, scale) in x.coupled_scale.iter().enumerate() {
+        if let Some(col) = shared.coupled_col[j] {
+            let inv = 1.0 / (o.length_prior * o.length_prior);
+            c[(col, col)] += inv;
+            gs[col] -= (scale - 1.0) * inv;
+            // The two padding columns of the block: a unit prior keeps them at zero.
+            c[(col + 1, col + 1)] += 1.0;
+            c[(col + 2, col + 2)] += 1.0;
         }
     }
     for (j, joint) in template.joints.iter().enumerate() {
@@ -452,6 +528,11 @@ fn step(
     for (j, col) in shared.joint_col.iter().enumerate() {
         if let Some(c) = col {
             t.origins[j] += Vec3::new(ds[*c], ds[c + 1], ds[c + 2]);
+        }
+    }
+    for (j, col) in shared.coupled_col.iter().enumerate() {
+        if let Some(c) = col {
+            t.coupled_scale[j] += ds[*c];
         }
     }
     t
