@@ -11,8 +11,8 @@ use lgekf_core::lie::{Mat3, Vec3};
 
 use super::markerset;
 use super::models::load_for;
-use super::track::{axis_name, detect_up, read_markers, rotation_to_z};
-use super::{create_dir, CalibrateArgs, CliResult, Up};
+use super::track::{read_markers, rotation_to_z, up_axis};
+use super::{create_dir, CalibrateArgs, CliResult};
 
 pub fn run(a: &CalibrateArgs) -> CliResult<()> {
     let (mut traj, warnings) = read_markers(&a.markers)?;
@@ -51,16 +51,8 @@ pub fn run(a: &CalibrateArgs) -> CliResult<()> {
         .collect();
     let mut traj = traj.select(&names);
     traj.labels = model.markers.iter().map(|m| m.name.clone()).collect();
-    let up = match a.up {
-        Up::Auto => detect_up(&model, &traj).map_or(Vec3::z(), |(u, _)| u),
-        Up::PosX => Vec3::x(),
-        Up::NegX => -Vec3::x(),
-        Up::PosY => Vec3::y(),
-        Up::NegY => -Vec3::y(),
-        Up::NegZ => -Vec3::z(),
-        Up::PosZ => Vec3::z(),
-    };
-    outln!("up axis: {}", axis_name(&up));
+    let (up, how) = up_axis(a.up, &model, &traj, loaded.osim.is_some());
+    outln!("up axis: {how}");
     let r_up: Mat3 = rotation_to_z(up);
     let first = (a.from.max(0.0) * traj.rate).round() as usize;
     let last = a.to.map_or(traj.frames, |t| {

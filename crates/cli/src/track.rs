@@ -118,6 +118,37 @@ pub(crate) fn detect_up(model: &Model, traj: &MarkerTrajectory) -> Option<(Vec3,
     None
 }
 
+/// The recording's vertical axis and how it was found (for the report): `--up` as given; with
+/// `auto`, the file's own axes for an OpenSim model (ground = lab frame), else detected from the
+/// model's markers ([`detect_up`]), else +z.
+pub(crate) fn up_axis(
+    up: Up,
+    model: &Model,
+    traj: &MarkerTrajectory,
+    opensim: bool,
+) -> (Vec3, String) {
+    let given = |u: Vec3| {
+        let how = format!("{} (given)", axis_name(&u));
+        (u, how)
+    };
+    match up {
+        Up::Auto if opensim => (
+            Vec3::z(),
+            "the file's own (OpenSim model: ground = lab frame)".into(),
+        ),
+        Up::Auto => match detect_up(model, traj) {
+            Some((u, k)) => (u, format!("{} (detected on frame {k})", axis_name(&u))),
+            None => (Vec3::z(), "+z (not detected: too few markers seen)".into()),
+        },
+        Up::PosX => given(Vec3::x()),
+        Up::NegX => given(-Vec3::x()),
+        Up::PosY => given(Vec3::y()),
+        Up::NegY => given(-Vec3::y()),
+        Up::PosZ => given(Vec3::z()),
+        Up::NegZ => given(-Vec3::z()),
+    }
+}
+
 pub(crate) fn axis_name(v: &Vec3) -> String {
     let i = v.iamax();
     format!(
@@ -390,38 +421,8 @@ pub fn trial(
     }
     let mut traj = traj.select(&names);
     traj.labels = lie.markers.iter().map(|m| m.name.clone()).collect();
-    let up = match a.up {
-        // An OpenSim model's ground is the lab frame of its TRC files: keep the file's axes.
-        Up::Auto if setup.osim.is_some() => {
-            logln!(
-                log,
-                "up axis: the file's own (OpenSim model: ground = lab frame)"
-            );
-            Vec3::z()
-        }
-        Up::Auto => match detect_up(lie, &traj) {
-            Some((u, k)) => {
-                logln!(log, "up axis: {} (detected on frame {k})", axis_name(&u));
-                u
-            }
-            None => {
-                logln!(log, "up axis: +z (not detected: too few markers seen)");
-                Vec3::z()
-            }
-        },
-        fixed => {
-            let u = match fixed {
-                Up::PosX => Vec3::x(),
-                Up::NegX => -Vec3::x(),
-                Up::PosY => Vec3::y(),
-                Up::NegY => -Vec3::y(),
-                Up::NegZ => -Vec3::z(),
-                _ => Vec3::z(),
-            };
-            logln!(log, "up axis: {} (given)", axis_name(&u));
-            u
-        }
-    };
+    let (up, how) = up_axis(a.up, lie, &traj, setup.osim.is_some());
+    logln!(log, "up axis: {how}");
     let r_up = rotation_to_z(up);
     if (r_up - Mat3::identity()).amax() > 0.0 {
         for p in traj.xyz.chunks_exact_mut(3) {
