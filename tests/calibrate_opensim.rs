@@ -9,6 +9,16 @@ mod common;
 use lgekf_core::calibrate::{calibrate, CalibrationOptions};
 use lgekf_core::model::Model;
 
+/// The joints whose segments are compared (the same names in both OpenSim models).
+const LOWER_LIMB: [&str; 6] = [
+    "hip_r",
+    "hip_l",
+    "knee_angle_r",
+    "knee_angle_l",
+    "ankle_angle_r",
+    "ankle_angle_l",
+];
+
 /// The length of the segment ending at joint `name`: its placement, or for a joint with a coupled
 /// translation (the knee) that translation at the zero angle.
 fn length(m: &Model, name: &str) -> f64 {
@@ -27,7 +37,6 @@ fn compare(
     marker_set: Option<&str>,
     stat: &str,
     scaled: &str,
-    joints: [&str; 6],
 ) -> f64 {
     let mut osim = lgekf_io::read_osim(dir.join(generic)).unwrap();
     if let Some(set) = marker_set {
@@ -49,7 +58,7 @@ fn compare(
     );
     assert!(c.mean_after < 0.01, "static fit {} m", c.mean_after);
     let mut worst = 0.0f64;
-    for joint in joints {
+    for joint in LOWER_LIMB {
         let (g, ours, theirs) = (
             length(&generic, joint),
             length(&c.model, joint),
@@ -76,14 +85,6 @@ fn generic_gait2392_calibrated_from_the_static_trial_matches_opensims_scaled_mod
         Some("gait2392_Scale_MarkerSet.xml"),
         "subject01_static.trc",
         "subject01_simbody.osim",
-        [
-            "hip_r",
-            "hip_l",
-            "knee_angle_r",
-            "knee_angle_l",
-            "ankle_angle_r",
-            "ankle_angle_l",
-        ],
     );
     assert!(
         worst <= 0.05,
@@ -103,14 +104,6 @@ fn generic_hamner_calibrated_from_the_static_trial_against_opensims_scaled_model
         None,
         "subject02_static.trc",
         "subject02_scaled.osim",
-        [
-            "hip_r",
-            "hip_l",
-            "knee_angle_r",
-            "knee_angle_l",
-            "ankle_angle_r",
-            "ankle_angle_l",
-        ],
     );
     // Measured: shanks within 1.3 % (generic 9.9 % off), hips +8.9 %, thighs −7.5 %: a single
     // static pose cannot separate a hip centre from the thigh markers (issue 19 asks 5 %: not

@@ -42,38 +42,49 @@ fn number_after(text: &str, key: &str) -> f64 {
         .unwrap_or_else(|| panic!("no number after '{key}' in:\n{text}"))
 }
 
-fn calibrated_residual(trial: &str) -> (f64, f64, f64) {
-    let c3d = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join(format!("../../../shared/data/cmu_c3d/{trial}.c3d"));
-    assert!(c3d.exists(), "{} is missing", c3d.display());
-    let c3d = c3d.to_str().unwrap();
-    let dir = scratch(trial);
+/// `lgekf calibrate <cal_args> --markers stat`, then `lgekf track` of `trial` with the calibrated
+/// model and `track_args`, in the scratch folder `name`; returns both reports.
+fn calibrate_then_track(
+    name: &str,
+    cal_args: &[&str],
+    stat: &Path,
+    trial: &Path,
+    track_args: &[&str],
+) -> (String, String) {
+    let dir = scratch(name);
     let cal = dir.join("cal");
-    let report = run(&[
-        "calibrate",
-        "--model",
-        "builtin",
+    let (cal_s, out) = (cal.to_str().unwrap(), dir.join("track"));
+    let mut args = vec!["calibrate"];
+    args.extend_from_slice(cal_args);
+    args.extend(["--markers", stat.to_str().unwrap(), "--out", cal_s]);
+    let report = run(&args);
+    let (urdf, layout) = (cal.join("model.urdf"), cal.join("layout.json"));
+    let mut args = vec!["track", "--model", urdf.to_str().unwrap()];
+    args.extend(["--layout", layout.to_str().unwrap()]);
+    args.extend_from_slice(track_args);
+    args.extend([
         "--markers",
-        c3d,
+        trial.to_str().unwrap(),
         "--out",
-        cal.to_str().unwrap(),
+        out.to_str().unwrap(),
     ]);
+    (report, run(&args))
+}
+
+fn calibrated_residual(trial: &str) -> (f64, f64, f64) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join(format!("../../../shared/data/cmu_c3d/{trial}.c3d"));
+    assert!(path.exists(), "{} is missing", path.display());
+    let (report, tracked) = calibrate_then_track(
+        trial,
+        &["--model", "builtin"],
+        &path,
+        &path,
+        &["--rate", "40"],
+    );
     let before = number_after(&report, "mean marker residual:");
-    let urdf = cal.join("model.urdf");
-    let layout = cal.join("layout.json");
-    let tracked = run(&[
-        "track",
-        "--model",
-        urdf.to_str().unwrap(),
-        "--layout",
-        layout.to_str().unwrap(),
-        "--markers",
-        c3d,
-        "--rate",
-        "40",
-        "--out",
-        dir.join("track").to_str().unwrap(),
-    ]);
+    let c3d = path.to_str().unwrap();
+    let dir = scratch(&format!("{trial}_template"));
     let template = run(&[
         "track",
         "--model",
@@ -83,7 +94,7 @@ fn calibrated_residual(trial: &str) -> (f64, f64, f64) {
         "--rate",
         "40",
         "--out",
-        dir.join("template").to_str().unwrap(),
+        dir.to_str().unwrap(),
     ]);
     let after = number_after(&tracked, "seen samples): mean");
     let template = number_after(&template, "seen samples): mean");
@@ -125,37 +136,18 @@ fn bts_static_and_dynamic_pair_runs_end_to_end_with_a_marker_map() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let s = root.join("../shared/data/c3d_samples_btk/c3d.org/sample28");
     let map = root.join("docs/examples/bts_davis_to_pig.map");
-    let dir = scratch("sample28");
-    let cal = dir.join("cal");
-    let (map, cal_s) = (map.to_str().unwrap(), cal.to_str().unwrap());
-    let report = run(&[
-        "calibrate",
-        "--model",
-        "builtin:pig",
-        "--marker-map",
-        map,
-        "--markers",
-        s.join("standing.C3D").to_str().unwrap(),
-        "--out",
-        cal_s,
-    ]);
+    let map = map.to_str().unwrap();
+    let (report, tracked) = calibrate_then_track(
+        "sample28",
+        &["--model", "builtin:pig", "--marker-map", map],
+        &s.join("standing.C3D"),
+        &s.join("dynamic.C3D"),
+        &["--marker-map", map],
+    );
     assert!(
         report.contains("16 of the model's 40 markers found"),
         "{report}"
     );
-    let tracked = run(&[
-        "track",
-        "--model",
-        cal.join("model.urdf").to_str().unwrap(),
-        "--layout",
-        cal.join("layout.json").to_str().unwrap(),
-        "--marker-map",
-        map,
-        "--markers",
-        s.join("dynamic.C3D").to_str().unwrap(),
-        "--out",
-        dir.join("track").to_str().unwrap(),
-    ]);
     println!("{tracked}");
     assert!(tracked.contains("up axis: +y (detected"), "{tracked}");
     assert!(
@@ -179,30 +171,8 @@ fn neura_vicon_joint_centres_run_end_to_end_with_a_layout() {
     let c3d = root
         .join("../shared/data/imu_vicon_neura_sparse_gaittoolbox/vicon/S02-Trial-Walk-1-vicon.c3d");
     let layout = root.join("docs/examples/neura_vicon_layout.json");
-    let dir = scratch("neura");
-    let cal = dir.join("cal");
-    run(&[
-        "calibrate",
-        "--model",
-        "builtin",
-        "--layout",
-        layout.to_str().unwrap(),
-        "--markers",
-        c3d.to_str().unwrap(),
-        "--out",
-        cal.to_str().unwrap(),
-    ]);
-    let tracked = run(&[
-        "track",
-        "--model",
-        cal.join("model.urdf").to_str().unwrap(),
-        "--layout",
-        cal.join("layout.json").to_str().unwrap(),
-        "--markers",
-        c3d.to_str().unwrap(),
-        "--out",
-        dir.join("track").to_str().unwrap(),
-    ]);
+    let cal_args = ["--model", "builtin", "--layout", layout.to_str().unwrap()];
+    let (_, tracked) = calibrate_then_track("neura", &cal_args, &c3d, &c3d, &[]);
     assert!(
         tracked.contains("9 of the model's 9 markers found"),
         "{tracked}"
