@@ -59,7 +59,7 @@ pub(super) fn run(
     };
     let mut model = template.clone();
     let mut data = Data::new(template);
-    let before = marker_rms(&model, &mut data, &x.poses, &z);
+    let before = marker_stats(&model, &mut data, &x.poses, &z);
     let mut cost = total_cost(template, &mut model, &mut data, &x, &z, &shared, o);
     let mut lambda = 1e-3;
     let mut iterations = 0;
@@ -94,11 +94,7 @@ pub(super) fn run(
         }
     }
     apply(template, &mut model, &x);
-    let after = marker_rms(&model, &mut data, &x.poses, &z);
-    let mean = |v: &[(f64, f64)]| {
-        let (s, n) = v.iter().fold((0.0, 0.0), |(s, n), (a, c)| (s + a, n + c));
-        s / n.max(1.0)
-    };
+    let after = marker_stats(&model, &mut data, &x.poses, &z);
     let scales = template
         .joints
         .iter()
@@ -124,22 +120,7 @@ pub(super) fn run(
                 }),
         )
         .collect();
-    let per_marker = |stats: &[MarkerStats]| -> Vec<f64> {
-        stats
-            .iter()
-            .map(|s| {
-                if s.seen > 0 {
-                    (s.sum_sq / s.seen as f64).sqrt()
-                } else {
-                    f64::NAN
-                }
-            })
-            .collect()
-    };
-    let sums = |stats: &[MarkerStats]| -> Vec<(f64, f64)> {
-        stats.iter().map(|s| (s.sum_abs, s.seen as f64)).collect()
-    };
-    let marker_rms_after = per_marker(&after);
+    let marker_rms_after = MarkerStats::rms(&after);
     let poorly_fitting = template
         .markers
         .iter()
@@ -150,10 +131,10 @@ pub(super) fn run(
     Ok(Calibration {
         model,
         frames: chosen.to_vec(),
-        marker_rms_before: per_marker(&before),
+        marker_rms_before: MarkerStats::rms(&before),
         marker_rms_after,
-        mean_before: mean(&sums(&before)),
-        mean_after: mean(&sums(&after)),
+        mean_before: MarkerStats::mean(&before),
+        mean_after: MarkerStats::mean(&after),
         scales,
         poorly_fitting,
         iterations,
@@ -546,7 +527,31 @@ struct MarkerStats {
     seen: usize,
 }
 
-fn marker_rms(
+impl MarkerStats {
+    /// Per marker: RMS residual (m), NaN if never seen.
+    fn rms(stats: &[MarkerStats]) -> Vec<f64> {
+        stats
+            .iter()
+            .map(|s| {
+                if s.seen > 0 {
+                    (s.sum_sq / s.seen as f64).sqrt()
+                } else {
+                    f64::NAN
+                }
+            })
+            .collect()
+    }
+
+    /// Mean residual (m) over every seen sample of every marker.
+    fn mean(stats: &[MarkerStats]) -> f64 {
+        let (sum, n) = stats
+            .iter()
+            .fold((0.0, 0), |(s, n), m| (s + m.sum_abs, n + m.seen));
+        sum / n.max(1) as f64
+    }
+}
+
+fn marker_stats(
     model: &Model,
     data: &mut Data,
     poses: &[Vec<Element>],
