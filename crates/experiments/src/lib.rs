@@ -4,6 +4,7 @@
 
 pub mod cmu;
 pub mod paper;
+pub mod real_imu;
 pub mod support;
 
 /// `../shared/data/cmu_asf_amc` beside the checkout: the CMU skeletons (ASF) and motions (AMC).

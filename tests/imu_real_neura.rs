@@ -1,0 +1,56 @@
+//! Issue 20 item 4, the Neura-sparse Xsens + Vicon walk (S02-Trial-Walk-1, 9 IMUs, 9.55 s at
+//! 100 Hz; docs/imu.md "Real recordings"): time and sensor-to-segment alignment estimated, the
+//! lower body built from the Vicon joint centres, the LG-EKF IMU-only and IMU + joint centres.
+//! Pins the measured figures with a small margin. The issue's floor (5° relative, 8° absolute,
+//! IMU-only) is NOT met: IMU-only 14.9° relative RMS; see docs/imu.md for why.
+
+mod common;
+
+use lgekf_experiments::real_imu::{neura_model, read_neura, run, RunOptions};
+
+#[test]
+fn neura_walk_imu_only_and_with_joint_centres_against_vicon() {
+    let Some(dir) = common::shared_data_or_skip("imu_vicon_neura_sparse_gaittoolbox") else {
+        return;
+    };
+    let rec = read_neura(&dir, "S02-Trial-Walk-1").expect("the trial reads");
+    assert_eq!(
+        (rec.imus.len(), rec.imu_samples(), rec.optical_frames()),
+        (9, 955, 955)
+    );
+    let setup = neura_model(&rec, 5.0).expect("model");
+    // The file is time-aligned by the vendor's trigger: the estimate is within 3 samples (−22.5 ms
+    // measured) and raises the correlation above 0.9.
+    assert!(setup.time.lag.abs() <= 0.03, "lag {}", setup.time.lag);
+    assert!(
+        setup.time.correlation > 0.9 && setup.time.correlation >= setup.time.correlation_at_zero
+    );
+    // Segment lengths from the joint centres: thighs and shanks 0.39–0.42 m, hips 0.14 m.
+    for (name, v, spread) in &setup.offsets {
+        let expected = match &name[2..] {
+            "hip" => 0.10..0.20,
+            "knee" | "ankle" => 0.35..0.45,
+            _ => 0.12..0.22,
+        };
+        assert!(expected.contains(&v.norm()), "{name}: {}", v.norm());
+        assert!(*spread < 0.01, "{name}: spread {spread}");
+    }
+    // Lever arms of the IMUs: within 0.35 m of their segment origin.
+    for a in &setup.alignment {
+        assert!(a.position.expect("lever arm").norm() < 0.35);
+    }
+    let imu = run(&rec, &setup, &RunOptions::new(false)).expect("IMU-only run");
+    let fused = run(&rec, &setup, &RunOptions::new(true)).expect("IMU + joint centres run");
+    println!("IMU-only {imu:?}\nIMU + joint centres {fused:?}");
+    assert!(imu.frames > 900);
+    // Measured: IMU-only relative joints RMS 14.9° (max 21.9°, right ankle), absolute segments
+    // ≤ 20.3° after one heading alignment; IMU + joint centres 10.6° (max 12.4°), ≤ 10.8°.
+    assert!(imu.joint_rms() < 16.5, "{}", imu.joint_rms());
+    assert!(imu.joint_max() < 24.0, "{}", imu.joint_max());
+    assert!(imu.segment_max() < 22.5, "{}", imu.segment_max());
+    assert!(fused.joint_rms() < 11.5, "{}", fused.joint_rms());
+    assert!(fused.segment_max() < 12.0, "{}", fused.segment_max());
+    assert!(fused.joint_rms() < imu.joint_rms());
+    // The pelvis (three joint centres see it whole) within 4° when fused.
+    assert!(fused.segments[0].1 < 4.0, "{:?}", fused.segments[0]);
+}
