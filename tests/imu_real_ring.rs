@@ -2,8 +2,8 @@
 //! 40 Hz, OMC at 30 Hz, 66 s; docs/imu.md "Real recordings"): the chain read from arm.xml, the
 //! OMC quaternion convention, the clock lag, the IMU rotations and the joint centres estimated,
 //! then the LG-EKF IMU-only and IMU + the 20 markers. Pins the measured figures with a small
-//! margin. The 3° floor holds for the outer hinges, not for the spherical joint and the
-//! first hinge (4.2°, 4.4°: the OMC frames are 4.0° RMS off that hinge's axis).
+//! margin. With markers the joints are 2.5° RMS (the 3°), but the first hinge stays at
+//! 3.5°: the OMC frames are 4.0° RMS off its nominal axis, 2.9° off the fitted one (the floor).
 
 mod common;
 

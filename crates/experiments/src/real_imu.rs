@@ -23,6 +23,8 @@
 //!   normalised by its squared magnitude, so both count alike), `b` from a still period;
 //! - (R.3) `f_seg = segment_R_worldᵀ·(−g_world)`: the accelerometer's mean reading is gravity;
 //! - (R.5) RING joint centres: `o_p + R_p·c_p = o_c + R_c·c_c` by least squares;
+//! - (R.6) RING hinge axes: unit `a_p`, `a_c` with `parent_R_child·a_c ≈ a_p`; the link frames
+//!   are the optical frames turned so that the XML axis is the fitted one;
 //! - (R.4) `S·a − R̃ᵀ(p̈ − g) = ([α]× + [ω]×²)·r`, the origin's acceleration `p̈` and `α` by
 //!   second/first differences over ±`h` frames, the IMU reading smoothed with the same kernel.
 #![allow(non_snake_case)] // frame names `a_R_b` (crate conventions)
@@ -952,6 +954,20 @@ pub struct Setup {
     pub time: TimeAlignment,
     /// Unit up vector of the optical world.
     pub up: Vec3,
+    /// `optical_R_link` per segment: the link frames turned onto the fitted hinge axes (R.6;
+    /// identity for the Neura model).
+    pub optical_R_link: Vec<Mat3>,
+}
+
+impl Setup {
+    /// The recording with every segment rotation in its link frame (`world_R_link`).
+    pub fn framed(&self, rec: &Recording) -> Recording {
+        let mut out = rec.clone();
+        for (r, c) in out.world_R_segment.iter_mut().zip(&self.optical_R_link) {
+            r.iter_mut().for_each(|m| *m *= c);
+        }
+        out
+    }
 }
 
 fn urdf_joint(
@@ -1137,6 +1153,7 @@ fn finish(
         alignment,
         time,
         up,
+        optical_R_link: vec![Mat3::identity(); rec.segments.len()],
     })
 }
 
@@ -1145,6 +1162,48 @@ fn finish(
 /// estimated rotation; the four markers of every segment at their mean position in the segment
 /// frame. Segment origins: the reference marker of `<omc>` moved by its `pos` (body frame).
 pub fn ring_model(rec: &Recording, chain: &[XmlBody], window: f64) -> Result<Setup, String> {
+    let frames = hinge_frames(rec, chain);
+    let mut framed = rec.clone();
+    for (r, c) in framed.world_R_segment.iter_mut().zip(&frames) {
+        r.iter_mut().for_each(|m| *m *= c);
+    }
+    let mut setup = ring_model_framed(&framed, chain, window)?;
+    setup.optical_R_link = frames;
+    Ok(setup)
+}
+
+/// Per segment, `optical_R_link` turning the XML hinge axes onto the axes fitted in the optical
+/// frames (R.6; Wahba over the hinges that touch the segment, identity without one).
+pub fn hinge_frames(rec: &Recording, chain: &[XmlBody]) -> Vec<Mat3> {
+    let mut pairs: Vec<Vec<(Vec3, Vec3)>> = vec![Vec::new(); rec.segments.len()];
+    for (name, p, c) in &rec.joints {
+        let axis = match chain
+            .iter()
+            .find(|b| b.name == *name)
+            .map(|b| b.joint.as_str())
+        {
+            Some("rx") => Vec3::x(),
+            Some("ry") => Vec3::y(),
+            Some("rz") => Vec3::z(),
+            _ => continue,
+        };
+        let (ap, ac) = fit_hinge_axis(rec, *p, *c, &axis);
+        pairs[*p].push((axis, ap));
+        pairs[*c].push((axis, ac));
+    }
+    pairs
+        .iter()
+        .map(|v| match v.as_slice() {
+            [] => Mat3::identity(),
+            [(n, f)] => rotation_between(n, f),
+            _ => {
+                *SO3::from_matrix(&v.iter().map(|(n, f)| f * n.transpose()).sum::<Mat3>()).matrix()
+            }
+        })
+        .collect()
+}
+
+fn ring_model_framed(rec: &Recording, chain: &[XmlBody], window: f64) -> Result<Setup, String> {
     let time = estimate_lag(rec, 1.0);
     // Up: gyro-only alignment first, then the mean specific force (estimate_up).
     let gyro_only = estimate_alignment(rec, time.lag, window, None, &[]);
@@ -1431,7 +1490,8 @@ pub fn run(rec: &Recording, setup: &Setup, opts: &RunOptions) -> Result<Metrics,
     let fo = rec.optical_rate;
     let j0 = (lag * fo).ceil().max(0.0) as usize;
     let t0 = j0 as f64 / fo - lag;
-    let (q0, w0) = optical_state(rec, setup, j0)?;
+    let framed = setup.framed(rec);
+    let (q0, w0) = optical_state(&framed, setup, j0)?;
     f.set_state(&q0, &w0, &vec![0.0; model.dof], None)
         .map_err(|e| e.to_string())?;
     let mut data = Data::new(&model);
@@ -1481,7 +1541,8 @@ pub fn run(rec: &Recording, setup: &Setup, opts: &RunOptions) -> Result<Metrics,
                 setup
                     .segment_link
                     .iter()
-                    .map(|&l| data.world_R_link[l])
+                    .zip(&setup.optical_R_link)
+                    .map(|(&l, c)| data.world_R_link[l] * c.transpose())
                     .collect::<Vec<_>>(),
             );
             opt.push(rec.world_R_segment.iter().map(|r| r[j]).collect::<Vec<_>>());
@@ -1561,4 +1622,66 @@ pub fn hinge_floor(rec: &Recording, parent: usize, child: usize, axis: &Vec3) ->
             let h = Mat3::identity() + K * th.sin() + K * K * (1.0 - th.cos());
             angle(&(h.transpose() * rel)).to_degrees()
         }))
+}
+
+/// How far the vendor's sensor orientation moves on its optical segment: the RMS angle (deg)
+/// of `world_R_segment(t)ᵀ·imuworld_R_sensor(t)` about its chordal mean over the whole trial
+/// (independent of the constant map between the two worlds). The floor of any constant
+/// sensor-to-segment rotation against this optical truth: soft tissue, optical segment-frame
+/// noise and the vendor fusion's own error together.
+pub fn vendor_spread(rec: &Recording, imu: usize, lag: f64) -> Option<f64> {
+    let s = &rec.imus[imu];
+    let v = s.vendor.as_ref()?;
+    let rel: Vec<Mat3> = v
+        .iter()
+        .enumerate()
+        .filter_map(|(i, r)| {
+            let t = i as f64 / rec.imu_rate + lag;
+            let j = (t * rec.optical_rate).round();
+            if j < 0.0 || j as usize >= rec.optical_frames() || !rec.valid[j as usize] {
+                return None;
+            }
+            let seg = sample_rotation(&rec.world_R_segment[s.segment], rec.optical_rate, t)?;
+            Some(seg.transpose() * r)
+        })
+        .collect();
+    let mean = *SO3::from_matrix(&rel.iter().sum::<Mat3>()).matrix();
+    Some(rms(rel
+        .iter()
+        .map(|r| angle(&(mean.transpose() * r)).to_degrees())))
+}
+
+/// Rotation taking `from` to `to` (unit vectors), about their common normal.
+pub fn rotation_between(from: &Vec3, to: &Vec3) -> Mat3 {
+    let c = from.cross(to);
+    let (s, d) = (c.norm(), from.dot(to));
+    if s < 1e-12 {
+        return Mat3::identity();
+    }
+    *SO3::from_axis_angle(&(c / s), s.atan2(d)).matrix()
+}
+
+/// The hinge axis seen from both optical frames (R.6): unit `a_p` (parent frame) and `a_c`
+/// (child frame) with `parent_R_child·a_c = a_p` in the least-squares sense, by alternating
+/// means from `nominal`; returns `(a_p, a_c)`.
+pub fn fit_hinge_axis(
+    rec: &Recording,
+    parent: usize,
+    child: usize,
+    nominal: &Vec3,
+) -> (Vec3, Vec3) {
+    let rel: Vec<Mat3> = (0..rec.optical_frames())
+        .filter(|&j| rec.valid[j])
+        .map(|j| rec.world_R_segment[parent][j].transpose() * rec.world_R_segment[child][j])
+        .collect();
+    let (mut ap, mut ac) = (*nominal, *nominal);
+    for _ in 0..50 {
+        ap = rel.iter().map(|r| r * ac).sum::<Vec3>().normalize();
+        ac = rel
+            .iter()
+            .map(|r| r.transpose() * ap)
+            .sum::<Vec3>()
+            .normalize();
+    }
+    (ap, ac)
 }

@@ -9,9 +9,9 @@ use std::path::Path;
 use lgekf_core::lie::Vec3;
 
 use lgekf_experiments::real_imu::{
-    angle, choose_quaternion_convention, hinge_floor, neura_model, read_calibration, read_neura,
-    read_ring, read_x_xy, ring_model, run, vendor_alignment, Metrics, Recording, RunOptions, Setup,
-    NEURA_DATA, RING_DATA,
+    angle, choose_quaternion_convention, fit_hinge_axis, hinge_floor, neura_model,
+    read_calibration, read_neura, read_ring, read_x_xy, ring_model, rotation_between, run,
+    vendor_alignment, vendor_spread, Metrics, Recording, RunOptions, Setup, NEURA_DATA, RING_DATA,
 };
 
 fn print_setup(rec: &Recording, s: &Setup) {
@@ -94,7 +94,7 @@ fn neura() -> Result<(), String> {
     let w2v = read_calibration(&dir.join("calib/S02-Calib-SensorW2V.txt"))?;
     let yaw =
         read_calibration(&dir.join("calib/S02-Trial-Walk-1-Calib-SensorYawFixWorldFrame.txt"))?;
-    println!("| IMU | vs vendor (W2V) (deg) | vs vendor (W2V·yaw fix) (deg) |\n|---|---|---|");
+    println!("| IMU | vs vendor (W2V) (deg) | vs vendor (W2V·yaw fix) (deg) | vendor orientation on the Vicon segment: spread (deg) |\n|---|---|---|---|");
     for (k, imu) in rec.imus.iter().enumerate() {
         let find = |t: &[(String, lgekf_core::lie::Mat3)]| {
             t.iter()
@@ -107,7 +107,13 @@ fn neura() -> Result<(), String> {
             vendor_alignment(&rec, k, c, setup.time.lag, 5.0)
                 .map_or(f64::NAN, |v| angle(&(v.transpose() * ours)).to_degrees())
         };
-        println!("| {} | {:.1} | {:.1} |", imu.name, d(&c1), d(&(c2 * c1)));
+        println!(
+            "| {} | {:.1} | {:.1} | {:.1} |",
+            imu.name,
+            d(&c1),
+            d(&(c2 * c1)),
+            vendor_spread(&rec, k, setup.time.lag).unwrap_or(f64::NAN)
+        );
     }
     println!();
     let mut runs = Vec::new();
@@ -165,9 +171,14 @@ fn ring() -> Result<(), String> {
             Some("rz") => Vec3::z(),
             _ => continue,
         };
+        let (ap, ac) = fit_hinge_axis(&rec, *p, *c, &axis);
+        let mut moved = rec.clone();
+        let (a, b) = (rotation_between(&axis, &ap), rotation_between(&axis, &ac));
+        moved.world_R_segment[*p].iter_mut().for_each(|r| *r *= a);
+        moved.world_R_segment[*c].iter_mut().for_each(|r| *r *= b);
         println!(
-            "hinge {name}: OMC rotation off its axis {:.2}° RMS (the floor of a hinge model)",
-            hinge_floor(&rec, *p, *c, &axis)
+            "hinge {name}: OMC rotation off its axis {:.2}° RMS (the floor of a hinge model); fitted axis {:.3?} / {:.3?}: {:.2}°",
+            hinge_floor(&rec, *p, *c, &axis), ap.as_slice(), ac.as_slice(), hinge_floor(&moved, *p, *c, &axis)
         );
     }
     println!();
