@@ -686,8 +686,8 @@ pub fn still_bias(rec: &Recording) -> (Vec<Vec3>, f64) {
         .map(|i| rec.imus.iter().all(|m| m.gyro[i].norm() < 0.1))
         .collect();
     let (mut best, mut start) = ((0, 0), None);
-    for i in 0..=n {
-        match (i < n && still[i], start) {
+    for (i, &now) in still.iter().chain([&false]).enumerate() {
+        match (now, start) {
             (true, None) => start = Some(i),
             (false, Some(s)) => {
                 if i - s > best.1 - best.0 {
@@ -1244,10 +1244,7 @@ fn ring_model_framed(rec: &Recording, chain: &[XmlBody], window: f64) -> Result<
             nalgebra::Vector6::<f64>::zeros(),
         );
         let mut n = 0.0;
-        for j in 0..rec.optical_frames() {
-            if !rec.valid[j] {
-                continue;
-            }
+        for j in (0..rec.optical_frames()).filter(|&j| rec.valid[j]) {
             let (rp, rc) = (rec.world_R_segment[pi][j], rec.world_R_segment[ci][j]);
             let mut a = nalgebra::Matrix3x6::<f64>::zeros();
             a.fixed_view_mut::<3, 3>(0, 0).copy_from(&rp);

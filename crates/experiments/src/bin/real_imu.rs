@@ -11,7 +11,8 @@ use lgekf_core::lie::Vec3;
 use lgekf_experiments::real_imu::{
     angle, choose_quaternion_convention, fit_hinge_axis, hinge_floor, neura_model,
     read_calibration, read_neura, read_ring, read_x_xy, ring_model, rotation_between, run,
-    vendor_alignment, vendor_spread, Metrics, Recording, RunOptions, Setup, NEURA_DATA, RING_DATA,
+    still_bias, vendor_alignment, vendor_spread, Metrics, Recording, RunOptions, Setup, NEURA_DATA,
+    RING_DATA,
 };
 
 fn print_setup(rec: &Recording, s: &Setup) {
@@ -116,17 +117,36 @@ fn neura() -> Result<(), String> {
         );
     }
     println!();
+    let (_, still) = still_bias(&rec);
+    println!("still period for the gyro bias: {still:.2} s (none: bias 0, nothing removed)\n");
     let mut runs = Vec::new();
     runs.push(("IMU-only", run(&rec, &setup, &RunOptions::new(false))?));
-    let mut nb = RunOptions::new(false);
-    nb.subtract_bias = false;
-    runs.push(("IMU-only, no bias removal", run(&rec, &setup, &nb)?));
     runs.push((
         "IMU + joint centres",
         run(&rec, &setup, &RunOptions::new(true))?,
     ));
     println!("Relative joint angle RMS (deg):\n");
     print_runs(&runs);
+    // Sensitivity (not a tuning: the tables above use the a-priori settings of RunOptions::new).
+    println!("Sensitivity, IMU-only: joints RMS / largest segment RMS (deg)\n");
+    println!("| gyro σ | accel σ | window 5 s | whole trial |\n|---|---|---|---|");
+    let whole = neura_model(&rec, 1e3)?;
+    for gyro in [0.01, 0.05, 0.2] {
+        for accel in [0.3, 1.0, 3.0] {
+            let mut o = RunOptions::new(false);
+            o.config.gyro_std = gyro;
+            o.config.accel_std = accel;
+            let (a, b) = (run(&rec, &setup, &o)?, run(&rec, &whole, &o)?);
+            println!(
+                "| {gyro} | {accel} | {:.1} / {:.1} | {:.1} / {:.1} |",
+                a.joint_rms(),
+                a.segment_max(),
+                b.joint_rms(),
+                b.segment_max()
+            );
+        }
+    }
+    println!();
     Ok(())
 }
 
@@ -182,8 +202,13 @@ fn ring() -> Result<(), String> {
         );
     }
     println!();
+    let (_, still) = still_bias(&rec);
+    println!("still period for the gyro bias: {still:.2} s\n");
+    let mut nb = RunOptions::new(false);
+    nb.subtract_bias = false;
     let runs = vec![
         ("IMU-only", run(&rec, &setup, &RunOptions::new(false))?),
+        ("IMU-only, no bias removal", run(&rec, &setup, &nb)?),
         ("IMU + markers", run(&rec, &setup, &RunOptions::new(true))?),
     ];
     println!("Relative joint angle RMS (deg):\n");
