@@ -6,7 +6,10 @@
 
 mod common;
 
-use lgekf_experiments::real_imu::{neura_model, read_neura, run, RunOptions};
+use lgekf_core::lie::Vec3;
+use lgekf_experiments::real_imu::{
+    hinge_floor, neura_model, read_neura, run, vendor_spread, RunOptions,
+};
 
 #[test]
 fn neura_walk_imu_only_and_with_joint_centres_against_vicon() {
@@ -18,7 +21,7 @@ fn neura_walk_imu_only_and_with_joint_centres_against_vicon() {
         (rec.imus.len(), rec.imu_samples(), rec.optical_frames()),
         (9, 955, 955)
     );
-    let setup = neura_model(&rec, 5.0).expect("model");
+    let setup = neura_model(&rec, 5.0, false).expect("model");
     // The file is time-aligned by the vendor's trigger: the estimate is within 3 samples (−22.5 ms
     // measured) and raises the correlation above 0.9.
     assert!(setup.time.lag.abs() <= 0.03, "lag {}", setup.time.lag);
@@ -53,4 +56,27 @@ fn neura_walk_imu_only_and_with_joint_centres_against_vicon() {
     assert!(fused.joint_rms() < imu.joint_rms());
     // The pelvis (three joint centres see it whole) within 4° when fused.
     assert!(fused.segments[0].1 < 4.0, "{:?}", fused.segments[0]);
+
+    // Why the 5° is out of reach against this truth: the vendor's own orientation moves
+    // on the Vicon shanks by 10.0–18.9° RMS (pelvis 3.8°), and the Vicon knee is 6.2°/4.9° RMS
+    // off its best fitted hinge axis.
+    let spread: Vec<f64> = (0..rec.imus.len())
+        .map(|k| vendor_spread(&rec, k, setup.time.lag).expect("vendor orientation"))
+        .collect();
+    assert!(
+        spread[0] < 5.0 && spread[3..7].iter().all(|s| *s > 9.0),
+        "{spread:?}"
+    );
+    let hinge = neura_model(&rec, 5.0, true).expect("hinge-knee model");
+    let framed = hinge.framed(&rec);
+    for (p, c) in [(1, 3), (2, 4)] {
+        let floor = hinge_floor(&framed, p, c, &Vec3::y());
+        assert!((4.0..7.0).contains(&floor), "knee hinge floor {floor}");
+    }
+    // Hinge knees: the fused knees 8.2° and 6.1° (SO(3) knees 11.4°, 9.6°).
+    let fused_hinge = run(&rec, &hinge, &RunOptions::new(true)).expect("hinge-knee fused run");
+    assert!(
+        fused_hinge.joints[2].1 < 9.0 && fused_hinge.joints[3].1 < 7.0,
+        "{fused_hinge:?}"
+    );
 }

@@ -1027,8 +1027,28 @@ fn imu_specs(rec: &Recording, align: &[SensorAlignment], default_pos: &[Vec3]) -
 /// The Neura-sparse lower body: pelvis SE(3) (origin at Vicon's PELV), hips, knees and ankles
 /// SO(3) at the Vicon joint centres (offsets = mean over the trial in the parent segment frame),
 /// link frames = the Vicon segment frames; markers = the joint centres and toes; the IMUs with
-/// the estimated alignment and lever arm. `window` (s): the alignment window.
-pub fn neura_model(rec: &Recording, window: f64) -> Result<Setup, String> {
+/// the estimated alignment and lever arm. `window` (s): the alignment window. With
+/// `knee_hinge` the knees are hinges about the flexion axis fitted in the Vicon thigh and shank
+/// frames (R.6, nominal y; the link frames turned onto it).
+pub fn neura_model(rec: &Recording, window: f64, knee_hinge: bool) -> Result<Setup, String> {
+    if !knee_hinge {
+        return neura_model_framed(rec, window, false);
+    }
+    let knees: Vec<(usize, Vec3)> = (0..rec.joints.len())
+        .filter(|&j| rec.joints[j].0.ends_with("knee"))
+        .map(|j| (j, Vec3::y()))
+        .collect();
+    let frames = hinge_frames_for(rec, &knees);
+    let mut framed = rec.clone();
+    for (r, c) in framed.world_R_segment.iter_mut().zip(&frames) {
+        r.iter_mut().for_each(|m| *m *= c);
+    }
+    let mut setup = neura_model_framed(&framed, window, true)?;
+    setup.optical_R_link = frames;
+    Ok(setup)
+}
+
+fn neura_model_framed(rec: &Recording, window: f64, knee_hinge: bool) -> Result<Setup, String> {
     let time = estimate_lag(rec, 0.5);
     let up = Vec3::z(); // Vicon world: z up (pelvis 0.90–0.98 m above the floor).
     let seg = |n: &str| index_of(&rec.segments, n);
@@ -1081,13 +1101,14 @@ pub fn neura_model(rec: &Recording, window: f64) -> Result<Setup, String> {
         for (j, parent, child, o, p) in chain {
             let (m, sd) = mean_local(r(&parent), o, p);
             offsets.push((format!("{side}_{j}"), m, sd));
+            let hinge = knee_hinge && j == "knee";
             urdf += &urdf_joint(
                 &format!("{side}_{j}"),
-                "spherical",
+                if hinge { "continuous" } else { "spherical" },
                 &parent,
                 &child,
                 &m,
-                None,
+                hinge.then_some(&Vec3::y()),
             );
             origins[seg(&child)] = Some(p.to_vec());
             markers.push(MarkerSpec {
@@ -1175,21 +1196,32 @@ pub fn ring_model(rec: &Recording, chain: &[XmlBody], window: f64) -> Result<Set
 /// Per segment, `optical_R_link` turning the XML hinge axes onto the axes fitted in the optical
 /// frames (R.6; Wahba over the hinges that touch the segment, identity without one).
 pub fn hinge_frames(rec: &Recording, chain: &[XmlBody]) -> Vec<Mat3> {
+    let hinges: Vec<(usize, Vec3)> = (0..rec.joints.len())
+        .filter_map(|j| {
+            let name = &rec.joints[j].0;
+            match chain
+                .iter()
+                .find(|b| b.name == *name)
+                .map(|b| b.joint.as_str())
+            {
+                Some("rx") => Some((j, Vec3::x())),
+                Some("ry") => Some((j, Vec3::y())),
+                Some("rz") => Some((j, Vec3::z())),
+                _ => None,
+            }
+        })
+        .collect();
+    hinge_frames_for(rec, &hinges)
+}
+
+/// [`hinge_frames`] for the hinges `(index in Recording::joints, nominal axis)`.
+pub fn hinge_frames_for(rec: &Recording, hinges: &[(usize, Vec3)]) -> Vec<Mat3> {
     let mut pairs: Vec<Vec<(Vec3, Vec3)>> = vec![Vec::new(); rec.segments.len()];
-    for (name, p, c) in &rec.joints {
-        let axis = match chain
-            .iter()
-            .find(|b| b.name == *name)
-            .map(|b| b.joint.as_str())
-        {
-            Some("rx") => Vec3::x(),
-            Some("ry") => Vec3::y(),
-            Some("rz") => Vec3::z(),
-            _ => continue,
-        };
-        let (ap, ac) = fit_hinge_axis(rec, *p, *c, &axis);
-        pairs[*p].push((axis, ap));
-        pairs[*c].push((axis, ac));
+    for (j, axis) in hinges {
+        let (_, p, c) = &rec.joints[*j];
+        let (ap, ac) = fit_hinge_axis(rec, *p, *c, axis);
+        pairs[*p].push((*axis, ap));
+        pairs[*c].push((*axis, ac));
     }
     pairs
         .iter()

@@ -89,7 +89,7 @@ fn neura() -> Result<(), String> {
         rec.optical_frames(),
         rec.optical_rate
     );
-    let setup = neura_model(&rec, 5.0)?;
+    let setup = neura_model(&rec, 5.0, false)?;
     print_setup(&rec, &setup);
     // Cross-check with the vendor: the Xsens orientation mapped by the calib/ yaw offsets.
     let w2v = read_calibration(&dir.join("calib/S02-Calib-SensorW2V.txt"))?;
@@ -125,12 +125,21 @@ fn neura() -> Result<(), String> {
         "IMU + joint centres",
         run(&rec, &setup, &RunOptions::new(true))?,
     ));
+    let hinge = neura_model(&rec, 5.0, true)?;
+    runs.push((
+        "IMU-only, hinge knees",
+        run(&rec, &hinge, &RunOptions::new(false))?,
+    ));
+    runs.push((
+        "IMU + joint centres, hinge knees",
+        run(&rec, &hinge, &RunOptions::new(true))?,
+    ));
     println!("Relative joint angle RMS (deg):\n");
     print_runs(&runs);
     // Sensitivity (not a tuning: the tables above use the a-priori settings of RunOptions::new).
     println!("Sensitivity, IMU-only: joints RMS / largest segment RMS (deg)\n");
     println!("| gyro σ | accel σ | window 5 s | whole trial |\n|---|---|---|---|");
-    let whole = neura_model(&rec, 1e3)?;
+    let whole = neura_model(&rec, 1e3, false)?;
     for gyro in [0.01, 0.05, 0.2] {
         for accel in [0.3, 1.0, 3.0] {
             let mut o = RunOptions::new(false);
