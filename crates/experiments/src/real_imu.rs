@@ -921,7 +921,7 @@ pub fn read_calibration(path: &Path) -> Result<Vec<(String, Mat3)>, String> {
         .collect()
 }
 
-/// Mean of `a_R_worldᵀ... `: the mean point `frame_R_worldᵀ(p − o)` of a point in a frame.
+/// The mean and RMS spread over the frames of `frame_R_worldᵀ·(p − o)`: a point in a moving frame.
 fn mean_local(r: &[Mat3], o: &[Vec3], p: &[Vec3]) -> (Vec3, f64) {
     let local: Vec<Vec3> = r
         .iter()
