@@ -133,23 +133,23 @@ impl Table {
         Ok((0..x.len()).map(|i| Vec3::new(x[i], y[i], z[i])).collect())
     }
 
-    /// Four columns `(w, x, y, z)` as rotation matrices (normalised quaternions).
+    /// Four columns `(w, x, y, z)` as rotation matrices (normalised quaternions); a row with a
+    /// non-finite or zero quaternion (an occluded frame) gives NaN, filled by [`fill_gaps`].
     pub fn rotations(&self, names: [&str; 4]) -> Result<Vec<Mat3>, String> {
         let cols: Vec<Vec<f64>> = names
             .iter()
             .map(|n| self.column(n))
             .collect::<Result<_, _>>()?;
-        (0..cols[0].len())
+        Ok((0..cols[0].len())
             .map(|i| {
                 let q = [cols[0][i], cols[1][i], cols[2][i], cols[3][i]];
                 if q.iter().any(|v| !v.is_finite()) || q.iter().all(|v| *v == 0.0) {
-                    // An occluded frame: NaN, filled by `fill_gaps`.
-                    return Ok(Mat3::from_element(f64::NAN));
+                    Mat3::from_element(f64::NAN)
+                } else {
+                    *SO3::from_quaternion_wxyz(&q).matrix()
                 }
-                let _ = i;
-                Ok(*SO3::from_quaternion_wxyz(&q).matrix())
             })
-            .collect()
+            .collect())
     }
 
     /// The sampling rate from a comment `fs=100` or `sampling frequency: 40`.
@@ -1713,4 +1713,116 @@ pub fn fit_hinge_axis(
             .normalize();
     }
     (ap, ac)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn table_reads_comments_header_and_empty_cells_and_names_a_bad_line() {
+        let t = Table::parse("// fs=100 nSamples=2\n# x\na,b\n1,2\n3,\n").unwrap();
+        assert_eq!(t.rate(), Some(100.0));
+        assert_eq!(t.column("a").unwrap(), vec![1.0, 3.0]);
+        assert!(t.column("b").unwrap()[1].is_nan());
+        assert!(Table::parse("a,b\n1\n").unwrap_err().contains("line 2"));
+        assert!(Table::parse("a,b\n1,x\n").unwrap_err().contains("line 2"));
+        assert!(t.column("c").is_err());
+    }
+
+    #[test]
+    fn x_xy_reader_keeps_the_tree_and_refuses_unknown_joints() {
+        let xml = r#"<x_xy><worldbody><body name="a" joint="free"><omc name="a" pos_marker="2" pos="0 0 -.02"/>
+            <body name="i" joint="frozen" pos="0.1 0 0.03"/><body name="b" joint="ry" pos="0.2 0 0"/></body></worldbody></x_xy>"#;
+        let b = read_x_xy(xml).unwrap();
+        assert_eq!(b.len(), 3);
+        assert_eq!(
+            (b[1].parent, b[2].parent, b[2].joint.as_str()),
+            (Some(0), Some(0), "ry")
+        );
+        assert_eq!(b[0].omc.as_ref().unwrap().1, 2);
+        assert!(read_x_xy(&xml.replace("\"ry\"", "\"px\""))
+            .unwrap_err()
+            .contains("px"));
+        assert!(read_x_xy(&xml.replace("0.2 0 0", "0.2 0")).is_err());
+    }
+
+    /// One segment turning about a varying axis after a 1 s rest; the IMU rotated by `S` with
+    /// a constant gyro bias, the optical clock 40 ms ahead.
+    fn synthetic(S: &Mat3, bias: Vec3, lag: f64) -> Recording {
+        let rate = 100.0;
+        let n = 1000;
+        let w = |t: f64| {
+            if t < 1.0 {
+                Vec3::zeros()
+            } else {
+                Vec3::new(
+                    (1.3 * t).sin(),
+                    (0.7 * t).cos() - 0.5,
+                    0.8 * (2.1 * t).sin(),
+                ) * 2.0
+            }
+        };
+        // Orientation by integrating the body rate finely; optical frame j at IMU time j/rate − lag.
+        let orient = |t_end: f64| {
+            let mut r = SO3::identity();
+            let steps = (t_end.max(0.0) * 2000.0) as usize;
+            for k in 0..steps {
+                r = r.rplus(&(w((k as f64 + 0.5) / 2000.0) / 2000.0));
+            }
+            *r.matrix()
+        };
+        let world: Vec<Mat3> = (0..n).map(|j| orient(j as f64 / rate - lag)).collect();
+        let gyro = (0..n)
+            .map(|i| S.transpose() * w(i as f64 / rate) + bias)
+            .collect();
+        let accel = (0..n)
+            .map(|i| S.transpose() * orient(i as f64 / rate).transpose() * Vec3::z() * G)
+            .collect();
+        Recording {
+            name: "synthetic".into(),
+            imu_rate: rate,
+            imus: vec![ImuSignal {
+                name: "imu".into(),
+                segment: 0,
+                gyro,
+                accel,
+                vendor: None,
+            }],
+            optical_rate: rate,
+            segments: vec!["body".into()],
+            world_R_segment: vec![world],
+            points: vec![],
+            joints: vec![],
+            valid: vec![true; n],
+        }
+    }
+
+    #[test]
+    fn lag_rotation_and_bias_are_recovered_on_a_synthetic_recording() {
+        let S = *SO3::from_rpy(0.4, -1.1, 2.5).matrix();
+        let bias = Vec3::new(0.01, -0.02, 0.005);
+        let rec = synthetic(&S, bias, 0.04);
+        let time = estimate_lag(&rec, 0.2);
+        // Within one sample (measured 45 ms: the rest-to-motion step and the bias skew the magnitudes).
+        assert!((time.lag - 0.04).abs() <= 0.0076, "{time:?}");
+        let a = &estimate_alignment(&rec, time.lag, 10.0, Some(Vec3::z()), &[])[0];
+        assert!((a.gyro_bias - bias).norm() < 1e-9, "{:?}", a.gyro_bias);
+        let err = angle(&(a.segment_R_sensor.transpose() * S)).to_degrees();
+        assert!(err < 0.3, "alignment error {err}°");
+        assert!(a.gyro_rms < 0.02 * a.rate_rms, "{a:?}");
+    }
+
+    #[test]
+    fn gaps_are_filled_along_the_geodesic() {
+        let r = |a: f64| *SO3::from_axis_angle(&Vec3::z(), a).matrix();
+        let mut s = vec![
+            r(0.0),
+            Mat3::from_element(f64::NAN),
+            r(0.4),
+            Mat3::from_element(f64::NAN),
+        ];
+        assert_eq!(fill_gaps(&mut s), vec![true, false, true, false]);
+        assert!((s[1] - r(0.2)).norm() < 1e-12 && (s[3] - r(0.4)).norm() < 1e-12);
+    }
 }
