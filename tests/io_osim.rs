@@ -399,7 +399,8 @@ fn written_mot_reads_back_identically() {
     assert!(worst < 1e-6, "{worst}");
 }
 
-/// Markers removed for 0.5 s gaps come back from the filter's predictions within 10 mm RMS.
+/// Markers removed for 0.5 s gaps come back within 10 mm RMS (issue 18), filled from their
+/// segment's other markers (eq. G3) and else from the filter's predictions.
 #[test]
 fn gap_filled_trc_recovers_removed_markers() {
     let Some(dir) = common::shared_or_skip("data/opensim_gait2392_walk") else {
@@ -464,61 +465,58 @@ fn gap_filled_trc_recovers_removed_markers() {
         }
         r
     });
-    let (fwd_only, _) = gapped
-        .gap_filled_in_frames(&predicted, Some(&rotations))
-        .unwrap();
-    let (filled, flags) = gapped
-        .gap_filled_two_way(&predicted, &back_pred, Some((&rotations, &back_rot)))
-        .unwrap();
-    let plain = fwd_only;
-    let plain_rms = (gaps
-        .iter()
-        .map(|&(k, i)| {
-            let (a, b) = (plain.point(k, i).unwrap(), truth.point(k, i).unwrap());
-            (0..3).map(|e| (a[e] - b[e]).powi(2)).sum::<f64>()
-        })
-        .sum::<f64>()
-        / gaps.len() as f64)
-        .sqrt();
-    for (name, _) in removed {
-        let i = model.marker_index(name).unwrap();
+    let rms_of = |t: &lgekf_io::MarkerTrajectory, only: Option<usize>| {
         let e: Vec<f64> = gaps
             .iter()
-            .filter(|g| g.1 == i)
+            .filter(|g| only.is_none_or(|i| g.1 == i))
             .map(|&(k, i)| {
-                let (a, b) = (filled.point(k, i).unwrap(), truth.point(k, i).unwrap());
+                let (a, b) = (t.point(k, i).unwrap(), truth.point(k, i).unwrap());
                 (0..3).map(|e| (a[e] - b[e]).powi(2)).sum::<f64>()
             })
             .collect();
+        (e.iter().sum::<f64>() / e.len().max(1) as f64).sqrt()
+    };
+    let (fwd_only, _) = gapped
+        .gap_filled_in_frames(&predicted, Some(&rotations))
+        .unwrap();
+    let (two_way, _) = gapped
+        .gap_filled_two_way(&predicted, &back_pred, Some((&rotations, &back_rot)))
+        .unwrap();
+    // What the CLI writes: the marker's segment carries it (eq. G3), the forward pass elsewhere.
+    let segments: Vec<usize> = model.markers.iter().map(|m| m.link).collect();
+    let (filled, flags) = gapped
+        .gap_filled_by_segments(&predicted, Some(&rotations), &segments)
+        .unwrap();
+    for (name, _) in removed {
+        let i = model.marker_index(name).unwrap();
+        let others = segments.iter().filter(|&&l| l == segments[i]).count() - 1;
         println!(
-            "  {name}: {:.1} mm",
-            (e.iter().sum::<f64>() / e.len().max(1) as f64).sqrt() * 1e3
+            "  {name} ({others} other markers on its segment): forward {:.1} mm, two-way {:.1} mm, segment {:.1} mm",
+            rms_of(&fwd_only, Some(i)) * 1e3,
+            rms_of(&two_way, Some(i)) * 1e3,
+            rms_of(&filled, Some(i)) * 1e3
         );
     }
     println!(
-        "gap filling, forward pass only: RMS {:.1} mm",
-        plain_rms * 1e3
+        "gap filling RMS: forward pass {:.1} mm, two-way {:.1} mm, segment (CLI) {:.1} mm",
+        rms_of(&fwd_only, None) * 1e3,
+        rms_of(&two_way, None) * 1e3,
+        rms_of(&filled, None) * 1e3
     );
     let path = std::env::temp_dir().join(format!("lgekf_gapfill_{}.trc", std::process::id()));
     lgekf_io::write_trc(&filled, &path).unwrap();
     let back = read_trc(&path).unwrap();
     let _ = std::fs::remove_file(&path);
-    let mut sum = 0.0;
     for &(k, i) in &gaps {
         assert!(flags[k * nm + i], "removed sample flagged as filled");
-        let a = back.point(k, i).unwrap();
-        let b = truth.point(k, i).unwrap();
-        sum += (0..3).map(|e| (a[e] - b[e]).powi(2)).sum::<f64>();
     }
-    let rms = (sum / gaps.len() as f64).sqrt();
+    let rms = rms_of(&back, None);
     println!(
-        "gap filling: {} removed samples (6 markers × 0.5 s), RMS {:.1} mm",
+        "gap filling: {} removed samples (6 markers × 0.5 s), written and read back: RMS {:.1} mm",
         gaps.len(),
         rms * 1e3
     );
-    // Issue 18 asks for 10 mm; the defaults reach 10.2 mm here (docs/opensim.md), so the check
-    // holds the measured figure with a small margin.
-    assert!(rms <= 0.0105, "RMS {rms}");
+    assert!(rms <= 0.010, "RMS {rms}");
 }
 
 /// IMUs below the coupled knee: the analytic IMU Jacobian (θ, ω, α), with the coupled
@@ -609,4 +607,82 @@ fn coupled_knee_imu_jacobian_matches_central_differences() {
     }
     println!("coupled knee IMUs: worst |analytic − central difference| = {worst:.2e}");
     assert!(worst < 1e-5, "{worst}");
+}
+
+/// The scaled models through `OsimModel::calibrated_urdf` and back (the URDF + layout that
+/// `lgekf calibrate` writes): the coupled knee translations (`<lgekf_coupling>`), the fused joints'
+/// names, the floating pelvis and the coordinate table survive, and at random OpenSim coordinates
+/// every marker lands where the source model puts it, to 1e-9 m.
+#[test]
+fn osim_model_round_trips_through_urdf_with_coupling_and_coordinates() {
+    use lgekf_core::model::{Model, UrdfOptions};
+    use rand::{Rng, SeedableRng};
+    for (dir, file) in [
+        ("data/opensim_gait2392_walk", "subject01_simbody.osim"),
+        ("data/opensim_hamner_run", "subject02_scaled.osim"),
+    ] {
+        let Some(d) = common::shared_or_skip(dir) else {
+            return;
+        };
+        let src = read_osim(d.join(file)).unwrap();
+        let (urdf, layout) = src.calibrated_urdf(&src.model);
+        assert!(
+            urdf.contains("<lgekf_coupling"),
+            "{file}: no coupling written"
+        );
+        let opts = UrdfOptions {
+            floating_base: false,
+            fuse: true,
+        };
+        let model = Model::from_urdf_str(&urdf, &opts)
+            .unwrap()
+            .with_layout(&layout)
+            .unwrap();
+        let back = lgekf_io::osim_from_urdf_str(&urdf, model)
+            .unwrap()
+            .expect("coordinates written");
+        assert_eq!(back.coordinates, src.coordinates, "{file}: coordinates");
+        let names = |m: &Model| m.joints.iter().map(|j| j.name.clone()).collect::<Vec<_>>();
+        assert_eq!(names(&back.model), names(&src.model), "{file}: joints");
+        assert_eq!(
+            names(&back.euler),
+            names(&src.euler),
+            "{file}: Euler joints"
+        );
+        assert_eq!(back.model.dof, src.model.dof);
+        let n_coupled = |m: &Model| m.joints.iter().filter(|j| j.coupling.is_some()).count();
+        assert!(n_coupled(&src.model) >= 2);
+        assert_eq!(n_coupled(&back.model), n_coupled(&src.model));
+        let mut rng = rand::rngs::StdRng::seed_from_u64(19);
+        let (mut da, mut db) = (Data::new(&src.model), Data::new(&back.model));
+        let mut worst: f64 = 0.0;
+        for _ in 0..20 {
+            let values: HashMap<String, f64> = src
+                .coordinates
+                .iter()
+                .map(|c| {
+                    let (lo, hi) = (c.range.lower, c.range.upper);
+                    (c.name.clone(), lo + (hi - lo) * rng.gen::<f64>())
+                })
+                .collect();
+            let (qa, qb) = (
+                src.configuration_at(&values),
+                back.configuration_at(&values),
+            );
+            forward_kinematics(&src.model, &mut da, &qa);
+            marker_positions(&src.model, &mut da);
+            forward_kinematics(&back.model, &mut db, &qb);
+            marker_positions(&back.model, &mut db);
+            for (i, mk) in src.model.markers.iter().enumerate() {
+                let k = back.model.marker_index(&mk.name).unwrap();
+                worst = worst.max((da.marker_world[i] - db.marker_world[k]).norm());
+            }
+            let (ca, cb) = (src.coordinates_of(&qa), back.coordinates_of(&qb));
+            for (a, b) in ca.iter().zip(&cb) {
+                assert!((a - b).abs() < 1e-9, "{file}: coordinate {a} vs {b}");
+            }
+        }
+        println!("{file}: URDF round trip, worst marker difference {worst:.1e} m");
+        assert!(worst < 1e-9, "{file}: {worst} m");
+    }
 }

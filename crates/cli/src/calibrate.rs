@@ -1,12 +1,14 @@
 //! `lgekf calibrate`: fits the model's joint centres (segment lengths) and marker positions to a
 //! subject from a static or motion recording ([`lgekf_core::calibrate`]), writes the calibrated
 //! model as `model.urdf` + `layout.json` (what `track --model DIR/model.urdf --layout
-//! DIR/layout.json` loads) and `calibration.csv` (per-marker residual before/after, mm).
+//! DIR/layout.json` loads) and `calibration.csv` (per-marker residual before/after, mm). An
+//! OpenSim model's coupled knee translations and coordinate table go into the URDF as lgekf
+//! extension elements, so that `track` on it writes the `.mot` of the OpenSim coordinates.
 
 use std::fmt::Write as _;
 use std::path::Path;
 
-use lgekf_core::calibrate::{calibrate, CalibrationOptions};
+use lgekf_core::calibrate::{calibrate_trials, CalibrationOptions};
 use lgekf_core::lie::{Mat3, Vec3};
 
 use super::markerset;
@@ -17,7 +19,7 @@ use super::{create_dir, CalibrateArgs, CliResult};
 pub fn run(a: &CalibrateArgs) -> CliResult<()> {
     let (mut traj, warnings) = read_markers(&a.markers)?;
     let loaded = load_for(&a.model, Some(&traj.labels))?;
-    let model = loaded.model;
+    let model = loaded.model.clone();
     outln!("model: {}", loaded.source);
     let map = match &a.model.marker_map {
         Some(p) => markerset::read_marker_map(p)?,
@@ -61,27 +63,57 @@ pub fn run(a: &CalibrateArgs) -> CliResult<()> {
     if first >= last {
         return Err(format!("--from/--to select no frame of the {} frames", traj.frames).into());
     }
-    let frames: Vec<Vec<f64>> = (first..last)
-        .map(|k| {
-            traj.frame(k)
-                .chunks_exact(3)
-                .flat_map(|p| {
-                    let v = r_up * Vec3::new(p[0], p[1], p[2]);
-                    [v.x, v.y, v.z]
-                })
-                .collect()
-        })
-        .collect();
+    let lab = |t: &lgekf_io::MarkerTrajectory, k: usize| -> Vec<f64> {
+        t.frame(k)
+            .chunks_exact(3)
+            .flat_map(|p| {
+                let v = r_up * Vec3::new(p[0], p[1], p[2]);
+                [v.x, v.y, v.z]
+            })
+            .collect()
+    };
+    let frames: Vec<Vec<f64>> = (first..last).map(|k| lab(&traj, k)).collect();
+    let mut motion_frames: Vec<Vec<f64>> = Vec::new();
+    // --motion: the frames of a motion trial join (its range of motion places the joint centres).
+    if let Some(path) = &a.motion {
+        let (mut motion, _) = read_markers(path)?;
+        motion.occlude_exact_zeros();
+        let matched = markerset::match_labels(&model, &motion, &map);
+        let names: Vec<&str> = matched
+            .iter()
+            .zip(&model.markers)
+            .map(|(m, mk)| m.as_deref().unwrap_or(mk.name.as_str()))
+            .collect();
+        let motion = motion.select(&names);
+        outln!(
+            "motion: {} — {} of the model's markers found, {} frames",
+            path.display(),
+            matched.iter().filter(|m| m.is_some()).count(),
+            motion.frames
+        );
+        motion_frames.extend((0..motion.frames).map(|k| lab(&motion, k)));
+    }
     let options = CalibrationOptions {
         max_frames: a.frames,
+        // OpenSim's convention: a segment's frame is where the generic markers put it.
+        cluster_rotation_prior: match a.segment_rotation_prior {
+            Some(d) if d > 0.0 => d.to_radians(),
+            Some(_) => f64::INFINITY,
+            None if loaded.osim.is_some() => 2f64.to_radians(),
+            None => f64::INFINITY,
+        },
         ..CalibrationOptions::default()
     };
     let started = std::time::Instant::now();
-    let c = calibrate(&model, &frames, &options)?;
+    let mut trials: Vec<&[Vec<f64>]> = vec![&frames];
+    if !motion_frames.is_empty() {
+        trials.push(&motion_frames);
+    }
+    let c = calibrate_trials(&model, &trials, &options)?;
     outln!(
         "calibrated on {} frames (of {}) in {:.2} s, {} iterations",
         c.frames.len(),
-        frames.len(),
+        frames.len() + motion_frames.len(),
         started.elapsed().as_secs_f64(),
         c.iterations
     );
@@ -104,17 +136,14 @@ pub fn run(a: &CalibrateArgs) -> CliResult<()> {
             c.poorly_fitting.join(" ")
         );
     }
-    if c.model.joints.iter().any(|j| j.coupling.is_some()) {
-        outln!(
-            "warning: the model's coupled translations (an OpenSim knee) are calibrated (the \
-             \"coupled translation\" factors above) but have no URDF form: model.urdf leaves \
-             them out; the calibrated model of the Rust/C/Python API keeps them"
-        );
-    }
     create_dir(&a.out)?;
     let urdf = a.out.join("model.urdf");
     let layout = a.out.join("layout.json");
-    let (urdf_text, layout_json) = c.model.to_urdf();
+    // An OpenSim model keeps its coordinate table (the `.mot` columns of `track`) in the URDF.
+    let (urdf_text, layout_json) = match &loaded.osim {
+        Some(o) => o.calibrated_urdf(&c.model),
+        None => c.model.to_urdf(),
+    };
     write(&urdf, &urdf_text)?;
     write(&layout, &layout_json.to_json_string())?;
     let mut csv = String::from("marker,link,seen,rms_before_mm,rms_after_mm\n");

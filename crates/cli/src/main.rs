@@ -111,9 +111,18 @@ pub struct CalibrateArgs {
     /// End of the stretch used (s; default: the end).
     #[arg(long)]
     pub to: Option<f64>,
-    /// Frames used, spread evenly over the stretch.
+    /// Frames used, spread evenly over the stretch (and the --motion trial).
     #[arg(long, default_value_t = 40)]
     pub frames: usize,
+    /// A motion trial of the same subject whose frames join those of --markers: its range of
+    /// motion places the joint centres (hip centres) that one static pose cannot.
+    #[arg(long, value_name = "FILE")]
+    pub motion: Option<PathBuf>,
+    /// Prior σ (degrees) of each segment's marker cluster turning as a whole off the template
+    /// (0: none); default 2 for an `.osim` model (its segment frames are where the generic markers
+    /// put them, as in OpenSim's ScaleTool), none otherwise.
+    #[arg(long, value_name = "DEG")]
+    pub segment_rotation_prior: Option<f64>,
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,

@@ -3,7 +3,10 @@
 use std::path::Path;
 
 use lgekf_core::model::{builtin, JointKind, Model, SensorLayout, UrdfOptions};
-use lgekf_io::{cmu_marker_layout, read_asf, read_biomod, read_marker_set, read_osim, OsimModel};
+use lgekf_io::{
+    cmu_marker_layout, osim_from_urdf_str, read_asf, read_biomod, read_marker_set, read_osim,
+    OsimModel,
+};
 
 use super::{markerset, CliResult, FloatingBase, ModelArgs};
 
@@ -79,6 +82,7 @@ pub fn load_for(args: &ModelArgs, labels: Option<&[String]>) -> CliResult<Loaded
         ("builtin", _) => markerset::preset("builtin:cmu").map(|p| (p, String::new())),
         (s, _) => markerset::preset(s).map(|p| (p, String::new())),
     };
+    let mut osim = None;
     let (model, mut source) = match (chosen, lower_spec.as_str()) {
         (Some((preset, note)), _) => match &layout {
             Some(l) => (
@@ -100,7 +104,13 @@ pub fn load_for(args: &ModelArgs, labels: Option<&[String]>) -> CliResult<Loaded
         (None, lower) => {
             let path = Path::new(spec);
             let (m, what) = if lower.ends_with(".urdf") {
-                (load_urdf(path, args.floating_base)?, "URDF")
+                let m = load_urdf(path, args.floating_base)?;
+                // A URDF written by `calibrate` from an .osim model: its OpenSim coordinates.
+                let text = std::fs::read_to_string(path)
+                    .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+                osim = osim_from_urdf_str(&text, m.clone())
+                    .map_err(|e| format!("{}: {e}", path.display()))?;
+                (m, "URDF")
             } else if lower.ends_with(".biomod") {
                 (read_biomod(path)?.lie_model()?, "bioMod")
             } else if lower.ends_with(".asf") {
@@ -129,6 +139,10 @@ pub fn load_for(args: &ModelArgs, labels: Option<&[String]>) -> CliResult<Loaded
                 Some(l) => m.with_layout(l)?,
                 None => m,
             };
+            if let Some(o) = osim.as_mut() {
+                o.model = m.clone();
+                o.euler = m.euler(lgekf_core::model::EulerOrder::XYZ);
+            }
             (m, format!("{what} {}", path.display()))
         }
     };
@@ -140,7 +154,7 @@ pub fn load_for(args: &ModelArgs, labels: Option<&[String]>) -> CliResult<Loaded
         model,
         source,
         template,
-        osim: None,
+        osim,
     })
 }
 

@@ -745,7 +745,10 @@ pub fn trial(
     let mut opensim_files =
         String::from("markers_model.trc, markers_filled.trc, markers_filled_flags.csv");
     write_trc(&model_markers, out.join("markers_model.trc"))?;
-    let (filled, flags) = measured.gap_filled_in_frames(&model_markers, Some(&marker_rot))?;
+    // Gaps filled from each marker's segment (eq. G3), else from the filter's predictions.
+    let segments: Vec<usize> = model.markers.iter().take(nm).map(|m| m.link).collect();
+    let (filled, flags) =
+        measured.gap_filled_by_segments(&model_markers, Some(&marker_rot), &segments)?;
     write_trc(&filled, out.join("markers_filled.trc"))?;
     write_fill_flags(&filled, &flags, out.join("markers_filled_flags.csv"))?;
     if let Some(table) = &mot {

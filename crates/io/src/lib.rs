@@ -34,7 +34,10 @@ pub use biomod::{read_biomod, read_biomod_str, BioMod};
 pub use c3d::{read_c3d, read_c3d_bytes, read_c3d_file, C3dFile};
 pub use markers::MarkerTrajectory;
 pub use mot::{read_mot, read_mot_str, write_mot, write_mot_string, JointAngleTable};
-pub use osim::{read_marker_set, read_osim, read_osim_str, FromOsim, OsimCoordinate, OsimModel};
+pub use osim::{
+    osim_from_urdf_str, read_marker_set, read_osim, read_osim_str, FromOsim, OsimCoordinate,
+    OsimModel,
+};
 pub use trc::{read_trc, read_trc_str, write_fill_flags, write_trc, write_trc_string};
 
 use std::fmt;

@@ -313,6 +313,102 @@ impl MarkerTrajectory {
         )
     }
 
+    /// Gap filling from the marker's own segment (what commercial "rigid body" fills do), with
+    /// [`Self::gap_filled_in_frames`] where that is impossible: `segments[i]` names the segment
+    /// (link) of marker `i`. At a gap frame `f`, the segment's other markers seen both at `f` and
+    /// at an edge frame `e` (the last seen before the gap, the first after) carry the marker from
+    /// `e` to `f` rigidly: `p̂_f = R·(p_e − c_e) + c_f` (eq. G3), `c` their centroids, `R` their
+    /// best rotation (Kabsch, SVD) when there are three or more not on one line, else the
+    /// segment's rotation `R_f·R_eᵀ` from `rotations` (one or two such markers); the estimates
+    /// from both edges are blended by the fraction `s` of the gap elapsed, `(1−s)·p̂^a + s·p̂^b`.
+    /// A sample with no such marker at either edge takes the filter's fill (eq. G1).
+    pub fn gap_filled_by_segments(
+        &self,
+        predicted: &MarkerTrajectory,
+        rotations: Option<&[lgekf_core::lie::Mat3]>,
+        segments: &[usize],
+    ) -> Result<(MarkerTrajectory, Vec<bool>), IoError> {
+        use lgekf_core::lie::{Mat3, Vec3};
+        let m = self.labels.len();
+        if segments.len() != m {
+            return Err(IoError::new(format!(
+                "gap filling: {} segment indices for {m} markers",
+                segments.len()
+            )));
+        }
+        let (mut out, filled) = self.fill(predicted, None, rotations, None)?;
+        let at = |k: usize, i: usize| -> Option<Vec3> {
+            let p = &self.xyz[3 * (k * m + i)..3 * (k * m + i) + 3];
+            p.iter()
+                .all(|v| v.is_finite())
+                .then(|| Vec3::new(p[0], p[1], p[2]))
+        };
+        // Eq. G3 from edge `e` to frame `f` for marker `i`.
+        let carry = |i: usize, e: usize, f: usize| -> Option<Vec3> {
+            let pe = at(e, i)?;
+            let pairs: Vec<(Vec3, Vec3)> = (0..m)
+                .filter(|&j| j != i && segments[j] == segments[i])
+                .filter_map(|j| Some((at(e, j)?, at(f, j)?)))
+                .collect();
+            if pairs.is_empty() {
+                return None;
+            }
+            let n = pairs.len() as f64;
+            let ce = pairs.iter().map(|p| p.0).sum::<Vec3>() / n;
+            let cf = pairs.iter().map(|p| p.1).sum::<Vec3>() / n;
+            let mut h = Mat3::zeros();
+            for (a, b) in &pairs {
+                h += (b - cf) * (a - ce).transpose();
+            }
+            let svd = h.svd(true, true);
+            let spread = svd.singular_values;
+            let mut sorted = [spread[0], spread[1], spread[2]];
+            sorted.sort_by(|a, b| b.total_cmp(a));
+            // Three or more markers spanning a plane (second singular value above (5 mm)²).
+            let r = if pairs.len() >= 3 && sorted[1] > 25e-6 {
+                let (u, v_t) = (svd.u?, svd.v_t?);
+                let d = (u * v_t).determinant().signum();
+                u * Mat3::from_diagonal(&Vec3::new(1.0, 1.0, d)) * v_t
+            } else {
+                let r = rotations?;
+                r[f * m + i] * r[e * m + i].transpose()
+            };
+            Some(r * (pe - ce) + cf)
+        };
+        for i in 0..m {
+            let mut k = 0;
+            while k < self.frames {
+                if at(k, i).is_some() {
+                    k += 1;
+                    continue;
+                }
+                let start = k;
+                while k < self.frames && at(k, i).is_none() {
+                    k += 1;
+                }
+                let (edge_a, edge_b) = (start.checked_sub(1), (k < self.frames).then_some(k));
+                let len = (k - start + 1) as f64;
+                for f in start..k {
+                    let s = (f - start + 1) as f64 / len;
+                    let a = edge_a.and_then(|e| carry(i, e, f));
+                    let b = edge_b.and_then(|e| carry(i, e, f));
+                    let v = match (a, b) {
+                        (Some(a), Some(b)) => a * (1.0 - s) + b * s,
+                        (Some(a), None) | (None, Some(a)) => a,
+                        (None, None) => continue,
+                    };
+                    out.xyz[3 * (f * m + i)..3 * (f * m + i) + 3].copy_from_slice(v.as_slice());
+                }
+            }
+        }
+        let filled = filled
+            .iter()
+            .enumerate()
+            .map(|(n, &f)| f || (at(n / m, n % m).is_none() && out.xyz[3 * n].is_finite()))
+            .collect();
+        Ok((out, filled))
+    }
+
     /// The recording played backwards (frame `k` becomes frame `frames − 1 − k`).
     pub fn reversed(&self) -> MarkerTrajectory {
         let n = 3 * self.labels.len();

@@ -1112,6 +1112,131 @@ impl OsimModel {
     }
 }
 
+// ---------------------------------------------------------------- coordinates in a URDF
+
+/// `true`/`false` for an attribute.
+fn flag(b: bool) -> &'static str {
+    if b {
+        "true"
+    } else {
+        "false"
+    }
+}
+
+impl OsimModel {
+    /// `model` (this model's Lie form or a calibration of it, with the same joints) as URDF +
+    /// layout ([`Model::to_urdf`]) with the coordinate table added as top-level
+    /// `<lgekf_coordinate name joint translational lower upper default locked slope intercept/>`
+    /// elements (file order; `joint` absent for a locked coordinate), which URDF readers ignore
+    /// and [`osim_from_urdf_str`] reads back, so that `track` on the URDF writes the same `.mot`.
+    pub fn calibrated_urdf(&self, model: &Model) -> (String, lgekf_core::model::SensorLayout) {
+        let (mut urdf, layout) = model.to_urdf();
+        let mut table = String::new();
+        for c in &self.coordinates {
+            let esc = |s: &str| {
+                s.replace('&', "&amp;")
+                    .replace('"', "&quot;")
+                    .replace('<', "&lt;")
+            };
+            let joint = c
+                .joint
+                .as_deref()
+                .map(|j| format!(" joint=\"{}\"", esc(j)))
+                .unwrap_or_default();
+            table.push_str(&format!(
+                "  <lgekf_coordinate name=\"{}\"{joint} translational=\"{}\" lower=\"{}\" \
+                 upper=\"{}\" default=\"{}\" locked=\"{}\" slope=\"{}\" intercept=\"{}\"/>\n",
+                esc(&c.name),
+                flag(c.translational),
+                c.range.lower,
+                c.range.upper,
+                c.default,
+                flag(c.locked),
+                c.slope,
+                c.intercept
+            ));
+        }
+        if let Some(at) = urdf.rfind("</robot>") {
+            urdf.insert_str(at, &table);
+        }
+        (urdf, layout)
+    }
+}
+
+/// The OpenSim coordinates a URDF written by [`OsimModel::calibrated_urdf`] carries, attached to
+/// `model` (that URDF loaded, in Lie form): `None` when the URDF has no `<lgekf_coordinate>`.
+/// An error when an element lacks a field or names a joint the model's Euler form lacks.
+pub fn osim_from_urdf_str(text: &str, model: Model) -> Result<Option<OsimModel>, IoError> {
+    if !text.contains("<lgekf_coordinate") {
+        return Ok(None);
+    }
+    let doc = Document::parse(text).map_err(xml_err)?;
+    let euler = model.try_euler(EulerOrder::XYZ).map_err(model_err)?;
+    let mut coordinates = Vec::new();
+    for n in doc
+        .root_element()
+        .children()
+        .filter(|c| c.has_tag_name("lgekf_coordinate"))
+    {
+        let name = n
+            .attribute("name")
+            .ok_or_else(|| IoError::new("an <lgekf_coordinate> has no name"))?
+            .to_string();
+        let bad = |key: &str| {
+            IoError::new(format!(
+                "<lgekf_coordinate name=\"{name}\">: '{key}' missing or not a finite number / \
+                 true / false"
+            ))
+        };
+        let num = |key: &str| -> Result<f64, IoError> {
+            n.attribute(key)
+                .and_then(|v| v.trim().parse::<f64>().ok())
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| bad(key))
+        };
+        let boolean = |key: &str| -> Result<bool, IoError> {
+            match n.attribute(key) {
+                Some("true") => Ok(true),
+                Some("false") => Ok(false),
+                _ => Err(bad(key)),
+            }
+        };
+        let joint = n.attribute("joint").map(str::to_string);
+        if let Some(j) = &joint {
+            if euler.joint_index(j).is_none() {
+                return Err(IoError::new(format!(
+                    "<lgekf_coordinate name=\"{name}\">: the model has no joint '{j}'"
+                )));
+            }
+        }
+        let slope = num("slope")?;
+        if slope == 0.0 {
+            return Err(bad("slope"));
+        }
+        coordinates.push(OsimCoordinate {
+            translational: boolean("translational")?,
+            range: Limits {
+                lower: num("lower")?,
+                upper: num("upper")?,
+            },
+            default: num("default")?,
+            locked: boolean("locked")?,
+            joint,
+            slope,
+            intercept: num("intercept")?,
+            name,
+        });
+    }
+    Ok(Some(OsimModel {
+        model,
+        euler,
+        coordinates,
+        warnings: Vec::new(),
+        body_offsets: HashMap::new(),
+        fixed_markers: Vec::new(),
+    }))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -13,7 +13,9 @@
 //! solved by the Schur complement of the per-frame pose blocks (`K` factorisations of `p × p`
 //! and one of the shared block), so the cost grows linearly with `K`. A joint centre with a range
 //! of motion in the chosen frames is a functional estimate (the point its child markers rotate
-//! about, as a sphere fit); without one the prior keeps it at the template.
+//! about, as a sphere fit); without one the prior keeps it at the template. A last prior holds
+//! each segment's marker cluster from turning as a whole off the template (eq. K1), which fixes
+//! the segment frame's orientation (a gauge) as the template markers define it.
 
 mod solve;
 
@@ -29,6 +31,12 @@ pub struct CalibrationOptions {
     pub marker_std: f64,
     /// Prior σ of a marker's position on its link around the template placement, m (0.05).
     pub marker_prior_std: f64,
+    /// Prior σ of the mean rotation of a segment's marker cluster off its template placement
+    /// (eq. K1), rad (default `f64::INFINITY`: none; `lgekf calibrate` uses 2° for OpenSim
+    /// models): ties the segment frame to the template markers, as OpenSim's marker placement
+    /// does, where the data cannot orient it (a gauge: turning a link frame with its markers and
+    /// child joints changes no marker).
+    pub cluster_rotation_prior: f64,
     /// Prior σ of a joint centre along its bone, as a fraction of the bone length (0.15).
     pub length_prior: f64,
     /// Prior σ of a joint centre across its bone, m (0.02).
@@ -47,6 +55,7 @@ impl Default for CalibrationOptions {
             max_frames: 40,
             marker_std: 0.005,
             marker_prior_std: 0.05,
+            cluster_rotation_prior: f64::INFINITY,
             length_prior: 0.15,
             centre_prior_std: 0.02,
             huber: 0.01,
@@ -147,25 +156,60 @@ pub fn calibrate(
     frames: &[Vec<f64>],
     options: &CalibrationOptions,
 ) -> Result<Calibration, CalibrationError> {
+    calibrate_trials(template, &[frames], options)
+}
+
+/// [`calibrate`] from several recordings of the subject (e.g. a static trial and a motion trial,
+/// whose range of motion places the joint centres): `max_frames` is shared evenly between them,
+/// each recording's frames chosen by its own visibility (a motion trial usually shows fewer
+/// markers than the static one). `Calibration::frames` indexes the recordings concatenated.
+pub fn calibrate_trials(
+    template: &Model,
+    trials: &[&[Vec<f64>]],
+    options: &CalibrationOptions,
+) -> Result<Calibration, CalibrationError> {
     check_options(options)?;
     let m = template.markers.len();
-    for (k, z) in frames.iter().enumerate() {
-        if z.len() != 3 * m {
-            return Err(CalibrationError::SizeMismatch {
-                frame: k,
-                len: z.len(),
-                expected: 3 * m,
-            });
+    let mut all: Vec<Vec<f64>> = Vec::new();
+    let mut chosen = Vec::new();
+    let per = options.max_frames.div_ceil(trials.len().max(1)).max(1);
+    let mut first_error = None;
+    for frames in trials {
+        for (k, z) in frames.iter().enumerate() {
+            if z.len() != 3 * m {
+                return Err(CalibrationError::SizeMismatch {
+                    frame: all.len() + k,
+                    len: z.len(),
+                    expected: 3 * m,
+                });
+            }
+            if z.iter().any(|v| v.is_infinite()) {
+                return Err(CalibrationError::NonFinite {
+                    frame: all.len() + k,
+                });
+            }
         }
-        if z.iter().any(|v| v.is_infinite()) {
-            return Err(CalibrationError::NonFinite { frame: k });
+        match choose_frames(template, frames, per) {
+            Ok(c) => chosen.extend(c.into_iter().map(|k| k + all.len())),
+            Err(e) => {
+                first_error.get_or_insert(e);
+            }
         }
+        all.extend(frames.iter().cloned());
     }
-    let chosen = choose_frames(template, frames, options.max_frames)?;
-    solve::run(template, frames, &chosen, options)
+    if chosen.is_empty() {
+        return Err(first_error.unwrap_or(CalibrationError::NotEnoughFrames { usable: 0, need: 4 }));
+    }
+    solve::run(template, &all, &chosen, options)
 }
 
 fn check_options(o: &CalibrationOptions) -> Result<(), CalibrationError> {
+    if o.cluster_rotation_prior.is_nan() || o.cluster_rotation_prior <= 0.0 {
+        return Err(CalibrationError::InvalidOptions(format!(
+            "cluster_rotation_prior must be > 0 (infinity: none), got {}",
+            o.cluster_rotation_prior
+        )));
+    }
     let positive = [
         ("marker_std", o.marker_std),
         ("marker_prior_std", o.marker_prior_std),

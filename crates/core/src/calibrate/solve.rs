@@ -22,7 +22,59 @@ struct Shared {
     above: Vec<Vec<usize>>,
     /// Per marker: the coupled joints above its link (their translation scale moves it).
     above_coupled: Vec<Vec<usize>>,
+    /// Per link with three or more calibrated markers not on one line: `(marker, M_i)` with
+    /// `ω = Σ M_i·(r_i − r̄_i)` the cluster's mean rotation off the template (eq. K1).
+    clusters: Vec<Vec<(usize, Mat3)>>,
     dim: usize,
+}
+
+/// The rotation of each link's marker cluster off its template placement (eq. K1):
+/// `ω = J⁻¹·Σ aᵢ × (rᵢ − r̄ᵢ)`, `aᵢ = r̄ᵢ − c̄`, `J = Σ (‖aᵢ‖²I − aᵢaᵢᵀ)`, the least-squares
+/// small rotation about the cluster's centroid that the markers' displacements make.
+fn clusters(model: &Model, marker_col: &[Option<usize>]) -> Vec<Vec<(usize, Mat3)>> {
+    let mut out = Vec::new();
+    for link in 0..model.links.len() {
+        let members: Vec<usize> = (0..model.markers.len())
+            .filter(|&i| model.markers[i].link == link && marker_col[i].is_some())
+            .collect();
+        if members.len() < 3 {
+            continue;
+        }
+        let c = members
+            .iter()
+            .map(|&i| model.markers[i].position)
+            .sum::<Vec3>()
+            / members.len() as f64;
+        let a: Vec<Vec3> = members
+            .iter()
+            .map(|&i| model.markers[i].position - c)
+            .collect();
+        let j: Mat3 = a
+            .iter()
+            .map(|v| Mat3::identity() * v.norm_squared() - v * v.transpose())
+            .sum();
+        // Markers on one line (or nearly) leave the rotation about that line undefined.
+        let smallest = j.symmetric_eigenvalues().min();
+        let Some(j_inv) = (smallest > 1e-4).then(|| j.try_inverse()).flatten() else {
+            continue;
+        };
+        out.push(
+            members
+                .iter()
+                .zip(&a)
+                .map(|(&i, v)| (i, j_inv * v.cross_matrix()))
+                .collect(),
+        );
+    }
+    out
+}
+
+/// `ω` of eq. K1 of one cluster at `x`.
+fn cluster_rotation(template: &Model, cluster: &[(usize, Mat3)], x: &Params) -> Vec3 {
+    cluster
+        .iter()
+        .map(|(i, m)| m * (x.positions[*i] - template.markers[*i].position))
+        .sum()
 }
 
 /// The unknowns: poses of the chosen frames, joint origins `t_j`, marker positions `r_i`.
@@ -242,6 +294,7 @@ fn shared_layout(model: &Model, z: &[&[f64]]) -> Shared {
     let above = above_of(&joint_col);
     let above_coupled = above_of(&coupled_col);
     Shared {
+        clusters: clusters(model, &marker_col),
         marker_col,
         joint_col,
         coupled_col,
@@ -313,6 +366,10 @@ fn total_cost(
         if shared.marker_col[i].is_some() {
             cost += 0.5 * (x.positions[i] - m.position).norm_squared() / s2;
         }
+    }
+    let w2 = o.cluster_rotation_prior * o.cluster_rotation_prior;
+    for cl in &shared.clusters {
+        cost += 0.5 * cluster_rotation(template, cl, x).norm_squared() / w2;
     }
     for (j, joint) in template.joints.iter().enumerate() {
         if shared.joint_col[j].is_some() {
@@ -423,6 +480,26 @@ fn normal_equations(
             for a in 0..3 {
                 c[(col + a, col + a)] += 1.0 / s2;
                 gs[col + a] -= d[a] / s2;
+            }
+        }
+    }
+    let w2 = o.cluster_rotation_prior * o.cluster_rotation_prior;
+    for cl in &shared.clusters {
+        let omega = cluster_rotation(template, cl, x);
+        for (i1, m1) in cl {
+            let c1 = shared.marker_col[*i1].expect("calibrated marker");
+            let g = m1.transpose() * omega / w2;
+            for (i2, m2) in cl {
+                let c2 = shared.marker_col[*i2].expect("calibrated marker");
+                let blk = m1.transpose() * m2 / w2;
+                for a in 0..3 {
+                    for b in 0..3 {
+                        c[(c1 + a, c2 + b)] += blk[(a, b)];
+                    }
+                }
+            }
+            for a in 0..3 {
+                gs[c1 + a] -= g[a];
             }
         }
     }

@@ -16,8 +16,8 @@ use super::build::{
     ZERO_TRANSLATION,
 };
 use super::{
-    EulerSpec, FusedLink, Imu, Joint, JointKind, Limits, Link, Marker, Model, ModelError,
-    Representation,
+    CoupledTranslation, CouplingFunction, CubicSpline, EulerSpec, FusedLink, Imu, Joint, JointKind,
+    Limits, Link, Marker, Model, ModelError, Representation,
 };
 use crate::lie::{Mat3, Vec3, SE3, SO3};
 
@@ -86,6 +86,11 @@ impl Model {
     /// - [`UrdfOptions::floating_base`] adds the link `world` above the URDF root, unless the
     ///   root's only joint is already floating (the base floats: nothing to add); otherwise a
     ///   URDF that already has a link of that name is a duplicate-name error.
+    /// - lgekf's extensions (written by [`Model::to_urdf`], ignored by other URDF readers):
+    ///   `<lgekf_coupling axis="x y z" knots="…" values="…"/>` (or `slope="k" intercept="b"`)
+    ///   inside a revolute joint, one per term of its coupled translation (eq. C1; a cubic spline
+    ///   of the angle, eq. C3, or a line); `<lgekf_fused name="…"/>` inside the first part of a
+    ///   fused chain names the fused joint. A joint with a coupled translation is never fused.
     pub fn from_urdf_str(text: &str, opts: &UrdfOptions) -> Result<Model, ModelError> {
         let scan = scan_xml(text)?;
         for j in &scan.joints {
@@ -119,8 +124,21 @@ impl Model {
             .iter()
             .zip(&scan.joints)
             .enumerate()
-            .map(|(i, (uj, j))| convert_joint(uj, j.limit, i, &link_of))
-            .collect::<Result<Vec<_>, _>>()?;
+            .map(|(i, (uj, j))| {
+                let mut joint = convert_joint(uj, j.limit, i, &link_of)?;
+                if !j.coupling.is_empty() {
+                    joint.coupling = Some(CoupledTranslation {
+                        terms: j.coupling.clone(),
+                    });
+                }
+                Ok(joint)
+            })
+            .collect::<Result<Vec<_>, ModelError>>()?;
+        let fused_names: HashMap<String, String> = scan
+            .joints
+            .iter()
+            .filter_map(|j| Some((j.name.clone(), j.fused_name.clone()?)))
+            .collect();
         let imus = pair_sensors(&scan.sensors, &link_of)?;
         let mut model = build(Parts {
             name: robot.name,
@@ -136,7 +154,7 @@ impl Model {
             model = add_floating_base(model)?;
         }
         if opts.fuse {
-            model = fuse_urdf(model)?;
+            model = fuse_urdf(model, &fused_names)?;
         }
         Ok(model)
     }
@@ -299,6 +317,10 @@ struct JointScan {
     tags: String,
     /// Which of `origin`, `axis` it has (each may appear once).
     seen: [bool; 2],
+    /// Its `<lgekf_coupling>` terms (axis normalised, function).
+    coupling: Vec<(Vec3, CouplingFunction)>,
+    /// Its `<lgekf_fused name>`: the name of the fused joint this joint starts.
+    fused_name: Option<String>,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq)]
@@ -472,6 +494,8 @@ fn top_level(e: &BytesStart<'_>, tag: Tag<'_>, scan: &mut Scan) -> Result<Contex
                 limit: None,
                 tags: tag.start(),
                 seen: [false; 2],
+                coupling: Vec::new(),
+                fused_name: None,
             });
             Ok(Context::Joint)
         }
@@ -550,10 +574,73 @@ fn joint_child(e: &BytesStart<'_>, tag: Tag<'_>, j: &mut JointScan) -> Result<()
             j.limit = Some([lower.map(|[x]| x), upper.map(|[x]| x)]);
             return Ok(());
         }
+        b"lgekf_coupling" => {
+            j.coupling.push(coupling_term(e, &name)?);
+            return Ok(());
+        }
+        b"lgekf_fused" => {
+            let mut seen = j.fused_name.is_some();
+            once("lgekf_fused", &mut seen)?;
+            j.fused_name = Some(required(e, "name", &owner("lgekf_fused"))?);
+            return Ok(());
+        }
         _ => return Ok(()),
     }
     j.tags.push_str(&tag.empty());
     Ok(())
+}
+
+/// One `<lgekf_coupling>` term of joint `joint`: its axis (normalised) and function.
+fn coupling_term(e: &BytesStart<'_>, joint: &str) -> Result<(Vec3, CouplingFunction), ModelError> {
+    let owner = format!("the <lgekf_coupling> of joint '{joint}'");
+    let axis = numbers::<3>(e, "axis", "joint", joint, "lgekf_coupling axis")?
+        .ok_or_else(|| xml_error(format!("{owner} has no 'axis' attribute")))?;
+    let axis = Vec3::from(axis);
+    let norm = axis.norm();
+    if norm == 0.0 {
+        return Err(xml_error(format!("{owner} has a zero axis")));
+    }
+    let list = |key: &str| -> Result<Option<Vec<f64>>, ModelError> {
+        let Some(text) = attr(e, key)? else {
+            return Ok(None);
+        };
+        text.split_whitespace()
+            .map(|t| t.parse::<f64>().ok().filter(|x| x.is_finite()))
+            .collect::<Option<Vec<f64>>>()
+            .map(Some)
+            .ok_or_else(|| ModelError::BadNumber {
+                what: "joint",
+                name: joint.to_string(),
+                field: format!("lgekf_coupling {key}"),
+                value: text.clone(),
+            })
+    };
+    let f = match (list("knots")?, list("values")?) {
+        (Some(x), Some(y)) => CouplingFunction::Spline(
+            CubicSpline::new(x, y).map_err(|m| xml_error(format!("{owner}: {m}")))?,
+        ),
+        (None, None) => {
+            let one = |key: &str| -> Result<f64, ModelError> {
+                numbers::<1>(e, key, "joint", joint, &format!("lgekf_coupling {key}"))?
+                    .map(|[x]| x)
+                    .ok_or_else(|| {
+                        xml_error(format!(
+                            "{owner} has neither 'knots' + 'values' nor '{key}'"
+                        ))
+                    })
+            };
+            CouplingFunction::Linear {
+                slope: one("slope")?,
+                intercept: one("intercept")?,
+            }
+        }
+        _ => {
+            return Err(xml_error(format!(
+                "{owner} needs both 'knots' and 'values'"
+            )))
+        }
+    };
+    Ok((axis / norm, f))
 }
 
 /// Reads a child element of a gyroscope or accelerometer `<sensor>`.
@@ -793,8 +880,9 @@ pub(crate) struct FuseGroup {
     pub spec: Option<EulerSpec>,
 }
 
-/// Finds the revolute triples (and a 3P3R chain at the root) and fuses them.
-fn fuse_urdf(m: Model) -> Result<Model, ModelError> {
+/// Finds the revolute triples (and a 3P3R chain at the root) and fuses them; a chain whose first
+/// joint has an entry in `fused_names` (its `<lgekf_fused>`) takes that name.
+fn fuse_urdf(m: Model, fused_names: &HashMap<String, String>) -> Result<Model, ModelError> {
     let nl = m.links.len();
     let mut n_children = vec![0usize; nl];
     let mut only_child = vec![usize::MAX; nl];
@@ -824,7 +912,9 @@ fn fuse_urdf(m: Model) -> Result<Model, ModelError> {
         }
         Some(c)
     };
-    let is_rev = |j: usize| matches!(m.joints[j].kind, JointKind::Revolute { .. });
+    let is_rev = |j: usize| {
+        matches!(m.joints[j].kind, JointKind::Revolute { .. }) && m.joints[j].coupling.is_none()
+    };
     let is_pri = |j: usize| matches!(m.joints[j].kind, JointKind::Prismatic { .. });
     let fusable = |c: &[usize]| -> Option<Vec<Vec3>> {
         if c[1..]
@@ -885,7 +975,10 @@ fn fuse_urdf(m: Model) -> Result<Model, ModelError> {
     let mut fused_links = m.fused_links.clone();
     for (c, axes) in found {
         let names: Vec<&str> = c.iter().map(|&j| m.joints[j].name.as_str()).collect();
-        let base = common_prefix_name(&names)
+        let base = fused_names
+            .get(names[0])
+            .cloned()
+            .or_else(|| common_prefix_name(&names))
             .filter(|n| !taken.contains(n))
             .unwrap_or_else(|| names[0].to_string());
         let name = unique_name(&base, &taken);

@@ -8,13 +8,24 @@
 //!   decomposition's names), with massless intermediate links `<joint>_link1/2`: the standard
 //!   URDF every tool reads (KDL, ROS, Pinocchio), which the loader fuses back into one SO(3)
 //!   joint; a floating base stays a URDF `floating` joint;
+//! - a floating joint with a six-part Euler decomposition (an OpenSim pelvis) becomes its three
+//!   prismatic and three revolute parts, which the loader fuses back (3P3R at the root); others
+//!   stay a URDF `floating` joint;
+//! - a fused joint's own name goes in an `<lgekf_fused name="..."/>` element inside its first part
+//!   (the loader names the fused joint by it instead of the parts' common prefix);
+//! - a coupled translation (an OpenSim knee, eq. C1) goes in `<lgekf_coupling>` elements inside its
+//!   revolute joint, one per term: `axis="x y z"` (joint frame) and either `knots="x…" values="y…"`
+//!   (a cubic spline, eq. C3) or `slope="k" intercept="b"` (a line); URDF readers ignore them;
 //! - the layout holds the markers and IMUs (IMU orientation as `quaternion_wxyz`).
 //!
-//! A coupled translation (an OpenSim knee) has no URDF form and is not written.
+//! Numbers are written in Rust's shortest round-trip form, so the text loads back exactly.
 
 use std::fmt::Write as _;
 
-use super::{ImuSpec, JointKind, Limits, MarkerSpec, Model, SensorLayout};
+use super::{
+    CoupledTranslation, CouplingFunction, ImuSpec, JointKind, Limits, MarkerSpec, Model,
+    SensorLayout,
+};
 use crate::lie::{Mat3, Vec3, SE3, SO3};
 
 /// URDF roll, pitch, yaw of `r` (`R = Rz(y)·Ry(p)·Rx(r)`).
@@ -46,6 +57,37 @@ fn origin_xml(x: &SE3) -> String {
 
 fn axis_xml(a: &Vec3) -> String {
     format!("<axis xyz=\"{} {} {}\"/>", a.x, a.y, a.z)
+}
+
+/// The `<lgekf_coupling>` elements of a coupled translation (module docs).
+fn coupling_xml(c: &CoupledTranslation) -> String {
+    let list = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x}"))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    let mut out = String::new();
+    for (axis, f) in &c.terms {
+        let a = format!("{} {} {}", axis.x, axis.y, axis.z);
+        match f {
+            CouplingFunction::Linear { slope, intercept } => {
+                let _ = write!(
+                    out,
+                    "\n    <lgekf_coupling axis=\"{a}\" slope=\"{slope}\" intercept=\"{intercept}\"/>"
+                );
+            }
+            CouplingFunction::Spline(s) => {
+                let _ = write!(
+                    out,
+                    "\n    <lgekf_coupling axis=\"{a}\" knots=\"{}\" values=\"{}\"/>",
+                    list(&s.x),
+                    list(&s.y)
+                );
+            }
+        }
+    }
+    out
 }
 
 fn xml_escape(s: &str) -> String {
@@ -125,22 +167,31 @@ fn to_urdf(m: &Model) -> (String, SensorLayout) {
                 &origin_xml(&origin),
                 "",
             ),
-            JointKind::Floating => one(
-                &mut joints,
-                &name,
-                "floating",
-                &parent,
-                &child,
-                &origin_xml(&origin),
-                "",
-            ),
+            JointKind::Floating
+                if j.parent != 0
+                    || !j
+                        .euler
+                        .as_ref()
+                        .is_some_and(|e| e.axes.len() == 6 && e.names.len() == 6) =>
+            {
+                one(
+                    &mut joints,
+                    &name,
+                    "floating",
+                    &parent,
+                    &child,
+                    &origin_xml(&origin),
+                    "",
+                )
+            }
             JointKind::Revolute { axis } => {
                 let kind = if j.limits.is_some() {
                     "revolute"
                 } else {
                     "continuous"
                 };
-                let extra = format!("\n    {}{}", axis_xml(axis), limit(j.limits));
+                let coupling = j.coupling.as_ref().map(coupling_xml).unwrap_or_default();
+                let extra = format!("\n    {}{}{coupling}", axis_xml(axis), limit(j.limits));
                 one(
                     &mut joints,
                     &name,
@@ -167,11 +218,14 @@ fn to_urdf(m: &Model) -> (String, SensorLayout) {
                     &extra,
                 )
             }
-            JointKind::Spherical => {
+            JointKind::Spherical | JointKind::Floating => {
+                // Spherical: 3 revolute parts; floating (with its 6-part decomposition, at the
+                // root): 3 prismatic then 3 revolute parts.
+                let n = if j.kind == JointKind::Floating { 6 } else { 3 };
                 let spec = j
                     .euler
                     .as_ref()
-                    .filter(|e| e.axes.len() == 3 && e.names.len() == 3);
+                    .filter(|e| e.axes.len() == n && e.names.len() == n);
                 let axes: Vec<Vec3> = match spec {
                     Some(e) => e.axes.clone(),
                     None => vec![Vec3::x(), Vec3::y(), Vec3::z()],
@@ -183,27 +237,40 @@ fn to_urdf(m: &Model) -> (String, SensorLayout) {
                         .map(|a| format!("{}_{a}", j.name))
                         .collect(),
                 };
-                let lims: Vec<Option<Limits>> = (0..3)
+                let lims: Vec<Option<Limits>> = (0..n)
                     .map(|k| spec.and_then(|e| e.limits.get(k).copied().flatten()))
                     .collect();
-                let l1 = fresh(format!("{}_link1", j.name), &mut taken);
-                let l2 = fresh(format!("{}_link2", j.name), &mut taken);
-                links.push(l1.clone());
-                links.push(l2.clone());
-                let chain = [
-                    m.links[j.parent].name.clone(),
-                    l1,
-                    l2,
-                    m.links[j.child].name.clone(),
-                ];
-                for k in 0..3 {
+                let mut chain = vec![m.links[j.parent].name.clone()];
+                for k in 1..n {
+                    let l = fresh(format!("{}_link{k}", j.name), &mut taken);
+                    links.push(l.clone());
+                    chain.push(l);
+                }
+                chain.push(m.links[j.child].name.clone());
+                for k in 0..n {
                     let o = if k == 0 { origin } else { SE3::identity() };
-                    let kind = if lims[k].is_some() {
+                    let prismatic = n == 6 && k < 3;
+                    let kind = if prismatic {
+                        "prismatic"
+                    } else if lims[k].is_some() {
                         "revolute"
                     } else {
                         "continuous"
                     };
-                    let extra = format!("\n    {}{}", axis_xml(&axes[k]), limit(lims[k]));
+                    let lim = if prismatic {
+                        lims[k].or(Some(Limits {
+                            lower: -1e3,
+                            upper: 1e3,
+                        }))
+                    } else {
+                        lims[k]
+                    };
+                    let fused = if k == 0 {
+                        format!("\n    <lgekf_fused name=\"{name}\"/>")
+                    } else {
+                        String::new()
+                    };
+                    let extra = format!("\n    {}{}{fused}", axis_xml(&axes[k]), limit(lim));
                     one(
                         &mut joints,
                         &xml_escape(&names[k]),
