@@ -121,13 +121,13 @@ fn generic_hamner_calibrated_from_the_static_and_running_trials_against_opensims
         Some("subject02_running.trc"),
         "subject02_scaled.osim",
     );
-    // Measured with the running trial's frames joining the static ones: thighs +4.7 / +3.0 %
-    // (static only −7.5 / −7.1 %: one pose cannot separate a hip centre from the thigh markers),
-    // shanks −2.8 / −3.1 %, but the hip centres 11.7 % wider apart than OpenSim's scaled model
-    // (static only +10.0 %; OpenSim scales the generic hip centres by the pelvis markers, this
-    // is the functional centre of the run). Issue 19's 5 % holds for thighs and shanks.
+    // Measured with 20 frames of the running trial joining 20 of the static one: thighs +4.9 /
+    // +1.9 % (static only −7.5 / −7.1 %: one pose cannot separate a hip centre from the thigh
+    // markers), shanks −4.2 / −4.4 %, but the hip centres 8.9 % wider apart than OpenSim's scaled
+    // model (static alone +10.0 %; OpenSim scales the generic hip centres by the
+    // pelvis markers). Issue 19's 5 % holds for thighs and shanks, not the pelvis width.
     assert!(
-        worst <= 0.125,
+        worst <= 0.10,
         "a segment length is {:.1} % off OpenSim's",
         100.0 * worst
     );
