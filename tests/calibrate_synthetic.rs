@@ -161,6 +161,15 @@ fn bad_frames_are_refused_with_a_clear_error() {
     };
     let err = calibrate(&template, &[vec![0.0; 3 * m]], &bad).unwrap_err();
     assert!(err.to_string().contains("huber"), "{err}");
+    let bad = CalibrationOptions {
+        cluster_rotation_prior: 0.0,
+        ..CalibrationOptions::default()
+    };
+    let err = calibrate(&template, &[vec![0.0; 3 * m]], &bad).unwrap_err();
+    assert!(err.to_string().contains("cluster_rotation_prior"), "{err}");
+    let err =
+        lgekf_core::calibrate::calibrate_trials(&template, &[], &Default::default()).unwrap_err();
+    assert!(err.to_string().contains("frames show"), "{err}");
 }
 
 fn round_trip(model: &Model) {

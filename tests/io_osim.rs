@@ -686,3 +686,75 @@ fn osim_model_round_trips_through_urdf_with_coupling_and_coordinates() {
         assert!(worst < 1e-9, "{file}: {worst} m");
     }
 }
+
+/// Eq. G3 on a rigid body (no data needed): a marker removed for 20 frames comes back exactly
+/// from three markers of its segment (Kabsch) and from two with the segment's rotation, while the
+/// filter's prediction is 5 cm off; a marker alone on its segment takes the prediction with its
+/// edge offsets (eq. G1).
+#[test]
+fn segment_gap_filling_is_exact_on_a_rigid_body() {
+    use lgekf_core::lie::{Mat3, Vec3};
+    let body = [
+        Vec3::new(0.1, 0.0, 0.0),
+        Vec3::new(0.0, 0.12, 0.0),
+        Vec3::new(-0.05, 0.0, 0.08),
+        Vec3::new(0.03, -0.04, 0.02),
+        Vec3::new(0.0, 0.0, 0.3),
+    ];
+    let segments = [0, 0, 0, 0, 1];
+    let frames = 60;
+    let rot = |k: usize| {
+        let a = 0.05 * k as f64;
+        nalgebra::Rotation3::from_euler_angles(0.3 * a, -0.2 * a, a).into_inner()
+    };
+    let pos = |k: usize, i: usize| rot(k) * body[i] + Vec3::new(0.01 * k as f64, 0.5, 1.0);
+    let mut truth = lgekf_io::MarkerTrajectory {
+        labels: (0..5).map(|i| format!("m{i}")).collect(),
+        rate: 100.0,
+        frames,
+        xyz: Vec::new(),
+    };
+    for k in 0..frames {
+        for i in 0..5 {
+            truth.xyz.extend_from_slice(pos(k, i).as_slice());
+        }
+    }
+    // The prediction 5 cm off each marker, fixed in the segment (a misplaced model marker).
+    let mut predicted = truth.clone();
+    for k in 0..frames {
+        for i in 0..5 {
+            // Marker 3's prediction also wanders (the filter lagging): only eq. G3 is exact there.
+            let wander = if i == 3 {
+                0.02 * (0.3 * k as f64).sin()
+            } else {
+                0.0
+            };
+            let p = pos(k, i) + rot(k) * Vec3::new(0.05 + wander, -0.03, 0.02);
+            predicted.xyz[3 * (k * 5 + i)..3 * (k * 5 + i) + 3].copy_from_slice(p.as_slice());
+        }
+    }
+    let rotations: Vec<Mat3> = (0..frames).flat_map(|k| [rot(k); 5]).collect();
+    for donors_hidden in [None, Some(1usize)] {
+        let mut gapped = truth.clone();
+        for k in 20..40 {
+            for i in std::iter::once(3).chain(donors_hidden).chain([4]) {
+                gapped.xyz[3 * (k * 5 + i)..3 * (k * 5 + i) + 3].fill(f64::NAN);
+            }
+        }
+        // Hiding donor 1 in the gap leaves two: the segment's rotation completes them.
+        let (filled, flags) = gapped
+            .gap_filled_by_segments(&predicted, Some(&rotations), &segments)
+            .unwrap();
+        for k in 20..40 {
+            assert!(flags[k * 5 + 3] && flags[k * 5 + 4]);
+            let err = (Vec3::from(filled.point(k, 3).unwrap()) - pos(k, 3)).norm();
+            assert!(err < 1e-9, "frame {k}: {err} m");
+            // Alone on its segment: the prediction plus its (constant) edge offset, eq. G1.
+            let err4 = (Vec3::from(filled.point(k, 4).unwrap()) - pos(k, 4)).norm();
+            assert!(err4 < 1e-9, "frame {k}, lone marker: {err4} m");
+        }
+    }
+    assert!(truth
+        .gap_filled_by_segments(&predicted, None, &segments[..4])
+        .is_err());
+}

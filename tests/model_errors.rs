@@ -635,3 +635,65 @@ fn edited_model_is_reported_not_panicked_on() {
     assert!(e.try_lie().is_err());
     assert_eq!(e.lie().representation, Representation::Euler);
 }
+
+/// lgekf's `<lgekf_coupling>` extension (docs/urdf.md): read into the joint's coupled
+/// translation; a zero axis, half a spline, knots that do not increase, a non-number or a
+/// coupling on a prismatic joint is an error naming the joint.
+#[test]
+fn lgekf_coupling_extension_reads_and_rejects_bad_terms() {
+    let with = |c: &str| {
+        chain(
+            &format!(r#"<parent link="a"/><child link="b"/><axis xyz="0 0 1"/>{c}"#),
+            J2,
+            "",
+        )
+    };
+    let m = Model::from_urdf_str(
+        &with(
+            r#"<lgekf_coupling axis="2 0 0" knots="-1 0 1 2" values="0 0.01 0.03 0.02"/>
+               <lgekf_coupling axis="0 1 0" slope="0.5" intercept="0.1"/>"#,
+        ),
+        &UrdfOptions::default(),
+    )
+    .unwrap();
+    let c = m.joints[m.joint_index("j1").unwrap()]
+        .coupling
+        .as_ref()
+        .expect("coupling read");
+    let (t, _, _) = c.eval(1.0);
+    assert!((t - Vec3::new(0.03, 0.6, 0.0)).norm() < 1e-12, "{t}");
+    for (bad, words) in [
+        (
+            r#"<lgekf_coupling axis="0 0 0" slope="1" intercept="0"/>"#,
+            &["j1", "zero axis"][..],
+        ),
+        (
+            r#"<lgekf_coupling axis="1 0 0" knots="0 1"/>"#,
+            &["j1", "knots", "values"],
+        ),
+        (
+            r#"<lgekf_coupling axis="1 0 0" knots="0 0" values="1 2"/>"#,
+            &["j1", "increase"],
+        ),
+        (
+            r#"<lgekf_coupling axis="1 0 0" slope="x" intercept="0"/>"#,
+            &["j1", "slope"],
+        ),
+        (
+            r#"<lgekf_coupling axis="1 0 0" intercept="0"/>"#,
+            &["j1", "slope"],
+        ),
+        (
+            r#"<lgekf_coupling slope="1" intercept="0"/>"#,
+            &["j1", "axis"],
+        ),
+    ] {
+        contains_all(&load_err(&with(bad)), words);
+    }
+    let prismatic = with(r#"<lgekf_coupling axis="1 0 0" slope="1" intercept="0"/>"#).replacen(
+        r#"name="j1" type="revolute""#,
+        r#"name="j1" type="prismatic""#,
+        1,
+    );
+    contains_all(&load_err(&prismatic), &["j1", "coupled translation"]);
+}
