@@ -7,10 +7,10 @@
 //!   Euler axes (its own decomposition, else XYZ) named `<joint>_rx/_ry/_rz` (or the
 //!   decomposition's names), with massless intermediate links `<joint>_link1/2`: the standard
 //!   URDF every tool reads (KDL, ROS, Pinocchio), which the loader fuses back into one SO(3)
-//!   joint; a floating base stays a URDF `floating` joint;
-//! - a floating joint with a six-part Euler decomposition (an OpenSim pelvis) becomes its three
-//!   prismatic and three revolute parts, which the loader fuses back (3P3R at the root); others
-//!   stay a URDF `floating` joint;
+//!   joint;
+//! - a floating joint at the root with a six-part Euler decomposition (an OpenSim pelvis) becomes
+//!   its three prismatic and three revolute parts, which the loader fuses back (3P3R at the
+//!   root); any other floating joint stays a URDF `floating` joint;
 //! - a fused joint's own name goes in an `<lgekf_fused name="..."/>` element inside its first part
 //!   (the loader names the fused joint by it instead of the parts' common prefix);
 //! - a coupled translation (an OpenSim knee, eq. C1) goes in `<lgekf_coupling>` elements inside its
