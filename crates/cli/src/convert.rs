@@ -1,7 +1,9 @@
-//! `lgekf convert`: a model (built-in, URDF, bioMod, ASF) written as URDF + sensor-layout JSON.
+//! `lgekf convert`: a model (built-in, URDF, bioMod, ASF, OpenSim) written as URDF +
+//! sensor-layout JSON.
 //!
 //! What is written: [`Model::to_urdf`] (standard URDF, `post` rotations folded into the link
-//! frames, spherical joints as revolute triples) and its sensor layout.
+//! frames, spherical joints as revolute triples, lgekf's extension elements for coupled
+//! translations; an `.osim` model's coordinate table too) and its sensor layout.
 //!
 //! After writing, the files are loaded back and their marker and IMU poses compared with the
 //! source's at random configurations; the largest difference is printed.
@@ -37,7 +39,11 @@ pub fn run(a: &ConvertArgs) -> CliResult<()> {
     let loaded = load(&a.model)?;
     let m = &loaded.model;
     outln!("model: {} — {}", loaded.source, describe(m));
-    let (urdf, layout) = m.to_urdf();
+    // An OpenSim model keeps its coordinate table (the `.mot` of `track` on the URDF).
+    let (urdf, layout) = match &loaded.osim {
+        Some(o) => o.calibrated_urdf(m),
+        None => m.to_urdf(),
+    };
     create_dir(&a.out)?;
     let stem: String = m
         .name
