@@ -472,6 +472,12 @@ typedef struct lgekf_config {
    * weight κ/(n+κ) (2n+1 points, the paper's UKF), 0–1e6.
    */
   double ukf_kappa;
+  /**
+   * 1 (default): IMU updates keep the variance of the whole-body heading, which gyroscopes and
+   * accelerometers cannot see (a Schmidt update, see `FilterConfig::heading_consistent`);
+   * 0: the textbook EKF, whose heading σ shrinks without a heading measurement.
+   */
+  uint32_t heading_consistent;
 } lgekf_config;
 
 #ifdef __cplusplus

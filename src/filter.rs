@@ -113,6 +113,10 @@ pub struct lgekf_config {
     /// UKF sigma points: 0 (default) the 2n cubature points; κ > 0 adds the centre point with
     /// weight κ/(n+κ) (2n+1 points, the paper's UKF), 0–1e6.
     pub ukf_kappa: c_double,
+    /// 1 (default): IMU updates keep the variance of the whole-body heading, which gyroscopes and
+    /// accelerometers cannot see (a Schmidt update, see `FilterConfig::heading_consistent`);
+    /// 0: the textbook EKF, whose heading σ shrinks without a heading measurement.
+    pub heading_consistent: u32,
 }
 
 impl lgekf_config {
@@ -145,6 +149,7 @@ impl lgekf_config {
             reinit_nis: c.reinit_nis,
             reinit_nis_time: c.reinit_nis_time,
             ukf_kappa: c.ukf_kappa,
+            heading_consistent: u32::from(c.heading_consistent),
         }
     }
 
@@ -180,6 +185,7 @@ impl lgekf_config {
         };
         let adapt_noise = flag("adapt_noise", self.adapt_noise)?;
         let auto_reinit = flag("auto_reinit", self.auto_reinit)?;
+        let heading_consistent = flag("heading_consistent", self.heading_consistent)?;
         let config = FilterConfig {
             marker_std: self.marker_std,
             gyro_std: self.gyro_std,
@@ -204,6 +210,7 @@ impl lgekf_config {
             reinit_nis: self.reinit_nis,
             reinit_nis_time: self.reinit_nis_time,
             ukf_kappa: self.ukf_kappa,
+            heading_consistent,
         };
         Ok((config, representation, order))
     }

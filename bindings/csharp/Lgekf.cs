@@ -108,6 +108,8 @@ namespace Lgekf
         public double ReinitNisTime;
         /// <summary>UKF sigma points: 0 (default) 2n cubature points; κ &gt; 0 adds the centre (2n+1).</summary>
         public double UkfKappa;
+        /// <summary>1 (default): IMU updates keep the whole-body heading's variance (IMUs cannot see it); 0: textbook EKF.</summary>
+        public uint HeadingConsistent;
 
         /// <summary>The library defaults (human motion at 30–120 Hz).</summary>
         public static Config Default()

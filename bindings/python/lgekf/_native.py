@@ -115,6 +115,7 @@ class Config(ctypes.Structure):
         ("reinit_nis", c_double),
         ("reinit_nis_time", c_double),
         ("ukf_kappa", c_double),
+        ("heading_consistent", c_uint32),
     ]
 
 

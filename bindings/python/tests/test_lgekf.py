@@ -127,6 +127,7 @@ def test_config_defaults_and_overrides():
     c = lgekf.Config()
     assert c.auto_reinit == 1 and c.max_dt == 1.0 and c.max_abs_coordinate == 1e4
     assert (c.reinit_occlusion, c.reinit_nis, c.reinit_nis_time) == (0.5, 100.0, 0.25)
+    assert c.heading_consistent == 1
 
 
 def test_flow_tracks_a_static_arm(arm):

@@ -96,6 +96,12 @@ pub struct FilterConfig {
     pub reinit_nis: f64,
     /// How long the NIS must stay above `reinit_nis` (s, default 0.25, range 0–3600).
     pub reinit_nis_time: f64,
+    /// Keep the whole-body heading's covariance in IMU updates (default `true`; see
+    /// `crates/core/src/filter/heading.rs`): gyroscopes and accelerometers cannot see the
+    /// rotation of the base about gravity, and a Schmidt update leaves its variance unchanged
+    /// instead of letting it shrink (the textbook EKF's inconsistency). Marker updates, which see
+    /// the heading, are unaffected. `false` is the textbook EKF.
+    pub heading_consistent: bool,
 }
 
 impl Default for FilterConfig {
@@ -103,7 +109,8 @@ impl Default for FilterConfig {
     /// accelerometer σ 0.1 m/s², rotational jerk 1e4 (rad/s³)²·s, translational 1e3, initial
     /// σ 1 (position), 1 (velocity), 10 (acceleration), gate 16.27, g = (0, 0, −9.81), noise
     /// adaptation on, plausibility bounds 1e4 m, 1e5 rad/s, 1e4 m/s², dt ≤ 1 s, automatic re-initialisation
-    /// after 0.5 s of total occlusion or 0.25 s with a mean NIS per coordinate above 100.
+    /// after 0.5 s of total occlusion or 0.25 s with a mean NIS per coordinate above 100,
+    /// heading-consistent IMU updates.
     fn default() -> Self {
         FilterConfig {
             marker_std: 0.005,
@@ -129,6 +136,7 @@ impl Default for FilterConfig {
             reinit_occlusion: 0.5,
             reinit_nis: 100.0,
             reinit_nis_time: 0.25,
+            heading_consistent: true,
         }
     }
 }

@@ -98,12 +98,14 @@ impl Filter {
             return Ok(0);
         }
         self.downdate_imus(pending);
+        let heading = self.heading_consider(); // heading.rs: Schmidt update of the heading (H1)
         if self.reset_pending {
             // The correction was solved in the coordinates of the un-reset P: ν = J·ν̃.
             let nu = self.nu.as_mut_slice();
             super::reset::to_reset_coordinates(nu, &model, &self.J_reset);
         }
         self.apply_correction();
+        self.heading_reset(heading); // (H2)
         self.imu_nis = nis;
         Ok(used)
     }

@@ -14,6 +14,7 @@
 
 mod adapt;
 mod config;
+mod heading;
 mod imu_update;
 mod init;
 pub(crate) mod linalg;

@@ -19,6 +19,7 @@ impl Filter {
     }
 
     fn predict_inner(&mut self, dt: f64) -> Result<(), FilterError> {
+        let heading = self.heading_variance(); // heading.rs (H3)
         self.recovery_predicted(dt);
         let model = self.model.clone();
         let p = model.dof;
@@ -62,6 +63,7 @@ impl Filter {
         for i in 0..p {
             self.omega[i] += self.alpha[i] * dt;
         }
+        self.heading_floor(heading);
         self.adapt.predicted(dt);
         Ok(())
     }
