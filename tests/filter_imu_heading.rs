@@ -6,15 +6,15 @@
 //! rad/s, accelerometer σ 0.1 m/s², 100 Hz, 60 s, the initial error drawn from the initial
 //! covariance (heading σ 1 rad, every other position σ 0.1). Numbers: docs/imu.md.
 
+#![allow(non_snake_case)]
+
 mod common;
 
 use std::sync::Arc;
 
 use common::*;
 use lgekf_core::filter::{Filter, FilterConfig};
-use lgekf_core::kinematics::{
-    forward_kinematics, forward_velocities, imu_predictions, marker_positions, Data,
-};
+use lgekf_core::kinematics::{forward_kinematics, forward_velocities, imu_predictions, Data};
 use lgekf_core::lie::{Element, Mat3, Vec3};
 use lgekf_core::model::{builtin, Model};
 use nalgebra::{DMatrix, DVector, Matrix3};
@@ -236,11 +236,16 @@ fn imu_samples(
 /// One IMU-only run: per frame, the NEES of the base orientation and the heading σ.
 struct Run {
     nees: Vec<f64>,
+    /// NEES of the heading part `uᵀe` of the same error against `uᵀPu` (1 dof).
+    heading_nees: Vec<f64>,
     heading_std: Vec<f64>,
     /// Smallest `σ_k / σ_{k−1}` over the frames (after each update, and after each prediction).
     min_ratio: f64,
     /// Final heading error (rad, absolute).
     final_heading_error: f64,
+    /// Final tilt error (the base rotation error less its heading part, rad) and the filter's
+    /// tilt σ (square root of the trace of the tilt block).
+    final_tilt: (f64, f64),
 }
 
 fn run(model: &Arc<Model>, moving: bool, heading_consistent: bool, seed: u64, secs: f64) -> Run {
@@ -260,9 +265,11 @@ fn run(model: &Arc<Model>, moving: bool, heading_consistent: bool, seed: u64, se
     let mut last = heading_var(&f, &mut P, &mut est_data).sqrt();
     let mut out = Run {
         nees: Vec::new(),
+        heading_nees: Vec::new(),
         heading_std: Vec::new(),
         min_ratio: f64::INFINITY,
         final_heading_error: 0.0,
+        final_tilt: (0.0, 0.0),
     };
     let frames = (secs / DT).round() as usize;
     for k in 1..=frames {
@@ -273,16 +280,6 @@ fn run(model: &Arc<Model>, moving: bool, heading_consistent: bool, seed: u64, se
         f.update_imu(&gyro, &accel).unwrap();
         let sigma = heading_var(&f, &mut P, &mut est_data).sqrt();
         out.min_ratio = out.min_ratio.min(predicted / last).min(sigma / predicted);
-        if std::env::var("HEADING_DEBUG").is_ok()
-            && (predicted / last < 1.0 - 1e-9 || sigma / predicted < 1.0 - 1e-9)
-            && k < 50
-        {
-            println!(
-                "k {k}: predict ratio {:.12} update ratio {:.12}",
-                predicted / last,
-                sigma / predicted
-            );
-        }
         last = sigma;
         // NEES of the base rotation error log(R̂ᵀR) against its 3×3 block.
         let mut e = [0.0; 6];
@@ -291,120 +288,258 @@ fn run(model: &Arc<Model>, moving: bool, heading_consistent: bool, seed: u64, se
         let e = nalgebra::Vector3::from_column_slice(&e[d - 3..d]);
         let block: Matrix3<f64> = P.fixed_view::<3, 3>(rot, rot).into_owned();
         out.nees.push(e.dot(&(block.try_inverse().unwrap() * e)));
+        let up = base_up(model, &mut est_data, f.configuration());
+        out.heading_nees
+            .push(up.dot(&e).powi(2) / up.dot(&(block * up)));
         out.heading_std.push(sigma);
-        if std::env::var("HEADING_DEBUG").is_ok() && k % 1000 == 0 {
-            let u = base_up(model, &mut est_data, f.configuration());
-            let h = u.dot(&e);
-            let tilt = e - u * h;
-            let pt = (Matrix3::identity() - u * u.transpose())
-                * block
-                * (Matrix3::identity() - u * u.transpose());
-            println!("k {k}: heading err {h:.4} σ {sigma:.4}; tilt err {:.4} tilt σ (trace^½) {:.4}; nees {:.1}", tilt.norm(), pt.trace().sqrt(), out.nees.last().unwrap());
-        }
         if k == frames {
-            let up_true = base_up(model, &mut truth_data, &state.0);
-            let r_est: Mat3 = est_data.world_R_moving[b];
-            forward_kinematics(model, &mut truth_data, &state.0);
-            let r_true: Mat3 = truth_data.world_R_moving[b];
-            // The heading part of the world-frame error Log(R·R̂ᵀ).
-            let err = lgekf_core::lie::SO3::from_matrix(&(r_true * r_est.transpose())).log();
-            let _ = up_true;
-            out.final_heading_error = err.z.abs();
+            let h = up.dot(&e);
+            let tilt = Matrix3::identity() - up * up.transpose();
+            out.final_heading_error = h.abs();
+            out.final_tilt = ((e - up * h).norm(), (tilt * block * tilt).trace().sqrt());
         }
     }
     out
 }
 
 /// NEES summary over seeds: the per-frame average over `N` runs, its time mean, and the share
-/// of frames inside the two-sided 95 % band of a `3N`-dof χ² divided by `N`.
+/// of frames inside the two-sided 95 % band of a `dof·N`-dof χ² divided by `N`.
+#[derive(Debug)]
 struct Nees {
     mean: f64,
     in_band: f64,
     band: (f64, f64),
 }
 
-fn summarise(runs: &[Run]) -> Nees {
-    let n = runs.len() as f64;
-    let band = (
-        chi2_quantile(3.0 * n, -1.959964) / n,
-        chi2_quantile(3.0 * n, 1.959964) / n,
-    );
-    let frames = runs[0].nees.len();
-    let avg: Vec<f64> = (0..frames)
-        .map(|k| runs.iter().map(|r| r.nees[k]).sum::<f64>() / n)
-        .collect();
-    let inside = avg.iter().filter(|&&v| v >= band.0 && v <= band.1).count();
-    Nees {
-        mean: avg.iter().sum::<f64>() / frames as f64,
-        in_band: inside as f64 / frames as f64,
-        band,
+impl Nees {
+    fn of(runs: &[Run], dof: f64, pick: fn(&Run) -> &Vec<f64>) -> Nees {
+        let n = runs.len() as f64;
+        let band = (
+            chi2_quantile(dof * n, -1.959964) / n,
+            chi2_quantile(dof * n, 1.959964) / n,
+        );
+        let frames = pick(&runs[0]).len();
+        let avg: Vec<f64> = (0..frames)
+            .map(|k| runs.iter().map(|r| pick(r)[k]).sum::<f64>() / n)
+            .collect();
+        let inside = avg.iter().filter(|&&v| v >= band.0 && v <= band.1).count();
+        Nees {
+            mean: avg.iter().sum::<f64>() / frames as f64,
+            in_band: inside as f64 / frames as f64,
+            band,
+        }
+    }
+
+    fn inside(&self) -> bool {
+        self.mean >= self.band.0 && self.mean <= self.band.1
     }
 }
 
-const SEEDS: [u64; 4] = [1, 2, 3, 4];
-
-fn check(name: &str, model: Model, secs: f64) {
+/// Flag on and off over `seeds`, 60 s; prints the numbers of docs/imu.md and asserts them.
+fn check(name: &str, model: Model, moving: bool, seeds: &[u64]) {
     let model = Arc::new(model);
-    for moving in [false, true] {
-        let on: Vec<Run> = SEEDS
+    let runs = |on: bool| -> Vec<Run> {
+        seeds
             .iter()
-            .map(|&s| run(&model, moving, true, s, secs))
-            .collect();
-        let off: Vec<Run> = SEEDS
-            .iter()
-            .map(|&s| run(&model, moving, false, s, secs))
-            .collect();
-        let (son, soff) = (summarise(&on), summarise(&off));
-        let what = if moving { "moving" } else { "at rest" };
-        let min_on = on.iter().map(|r| r.min_ratio).fold(f64::INFINITY, f64::min);
-        let min_off = off
-            .iter()
-            .map(|r| r.min_ratio)
-            .fold(f64::INFINITY, f64::min);
-        let last = |rs: &[Run]| {
-            rs.iter()
-                .map(|r| *r.heading_std.last().unwrap())
-                .fold(f64::INFINITY, f64::min)
-        };
-        let herr = |rs: &[Run]| rs.iter().map(|r| r.final_heading_error).fold(0.0, f64::max);
+            .map(|&s| run(&model, moving, on, s, 60.0))
+            .collect()
+    };
+    let (on, off) = (runs(true), runs(false));
+    let what = if moving { "moving" } else { "at rest" };
+    let min_ratio = |rs: &[Run]| rs.iter().map(|r| r.min_ratio).fold(f64::INFINITY, f64::min);
+    let mean = |rs: &[Run], f: fn(&Run) -> f64| {
+        (rs.iter().map(|r| f(r).powi(2)).sum::<f64>() / rs.len() as f64).sqrt()
+    };
+    let (nees_on, nees_off) = (
+        Nees::of(&on, 3.0, |r| &r.nees),
+        Nees::of(&off, 3.0, |r| &r.nees),
+    );
+    let (hn_on, hn_off) = (
+        Nees::of(&on, 1.0, |r| &r.heading_nees),
+        Nees::of(&off, 1.0, |r| &r.heading_nees),
+    );
+    for (label, rs, nees, hn) in [
+        ("heading_consistent", &on, &nees_on, &hn_on),
+        ("textbook", &off, &nees_off, &hn_off),
+    ] {
         println!(
-            "{name}, {what}, {secs} s, {} seeds: NEES band [{:.2}, {:.2}]; heading_consistent: mean NEES {:.2}, {:.0} % of frames in band, heading σ min ratio {:.12}, final σ ≥ {:.3}, |heading error| ≤ {:.3}; textbook: mean NEES {:.1}, {:.0} % in band, min ratio {:.6}, final σ ≥ {:.3}, |heading error| ≤ {:.3}",
-            SEEDS.len(),
-            son.band.0,
-            son.band.1,
-            son.mean,
-            100.0 * son.in_band,
-            min_on,
-            last(&on),
-            herr(&on),
-            soff.mean,
-            100.0 * soff.in_band,
-            min_off,
-            last(&off),
-            herr(&off),
+            "{name}, {what}, 60 s, {} seeds, {label}: heading σ min step ratio {:.12}, final \
+             heading σ {:.3} / error {:.3} (RMS over seeds), final tilt σ {:.3} / error {:.3}; \
+             heading NEES {:.2} (band [{:.2}, {:.2}], {:.0} % of frames in it); base \
+             orientation NEES {:.1} (band [{:.2}, {:.2}], {:.0} % in it)",
+            seeds.len(),
+            min_ratio(rs),
+            mean(rs, |r| *r.heading_std.last().unwrap()),
+            mean(rs, |r| r.final_heading_error),
+            mean(rs, |r| r.final_tilt.1),
+            mean(rs, |r| r.final_tilt.0),
+            hn.mean,
+            hn.band.0,
+            hn.band.1,
+            100.0 * hn.in_band,
+            nees.mean,
+            nees.band.0,
+            nees.band.1,
+            100.0 * nees.in_band,
         );
     }
+    // The heading σ never decreases with the flag (1e-9 relative) and does without it.
+    assert!(min_ratio(&on) >= 1.0 - 1e-9, "{}", min_ratio(&on));
+    assert!(min_ratio(&off) < 0.99, "{}", min_ratio(&off));
+    // The heading part of the error is consistent with the flag, overconfident without it.
+    assert!(hn_on.inside() && hn_on.in_band > 0.9, "{hn_on:?}");
+    assert!(hn_off.mean > hn_off.band.1, "{hn_off:?}");
+    // The tilt (the rest of the base orientation) is not (docs/imu.md); the flag only lowers
+    // the 3-dof NEES.
+    assert!(nees_on.mean < nees_off.mean, "{nees_on:?} {nees_off:?}");
+}
+
+const SEEDS: [u64; 8] = [1, 2, 3, 4, 5, 6, 7, 8];
+
+#[test]
+fn floating_body_at_rest() {
+    check("floating body", floating_body(), false, &SEEDS);
 }
 
 #[test]
-fn probe() {
-    if let Ok(s) = std::env::var("HEADING_DEBUG") {
-        let m = Arc::new(if s == "b" {
-            builtin::full_body()
-        } else {
-            floating_body()
-        });
-        for on in [true, false] {
-            println!("on = {on}");
-            run(&m, false, on, 1, 20.0);
-        }
-        return;
-    }
-    check("floating body", floating_body(), 60.0);
-    check("built-in skeleton", builtin::full_body(), 60.0);
+fn floating_body_moving() {
+    check("floating body", floating_body(), true, &SEEDS);
 }
 
-#[allow(dead_code)]
-fn unused(_: &mut Data) {
-    let _ = marker_positions;
+#[test]
+fn builtin_skeleton_at_rest() {
+    check(
+        "built-in skeleton",
+        builtin::full_body(),
+        false,
+        &SEEDS[..4],
+    );
+}
+
+#[test]
+fn builtin_skeleton_moving() {
+    check("built-in skeleton", builtin::full_body(), true, &SEEDS[..4]);
+}
+
+/// Mean joint rotation error D_F (eq. 33) of markers (σ 5 mm) + IMUs over 10 s of the moving
+/// motion after the first second, and the final base heading σ.
+fn fused(model: &Arc<Model>, heading_consistent: bool, seed: u64) -> (f64, f64) {
+    let mut rng = rng(seed);
+    let motion = Motion::new(model, true, &mut rng);
+    let cfg = FilterConfig {
+        adapt_noise: true,
+        auto_reinit: true,
+        ..config(heading_consistent)
+    };
+    // Started at the truth: the steady state, not the convergence from an initial error.
+    let (q, w, a) = motion.state(model, 0.0);
+    let mut data = Data::new(model);
+    let P0 = initial_covariance(model, &base_up(model, &mut data, &q));
+    let mut f = filter(model, cfg);
+    f.set_state(&q, w.as_slice(), a.as_slice(), Some(&P0))
+        .unwrap();
+    let (mut sum, mut count) = (0.0, 0);
+    let nl = model.lie_joint_names.len();
+    let mut truth_rot = vec![Mat3::identity(); nl];
+    for k in 1..=1000 {
+        let t = k as f64 * DT;
+        let state = motion.state(model, t);
+        let (gyro, accel) = imu_samples(model, &mut data, &state, &mut rng);
+        let mut z = markers_at(model, &state.0);
+        add_noise(&mut z, 0.005, &mut rng);
+        f.predict(DT).unwrap();
+        f.update_markers(&z).unwrap();
+        f.update_imu(&gyro, &accel).unwrap();
+        if t > 1.0 {
+            let mut truth = filter(model, FilterConfig::default());
+            truth
+                .set_state(&state.0, state.1.as_slice(), state.2.as_slice(), None)
+                .unwrap();
+            truth.joint_rotations(&mut truth_rot).unwrap();
+            for (e, g) in rotations(&f).iter().zip(&truth_rot) {
+                sum += lgekf_core::analysis::frobenius_rotation_error(e, g);
+                count += 1;
+            }
+        }
+    }
+    let n = f.state_dim();
+    let mut P = DMatrix::zeros(n, n);
+    f.covariance_into(P.as_mut_slice()).unwrap();
+    let u = heading_direction(model, &mut data, f.configuration());
+    (sum / count as f64, u.dot(&(&P * &u)).sqrt())
+}
+
+/// With markers, which see the heading, the flag leaves the tracking error unchanged (2 %).
+#[test]
+fn markers_and_imus_track_alike_with_and_without_the_flag() {
+    let model = Arc::new(builtin::full_body());
+    for seed in [1, 2] {
+        let (on, sigma_on) = fused(&model, true, seed);
+        let (off, sigma_off) = fused(&model, false, seed);
+        println!(
+            "built-in skeleton, 41 markers + 15 IMUs, moving, seed {seed}: mean D_F {on:.5} \
+             (heading_consistent) vs {off:.5} (textbook); final heading σ {sigma_on:.5} vs \
+             {sigma_off:.5}"
+        );
+        assert!((on - off).abs() <= 0.02 * off, "{on} vs {off}");
+        assert!(sigma_on < 0.05, "the markers fix the heading: σ {sigma_on}");
+    }
+}
+
+/// An SO(3) root (the arm's shoulder, from the world-fixed torso) has a heading too: its σ never
+/// decreases with the flag; a chain without a free root (the elbow alone) is unchanged by it.
+#[test]
+fn an_so3_root_keeps_its_heading_and_a_hinge_root_is_unchanged() {
+    let layout = r#"{"imus": [
+        {"name": "iu", "link": "upper", "position": [0.03, 0.0, -0.15]},
+        {"name": "if", "link": "fore", "position": [0.03, 0.0, -0.15]}]}"#;
+    let arm = r#"<robot name="arm">
+      <link name="torso"/><link name="upper"/><link name="fore"/>
+      <joint name="shoulder" type="spherical"><parent link="torso"/><child link="upper"/></joint>
+      <joint name="elbow" type="continuous"><origin xyz="0 0 -0.3"/><axis xyz="0 1 0"/><parent link="upper"/><child link="fore"/></joint>
+    </robot>"#;
+    let model = Arc::new(model_from(arm, layout));
+    for moving in [false, true] {
+        let on = run(&model, moving, true, 1, 20.0);
+        let off = run(&model, moving, false, 1, 20.0);
+        println!(
+            "arm (SO(3) shoulder), moving {moving}: heading σ min step ratio {:.12} \
+             (textbook {:.6}), final σ {:.3} (textbook {:.3})",
+            on.min_ratio,
+            off.min_ratio,
+            on.heading_std.last().unwrap(),
+            off.heading_std.last().unwrap()
+        );
+        assert!(on.min_ratio >= 1.0 - 1e-9, "{}", on.min_ratio);
+        assert!(off.min_ratio < 0.999, "{}", off.min_ratio);
+    }
+    let hinge = r#"<robot name="hinge"><link name="base"/><link name="fore"/>
+      <joint name="elbow" type="continuous"><axis xyz="0 1 0"/><parent link="base"/><child link="fore"/></joint>
+    </robot>"#;
+    let model = Arc::new(model_from(
+        hinge,
+        r#"{"imus": [{"name": "i", "link": "fore", "position": [0.0, 0.0, -0.2]}]}"#,
+    ));
+    let track = |on: bool| {
+        let mut f = filter(&model, config(on));
+        let mut noise = rng(5);
+        let mut data = Data::new(&model);
+        let mut q = model.zero_configuration();
+        for k in 1..=300 {
+            let t = k as f64 * DT;
+            q[0] = Element::exp(lgekf_core::lie::FactorKind::SO2, &[0.5 * t.sin()]);
+            let w = [0.5 * t.cos()];
+            let a = [-0.5 * t.sin()];
+            let state = (
+                q.clone(),
+                DVector::from_row_slice(&w),
+                DVector::from_row_slice(&a),
+            );
+            let (gyro, accel) = imu_samples(&model, &mut data, &state, &mut noise);
+            f.predict(DT).unwrap();
+            f.update_imu(&gyro, &accel).unwrap();
+        }
+        (f.configuration().to_vec(), covariance_of(&f))
+    };
+    assert_eq!(track(true), track(false));
 }
