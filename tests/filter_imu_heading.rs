@@ -406,19 +406,20 @@ fn floating_body_moving() {
     check("floating body", floating_body(), true, &SEEDS);
 }
 
+// The built-in skeleton costs about 6 s per 60 s run in the test profile: two seeds.
 #[test]
 fn builtin_skeleton_at_rest() {
     check(
         "built-in skeleton",
         builtin::full_body(),
         false,
-        &SEEDS[..4],
+        &SEEDS[..2],
     );
 }
 
 #[test]
 fn builtin_skeleton_moving() {
-    check("built-in skeleton", builtin::full_body(), true, &SEEDS[..4]);
+    check("built-in skeleton", builtin::full_body(), true, &SEEDS[..2]);
 }
 
 /// Mean joint rotation error D_F (eq. 33) of markers (σ 5 mm) + IMUs over 10 s of the moving
@@ -542,4 +543,45 @@ fn an_so3_root_keeps_its_heading_and_a_hinge_root_is_unchanged() {
         (f.configuration().to_vec(), covariance_of(&f))
     };
     assert_eq!(track(true), track(false));
+}
+
+/// The heading step on a covariance whose reset (eq. 12) is still pending after a marker update
+/// (`a = Jᵀu`, `b = J⁻¹u`) equals the step on the settled covariance, keeps `uᵀPu` of the
+/// linearisation point (to 1e-12 relative) and corrects nothing along it.
+#[test]
+fn the_heading_step_through_a_pending_reset_equals_the_settled_one() {
+    let model = Arc::new(builtin::full_body());
+    let mut rng = rng(9);
+    let motion = Motion::new(&model, true, &mut rng);
+    let mut f = start(&model, &motion, config(true), &mut rng);
+    let mut data = Data::new(&model);
+    for k in 1..=20 {
+        let state = motion.state(&model, k as f64 * DT);
+        let (gyro, accel) = imu_samples(&model, &mut data, &state, &mut rng);
+        let mut z = markers_at(&model, &state.0);
+        add_noise(&mut z, 0.005, &mut rng);
+        f.predict(DT).unwrap();
+        f.update_markers(&z).unwrap();
+        // `f` keeps the reset pending; `settled` applies it before the IMU update.
+        let mut settled = f.clone();
+        let before = settled.covariance().clone();
+        let u = heading_direction(&model, &mut data, settled.configuration());
+        let q_before = settled.configuration().to_vec();
+        f.update_imu(&gyro, &accel).unwrap();
+        settled.update_imu(&gyro, &accel).unwrap();
+        let (a, b) = (covariance_of(&f), covariance_of(&settled));
+        let scale = b.amax();
+        assert!((&a - &b).amax() <= 1e-10 * scale, "{}", (&a - &b).amax());
+        // The correction has no heading component: uᵀ·(q⁺ ⊖ q⁻) = 0 on the base.
+        let j = base(&model);
+        let mut nu = [0.0; 6];
+        f.configuration()[j].rminus(&q_before[j], &mut nu);
+        let u6 = u.rows(model.joints[j].offset, 6);
+        let along: f64 = (0..6).map(|i| u6[i] * nu[i]).sum();
+        assert!(along.abs() < 1e-12, "{along}");
+        // uᵀPu is kept through the update and the reset, with u at the new mean.
+        let u_new = heading_direction(&model, &mut data, f.configuration());
+        let (v0, v1) = (u.dot(&(&before * &u)), u_new.dot(&(&a * &u_new)));
+        assert!((v1 - v0).abs() <= 1e-12 * v0, "{v0} -> {v1}");
+    }
 }

@@ -56,8 +56,9 @@ fn config() -> FilterConfig {
         gate_chi2: f64::INFINITY,
         jerk_rotation: 50.0,
         jerk_translation: 50.0,
-        // The textbook reference has fixed noise.
+        // The textbook reference has fixed noise and no heading step (filter_imu_heading.rs).
         adapt_noise: false,
+        heading_consistent: false,
         ..FilterConfig::default()
     }
 }
