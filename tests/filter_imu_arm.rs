@@ -141,6 +141,9 @@ fn run(euler: bool, start: Start, t0: f64, seed: u64) -> Outcome {
         initial_position_std: 0.01,
         initial_velocity_std: 0.01,
         initial_acceleration_std: 0.1,
+        // The paper's textbook LG-EKF: the shoulder is an SO(3) root, whose heading step
+        // (filter_imu_heading.rs) changes these figures (docs/imu.md, Heading consistency).
+        heading_consistent: false,
         ..FilterConfig::default()
     };
     let mut f = filter(&model, config.clone());

@@ -109,9 +109,9 @@ impl Motion {
         let mut tau = [0.0; 6];
         for (j, joint) in model.joints.iter().enumerate() {
             let (o, d) = (joint.offset, joint.dof());
-            for k in 0..d {
+            for (k, tk) in tau.iter_mut().enumerate().take(d) {
                 let c = o + k;
-                tau[k] =
+                *tk =
                     self.amp[c] * ((self.freq[c] * t + self.phase[c]).sin() - self.phase[c].sin());
             }
             if d > 0 {

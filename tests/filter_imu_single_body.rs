@@ -71,6 +71,9 @@ fn run(motion: Motion, floating: bool, jerk_translation: f64) -> Outcome {
         gyro_std: 0.01,
         accel_std: 0.1,
         jerk_translation,
+        // The textbook EKF of the table in docs/imu.md; with `heading_consistent` the SO(3) body
+        // keeps its heading (docs/imu.md, Heading consistency).
+        heading_consistent: false,
         ..FilterConfig::default()
     };
     let mut f = filter(&model, config.clone());
