@@ -164,20 +164,25 @@ fn base_up(model: &Model, data: &mut Data, q: &[Element]) -> Vec3 {
     data.world_R_moving[base(model)].transpose() * Vec3::z()
 }
 
-/// The heading direction `u` in the state tangent (length `3·dof`) at `q`.
-fn heading_direction(model: &Model, data: &mut Data, q: &[Element]) -> DVector<f64> {
+/// The heading direction `u` in the filter's state tangent (length `state_dim`) at its mean.
+fn heading_direction(f: &Filter, data: &mut Data) -> DVector<f64> {
+    let model = f.model();
     let j = &model.joints[base(model)];
-    let mut u = DVector::zeros(3 * model.dof);
+    let mut u = DVector::zeros(f.state_dim());
     let r = j.offset + j.dof() - 3;
-    u.rows_mut(r, 3).copy_from(&base_up(model, data, q));
+    u.rows_mut(r, 3)
+        .copy_from(&base_up(model, data, f.configuration()));
     u
 }
 
 /// The initial covariance: heading σ `HEADING_STD`, every other position `POSITION_STD`, rates
 /// and accelerations `RATE_STD`, `ACCEL_STATE_STD`.
-fn initial_covariance(model: &Model, up: &Vec3) -> DMatrix<f64> {
+/// The filter's own initial covariance keeps any state beyond `[θ; ω; α]`.
+fn initial_covariance(f: &Filter, up: &Vec3) -> DMatrix<f64> {
+    let model = f.model();
     let p = model.dof;
-    let mut P = DMatrix::zeros(3 * p, 3 * p);
+    let mut P = covariance_of(f);
+    P.view_mut((0, 0), (3 * p, 3 * p)).fill(0.0);
     for i in 0..p {
         P[(i, i)] = POSITION_STD.powi(2);
         P[(p + i, p + i)] = RATE_STD.powi(2);
@@ -196,9 +201,16 @@ fn start(model: &Arc<Model>, motion: &Motion, cfg: FilterConfig, rng: &mut StdRn
     let p = model.dof;
     let (q, w, a) = motion.state(model, 0.0);
     let up = base_up(model, &mut Data::new(model), &q);
-    let P0 = initial_covariance(model, &up);
+    let mut f = filter(model, cfg);
+    let P0 = initial_covariance(&f, &up);
     let z = DVector::from_fn(3 * p, |_, _| StandardNormal.sample(rng));
-    let eps = P0.clone().cholesky().unwrap().l() * z;
+    let eps = P0
+        .view((0, 0), (3 * p, 3 * p))
+        .into_owned()
+        .cholesky()
+        .unwrap()
+        .l()
+        * z;
     let mut mean = q.clone();
     for (j, joint) in model.joints.iter().enumerate() {
         let (o, d) = (joint.offset, joint.dof());
@@ -209,7 +221,6 @@ fn start(model: &Arc<Model>, motion: &Motion, cfg: FilterConfig, rng: &mut StdRn
     }
     let w = w - eps.rows(p, p);
     let a = a - eps.rows(2 * p, p);
-    let mut f = filter(model, cfg);
     f.set_state(&mean, w.as_slice(), a.as_slice(), Some(&P0))
         .unwrap();
     f
@@ -259,7 +270,7 @@ fn run(model: &Arc<Model>, moving: bool, heading_consistent: bool, seed: u64, se
     let rot = model.joints[b].offset + model.joints[b].dof() - 3;
     let heading_var = |f: &Filter, P: &mut DMatrix<f64>, data: &mut Data| {
         f.covariance_into(P.as_mut_slice()).unwrap();
-        let u = heading_direction(model, data, f.configuration());
+        let u = heading_direction(f, data);
         u.dot(&(&*P * &u))
     };
     let mut last = heading_var(&f, &mut P, &mut est_data).sqrt();
@@ -435,8 +446,8 @@ fn fused(model: &Arc<Model>, heading_consistent: bool, seed: u64) -> (f64, f64) 
     // Started at the truth: the steady state, not the convergence from an initial error.
     let (q, w, a) = motion.state(model, 0.0);
     let mut data = Data::new(model);
-    let P0 = initial_covariance(model, &base_up(model, &mut data, &q));
     let mut f = filter(model, cfg);
+    let P0 = initial_covariance(&f, &base_up(model, &mut data, &q));
     f.set_state(&q, w.as_slice(), a.as_slice(), Some(&P0))
         .unwrap();
     let (mut sum, mut count) = (0.0, 0);
@@ -466,7 +477,7 @@ fn fused(model: &Arc<Model>, heading_consistent: bool, seed: u64) -> (f64, f64) 
     let n = f.state_dim();
     let mut P = DMatrix::zeros(n, n);
     f.covariance_into(P.as_mut_slice()).unwrap();
-    let u = heading_direction(model, &mut data, f.configuration());
+    let u = heading_direction(&f, &mut data);
     (sum / count as f64, u.dot(&(&P * &u)).sqrt())
 }
 
@@ -565,7 +576,7 @@ fn the_heading_step_through_a_pending_reset_equals_the_settled_one() {
         // `f` keeps the reset pending; `settled` applies it before the IMU update.
         let mut settled = f.clone();
         let before = settled.covariance().clone();
-        let u = heading_direction(&model, &mut data, settled.configuration());
+        let u = heading_direction(&settled, &mut data);
         let q_before = settled.configuration().to_vec();
         f.update_imu(&gyro, &accel).unwrap();
         settled.update_imu(&gyro, &accel).unwrap();
@@ -580,7 +591,7 @@ fn the_heading_step_through_a_pending_reset_equals_the_settled_one() {
         let along: f64 = (0..6).map(|i| u6[i] * nu[i]).sum();
         assert!(along.abs() < 1e-12, "{along}");
         // uᵀPu is kept through the update and the reset, with u at the new mean.
-        let u_new = heading_direction(&model, &mut data, f.configuration());
+        let u_new = heading_direction(&f, &mut data);
         let (v0, v1) = (u.dot(&(&before * &u)), u_new.dot(&(&a * &u_new)));
         assert!((v1 - v0).abs() <= 1e-12 * v0, "{v0} -> {v1}");
     }
