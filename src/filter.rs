@@ -113,6 +113,13 @@ pub struct lgekf_config {
     /// UKF sigma points: 0 (default) the 2n cubature points; κ > 0 adds the centre point with
     /// weight κ/(n+κ) (2n+1 points, the paper's UKF), 0–1e6.
     pub ukf_kappa: c_double,
+    /// 1 (default): estimate a gyroscope bias per IMU as state (`lgekf_get_gyro_bias`; the state
+    /// dimension becomes 3·dof + 3·imus); 0: none. No effect on a model without IMUs.
+    pub estimate_gyro_bias: u32,
+    /// Random-walk intensity of the gyroscope bias, rad/s/√s (0–1). Default 1e-3.
+    pub gyro_bias_walk: c_double,
+    /// Initial standard deviation of every gyroscope bias coordinate, rad/s (1e-9–10). Default 0.02.
+    pub initial_gyro_bias_std: c_double,
 }
 
 impl lgekf_config {
@@ -145,6 +152,9 @@ impl lgekf_config {
             reinit_nis: c.reinit_nis,
             reinit_nis_time: c.reinit_nis_time,
             ukf_kappa: c.ukf_kappa,
+            estimate_gyro_bias: u32::from(c.estimate_gyro_bias),
+            gyro_bias_walk: c.gyro_bias_walk,
+            initial_gyro_bias_std: c.initial_gyro_bias_std,
         }
     }
 
@@ -180,6 +190,7 @@ impl lgekf_config {
         };
         let adapt_noise = flag("adapt_noise", self.adapt_noise)?;
         let auto_reinit = flag("auto_reinit", self.auto_reinit)?;
+        let estimate_gyro_bias = flag("estimate_gyro_bias", self.estimate_gyro_bias)?;
         let config = FilterConfig {
             marker_std: self.marker_std,
             gyro_std: self.gyro_std,
@@ -204,6 +215,9 @@ impl lgekf_config {
             reinit_nis: self.reinit_nis,
             reinit_nis_time: self.reinit_nis_time,
             ukf_kappa: self.ukf_kappa,
+            estimate_gyro_bias,
+            gyro_bias_walk: self.gyro_bias_walk,
+            initial_gyro_bias_std: self.initial_gyro_bias_std,
         };
         Ok((config, representation, order))
     }
@@ -483,8 +497,9 @@ pub extern "C" fn lgekf_get_state(
 }
 
 /// Replaces the state mean (layout as `lgekf_get_state`) and, when `covariance` is not NULL,
-/// the covariance (`n × n` row-major, `n = 3·dof`, order `[θ; ω; α]`, symmetric positive
-/// definite; NULL with length 0 keeps the current one). Every value must be finite. Nothing
+/// the covariance (`n × n` row-major, `n = lgekf_filter_state_dim`, order `[θ; ω; α; b]`,
+/// symmetric positive definite; NULL with length 0 keeps the current one). The gyroscope bias
+/// mean `b` is kept (`lgekf_set_gyro_bias` sets it). Every value must be finite. Nothing
 /// changes on error (`LGEKF_SIZE_MISMATCH`, `LGEKF_NON_FINITE`, `LGEKF_NOT_POSITIVE_DEFINITE`).
 #[no_mangle]
 pub extern "C" fn lgekf_set_state(
@@ -569,8 +584,9 @@ pub extern "C" fn lgekf_get_marker_nis(
     get_vector(filter, nis, nis_len, "nis", Filter::marker_nis)
 }
 
-/// The covariance `P` in the tangent space at the mean: `n × n` doubles, row-major, `n = 3·dof`,
-/// order `[θ; ω; α]` (each block in the joint layout of `lgekf_get_state`).
+/// The covariance `P` in the tangent space at the mean: `n × n` doubles, row-major,
+/// `n = lgekf_filter_state_dim` (3·dof, plus 3·imus with `estimate_gyro_bias`), order
+/// `[θ; ω; α; b]` (θ, ω, α in the joint layout of `lgekf_get_state`, b as `lgekf_get_gyro_bias`).
 #[no_mangle]
 pub extern "C" fn lgekf_get_covariance(
     filter: *const lgekf_filter,
@@ -727,6 +743,60 @@ pub extern "C" fn lgekf_get_imu_nis(
     ffi_guard!({
         let f = filter_ref(c_arg!(ref filter, "filter")?)?;
         *c_arg!(mut out_nis, "out_nis")? = f.filter.imu_nis();
+        Ok(())
+    })
+}
+
+/// The gyroscope bias estimates, 3 doubles per IMU (rad/s, sensor frame, model IMU order):
+/// `bias_len` must be 3·imus, or 0 when the filter has no bias state (`estimate_gyro_bias` 0 or
+/// no IMUs).
+#[no_mangle]
+pub extern "C" fn lgekf_get_gyro_bias(
+    filter: *const lgekf_filter,
+    bias: *mut c_double,
+    bias_len: size_t,
+) -> lgekf_status {
+    get_vector(filter, bias, bias_len, "bias", Filter::gyro_bias)
+}
+
+/// Replaces the gyroscope bias mean (layout as `lgekf_get_gyro_bias`) and, when `std` > 0, its
+/// covariance (`std²·I`, uncorrelated with the rest of the state); `std` = 0 keeps the covariance.
+/// Nothing changes on error (`LGEKF_SIZE_MISMATCH`, `LGEKF_NON_FINITE`, `LGEKF_OUT_OF_RANGE`).
+#[no_mangle]
+pub extern "C" fn lgekf_set_gyro_bias(
+    filter: *mut lgekf_filter,
+    bias: *const c_double,
+    bias_len: size_t,
+    std: c_double,
+) -> lgekf_status {
+    ffi_guard!({
+        let mut f = filter_mut(c_arg!(mut filter, "filter")?)?;
+        let b = c_arg!(slice bias, bias_len, "bias")?;
+        let std = if std == 0.0 { None } else { Some(std) };
+        f.filter.set_gyro_bias(b, std)?;
+        Ok(())
+    })
+}
+
+/// Sets each IMU's gyroscope bias to its mean over a window recorded while the subject stands
+/// still: `gyro` holds `frames × 3·imus` doubles, frame-major (NaN = dropout). The bias variance
+/// becomes that of the mean (at least (1e-3 rad/s)²). A window whose per-axis spread exceeds
+/// 0.05 rad/s is `LGEKF_OUT_OF_RANGE` (the subject moved) and changes nothing; a filter without
+/// bias state is `LGEKF_INVALID_CONFIG`. `*out_imus` (may be NULL) receives the number of IMUs set.
+#[no_mangle]
+pub extern "C" fn lgekf_initialize_gyro_bias_from_still(
+    filter: *mut lgekf_filter,
+    gyro: *const c_double,
+    gyro_len: size_t,
+    out_imus: *mut size_t,
+) -> lgekf_status {
+    ffi_guard!({
+        let mut f = filter_mut(c_arg!(mut filter, "filter")?)?;
+        let g = c_arg!(slice gyro, gyro_len, "gyro")?;
+        let set = f.filter.initialize_gyro_bias_from_still(g)?;
+        if !out_imus.is_null() {
+            *c_arg!(mut out_imus, "out_imus")? = set;
+        }
         Ok(())
     })
 }

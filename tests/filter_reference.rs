@@ -27,11 +27,15 @@ fn fullbody3d() -> lgekf_io::BioMod {
     lgekf_io::read_biomod(path).expect("fullbody3d.bioMod")
 }
 
-/// A random state near the zero pose and a random SPD covariance.
-fn random_state(model: &Model, seed: u64) -> (Vec<Element>, Vec<f64>, Vec<f64>, DMatrix<f64>) {
+/// A random state near the zero pose and a random SPD covariance over `n` (`3p`, or `3p + 3k` with
+/// the gyroscope biases).
+fn random_state(
+    model: &Model,
+    n: usize,
+    seed: u64,
+) -> (Vec<Element>, Vec<f64>, Vec<f64>, DMatrix<f64>) {
     let mut rng = rng(seed);
     let p = model.dof;
-    let n = 3 * p;
     let q: Vec<Element> = model
         .zero_configuration()
         .into_iter()
@@ -53,6 +57,8 @@ fn random_state(model: &Model, seed: u64) -> (Vec<Element>, Vec<f64>, Vec<f64>, 
 
 fn config() -> FilterConfig {
     FilterConfig {
+        // Tested both ways (`check_model`).
+        estimate_gyro_bias: true,
         gate_chi2: f64::INFINITY,
         jerk_rotation: 50.0,
         jerk_translation: 50.0,
@@ -62,9 +68,9 @@ fn config() -> FilterConfig {
     }
 }
 
-/// `J = blockdiag(J_r(ν_θj))` on the θ block, identity on ω and α.
+/// `J = blockdiag(J_r(ν_θj))` on the θ block, identity on ω, α and b.
 fn reset_jacobian(model: &Model, nu: &DVector<f64>) -> DMatrix<f64> {
-    let n = 3 * model.dof;
+    let n = nu.len();
     let mut J = DMatrix::identity(n, n);
     for joint in &model.joints {
         if let Some(kind) = joint.kind.factor() {
@@ -96,14 +102,12 @@ fn dense_update(
     (nu.clone(), &J * Pc * J.transpose())
 }
 
-/// Compares the filter's state with the reference `(q ⊕ ν, ω + ν_ω, α + ν_α, P)`.
+/// Compares the filter's state with the reference `(q ⊕ ν, ω + ν_ω, α + ν_α, b + ν_b, P)`.
 #[allow(clippy::too_many_arguments)] // the reference state, part by part
 fn assert_state(
     f: &Filter,
     model: &Model,
-    q: &[Element],
-    omega: &[f64],
-    alpha: &[f64],
+    (q, omega, alpha, bias): (&[Element], &[f64], &[f64], &[f64]),
     nu: &DVector<f64>,
     P: &DMatrix<f64>,
     what: &str,
@@ -127,12 +131,17 @@ fn assert_state(
         worst = worst.max((f.velocities()[i] - (omega[i] + nu[p + i])).abs());
         worst = worst.max((f.accelerations()[i] - (alpha[i] + nu[2 * p + i])).abs());
     }
+    assert_eq!(f.gyro_bias().len(), nu.len() - 3 * p);
+    for (i, b) in bias.iter().enumerate() {
+        worst = worst.max((f.gyro_bias()[i] - (b + nu[3 * p + i])).abs());
+    }
     assert!(worst < 1e-9, "{what}: mean differs by {worst:e}");
     println!("{what}: covariance {dp:.1e} (relative), mean {worst:.1e}");
 }
 
-/// The textbook prediction (eqs. 6–8) with a dense `F` and the white-jerk `Q` mapped by
-/// `Φ = diag(J_r(Ω), I, I)` at jerk 50: returns `P⁻` and the mean's change `ν = (Ω, α·dt, 0)`.
+/// The textbook prediction (eqs. 6–8) with a dense `F` (identity on the biases) and the
+/// white-jerk `Q` mapped by `Φ = diag(J_r(Ω), I, I)` at jerk 50, plus the bias random walk
+/// `gyro_bias_walk²·dt·I`: returns `P⁻` and the mean's change `ν = (Ω, α·dt, 0, 0)`.
 fn dense_predict(
     model: &Model,
     omega0: &[f64],
@@ -140,9 +149,9 @@ fn dense_predict(
     P0: &DMatrix<f64>,
     dt: f64,
 ) -> (DMatrix<f64>, DVector<f64>) {
-    let (p, n) = (model.dof, 3 * model.dof);
+    let (p, n) = (model.dof, P0.nrows());
     let jerk = 50.0;
-    let mut F = DMatrix::zeros(n, n);
+    let mut F = DMatrix::identity(n, n);
     let mut Phi = DMatrix::identity(n, n);
     let mut step = DVector::zeros(n);
     for joint in &model.joints {
@@ -181,6 +190,9 @@ fn dense_predict(
         Q[(a, w)] = qd(2, 2.0);
         Q[(a, a)] = qd(1, 1.0);
     }
+    for i in 3 * p..n {
+        Q[(i, i)] = config().gyro_bias_walk.powi(2) * dt;
+    }
     let P1 = &F * P0 * F.transpose() + &Phi * Q * Phi.transpose();
     let mut nu = DVector::zeros(n);
     nu.rows_mut(0, p).copy_from(&step.rows(0, p));
@@ -190,21 +202,40 @@ fn dense_predict(
     (P1, nu)
 }
 
-/// The filter's mean `(θ, ω, α)`.
-fn mean_of(f: &Filter) -> (Vec<Element>, Vec<f64>, Vec<f64>) {
+/// The filter's mean `(θ, ω, α, b)`.
+fn mean_of(f: &Filter) -> (Vec<Element>, Vec<f64>, Vec<f64>, Vec<f64>) {
     (
         f.configuration().to_vec(),
         f.velocities().as_slice().to_vec(),
         f.accelerations().as_slice().to_vec(),
+        f.gyro_bias().to_vec(),
     )
 }
 
-fn check_model(model: Model, label: &str) {
+/// A mean as the tuple [`assert_state`] takes.
+type Mean = (Vec<Element>, Vec<f64>, Vec<f64>, Vec<f64>);
+fn parts(m: &Mean) -> (&[Element], &[f64], &[f64], &[f64]) {
+    (&m.0, &m.1, &m.2, &m.3)
+}
+
+/// The reference checks on `model`, with the gyroscope biases as state (`bias`) or without.
+fn check_model(model: Model, label: &str, bias: bool) {
     let model = Arc::new(model);
-    let (p, n) = (model.dof, 3 * model.dof);
-    let (q0, omega0, alpha0, P0) = random_state(&model, 11);
-    let mut f = Filter::new(model.clone(), config()).unwrap();
+    let label = &format!("{label}{}", if bias { " +bias" } else { "" });
+    let k = model.imus.len();
+    assert!(k > 0, "the reference needs IMUs");
+    let nb = if bias { 3 * k } else { 0 };
+    let (p, n) = (model.dof, 3 * model.dof + nb);
+    let (q0, omega0, alpha0, P0) = random_state(&model, n, 11);
+    let cfg = FilterConfig {
+        estimate_gyro_bias: bias,
+        ..config()
+    };
+    let mut f = Filter::new(model.clone(), cfg).unwrap();
+    assert_eq!(f.state_dim(), n);
     f.set_state(&q0, &omega0, &alpha0, Some(&P0)).unwrap();
+    let b0: Vec<f64> = (0..nb).map(|i| 0.01 * (i as f64 * 0.7).sin()).collect();
+    f.set_gyro_bias(&b0, None).unwrap();
 
     // Predict: dense F (eq. 8) and the white-jerk Q mapped by Φ = diag(J_r(Ω), I, I).
     let dt = 1.0 / 60.0;
@@ -214,16 +245,15 @@ fn check_model(model: Model, label: &str) {
     assert_state(
         &f,
         &model,
-        &q0,
-        &omega0,
-        &alpha0,
+        (&q0, &omega0, &alpha0, &b0),
         &nu,
         &P1,
         &format!("{label} predict"),
     );
 
     // Marker update with three occluded markers, measurements off the prediction by ~5 mm.
-    let (q1, omega1, alpha1) = mean_of(&f);
+    let m1 = mean_of(&f);
+    let q1 = m1.0.clone();
     let mut data = Data::new(&model);
     forward_kinematics(&model, &mut data, &q1);
     marker_positions(&model, &mut data);
@@ -277,22 +307,20 @@ fn check_model(model: Model, label: &str) {
     assert_state(
         &f,
         &model,
-        &q1,
-        &omega1,
-        &alpha1,
+        parts(&m1),
         &nu,
         &P2,
         &format!("{label} marker update"),
     );
 
     // IMU update (all IMUs), samples off the prediction.
-    let (q2, omega2, alpha2) = mean_of(&f);
+    let m2 = mean_of(&f);
+    let (q2, omega2, alpha2, b2) = (&m2.0, &m2.1, &m2.2, &m2.3);
     let g = config().gravity;
-    forward_kinematics(&model, &mut data, &q2);
-    forward_velocities(&model, &mut data, &q2, &omega2, &alpha2);
+    forward_kinematics(&model, &mut data, q2);
+    forward_velocities(&model, &mut data, q2, omega2, alpha2);
     imu_predictions(&model, &mut data, &g);
     imu_jacobians(&model, &mut data, &g);
-    let k = model.imus.len();
     let mut gyro = vec![0.0; 3 * k];
     let mut accel = vec![0.0; 3 * k];
     let mut y = DVector::zeros(6 * k);
@@ -301,7 +329,8 @@ fn check_model(model: Model, label: &str) {
         for e in 0..3 {
             gyro[3 * i + e] = data.gyro[i][e] + rng.gen_range(-0.05..0.05);
             accel[3 * i + e] = data.accel[i][e] + rng.gen_range(-0.5..0.5);
-            y[6 * i + e] = gyro[3 * i + e] - data.gyro[i][e];
+            let b = if bias { b2[3 * i + e] } else { 0.0 };
+            y[6 * i + e] = gyro[3 * i + e] - data.gyro[i][e] - b;
             y[6 * i + 3 + e] = accel[3 * i + e] - data.accel[i][e];
             r[6 * i + e] = config().gyro_std.powi(2);
             r[6 * i + 3 + e] = config().accel_std.powi(2);
@@ -310,7 +339,13 @@ fn check_model(model: Model, label: &str) {
     // The marker update's covariance reset is still pending: one copy reads (settles) P first,
     // the other runs the IMU update with H̃ = H·J on the un-reset P.
     let mut unsettled = f.clone();
-    let (nu, P3) = dense_update(&model, f.covariance(), &data.imu_jac, &r, &y);
+    // H = [imu_jac | I on each IMU's gyroscope rows over its own bias columns].
+    let mut H = DMatrix::zeros(6 * k, n);
+    H.columns_mut(0, 3 * p).copy_from(&data.imu_jac);
+    for c in 0..nb {
+        H[(6 * (c / 3) + c % 3, 3 * p + c)] = 1.0;
+    }
+    let (nu, P3) = dense_update(&model, f.covariance(), &H, &r, &y);
     for (g, what) in [
         (&mut f, "IMU update"),
         (&mut unsettled, "IMU update before the reset"),
@@ -319,9 +354,7 @@ fn check_model(model: Model, label: &str) {
         assert_state(
             g,
             &model,
-            &q2,
-            &omega2,
-            &alpha2,
+            parts(&m2),
             &nu,
             &P3,
             &format!("{label} {what}"),
@@ -329,15 +362,13 @@ fn check_model(model: Model, label: &str) {
     }
 
     // Predict again: the update's covariance reset (eq. 12), still pending, rides on F.
-    let (q3, omega3, alpha3) = mean_of(&f);
-    let (P4, nu) = dense_predict(&model, &omega3, &alpha3, &P3, dt);
+    let m3 = mean_of(&f);
+    let (P4, nu) = dense_predict(&model, &m3.1, &m3.2, &P3, dt);
     f.predict(dt).unwrap();
     assert_state(
         &f,
         &model,
-        &q3,
-        &omega3,
-        &alpha3,
+        parts(&m3),
         &nu,
         &P4,
         &format!("{label} predict after an update"),
@@ -349,7 +380,8 @@ fn structured_filter_equals_the_dense_textbook_ekf_in_lie_form() {
     let Some(_) = common::shared_or_skip("peers/biorbd/models") else {
         return;
     };
-    check_model(fullbody3d().lie_model().unwrap(), "fullbody3d Lie");
+    check_model(fullbody3d().lie_model().unwrap(), "fullbody3d Lie", true);
+    check_model(fullbody3d().lie_model().unwrap(), "fullbody3d Lie", false);
 }
 
 #[test]
@@ -357,5 +389,6 @@ fn structured_filter_equals_the_dense_textbook_ekf_in_euler_form() {
     let Some(_) = common::shared_or_skip("peers/biorbd/models") else {
         return;
     };
-    check_model(fullbody3d().euler_model().unwrap(), "fullbody3d Euler");
+    check_model(fullbody3d().euler_model().unwrap(), "fullbody3d Euler", true);
+    check_model(fullbody3d().euler_model().unwrap(), "fullbody3d Euler", false);
 }

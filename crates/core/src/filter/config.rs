@@ -96,6 +96,16 @@ pub struct FilterConfig {
     pub reinit_nis: f64,
     /// How long the NIS must stay above `reinit_nis` (s, default 0.25, range 0–3600).
     pub reinit_nis_time: f64,
+    /// Estimate a constant-plus-random-walk gyroscope bias per IMU as state (default `true`; no-op
+    /// for a model without IMUs): the state becomes `[θ; ω; α; b]` with `b` 3 values per IMU in
+    /// its sensor frame, measured as `gyro = h_gyro(θ, ω) + b` (see `docs/imu.md`).
+    pub estimate_gyro_bias: bool,
+    /// Random-walk intensity of the gyroscope bias (rad/s/√s, default 1e-3: a MEMS bias drifts by
+    /// about 0.06 rad/s in an hour), `Q_b = gyro_bias_walk²·dt·I`. Range 0–1.
+    pub gyro_bias_walk: f64,
+    /// Initial standard deviation of every gyroscope bias coordinate (rad/s, default 0.02, a few
+    /// times the spread of uncalibrated MEMS gyros). Range 1e-9–10.
+    pub initial_gyro_bias_std: f64,
 }
 
 impl Default for FilterConfig {
@@ -103,7 +113,8 @@ impl Default for FilterConfig {
     /// accelerometer σ 0.1 m/s², rotational jerk 1e4 (rad/s³)²·s, translational 1e3, initial
     /// σ 1 (position), 1 (velocity), 10 (acceleration), gate 16.27, g = (0, 0, −9.81), noise
     /// adaptation on, plausibility bounds 1e4 m, 1e5 rad/s, 1e4 m/s², dt ≤ 1 s, automatic re-initialisation
-    /// after 0.5 s of total occlusion or 0.25 s with a mean NIS per coordinate above 100.
+    /// after 0.5 s of total occlusion or 0.25 s with a mean NIS per coordinate above 100,
+    /// gyroscope bias estimated (random walk 1e-3 rad/s/√s, initial σ 0.02 rad/s).
     fn default() -> Self {
         FilterConfig {
             marker_std: 0.005,
@@ -129,6 +140,9 @@ impl Default for FilterConfig {
             reinit_occlusion: 0.5,
             reinit_nis: 100.0,
             reinit_nis_time: 0.25,
+            estimate_gyro_bias: true,
+            gyro_bias_walk: 1e-3,
+            initial_gyro_bias_std: 0.02,
         }
     }
 }
@@ -136,7 +150,7 @@ impl Default for FilterConfig {
 /// Documented ranges of the numeric settings (inclusive): outside them every update would fail
 /// or lose all precision (e.g. `marker_std = 1e-20` makes `R⁻¹` overflow the information matrix,
 /// `jerk = 1e20` makes `Q` swamp `P` in one step).
-pub const CONFIG_RANGES: [(&str, f64, f64); 15] = [
+pub const CONFIG_RANGES: [(&str, f64, f64); 17] = [
     ("marker_std", 1e-6, 10.0),
     ("gyro_std", 1e-9, 1e3),
     ("accel_std", 1e-9, 1e4),
@@ -152,6 +166,8 @@ pub const CONFIG_RANGES: [(&str, f64, f64); 15] = [
     ("reinit_occlusion", 0.0, 3600.0),
     ("reinit_nis", 1.0, 1e12),
     ("reinit_nis_time", 0.0, 3600.0),
+    ("gyro_bias_walk", 0.0, 1.0),
+    ("initial_gyro_bias_std", 1e-9, 10.0),
 ];
 
 impl FilterConfig {
@@ -173,6 +189,8 @@ impl FilterConfig {
             self.reinit_occlusion,
             self.reinit_nis,
             self.reinit_nis_time,
+            self.gyro_bias_walk,
+            self.initial_gyro_bias_std,
         ];
         for ((name, lo, hi), v) in CONFIG_RANGES.iter().zip(values) {
             if !(v >= *lo && v <= *hi) {

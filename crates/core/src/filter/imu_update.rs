@@ -121,21 +121,28 @@ impl Filter {
         sg: f64,
         sa: f64,
     ) -> Result<f64, FilterError> {
-        let (model, p) = (&self.model, self.model.dof);
-        let n = 3 * p;
+        let (model, p, n) = (&self.model, self.model.dof, self.P.nrows());
         let ws = &mut self.imu_ws;
         let H = &self.data.imu_jac;
-        // The IMU's state columns: θ, ω, α of the joints on its path.
+        // The IMU's state columns: θ, ω of the joints on its path, its own bias columns (with
+        // bias state), α of the path (last: the gyroscope rows are zero there).
         let path = &model.path_columns[model.imus[i].link];
+        let nb = if n > 3 * p { 3 } else { 0 };
         ws.cols.clear();
         ws.cols
-            .extend((0..3).flat_map(|b| path.iter().map(move |c| b * p + c)));
+            .extend((0..2).flat_map(|b| path.iter().map(move |c| b * p + c)));
+        ws.cols.extend(3 * p + 3 * i..3 * p + 3 * i + nb);
+        ws.cols.extend(path.iter().map(|c| 2 * p + c));
         let cols = &ws.cols;
         // H_i's six rows over its path columns, step-major (hi[6t + e] = H[6i + e, cols[t]]).
         let k = cols.len();
         let (hs, hr) = (H.as_slice(), H.nrows());
         for (t, &c) in cols.iter().enumerate() {
-            ws.H[6 * t..6 * t + 6].copy_from_slice(&hs[c * hr + 6 * i..c * hr + 6 * i + 6]);
+            if c >= 3 * p {
+                super::bias::gyro_bias_rows(c - 3 * p - 3 * i, &mut ws.H[6 * t..6 * t + 6]);
+            } else {
+                ws.H[6 * t..6 * t + 6].copy_from_slice(&hs[c * hr + 6 * i..c * hr + 6 * i + 6]);
+            }
         }
         if self.reset_pending {
             // H̃ = H·J on the θ columns (the first of `cols`, joint by joint along the path).
@@ -149,11 +156,11 @@ impl Filter {
             }
         }
         // P·Hᵀ = P[:, cols]·H_iᵀ (P is symmetric between batches; the gyroscope rows are zero on
-        // the α columns, the last third of `cols`), less the pending downdates.
+        // the α columns, the last `path` of `cols`), less the pending downdates.
         let (done, u) = ws.V.as_mut_slice().split_at_mut(6 * slot * n);
         let u = &mut u[..6 * n];
         u.fill(0.0);
-        let alpha_from = 2 * k / 3;
+        let alpha_from = k - path.len();
         add_columns_times_rows6(&self.P, n, cols, &ws.H[..6 * k], alpha_from, u);
         // The pending downdates: PHᵀ −= V_s·D_sᵀ with D_s = H_i·V_s[cols, :], so S = H_i·PHᵀ + R
         // loses D_s·D_sᵀ.
@@ -172,7 +179,12 @@ impl Filter {
         let mut y = Vector6::<f64>::zeros();
         for e in 0..6 {
             let (meas, pred, var) = if e < 3 {
-                (gi[e], self.data.gyro[i][e], sg)
+                let bias = if nb > 0 {
+                    self.gyro_bias[3 * i + e]
+                } else {
+                    0.0
+                };
+                (gi[e], self.data.gyro[i][e] + bias, sg)
             } else {
                 (ai[e - 3], self.data.accel[i][e - 3], sa)
             };
@@ -202,7 +214,7 @@ impl Filter {
         if imus == 0 {
             return;
         }
-        let n = 3 * self.model.dof;
+        let n = self.P.nrows();
         add_gram_lower(&mut self.P, n, -1.0, &self.imu_ws.V, 6 * imus);
         mirror_lower(&mut self.P, n);
     }
@@ -212,7 +224,7 @@ impl Filter {
     /// `W ← Ls⁻¹·W`, `P ← P − WᵀW`, `ν = Wᵀ·Ls⁻¹·y`, then the correction (eq. 12).
     /// Returns the NIS `yᵀS⁻¹y`. On failure nothing has changed.
     pub(super) fn finish_update(&mut self, r: usize) -> Result<f64, FilterError> {
-        let n = 3 * self.model.dof;
+        let n = self.P.nrows();
         let ws = &mut self.ukf_ws;
         if !cholesky_in_place(&mut ws.S, r) {
             return Err(FilterError::NotPositiveDefinite);

@@ -137,9 +137,13 @@ impl Filter {
         let mut cov = DMatrix::identity(p, p);
         solve_lower_in_place(&info, &mut cov, p, p);
         solve_lower_transpose_in_place(&info, &mut cov, p, p);
-        let n = 3 * p;
+        // The gyroscope biases are not seen by markers: their mean and covariance block stay.
+        let n = self.P.nrows();
         let mut P = DMatrix::zeros(n, n);
         P.view_mut((0, 0), (p, p)).copy_from(&cov);
+        let nb = n - 3 * p;
+        P.view_mut((3 * p, 3 * p), (nb, nb))
+            .copy_from(&self.P.view((3 * p, 3 * p), (nb, nb)));
         for i in 0..p {
             P[(p + i, p + i)] = self.config.initial_velocity_std.powi(2);
             P[(2 * p + i, 2 * p + i)] = self.config.initial_acceleration_std.powi(2);

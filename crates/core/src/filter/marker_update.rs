@@ -45,7 +45,7 @@ impl Filter {
             return self.reinitialize(z);
         }
         if let Some(f) = self.adapt.commit() {
-            self.P *= f;
+            self.scale_motion_covariance(f);
         }
         self.screen.commit();
         if used > 0 {
@@ -465,11 +465,11 @@ impl Filter {
         ws.v.copy_from(&ws.b);
         ws.v.gemv_tr(-1.0, &ws.L_gamma_T, &ws.w, 1.0);
         self.nu.fill(0.0);
-        add_matrix_vector(&mut self.nu, 3 * p, 1.0, Factor::of(&self.P), &ws.v, p);
+        let n = self.P.nrows();
+        add_matrix_vector(&mut self.nu, n, 1.0, Factor::of(&self.P), &ws.v, p);
         if commit {
             // W = P[:,θ]·L_γ = P[:,θ]·(L_γᵀ)ᵀ (L_γᵀ upper triangular: half the steps),
             // P⁺ = P − W·Wᵀ on the lower triangle, mirrored.
-            let n = 3 * p;
             ws.W.as_mut_slice().fill(0.0);
             let (pt, lg) = (Factor::of(&self.P), Factor::upper(&ws.L_gamma_T));
             add_product_nt(&mut ws.W, n, p, 1.0, pt, lg, p, false);
@@ -503,6 +503,9 @@ impl Filter {
         for i in 0..p {
             self.omega[i] += self.nu[p + i];
             self.alpha[i] += self.nu[2 * p + i];
+        }
+        for (b, nu) in self.gyro_bias.iter_mut().zip(&self.nu.as_slice()[3 * p..]) {
+            *b += nu;
         }
         // The reset P ← J_r(ν)·P·J_r(ν)ᵀ (eq. 12) waits for the next prediction (see `reset`).
         self.reset_pending = model.joints.iter().any(|j| j.dof() >= 3);

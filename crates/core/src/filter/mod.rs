@@ -2,8 +2,9 @@
 //! baselines: the Euler-angle EKF is this same filter over [`Model::euler`](crate::model::Model)
 //! (only SO(2)/R factors), and the UKF baseline is [`MarkerUpdate::Ukf`].
 //!
-//! Symbols keep their names from the paper: `P` state covariance (`n×n`, `n = 3p`, order
-//! `[θ; ω; α]`), `F` state transition, `Q` process noise, `H` measurement Jacobian, `R` measurement
+//! Symbols keep their names from the paper: `P` state covariance (`n×n`, `n = 3p + 3k`, order
+//! `[θ; ω; α; b]`, `b` the gyroscope biases of the `k` IMUs when
+//! [`FilterConfig::estimate_gyro_bias`] is on, else `k = 0`), `F` state transition, `Q` process noise, `H` measurement Jacobian, `R` measurement
 //! noise, `K` gain, `ν` tangent correction, `Ω` the motion increment of eq. (6).
 //!
 //! Structure exploited (no dense `n×n` product with `F` and no measurement-sized inverse for
@@ -13,6 +14,7 @@
 #![allow(non_snake_case)]
 
 mod adapt;
+mod bias;
 mod config;
 mod imu_update;
 mod init;
@@ -132,7 +134,9 @@ pub struct Filter {
     omega: DVector<f64>,
     /// Body-frame joint accelerations α (length p).
     alpha: DVector<f64>,
-    /// Tangent covariance (n×n, order `[θ; ω; α]`) at the mean, or, while `reset_pending`, at
+    /// Gyroscope bias `b` per IMU in its sensor frame (length 3k, empty without bias state).
+    gyro_bias: DVector<f64>,
+    /// Tangent covariance (n×n, order `[θ; ω; α; b]`) at the mean, or, while `reset_pending`, at
     /// the mean before the last correction (the reset `J_r(ν)·P·J_r(ν)ᵀ` still to apply).
     P: DMatrix<f64>,
     /// Whether `P` still needs the reset of eq. (12) with `J_reset` (see `reset`).
@@ -173,7 +177,7 @@ impl Filter {
     pub fn new(model: Arc<Model>, config: FilterConfig) -> Result<Filter, FilterError> {
         config.validate().map_err(FilterError::InvalidConfig)?;
         let p = model.dof;
-        let n = 3 * p;
+        let n = 3 * p + bias_dim(&model, &config);
         // n×n: P, its backup and the scratch; n×p: BG; rows×n: W, rows²: S; UKF 3m×(2n+1).
         let m3 = 3 * model.markers.len();
         let rows = m3.max(6 * model.imus.len());
@@ -229,20 +233,24 @@ impl Filter {
             P[(p + i, p + i)] = config.initial_velocity_std.powi(2);
             P[(2 * p + i, 2 * p + i)] = config.initial_acceleration_std.powi(2);
         }
+        for i in 3 * p..n {
+            P[(i, i)] = config.initial_gyro_bias_std.powi(2);
+        }
         let mut filter = Filter {
             q: model.zero_configuration(),
             omega: DVector::zeros(p),
             alpha: DVector::zeros(p),
+            gyro_bias: DVector::zeros(n - 3 * p),
             P,
             reset_pending: false,
             J_reset: vec![Mat6::identity(); model.joints.len()],
             nu: DVector::zeros(n),
             jerk,
             data: Data::new(&model),
-            predict_ws: workspace::PredictStep::new(&model),
-            marker_ws: workspace::MarkerStep::new(&model),
-            imu_ws: workspace::ImuStep::new(&model),
-            ukf_ws: workspace::UkfStep::new(&model, config.marker_update),
+            predict_ws: workspace::PredictStep::new(&model, n),
+            marker_ws: workspace::MarkerStep::new(&model, n),
+            imu_ws: workspace::ImuStep::new(n),
+            ukf_ws: workspace::UkfStep::new(&model, n, config.marker_update),
             stats: state::MarkerStats::new(m),
             imu_nis: 0.0,
             adapt: adapt::Adapt::new(m, config.adapt_noise),
@@ -282,8 +290,19 @@ impl Filter {
         self.config.marker_std.powi(2) * self.adapt.marker_var_factor()
     }
 
-    /// State dimension `n = 3p`.
+    /// State dimension `n = 3p + 3k`: `[θ; ω; α]` and, with
+    /// [`FilterConfig::estimate_gyro_bias`], the gyroscope bias `b` of each of the `k` IMUs.
     pub fn state_dim(&self) -> usize {
-        3 * self.model.dof
+        self.P.nrows()
+    }
+}
+
+/// Length of the gyroscope-bias part of the state: `3·imus` with
+/// [`FilterConfig::estimate_gyro_bias`], else 0.
+fn bias_dim(model: &Model, config: &FilterConfig) -> usize {
+    if config.estimate_gyro_bias {
+        3 * model.imus.len()
+    } else {
+        0
     }
 }

@@ -347,8 +347,7 @@ impl Filter {
     /// One information-form correction into `ν` over the used markers with `P[:, θ]`
     /// inflated by [`TRIAL_INFLATION`] (only these columns enter ν; exact both ways).
     fn inflated_trial(&mut self) -> Result<(), FilterError> {
-        let p = self.model.dof;
-        let n = 3 * p;
+        let (p, n) = (self.model.dof, self.P.nrows());
         self.P.as_mut_slice()[..n * p]
             .iter_mut()
             .for_each(|v| *v *= TRIAL_INFLATION);

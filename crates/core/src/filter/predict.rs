@@ -42,14 +42,16 @@ impl Filter {
             self.predict_ws.F_theta[j] = theta_row_blocks(&ad, &self.predict_ws.Jr[j], dt);
         }
         self.reset_pending = false;
-        // P⁻ = F·P·Fᵀ by blocks, with F = [[A, B, C], [0, I, dt·I], [0, 0, I]] over (θ, ω, α):
-        // M = P·Fᵀ[:, θ] (n×p, column operations), P⁻[:, θ] = F·M (row operations per column),
-        // P⁻_rr = E·P_rr·Eᵀ entry-wise (r = ω, α; exactly symmetric), P⁻_θr = (P⁻_rθ)ᵀ.
+        // P⁻ = F·P·Fᵀ by blocks, with F = [[A, B, C, 0], [0, I, dt·I, 0], [0, 0, I, 0],
+        // [0, 0, 0, I]] over (θ, ω, α, b): M = P·Fᵀ[:, θ] (n×p, column operations), P⁻[:, θ] =
+        // F·M (row operations per column), P⁻_rr = E·P_rr·Eᵀ entry-wise (r = ω, α, b; exactly
+        // symmetric), P⁻_θr = (P⁻_rθ)ᵀ.
+        let n = self.P.nrows();
         let coef = &self.predict_ws.F_theta;
         theta_columns_times_ft(&model, coef, &self.P, &mut self.predict_ws.PFt);
         propagate_rate_blocks(&mut self.P, p, dt);
         f_times_theta_columns(&model, coef, dt, &self.predict_ws.PFt, &mut self.P);
-        super::linalg::copy_block_transposed_tiled(&mut self.P, p, 0, 2 * p, p);
+        super::linalg::copy_block_transposed_tiled(&mut self.P, p, 0, n - p, p);
         super::linalg::symmetrize(&mut self.P, p);
         self.add_process_noise(dt, self.adapt.jerk_factor());
         // Mean: θ ← θ·Exp(Ω), ω ← ω + α·dt.
@@ -67,10 +69,14 @@ impl Filter {
     }
 
     /// Adds `Φ(Ω)·Q·Φ(Ω)ᵀ` with `Q` the white-jerk noise per dof (times `scale`) and
-    /// `Φ = diag(J_r(Ω), I, I)`.
+    /// `Φ = diag(J_r(Ω), I, I)`, and the bias random walk `Q_b = gyro_bias_walk²·dt·I`.
     fn add_process_noise(&mut self, dt: f64, scale: f64) {
         let model = &self.model;
-        let (p, n) = (model.dof, 3 * model.dof);
+        let (p, n) = (model.dof, self.P.nrows());
+        let qb = self.config.gyro_bias_walk.powi(2) * dt;
+        for i in 3 * p..n {
+            self.P[(i, i)] += qb;
+        }
         let (dt2, dt3, dt4, dt5) = (dt * dt, dt.powi(3), dt.powi(4), dt.powi(5));
         let ps = self.P.as_mut_slice();
         for (j, joint) in model.joints.iter().enumerate() {
@@ -137,7 +143,7 @@ fn theta_columns_times_ft(
 }
 
 /// `dst[:, θ] = F·m` column by column (`m` is `n×p`): θ_j rows `A_j·m_θj + dt·J_r·m_ωj +
-/// dt²/2·J_r·m_αj`, ω rows `m_ω + dt·m_α`, α rows `m_α`.
+/// dt²/2·J_r·m_αj`, ω rows `m_ω + dt·m_α`, α rows `m_α`, bias rows `m_b`.
 fn f_times_theta_columns(
     model: &crate::model::Model,
     blocks: &[[Mat6; 3]],
@@ -153,6 +159,8 @@ fn f_times_theta_columns(
         out.rows_mut(p, p).copy_from(&w);
         out.rows_mut(p, p).axpy(dt, &a, 1.0);
         out.rows_mut(2 * p, p).copy_from(&a);
+        let nb = mc.nrows() - 3 * p;
+        out.rows_mut(3 * p, nb).copy_from(&mc.rows(3 * p, nb));
     }
     for (joint, f) in model.joints.iter().zip(blocks) {
         let o = joint.offset;
@@ -184,21 +192,31 @@ fn theta_rows<const D: usize>(
     }
 }
 
-/// `P_rr ← E·P_rr·Eᵀ` in place for the rate blocks (`E = [[I, dt·I], [0, I]]` over ω, α):
-/// `ωω += dt·(αω + ωα) + dt²·αα`, `αω += dt·αα`, `ωα += dt·αα`; symmetric input stays exactly
-/// symmetric.
+/// `P_rr ← E·P_rr·Eᵀ` in place for the rate blocks (`E = [[I, dt·I, 0], [0, I, 0], [0, 0, I]]`
+/// over ω, α, b): `ωω += dt·(αω + ωα) + dt²·αα`, `αω += dt·αα`, `ωα += dt·αα`, `bω += dt·bα`,
+/// `ωb += dt·αb` (`bb`, `αb` unchanged); symmetric input stays exactly symmetric.
 fn propagate_rate_blocks(P: &mut DMatrix<f64>, p: usize, dt: f64) {
-    let n = 3 * p;
+    let n = P.nrows();
     let dt2 = dt * dt;
     let (_, rates) = P.as_mut_slice().split_at_mut(p * n);
-    let (w_cols, a_cols) = rates.split_at_mut(p * n);
+    let (w_cols, rest) = rates.split_at_mut(p * n);
+    let (a_cols, b_cols) = rest.split_at_mut(p * n);
     for (wc, ac) in w_cols.chunks_exact_mut(n).zip(a_cols.chunks_exact_mut(n)) {
-        let (ww, aw) = wc[p..].split_at_mut(p);
-        let (wa, aa) = ac[p..].split_at_mut(p);
+        let (ww, aw) = wc[p..3 * p].split_at_mut(p);
+        let (wa, aa) = ac[p..3 * p].split_at_mut(p);
         for i in 0..p {
             ww[i] += dt * (aw[i] + wa[i]) + dt2 * aa[i];
             aw[i] += dt * aa[i];
             wa[i] += dt * aa[i];
+        }
+        for (bw, ba) in wc[3 * p..].iter_mut().zip(&ac[3 * p..]) {
+            *bw += dt * ba;
+        }
+    }
+    for bc in b_cols.chunks_exact_mut(n) {
+        let (w, a) = bc[p..3 * p].split_at_mut(p);
+        for (wi, ai) in w.iter_mut().zip(a.iter()) {
+            *wi += dt * ai;
         }
     }
 }

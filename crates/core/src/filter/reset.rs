@@ -78,8 +78,8 @@ pub(super) fn right_multiply_rows6(h: &mut [f64], j: &Mat6, d: usize) {
     }
 }
 
-/// `P ← J·P·Jᵀ` on a symmetric column-major `n×n` `P` (`n = 3p`): `P = [Pθθ Pθr; Prθ Prr]`
-/// (r = ω, α) becomes `[J·Pθθ·Jᵀ, J·Pθr; Prθ·Jᵀ, Prr]`. Columns θ_j ← ·J_rᵀ over all rows,
+/// `P ← J·P·Jᵀ` on a symmetric column-major `n×n` `P` (`n = 3p + 3k`): `P = [Pθθ Pθr; Prθ Prr]`
+/// (r = ω, α and the Euclidean gyroscope biases b, whose `J = I`) becomes `[J·Pθθ·Jᵀ, J·Pθr; Prθ·Jᵀ, Prr]`. Columns θ_j ← ·J_rᵀ over all rows,
 /// rows θ_j ← J_r· over the θ columns only, `Pθr` mirrored from `Prθ`. SO(2) and R joints have
 /// `J = 1` and are skipped.
 pub(super) fn reset_tangent(ps: &mut [f64], n: usize, model: &Model, jr: &[Mat6]) {
@@ -95,7 +95,7 @@ pub(super) fn reset_tangent(ps: &mut [f64], n: usize, model: &Model, jr: &[Mat6]
     for mut column in P.column_iter_mut().take(p) {
         to_reset_coordinates(column.as_mut_slice(), model, jr);
     }
-    copy_block_transposed(&mut P, p, 0, 2 * p, p);
+    copy_block_transposed(&mut P, p, 0, n - p, p);
     symmetrize_view(&mut P.view_mut((0, 0), (p, p)));
 }
 

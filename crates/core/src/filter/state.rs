@@ -64,7 +64,7 @@ impl Filter {
         &self.alpha
     }
 
-    /// Tangent covariance `P` at the mean (`n×n`, order `[θ; ω; α]`). Takes `&mut self` because
+    /// Tangent covariance `P` at the mean (`n×n`, order `[θ; ω; α; b]`, see [`Filter::state_dim`]). Takes `&mut self` because
     /// an update leaves the reset to the new tangent space (eq. 12) for the next prediction to
     /// fold in; reading the covariance applies it. [`Filter::covariance_into`] reads without it.
     pub fn covariance(&mut self) -> &DMatrix<f64> {
@@ -87,7 +87,9 @@ impl Filter {
         Ok(())
     }
 
-    /// Replaces the state. Lengths, finiteness and the plausibility bounds are checked (joint
+    /// Replaces the state `(θ, ω, α)` and, when given, the whole covariance (`n×n`,
+    /// [`Filter::state_dim`]; the gyroscope bias mean is set by [`Filter::set_gyro_bias`] and kept
+    /// here). Lengths, finiteness and the plausibility bounds are checked (joint
     /// translations within `max_abs_coordinate`, `|ω|`, `|α|` within `max_abs_rate`); a given
     /// `P` must be symmetric (to 1e-9 of its largest entry) and what is stored, `(P + Pᵀ)/2`,
     /// positive definite. On error nothing changes.
@@ -108,8 +110,7 @@ impl Filter {
         alpha: &[f64],
         P: Option<&DMatrix<f64>>,
     ) -> Result<(), FilterError> {
-        let p = self.model.dof;
-        let n = 3 * p;
+        let (p, n) = (self.model.dof, self.state_dim());
         if q.len() != self.model.joints.len() {
             return Err(FilterError::SizeMismatch {
                 what: "configuration",

@@ -21,6 +21,7 @@ pub(crate) struct Backup {
     q: Vec<Element>,
     omega: DVector<f64>,
     alpha: DVector<f64>,
+    gyro_bias: DVector<f64>,
     P: DMatrix<f64>,
     reset_pending: bool,
     jr_reset: Vec<Mat6>,
@@ -38,6 +39,7 @@ impl Backup {
             q: Vec::new(),
             omega: DVector::zeros(0),
             alpha: DVector::zeros(0),
+            gyro_bias: DVector::zeros(0),
             P: DMatrix::zeros(0, 0),
             reset_pending: false,
             jr_reset: Vec::new(),
@@ -55,6 +57,7 @@ impl Backup {
             q: f.q.clone(),
             omega: f.omega.clone(),
             alpha: f.alpha.clone(),
+            gyro_bias: f.gyro_bias.clone(),
             P: f.P.clone(),
             reset_pending: f.reset_pending,
             jr_reset: f.J_reset.clone(),
@@ -87,6 +90,7 @@ impl Filter {
         b.q.copy_from_slice(&self.q);
         b.omega.copy_from(&self.omega);
         b.alpha.copy_from(&self.alpha);
+        b.gyro_bias.copy_from(&self.gyro_bias);
         b.P.copy_from(&self.P);
         b.reset_pending = self.reset_pending;
         b.jr_reset.copy_from_slice(&self.J_reset);
@@ -103,6 +107,7 @@ impl Filter {
         self.q.copy_from_slice(&b.q);
         self.omega.copy_from(&b.omega);
         self.alpha.copy_from(&b.alpha);
+        self.gyro_bias.copy_from(&b.gyro_bias);
         self.P.copy_from(&b.P);
         self.reset_pending = b.reset_pending;
         self.J_reset.copy_from_slice(&b.jr_reset);
@@ -122,6 +127,7 @@ impl Filter {
                 .omega
                 .iter()
                 .chain(self.alpha.iter())
+                .chain(self.gyro_bias.iter())
                 .all(|v| v.is_finite())
             && all_finite(self.P.as_slice())
             && (0..self.P.nrows()).all(|i| self.P[(i, i)] > 0.0)

@@ -15,8 +15,7 @@ use crate::lie::Element;
 impl Filter {
     pub(super) fn update_markers_ukf(&mut self, z: &[f64]) -> Result<usize, FilterError> {
         let model = self.model.clone();
-        let (p, m) = (model.dof, model.markers.len());
-        let n = 3 * p;
+        let (m, n) = (model.markers.len(), self.P.nrows());
         let kappa = self.config.ukf_kappa;
         let scale = (n as f64 + kappa).sqrt();
         let w = 0.5 / (n as f64 + kappa);

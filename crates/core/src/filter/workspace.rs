@@ -23,13 +23,13 @@ pub(super) struct PredictStep {
 }
 
 impl PredictStep {
-    pub fn new(model: &Model) -> PredictStep {
+    pub fn new(model: &Model, n: usize) -> PredictStep {
         let (p, joints) = (model.dof, model.joints.len());
         PredictStep {
             Omega: DVector::zeros(p),
             Jr: vec![Mat6::identity(); joints],
             F_theta: vec![[Mat6::zeros(); 3]; joints],
-            PFt: DMatrix::zeros(3 * p, p),
+            PFt: DMatrix::zeros(n, p),
         }
     }
 }
@@ -85,14 +85,14 @@ pub(super) struct MarkerStep {
 }
 
 impl MarkerStep {
-    pub fn new(model: &Model) -> MarkerStep {
+    pub fn new(model: &Model, n: usize) -> MarkerStep {
         let (p, m, links) = (model.dof, model.markers.len(), model.links.len());
         MarkerStep {
             y: DVector::zeros(3 * m),
             G: Matrix6xX::zeros(p),
             Jr_delta: vec![Mat6::identity(); model.joints.len()],
             q_iter: model.zero_configuration(),
-            nu_prev: DVector::zeros(3 * p),
+            nu_prev: DVector::zeros(n),
             L_theta: DMatrix::zeros(p, p),
             whitened_delta: DVector::zeros(p),
             C: vec![Matrix6::zeros(); links],
@@ -109,7 +109,7 @@ impl MarkerStep {
             Pb: DVector::zeros(p),
             w: DVector::zeros(p),
             v: DVector::zeros(p),
-            W: DMatrix::zeros(3 * p, p),
+            W: DMatrix::zeros(n, p),
         }
     }
 }
@@ -124,13 +124,13 @@ pub(super) struct ImuStep {
     pub V: DMatrix<f64>,
     /// One IMU's six Jacobian rows over its path state columns, step-major (`6t + e`).
     pub H: Vec<f64>,
-    /// The IMU's state columns: θ, then ω, then α of the joints on its path.
+    /// The IMU's state columns: θ, then ω of the joints on its path, its own three bias
+    /// columns (with bias state), then α of the path.
     pub cols: Vec<usize>,
 }
 
 impl ImuStep {
-    pub fn new(model: &Model) -> ImuStep {
-        let n = 3 * model.dof;
+    pub fn new(n: usize) -> ImuStep {
         ImuStep {
             P_before: DMatrix::zeros(n, n),
             V: DMatrix::zeros(n, 6 * imu_update::IMU_BATCH),
@@ -157,8 +157,8 @@ pub(super) struct UkfStep {
 }
 
 impl UkfStep {
-    pub fn new(model: &Model, update: MarkerUpdate) -> UkfStep {
-        let (n, m) = (3 * model.dof, model.markers.len());
+    pub fn new(model: &Model, n: usize, update: MarkerUpdate) -> UkfStep {
+        let m = model.markers.len();
         if update != MarkerUpdate::Ukf {
             return UkfStep {
                 L: DMatrix::zeros(0, 0),

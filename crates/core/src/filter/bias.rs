@@ -1,0 +1,260 @@
+//! Gyroscope bias as state ([`FilterConfig::estimate_gyro_bias`]): `b_i ∈ R³` per IMU in its
+//! sensor frame, a random walk (`ḃ = w`, `Q_b = gyro_bias_walk²·dt·I`, `F = I` on b), measured as
+//! `gyro_i = h_gyro,i(θ, ω) + b_i + m` (so `H = I` on the IMU's own three bias columns, zero on the
+//! other IMUs' and for markers and accelerometers). `b` is Euclidean: the reset of eq. (12) has
+//! `J = I` on it. The state is `[θ; ω; α; b]`, `n = 3p + 3k`.
+//!
+//! [`FilterConfig::estimate_gyro_bias`]: super::FilterConfig::estimate_gyro_bias
+
+use nalgebra::DMatrix;
+
+use super::{Filter, FilterError};
+use crate::kinematics::{forward_kinematics, forward_velocities, imu_jacobians, imu_predictions};
+
+/// Largest per-axis standard deviation of the gyroscope over a still window (rad/s):
+/// [`Filter::initialize_gyro_bias_from_still`] refuses a window that moves more.
+pub const STILL_GYRO_STD: f64 = 0.05;
+
+/// Smallest bias standard deviation after [`Filter::initialize_gyro_bias_from_still`] (rad/s): the
+/// micro-motion of a person standing still, which the mean over the window cannot tell from bias.
+pub const STILL_BIAS_STD_FLOOR: f64 = 1e-3;
+
+/// The six IMU rows (gyro, accelerometer) of the bias column `axis` (0–2) of the IMU's own bias:
+/// `∂gyro/∂b = I`, `∂accel/∂b = 0`.
+pub(super) fn gyro_bias_rows(axis: usize, h: &mut [f64]) {
+    h[..6].fill(0.0);
+    h[axis] = 1.0;
+}
+
+impl Filter {
+    /// Gyroscope bias estimates `b` (rad/s, sensor frame), 3 per IMU in model IMU order; empty
+    /// when [`FilterConfig::estimate_gyro_bias`](super::FilterConfig::estimate_gyro_bias) is off.
+    pub fn gyro_bias(&self) -> &[f64] {
+        self.gyro_bias.as_slice()
+    }
+
+    /// Replaces the bias mean (3 per IMU, as [`Filter::gyro_bias`]) and, with `std`, its
+    /// covariance: `P_bb = std²·I`, no correlation with the rest of the state. Transactional; the
+    /// values must be finite and within `max_abs_rate`, `std` finite and > 0.
+    pub fn set_gyro_bias(&mut self, b: &[f64], std: Option<f64>) -> Result<(), FilterError> {
+        let nb = self.gyro_bias.len();
+        if b.len() != nb {
+            return Err(FilterError::SizeMismatch {
+                what: "gyroscope bias",
+                expected: nb,
+                got: b.len(),
+            });
+        }
+        if !b.iter().all(|v| v.is_finite()) {
+            return Err(FilterError::NonFinite {
+                what: "gyroscope bias",
+            });
+        }
+        let rate = self.config.max_abs_rate;
+        if b.iter().any(|v| v.abs() > rate) {
+            return Err(FilterError::OutOfRange {
+                what: "gyroscope bias",
+                bound: rate,
+            });
+        }
+        if let Some(s) = std {
+            if !(s.is_finite() && s > 0.0) {
+                return Err(FilterError::InvalidConfig(format!(
+                    "gyroscope bias std must be finite and > 0, got {s}"
+                )));
+            }
+        }
+        self.transaction(|f| {
+            f.gyro_bias.as_mut_slice().copy_from_slice(b);
+            if let Some(s) = std {
+                f.settle_covariance();
+                for k in 0..nb {
+                    f.isolate_bias(k, s * s);
+                }
+            }
+            Ok(())
+        })
+    }
+
+    /// Sets each IMU's bias to its mean gyroscope reading over a window in which the subject
+    /// stands still (`gyro`: `frames × 3·imus` values, frame-major, NaN = dropout), with
+    /// covariance `max(var/N, STILL_BIAS_STD_FLOOR²)` per axis and no correlation with the rest
+    /// of the state. Refuses (changing nothing) a window whose per-axis spread exceeds
+    /// [`STILL_GYRO_STD`] (the subject moved: [`FilterError::OutOfRange`]), a length that is not
+    /// a multiple of `3·imus`, and infinite values. An IMU without samples keeps its estimate.
+    /// Returns the number of IMUs set. Without bias state it is an error.
+    pub fn initialize_gyro_bias_from_still(&mut self, gyro: &[f64]) -> Result<usize, FilterError> {
+        let k = self.model.imus.len();
+        if self.gyro_bias.is_empty() {
+            return Err(FilterError::InvalidConfig(
+                "the filter has no gyroscope bias state (estimate_gyro_bias off or no IMUs)".into(),
+            ));
+        }
+        let row = 3 * k;
+        if gyro.is_empty() || gyro.len() % row != 0 {
+            return Err(FilterError::SizeMismatch {
+                what: "still gyroscope samples (frames × 3·imus)",
+                expected: row * (gyro.len() / row).max(1),
+                got: gyro.len(),
+            });
+        }
+        if gyro.iter().any(|v| v.is_infinite()) {
+            return Err(FilterError::NonFinite {
+                what: "still gyroscope samples",
+            });
+        }
+        // Per IMU axis: count, mean and spread of the non-dropout samples (two passes).
+        let mut stats = vec![(0usize, 0.0f64, 0.0f64); row];
+        for frame in gyro.chunks_exact(row) {
+            for i in 0..k {
+                let s = &frame[3 * i..3 * i + 3];
+                if s.iter().any(|v| v.is_nan()) {
+                    continue;
+                }
+                for e in 0..3 {
+                    stats[3 * i + e].0 += 1;
+                    stats[3 * i + e].1 += s[e];
+                }
+            }
+        }
+        for st in &mut stats {
+            if st.0 > 0 {
+                st.1 /= st.0 as f64;
+            }
+        }
+        for frame in gyro.chunks_exact(row) {
+            for i in 0..k {
+                let s = &frame[3 * i..3 * i + 3];
+                if s.iter().any(|v| v.is_nan()) {
+                    continue;
+                }
+                for e in 0..3 {
+                    stats[3 * i + e].2 += (s[e] - stats[3 * i + e].1).powi(2);
+                }
+            }
+        }
+        let spread = |st: &(usize, f64, f64)| (st.2 / st.0.max(1) as f64).sqrt();
+        if stats.iter().any(|st| st.0 > 0 && spread(st) > STILL_GYRO_STD) {
+            return Err(FilterError::OutOfRange {
+                what: "still gyroscope samples (per-axis spread: the subject moved)",
+                bound: STILL_GYRO_STD,
+            });
+        }
+        let rate = self.config.max_abs_rate;
+        if stats.iter().any(|st| st.1.abs() > rate) {
+            return Err(FilterError::OutOfRange {
+                what: "gyroscope bias",
+                bound: rate,
+            });
+        }
+        self.transaction(|f| {
+            f.settle_covariance();
+            let mut set = 0;
+            for i in 0..k {
+                if stats[3 * i].0 == 0 {
+                    continue;
+                }
+                set += 1;
+                for e in 0..3 {
+                    let st = &stats[3 * i + e];
+                    let var = (st.2 / st.0 as f64) / st.0 as f64;
+                    f.gyro_bias[3 * i + e] = st.1;
+                    f.isolate_bias(3 * i + e, var.max(STILL_BIAS_STD_FLOOR.powi(2)));
+                }
+            }
+            Ok(set)
+        })
+    }
+
+    /// Bias coordinate `k` gets variance `var` and no correlation with anything else (`P` stays
+    /// positive definite: a principal block and an independent entry).
+    fn isolate_bias(&mut self, k: usize, var: f64) {
+        let c = 3 * self.model.dof + k;
+        self.P.column_mut(c).fill(0.0);
+        self.P.row_mut(c).fill(0.0);
+        self.P[(c, c)] = var;
+    }
+
+    /// IMU predictions at the mean with the bias: `6·imus` values, per IMU the gyroscope
+    /// (`h_gyro + b`, rad/s) then the accelerometer (m/s²), sensor frame; the `h(μ)` the IMU
+    /// update compares the samples with.
+    pub fn predicted_imu(&mut self, out: &mut [f64]) -> Result<(), FilterError> {
+        let k = self.model.imus.len();
+        if out.len() != 6 * k {
+            return Err(FilterError::SizeMismatch {
+                what: "predicted IMU samples",
+                expected: 6 * k,
+                got: out.len(),
+            });
+        }
+        self.imu_kinematics(false);
+        for i in 0..k {
+            for e in 0..3 {
+                let b = self.gyro_bias.get(3 * i + e).copied().unwrap_or(0.0);
+                out[6 * i + e] = self.data.gyro[i][e] + b;
+                out[6 * i + 3 + e] = self.data.accel[i][e];
+            }
+        }
+        Ok(())
+    }
+
+    /// The IMU measurement Jacobian `H = ∂h(μ ⊕ ε)/∂ε` (eq. 11) the IMU update uses:
+    /// `6·imus × n` (`n` = [`Filter::state_dim`]), rows as [`Filter::predicted_imu`], columns
+    /// `[θ; ω; α; b]`.
+    pub fn imu_jacobian(&mut self, out: &mut DMatrix<f64>) -> Result<(), FilterError> {
+        let (k, n, p) = (self.model.imus.len(), self.state_dim(), self.model.dof);
+        if out.nrows() != 6 * k || out.ncols() != n {
+            return Err(FilterError::SizeMismatch {
+                what: "IMU Jacobian",
+                expected: 6 * k * n,
+                got: out.len(),
+            });
+        }
+        self.imu_kinematics(true);
+        out.fill(0.0);
+        out.columns_mut(0, 3 * p).copy_from(&self.data.imu_jac);
+        let mut col = [0.0; 6];
+        for c in 3 * p..n {
+            let i = (c - 3 * p) / 3;
+            gyro_bias_rows((c - 3 * p) % 3, &mut col);
+            for (e, v) in col.iter().enumerate() {
+                out[(6 * i + e, c)] = *v;
+            }
+        }
+        Ok(())
+    }
+
+    /// Forward kinematics, velocities and IMU predictions (and Jacobians) at the mean.
+    fn imu_kinematics(&mut self, jacobians: bool) {
+        let g = self.config.gravity;
+        forward_kinematics(&self.model, &mut self.data, &self.q);
+        forward_velocities(
+            &self.model,
+            &mut self.data,
+            &self.q,
+            self.omega.as_slice(),
+            self.alpha.as_slice(),
+        );
+        imu_predictions(&self.model, &mut self.data, &g);
+        if jacobians {
+            imu_jacobians(&self.model, &mut self.data, &g);
+        }
+    }
+
+    /// `P ← D·P·D` with `D = diag(√f·I, I)` over `([θ; ω; α], b)`: the noise adaptation's rescale
+    /// of the motion covariance by `f` (`R` and `Q` of the motion move with it), which leaves the
+    /// bias variance alone (its noise `gyro_std` and walk are not adapted).
+    pub(super) fn scale_motion_covariance(&mut self, f: f64) {
+        let n = self.P.nrows();
+        let m = 3 * self.model.dof;
+        let r = f.sqrt();
+        for (c, col) in self.P.as_mut_slice().chunks_exact_mut(n).enumerate() {
+            let (motion, bias) = col.split_at_mut(m);
+            let (a, b) = if c < m { (f, r) } else { (r, 1.0) };
+            motion.iter_mut().for_each(|v| *v *= a);
+            if b != 1.0 {
+                bias.iter_mut().for_each(|v| *v *= b);
+            }
+        }
+    }
+}
