@@ -15,7 +15,7 @@
 //!   and with markers at every 4th frame the IMUs help. Without the bias state fusing is worse
 //!   (printed).
 //!
-//! `cargo test --release --test filter_imu_bias -- --nocapture` prints the table; with
+//! `cargo test --test filter_imu_bias -- --nocapture` prints the table; with
 //! `LGEKF_BIAS_FULL=1` it runs all six sequences and five seeds (the table of docs/imu.md).
 //!
 //! CMU data: data obtained from mocap.cs.cmu.edu, created with funding from NSF EIA-0196217.
@@ -94,16 +94,62 @@ fn diff(model: &Model, b: &[Element], a: &[Element]) -> Vec<f64> {
     out
 }
 
-fn load(k: usize) -> Sequence {
+/// Width (frames, Gaussian σ) of the smoothing that defines the true motion.
+const SMOOTHING_FRAMES: f64 = 2.0;
+
+/// The true motion: the AMC frames smoothed on the group, `q̃_k = q_k·Exp(Σ_j w_j·(q_{k+j} ⊖ q_k))`
+/// with Gaussian weights (σ [`SMOOTHING_FRAMES`] at 120 Hz, i.e. content above ~10 Hz removed).
+/// Central differences of the raw 120 Hz mocap are not the rates of any smooth motion (the hands
+/// and the kicking foot jump by 2–10 % of their acceleration against the sensor poses'
+/// finite differences); an IMU measures a continuous motion, so the truth here is one.
+fn smooth(model: &Model, raw: &[Vec<Element>]) -> Vec<Vec<Element>> {
+    let w = (3.0 * SMOOTHING_FRAMES).ceil() as isize;
+    let weights: Vec<f64> = (-w..=w)
+        .map(|j| (-(j as f64).powi(2) / (2.0 * SMOOTHING_FRAMES.powi(2))).exp())
+        .collect();
+    let last = raw.len() as isize - 1;
+    (0..raw.len())
+        .map(|k| {
+            let mut tau = vec![0.0; model.dof];
+            let mut total = 0.0;
+            for (j, wj) in (-w..=w).zip(&weights) {
+                let i = k as isize + j;
+                if i < 0 || i > last {
+                    continue;
+                }
+                total += wj;
+                let d = diff(model, &raw[i as usize], &raw[k]);
+                tau.iter_mut().zip(&d).for_each(|(t, v)| *t += wj * v);
+            }
+            tau.iter_mut().for_each(|t| *t /= total);
+            raw[k]
+                .iter()
+                .zip(&model.joints)
+                .map(|(e, joint)| {
+                    let (o, d) = (joint.offset, joint.dof());
+                    if d == 0 {
+                        e.clone()
+                    } else {
+                        e.rplus(&tau[o..o + d])
+                    }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Loads sequence `k`, its first `frames` frames (all with `None`).
+fn load(k: usize, frames: Option<usize>) -> Sequence {
     let (name, asf, amc) = SEQUENCES[k];
     let skel = lgekf_io::read_asf(data_path(&format!("cmu_asf_amc/{asf}"))).unwrap();
     let motion = lgekf_io::read_amc(data_path(&format!("cmu_asf_amc/{amc}")), &skel).unwrap();
     let layout = lgekf_io::cmu_marker_layout(&skel).unwrap();
     let markers_only = Arc::new(skel.lie_model().unwrap().with_layout(&layout).unwrap());
     let fused = Arc::new(with_imus(&skel));
-    let all: Vec<Vec<Element>> = (0..motion.frames)
+    let raw: Vec<Vec<Element>> = (0..frames.map_or(motion.frames, |f| f.min(motion.frames)))
         .map(|f| motion.configuration(&fused, f).unwrap())
         .collect();
+    let all = smooth(&fused, &raw);
     let rate = motion.rate;
     let (mut truth, mut omega, mut alpha, mut imu) = (vec![], vec![], vec![], vec![]);
     let mut data = Data::new(&fused);
@@ -207,18 +253,16 @@ enum Mode {
 /// Runs one filter over the sequence (markers at every `step`-th frame, IMUs at every frame
 /// when fused) from the true frame with its true velocity; errors after every frame.
 fn run(s: &Sequence, mode: Mode, step: usize, seed: u64) -> Score {
-    let (true_markers, noisy) = simulate_markers(&s.markers_only, &s.truth, MARKER_STD, seed)
-        .expect("markers");
+    let (true_markers, noisy) =
+        simulate_markers(&s.markers_only, &s.truth, MARKER_STD, seed).expect("markers");
     let mut rng = rng(1000 + seed);
     let k = s.fused.imus.len();
-    let envf = |k: &str, d: f64| std::env::var(k).ok().and_then(|v| v.parse().ok()).unwrap_or(d);
-    let bias_dist = Normal::new(0.0, envf("DBG_BIAS", BIAS_STD)).unwrap();
+    let bias_dist = Normal::new(0.0, BIAS_STD).unwrap();
     let bias: Vec<f64> = (0..3 * k).map(|_| bias_dist.sample(&mut rng)).collect();
     let config = FilterConfig {
         estimate_gyro_bias: mode == Mode::FusedBias,
-        gyro_std: envf("DBG_FG", GYRO_STD),
-        accel_std: envf("DBG_FA", ACCEL_STD),
-        adapt_noise: envf("DBG_ADAPT", 1.0) > 0.5,
+        gyro_std: GYRO_STD,
+        accel_std: ACCEL_STD,
         ..experiment_filter_config(MARKER_STD, &s.prior, PRIOR_JERK)
     };
     let model = if mode == Mode::MarkersOnly {
@@ -250,8 +294,8 @@ fn run(s: &Sequence, mode: Mode, step: usize, seed: u64) -> Score {
             for (g, b) in gyro.iter_mut().zip(&bias) {
                 *g += b;
             }
-            add_noise(&mut gyro, envf("DBG_NG", GYRO_STD), &mut rng);
-            add_noise(&mut accel, envf("DBG_NA", ACCEL_STD), &mut rng);
+            add_noise(&mut gyro, GYRO_STD, &mut rng);
+            add_noise(&mut accel, ACCEL_STD, &mut rng);
             ok &= f.update_imu(&gyro, &accel).is_ok();
         }
         if !ok {
@@ -271,7 +315,8 @@ fn run(s: &Sequence, mode: Mode, step: usize, seed: u64) -> Score {
         }
         f.predicted_markers(&mut pred).unwrap();
         for (p, m) in pred.chunks_exact(3).zip(true_markers[t].chunks_exact(3)) {
-            mae_sum += 1e3 * Vec3::from_column_slice(p).metric_distance(&Vec3::from_column_slice(m));
+            mae_sum +=
+                1e3 * Vec3::from_column_slice(p).metric_distance(&Vec3::from_column_slice(m));
             mae_n += 1;
         }
     }
@@ -301,8 +346,10 @@ fn fused_biased_imus_are_never_worse_than_markers_alone_on_cmu_motion() {
          | marker MAE mm markers-only / +IMU bias / +IMU no bias |\n|---|---|---|---|---|"
     );
     let mut totals = [[0.0f64; 2]; 3];
+    // In CI the first 2 s of each (all frames with LGEKF_BIAS_FULL=1).
+    let frames = if full { None } else { Some(240) };
     for &k in &sequences {
-        let s = load(k);
+        let s = load(k, frames);
         let (g_rel, a_rel) = finite_difference_mismatch(&s);
         println!(
             "<!-- {}: IMU signals vs finite differences of the sensor poses: gyro {:.1e}, accel \
@@ -310,15 +357,18 @@ fn fused_biased_imus_are_never_worse_than_markers_alone_on_cmu_motion() {
             s.name, g_rel, a_rel
         );
         assert!(
-            g_rel < 0.05 && a_rel < 0.05,
+            g_rel < 0.01 && a_rel < 0.01,
             "{}: IMU signals disagree with the sensor poses: gyro {g_rel:.2e}, accel {a_rel:.2e}",
             s.name
         );
         for &seed in &seeds {
             for (step, label) in [(1, "every frame"), (4, "every 4th")] {
-                let m = run(&s, Mode::MarkersOnly, step, seed);
-                let b = run(&s, Mode::FusedBias, step, seed);
-                let nb = run(&s, Mode::FusedNoBias, step, seed);
+                let (m, (b, nb)) = std::thread::scope(|scope| {
+                    let m = scope.spawn(|| run(&s, Mode::MarkersOnly, step, seed));
+                    let b = run(&s, Mode::FusedBias, step, seed);
+                    let nb = run(&s, Mode::FusedNoBias, step, seed);
+                    (m.join().expect("markers-only run"), (b, nb))
+                });
                 println!(
                     "| {} | {seed} | {label} | {:.4} / {:.4} / {:.4} | {:.2} / {:.2} / {:.2} |",
                     s.name, m.df, b.df, nb.df, m.mae, b.mae, nb.mae
@@ -327,7 +377,6 @@ fn fused_biased_imus_are_never_worse_than_markers_alone_on_cmu_motion() {
                     t[0] += sc.df;
                     t[1] += sc.mae;
                 }
-                if std::env::var("DBG").is_ok() { continue; }
                 assert!(
                     b.df <= m.df && b.mae <= m.mae,
                     "{} seed {seed} markers {label}: fused with bias state ({:.4}, {:.2} mm) is \
@@ -415,8 +464,14 @@ fn imu_only_at_rest_the_bias_converges_to_the_truth_within_three_sigma() {
         for e in 0..3 {
             let sigma = Pb[(e, e)].sqrt();
             let err = est[e] - bias[e];
-            println!("seed {seed} axis {e}: bias {:.4}, estimate {:.4}, σ {sigma:.1e}", bias[e], est[e]);
-            assert!(err.abs() <= 3.0 * sigma, "seed {seed} axis {e}: error {err:.2e} > 3σ {sigma:.2e}");
+            println!(
+                "seed {seed} axis {e}: bias {:.4}, estimate {:.4}, σ {sigma:.1e}",
+                bias[e], est[e]
+            );
+            assert!(
+                err.abs() <= 3.0 * sigma,
+                "seed {seed} axis {e}: error {err:.2e} > 3σ {sigma:.2e}"
+            );
         }
         // The world-horizontal bias components (which tilt the sensor against gravity) are
         // observable: their σ is far below the initial 0.02 rad/s and their error small. The
@@ -426,9 +481,19 @@ fn imu_only_at_rest_the_bias_converges_to_the_truth_within_three_sigma() {
         let world_P = world_R_sensor * Pb * world_R_sensor.transpose();
         for e in 0..2 {
             let sigma = world_P[(e, e)].sqrt();
-            println!("seed {seed} world axis {e}: error {:.1e}, σ {sigma:.1e}", world_err[e]);
-            assert!(sigma < 0.1 * 0.02, "world axis {e}: σ {sigma:.1e} did not converge");
-            assert!(world_err[e].abs() < 2e-3, "world axis {e}: error {:.1e}", world_err[e]);
+            println!(
+                "seed {seed} world axis {e}: error {:.1e}, σ {sigma:.1e}",
+                world_err[e]
+            );
+            assert!(
+                sigma < 0.1 * 0.02,
+                "world axis {e}: σ {sigma:.1e} did not converge"
+            );
+            assert!(
+                world_err[e].abs() < 2e-3,
+                "world axis {e}: error {:.1e}",
+                world_err[e]
+            );
         }
     }
 }
@@ -440,12 +505,14 @@ fn imu_jacobian_bias_columns_equal_central_differences() {
     let Some(_) = shared_data_or_skip("cmu_asf_amc") else {
         return;
     };
-    let s = load(5);
+    let s = load(5, Some(60));
     let t = 40;
     let mut f = Filter::new(s.fused.clone(), FilterConfig::default()).unwrap();
     let (p, k, n) = (s.fused.dof, s.fused.imus.len(), f.state_dim());
     assert_eq!(n, 3 * p + 3 * k);
-    let b0: Vec<f64> = (0..3 * k).map(|i| 0.02 * ((i as f64) * 1.3).cos()).collect();
+    let b0: Vec<f64> = (0..3 * k)
+        .map(|i| 0.02 * ((i as f64) * 1.3).cos())
+        .collect();
     let (q0, w0, a0) = (&s.truth[t], &s.omega[t], &s.alpha[t]);
     f.set_state(q0, w0, a0, None).unwrap();
     f.set_gyro_bias(&b0, None).unwrap();
@@ -454,7 +521,12 @@ fn imu_jacobian_bias_columns_equal_central_differences() {
     let mut eval = |f: &mut Filter, c: usize, h: f64| -> Vec<f64> {
         let (mut q, mut w, mut a, mut b) = (q0.clone(), w0.clone(), a0.clone(), b0.clone());
         if c < p {
-            let joint = s.fused.joints.iter().position(|j| (j.offset..j.offset + j.dof()).contains(&c)).unwrap();
+            let joint = s
+                .fused
+                .joints
+                .iter()
+                .position(|j| (j.offset..j.offset + j.dof()).contains(&c))
+                .unwrap();
             let o = s.fused.joints[joint].offset;
             let mut tau = vec![0.0; s.fused.joints[joint].dof()];
             tau[c - o] = h;
@@ -487,7 +559,9 @@ fn imu_jacobian_bias_columns_equal_central_differences() {
             }
         }
     }
-    println!("bias columns: max |FD − H| {worst_bias:.1e}; others {worst:.1e} (max |H| {scale:.1e})");
+    println!(
+        "bias columns: max |FD − H| {worst_bias:.1e}; others {worst:.1e} (max |H| {scale:.1e})"
+    );
     assert!(worst_bias < 1e-7, "bias columns differ by {worst_bias:e}");
     assert!(worst < 1e-5 * scale, "motion columns differ by {worst:e}");
     // Each bias column is I on its own IMU's gyroscope rows and zero elsewhere.

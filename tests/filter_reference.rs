@@ -351,14 +351,7 @@ fn check_model(model: Model, label: &str, bias: bool) {
         (&mut unsettled, "IMU update before the reset"),
     ] {
         assert_eq!(g.update_imu(&gyro, &accel).unwrap(), k);
-        assert_state(
-            g,
-            &model,
-            parts(&m2),
-            &nu,
-            &P3,
-            &format!("{label} {what}"),
-        );
+        assert_state(g, &model, parts(&m2), &nu, &P3, &format!("{label} {what}"));
     }
 
     // Predict again: the update's covariance reset (eq. 12), still pending, rides on F.
@@ -389,6 +382,14 @@ fn structured_filter_equals_the_dense_textbook_ekf_in_euler_form() {
     let Some(_) = common::shared_or_skip("peers/biorbd/models") else {
         return;
     };
-    check_model(fullbody3d().euler_model().unwrap(), "fullbody3d Euler", true);
-    check_model(fullbody3d().euler_model().unwrap(), "fullbody3d Euler", false);
+    check_model(
+        fullbody3d().euler_model().unwrap(),
+        "fullbody3d Euler",
+        true,
+    );
+    check_model(
+        fullbody3d().euler_model().unwrap(),
+        "fullbody3d Euler",
+        false,
+    );
 }

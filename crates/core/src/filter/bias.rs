@@ -134,7 +134,10 @@ impl Filter {
             }
         }
         let spread = |st: &(usize, f64, f64)| (st.2 / st.0.max(1) as f64).sqrt();
-        if stats.iter().any(|st| st.0 > 0 && spread(st) > STILL_GYRO_STD) {
+        if stats
+            .iter()
+            .any(|st| st.0 > 0 && spread(st) > STILL_GYRO_STD)
+        {
             return Err(FilterError::OutOfRange {
                 what: "still gyroscope samples (per-axis spread: the subject moved)",
                 bound: STILL_GYRO_STD,
