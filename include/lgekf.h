@@ -472,6 +472,19 @@ typedef struct lgekf_config {
    * weight κ/(n+κ) (2n+1 points, the paper's UKF), 0–1e6.
    */
   double ukf_kappa;
+  /**
+   * 1 (default): estimate a gyroscope bias per IMU as state (`lgekf_get_gyro_bias`; the state
+   * dimension becomes 3·dof + 3·imus); 0: none. No effect on a model without IMUs.
+   */
+  uint32_t estimate_gyro_bias;
+  /**
+   * Random-walk intensity of the gyroscope bias, rad/s/√s (0–1). Default 1e-3.
+   */
+  double gyro_bias_walk;
+  /**
+   * Initial standard deviation of every gyroscope bias coordinate, rad/s (1e-9–10). Default 0.02.
+   */
+  double initial_gyro_bias_std;
 } lgekf_config;
 
 #ifdef __cplusplus
@@ -649,8 +662,9 @@ lgekf_status lgekf_get_state(const struct lgekf_filter *filter,
 
 /**
  * Replaces the state mean (layout as `lgekf_get_state`) and, when `covariance` is not NULL,
- * the covariance (`n × n` row-major, `n = 3·dof`, order `[θ; ω; α]`, symmetric positive
- * definite; NULL with length 0 keeps the current one). Every value must be finite. Nothing
+ * the covariance (`n × n` row-major, `n = lgekf_filter_state_dim`, order `[θ; ω; α; b]`,
+ * symmetric positive definite; NULL with length 0 keeps the current one). The gyroscope bias
+ * mean `b` is kept (`lgekf_set_gyro_bias` sets it). Every value must be finite. Nothing
  * changes on error (`LGEKF_SIZE_MISMATCH`, `LGEKF_NON_FINITE`, `LGEKF_NOT_POSITIVE_DEFINITE`).
  */
 lgekf_status lgekf_set_state(struct lgekf_filter *filter,
@@ -684,8 +698,9 @@ lgekf_status lgekf_get_accelerations(const struct lgekf_filter *filter,
 lgekf_status lgekf_get_marker_nis(const struct lgekf_filter *filter, double *nis, size_t nis_len);
 
 /**
- * The covariance `P` in the tangent space at the mean: `n × n` doubles, row-major, `n = 3·dof`,
- * order `[θ; ω; α]` (each block in the joint layout of `lgekf_get_state`).
+ * The covariance `P` in the tangent space at the mean: `n × n` doubles, row-major,
+ * `n = lgekf_filter_state_dim` (3·dof, plus 3·imus with `estimate_gyro_bias`), order
+ * `[θ; ω; α; b]` (θ, ω, α in the joint layout of `lgekf_get_state`, b as `lgekf_get_gyro_bias`).
  */
 lgekf_status lgekf_get_covariance(const struct lgekf_filter *filter,
                                   double *covariance,
@@ -745,6 +760,35 @@ lgekf_status lgekf_get_reinitialized(const struct lgekf_filter *filter, uint8_t 
  * Normalised innovation squared of the last IMU update (all used channels together).
  */
 lgekf_status lgekf_get_imu_nis(const struct lgekf_filter *filter, double *out_nis);
+
+/**
+ * The gyroscope bias estimates, 3 doubles per IMU (rad/s, sensor frame, model IMU order):
+ * `bias_len` must be 3·imus, or 0 when the filter has no bias state (`estimate_gyro_bias` 0 or
+ * no IMUs).
+ */
+lgekf_status lgekf_get_gyro_bias(const struct lgekf_filter *filter, double *bias, size_t bias_len);
+
+/**
+ * Replaces the gyroscope bias mean (layout as `lgekf_get_gyro_bias`) and, when `std` > 0, its
+ * covariance (`std²·I`, uncorrelated with the rest of the state); `std` = 0 keeps the covariance.
+ * Nothing changes on error (`LGEKF_SIZE_MISMATCH`, `LGEKF_NON_FINITE`, `LGEKF_OUT_OF_RANGE`).
+ */
+lgekf_status lgekf_set_gyro_bias(struct lgekf_filter *filter,
+                                 const double *bias,
+                                 size_t bias_len,
+                                 double std);
+
+/**
+ * Sets each IMU's gyroscope bias to its mean over a window recorded while the subject stands
+ * still: `gyro` holds `frames × 3·imus` doubles, frame-major (NaN = dropout). The bias variance
+ * becomes that of the mean (at least (1e-3 rad/s)²). A window whose per-axis spread exceeds
+ * 0.05 rad/s is `LGEKF_OUT_OF_RANGE` (the subject moved) and changes nothing; a filter without
+ * bias state is `LGEKF_INVALID_CONFIG`. `*out_imus` (may be NULL) receives the number of IMUs set.
+ */
+lgekf_status lgekf_initialize_gyro_bias_from_still(struct lgekf_filter *filter,
+                                                   const double *gyro,
+                                                   size_t gyro_len,
+                                                   size_t *out_imus);
 
 /**
  * Loads a model from URDF text and an optional JSON sensor layout.

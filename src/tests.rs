@@ -161,10 +161,14 @@ fn config_round_trips_every_field_through_c() {
         reinit_nis: 40.0,
         reinit_nis_time: 1.5,
         ukf_kappa: 2.0,
+        estimate_gyro_bias: false,
+        gyro_bias_walk: 2e-3,
+        initial_gyro_bias_std: 0.05,
         ..FilterConfig::default()
     };
     let c = crate::filter::lgekf_config::from_rust(&rust);
     assert_eq!(c.auto_reinit, 0);
+    assert_eq!(c.estimate_gyro_bias, 0);
     let (back, _, _) = c.to_rust().unwrap();
     assert_eq!(back, rust);
 }

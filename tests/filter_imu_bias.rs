@@ -624,3 +624,47 @@ fn a_still_window_initialises_the_bias_and_a_moving_one_is_refused() {
         Err(FilterError::InvalidConfig(_))
     ));
 }
+
+/// Cost of the bias state: mean time of `update_imu` and `predict` on the 62-dof CMU skeleton
+/// with 15 IMUs, bias state on and off (test profile; `cargo bench -p lgekf-experiments --bench
+/// filter -- imu_bias` measures the 54-dof human in release).
+#[test]
+#[ignore = "timing: cargo test --test filter_imu_bias -- --ignored --nocapture"]
+fn imu_update_cost_with_and_without_bias_state() {
+    let Some(_) = shared_data_or_skip("cmu_asf_amc") else {
+        return;
+    };
+    let s = load(5, Some(40));
+    let mut mean = [[0.0; 2]; 2];
+    for (slot, on) in [true, false].into_iter().enumerate() {
+        let config = FilterConfig {
+            estimate_gyro_bias: on,
+            ..FilterConfig::default()
+        };
+        let mut f = Filter::new(s.fused.clone(), config).unwrap();
+        f.set_state(&s.truth[0], &s.omega[0], &s.alpha[0], None)
+            .unwrap();
+        let (mut tu, mut tp, n) = (0.0, 0.0, 2000);
+        for i in 0..n {
+            let (gyro, accel) = &s.imu[i % s.imu.len()];
+            let t0 = std::time::Instant::now();
+            f.predict(1.0 / 120.0).unwrap();
+            let t1 = std::time::Instant::now();
+            f.update_imu(gyro, accel).unwrap();
+            tu += t1.elapsed().as_secs_f64();
+            tp += (t1 - t0).as_secs_f64();
+        }
+        mean[slot] = [1e6 * tu / n as f64, 1e6 * tp / n as f64];
+        println!(
+            "bias state {on}: state dim {}, update_imu {:.0} µs, predict {:.0} µs",
+            f.state_dim(),
+            mean[slot][0],
+            mean[slot][1]
+        );
+    }
+    println!(
+        "ratio on/off: update_imu {:.2}, predict {:.2}",
+        mean[0][0] / mean[1][0],
+        mean[0][1] / mean[1][1]
+    );
+}

@@ -134,12 +134,17 @@ fn last_error() -> String {
     unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
 }
 
+/// The filters' state dimension: `[θ; ω; α]` and the gyroscope biases (on in every config here).
+fn state_dim(m: &Model) -> usize {
+    3 * m.dof + 3 * m.imus
+}
+
 /// Everything the C API shows of a filter, as bits (so NaN compares equal to itself).
 #[derive(PartialEq, Clone)]
 struct Snapshot(Vec<u64>);
 
 fn snapshot(f: *mut lgekf_filter, m: &Model) -> Snapshot {
-    let (p, n) = (m.dof, 3 * m.dof);
+    let (p, n) = (m.dof, state_dim(m));
     let (mut q, mut w, mut a) = (vec![0.0; p], vec![0.0; p], vec![0.0; p]);
     let mut cov = vec![0.0; n * n];
     let mut nis = vec![0.0; m.markers];
@@ -171,7 +176,7 @@ fn snapshot(f: *mut lgekf_filter, m: &Model) -> Snapshot {
 
 /// The state is finite and `P` has a positive diagonal.
 fn healthy(s: &Snapshot, m: &Model) -> Result<(), String> {
-    let (p, n) = (m.dof, 3 * m.dof);
+    let (p, n) = (m.dof, state_dim(m));
     let vals: Vec<f64> = s.0[..3 * p + n * n]
         .iter()
         .map(|b| f64::from_bits(*b))
@@ -311,7 +316,7 @@ fn random_call(
     current: &Snapshot,
     forced_dt: Option<f64>,
 ) -> (Call, lgekf_status, String, Option<String>) {
-    let (p, n, nm, ni) = (m.dof, 3 * m.dof, m.markers, m.imus);
+    let (p, n, nm, ni) = (m.dof, state_dim(m), m.markers, m.imus);
     let spoil = spoil_rate(rng);
     let filter = if rng.one_in(100) { null_mut() } else { f };
     let state: Vec<f64> = current.0[..3 * p + n * n]
@@ -561,7 +566,7 @@ fn random_call(
 
 /// One random getter with random lengths and NULLs: (status, name, output written).
 fn random_getter(rng: &mut Rng, f: *mut lgekf_filter, m: &Model) -> (lgekf_status, String, bool) {
-    let (p, n, nm) = (m.dof, 3 * m.dof, m.markers);
+    let (p, n, nm) = (m.dof, state_dim(m), m.markers);
     let lie = lie_joint_count(f);
     let which = rng.below(9);
     let want = match which {

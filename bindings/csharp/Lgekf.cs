@@ -108,6 +108,12 @@ namespace Lgekf
         public double ReinitNisTime;
         /// <summary>UKF sigma points: 0 (default) 2n cubature points; κ &gt; 0 adds the centre (2n+1).</summary>
         public double UkfKappa;
+        /// <summary>1 (default): estimate a gyroscope bias per IMU as state; 0: none.</summary>
+        public uint EstimateGyroBias;
+        /// <summary>Random-walk intensity of the gyroscope bias, rad/s/√s (default 1e-3).</summary>
+        public double GyroBiasWalk;
+        /// <summary>Initial σ of every gyroscope bias coordinate, rad/s (default 0.02).</summary>
+        public double InitialGyroBiasStd;
 
         /// <summary>The library defaults (human motion at 30–120 Hz).</summary>
         public static Config Default()
@@ -305,6 +311,10 @@ namespace Lgekf
         [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_get_reinit_count(FilterHandle f, out ulong count);
         [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_get_reinitialized(FilterHandle f, out byte reinitialized);
         [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_get_imu_nis(FilterHandle f, out double nis);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_get_gyro_bias(FilterHandle f, [Out] double[] b, UIntPtr len);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_set_gyro_bias(FilterHandle f, double[] b, UIntPtr len, double std);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_initialize_gyro_bias_from_still(FilterHandle f, double[] gyro, UIntPtr len, out UIntPtr imus);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_filter_state_dim(FilterHandle f, out UIntPtr dim);
     }
 
     /// <summary>An immutable skeleton with its markers and IMUs.</summary>
@@ -500,7 +510,33 @@ namespace Lgekf
         /// <summary>The model the filter runs on (the Euler form for an Euler filter).</summary>
         public Model Model { get; private set; }
         public int Dof { get; private set; }
-        public int StateDim { get { return 3 * Dof; } }
+        /// <summary>State dimension: 3·Dof, plus 3·imus with the gyroscope bias state.</summary>
+        public int StateDim
+        {
+            get
+            {
+                UIntPtr n;
+                Native.Check(Native.lgekf_filter_state_dim(handle, out n));
+                return (int)n;
+            }
+        }
+
+        /// <summary>Gyroscope bias estimates, 3 per IMU (rad/s, sensor frame); empty without bias state.</summary>
+        public double[] GyroBias { get { return Get(Native.lgekf_get_gyro_bias, StateDim - 3 * Dof); } }
+
+        /// <summary>Replaces the bias mean; with std &gt; 0 also its covariance std²·I.</summary>
+        public void SetGyroBias(double[] bias, double std = 0.0)
+        {
+            Native.Check(Native.lgekf_set_gyro_bias(handle, bias, (UIntPtr)bias.Length, std));
+        }
+
+        /// <summary>Bias = mean gyro over a still window (frames × 3·imus); returns the IMUs set.</summary>
+        public int InitializeGyroBiasFromStill(double[] gyro)
+        {
+            UIntPtr n;
+            Native.Check(Native.lgekf_initialize_gyro_bias_from_still(handle, gyro, (UIntPtr)gyro.Length, out n));
+            return (int)n;
+        }
 
         public Filter(Model model, Config config)
         {
@@ -564,7 +600,7 @@ namespace Lgekf
 
         public double[] Velocities { get { return Get(Native.lgekf_get_velocities, Dof); } }
         public double[] Accelerations { get { return Get(Native.lgekf_get_accelerations, Dof); } }
-        /// <summary>Tangent covariance, StateDim × StateDim row-major, order [θ; ω; α].</summary>
+        /// <summary>Tangent covariance, StateDim × StateDim row-major, order [θ; ω; α; b].</summary>
         public double[] Covariance { get { return Get(Native.lgekf_get_covariance, StateDim * StateDim); } }
         /// <summary>9 per Lie joint (Model.LieJointNames), row-major 3×3.</summary>
         public double[] JointRotations() { return Get(Native.lgekf_get_joint_rotations, 9 * Model.LieJointNames.Length); }

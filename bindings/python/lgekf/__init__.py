@@ -496,7 +496,10 @@ class Filter:
             self.close()
             raise
         self.dof = self.model.dof
-        self.state_dim = 3 * self.dof
+        dim = c_size_t()
+        _check(_lib.lgekf_filter_state_dim(self._h(), byref(dim)))
+        #: 3·dof, plus 3·imus with the gyroscope bias state (Config.estimate_gyro_bias).
+        self.state_dim = dim.value
 
     def _call_out_model(self):
         out = c_void_p()
@@ -570,7 +573,7 @@ class Filter:
 
     @property
     def covariance(self):
-        """Tangent covariance, (n, n), order [θ; ω; α]."""
+        """Tangent covariance, (n, n), n = state_dim, order [θ; ω; α; b]."""
         n = self.state_dim
         return self._vector(_lib.lgekf_get_covariance, n * n).reshape(n, n)
 
@@ -621,6 +624,26 @@ class Filter:
         out = c_uint8()
         _check(_lib.lgekf_get_reinitialized(self._h(), byref(out)))
         return bool(out.value)
+
+    @property
+    def gyro_bias(self):
+        """(imus, 3) gyroscope bias estimates, rad/s, sensor frame ((0, 3) without bias state)."""
+        nb = self.state_dim - 3 * self.dof
+        return self._vector(_lib.lgekf_get_gyro_bias, nb).reshape(-1, 3)
+
+    def set_gyro_bias(self, bias, std=0.0):
+        """Replaces the bias mean ((imus, 3)); with std > 0 also its covariance std²·I."""
+        _a, p, n = _input(bias)
+        _check(_lib.lgekf_set_gyro_bias(self._h(), p, n, float(std)))
+
+    def initialize_gyro_bias_from_still(self, gyro):
+        """Bias = mean gyro over a still window ((frames, imus, 3) or (frames, 3·imus)).
+
+        Returns the number of IMUs set; a window that moves raises (LGEKF_OUT_OF_RANGE)."""
+        _a, p, n = _input(gyro)
+        out = c_size_t()
+        _check(_lib.lgekf_initialize_gyro_bias_from_still(self._h(), p, n, byref(out)))
+        return out.value
 
     @property
     def imu_nis(self):

@@ -115,6 +115,9 @@ class Config(ctypes.Structure):
         ("reinit_nis", c_double),
         ("reinit_nis_time", c_double),
         ("ukf_kappa", c_double),
+        ("estimate_gyro_bias", c_uint32),
+        ("gyro_bias_walk", c_double),
+        ("initial_gyro_bias_std", c_double),
     ]
 
 
@@ -205,6 +208,9 @@ _SIGNATURES = {
     "lgekf_get_reinit_count": ([_FILTER, _U64], None),
     "lgekf_get_reinitialized": ([_FILTER, _U8], None),
     "lgekf_get_imu_nis": ([_FILTER, _D], None),
+    "lgekf_get_gyro_bias": ([_FILTER, _D, c_size_t], None),
+    "lgekf_set_gyro_bias": ([_FILTER, _D, c_size_t, c_double], None),
+    "lgekf_initialize_gyro_bias_from_still": ([_FILTER, _D, c_size_t, _SZ], None),
 }
 
 for _name, (_args, _res) in _SIGNATURES.items():

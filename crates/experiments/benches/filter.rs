@@ -156,9 +156,32 @@ fn full_body(c: &mut Criterion) {
     );
 }
 
+/// The IMU update of the 54-dof human with its 17 IMUs, with and without the gyroscope bias state
+/// (`FilterConfig::estimate_gyro_bias`; docs/imu.md reports the ratio).
+fn imu_bias(c: &mut Criterion) {
+    let model = Arc::new(human48());
+    let (_, gyro, accel) = support::steady_frame(&model);
+    let mut g = c.benchmark_group("imu_bias");
+    for on in [true, false] {
+        let config = FilterConfig {
+            estimate_gyro_bias: on,
+            ..FilterConfig::default()
+        };
+        let mut f = Filter::new(model.clone(), config).unwrap();
+        let label = if on { "bias_state" } else { "no_bias_state" };
+        g.bench_function(BenchmarkId::new("update_imu", label), |b| {
+            b.iter(|| f.update_imu(&gyro, &accel).unwrap())
+        });
+        g.bench_function(BenchmarkId::new("predict", label), |b| {
+            b.iter(|| f.predict(0.01).unwrap())
+        });
+    }
+    g.finish();
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(30).measurement_time(std::time::Duration::from_secs(2)).warm_up_time(std::time::Duration::from_millis(500));
-    targets = chains, full_body
+    targets = chains, full_body, imu_bias
 }
 criterion_main!(benches);
