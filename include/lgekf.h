@@ -771,7 +771,8 @@ lgekf_status lgekf_get_gyro_bias(const struct lgekf_filter *filter, double *bias
 /**
  * Replaces the gyroscope bias mean (layout as `lgekf_get_gyro_bias`) and, when `std` > 0, its
  * covariance (`std²·I`, uncorrelated with the rest of the state); `std` = 0 keeps the covariance.
- * Nothing changes on error (`LGEKF_SIZE_MISMATCH`, `LGEKF_NON_FINITE`, `LGEKF_OUT_OF_RANGE`).
+ * Nothing changes on error (`LGEKF_SIZE_MISMATCH`, `LGEKF_NON_FINITE`, `LGEKF_INVALID_ARGUMENT`
+ * beyond `max_abs_rate`, `LGEKF_INVALID_CONFIG` for a negative or non-finite `std`).
  */
 lgekf_status lgekf_set_gyro_bias(struct lgekf_filter *filter,
                                  const double *bias,
@@ -782,7 +783,7 @@ lgekf_status lgekf_set_gyro_bias(struct lgekf_filter *filter,
  * Sets each IMU's gyroscope bias to its mean over a window recorded while the subject stands
  * still: `gyro` holds `frames × 3·imus` doubles, frame-major (NaN = dropout). The bias variance
  * becomes that of the mean (at least (1e-3 rad/s)²). A window whose per-axis spread exceeds
- * 0.05 rad/s is `LGEKF_OUT_OF_RANGE` (the subject moved) and changes nothing; a filter without
+ * 0.05 rad/s is `LGEKF_INVALID_ARGUMENT` (the subject moved) and changes nothing; a filter without
  * bias state is `LGEKF_INVALID_CONFIG`. `*out_imus` (may be NULL) receives the number of IMUs set.
  */
 lgekf_status lgekf_initialize_gyro_bias_from_still(struct lgekf_filter *filter,

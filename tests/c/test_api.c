@@ -104,7 +104,7 @@ static size_t count_of(lgekf_status (*f)(const lgekf_model *, size_t *), const l
 
 /* Everything observable about a filter's state. */
 typedef struct snapshot {
-  size_t p;
+  size_t p, n; /* dof and state dimension (3·dof, + 3·imus with the gyroscope bias state) */
   double q[MAXN], omega[MAXN], alpha[MAXN];
   double P[9 * MAXN * MAXN];
 } snapshot;
@@ -114,15 +114,16 @@ static snapshot *take_snapshot(const lgekf_filter *f) {
   size_t n = 0;
   OK(lgekf_filter_dof(f, &s->p));
   OK(lgekf_filter_state_dim(f, &n));
-  CHECK(n == 3 * s->p && s->p <= MAXN);
+  CHECK(n >= 3 * s->p && n <= 3 * MAXN && s->p <= MAXN);
+  s->n = n;
   OK(lgekf_get_state(f, s->q, s->p, s->omega, s->p, s->alpha, s->p));
   OK(lgekf_get_covariance(f, s->P, n * n));
   return s;
 }
 
 static int same_snapshot(const snapshot *a, const snapshot *b) {
-  size_t n = 3 * a->p;
-  return a->p == b->p && memcmp(a->q, b->q, a->p * sizeof(double)) == 0 &&
+  size_t n = a->n;
+  return a->p == b->p && a->n == b->n && memcmp(a->q, b->q, a->p * sizeof(double)) == 0 &&
          memcmp(a->omega, b->omega, a->p * sizeof(double)) == 0 &&
          memcmp(a->alpha, b->alpha, a->p * sizeof(double)) == 0 &&
          memcmp(a->P, b->P, n * n * sizeof(double)) == 0;
@@ -731,7 +732,11 @@ static void test_bad_inputs(void) {
   /* set_state */
   {
     double qs[4] = {0.1, 0.2, 0.3, 0.4}, ws[4] = {0, 0, 0, 0}, as[4] = {0, 0, 0, 0};
-    double P[144];
+    double P[9 * MAXN * MAXN];
+    size_t nn = 0, nn2;
+    OK(lgekf_filter_state_dim(f, &nn)); /* 15: the arm's 12 and its IMU's gyroscope bias */
+    CHECK(nn == 15);
+    nn2 = nn * nn;
     BAD(lgekf_set_state(f, qs, 3, ws, 4, as, 4, NULL, 0), LGEKF_SIZE_MISMATCH);
     BAD(lgekf_set_state(f, qs, 4, ws, 5, as, 4, NULL, 0), LGEKF_SIZE_MISMATCH);
     BAD(lgekf_set_state(f, qs, 4, ws, 4, NULL, 4, NULL, 0), LGEKF_NULL_POINTER);
@@ -741,12 +746,32 @@ static void test_bad_inputs(void) {
     ws[1] = INFINITY;
     BAD(lgekf_set_state(f, qs, 4, ws, 4, as, 4, NULL, 0), LGEKF_NON_FINITE);
     ws[1] = 0.0;
-    for (k = 0; k < 144; ++k) P[k] = 1.0; /* rank 1: not positive definite */
-    BAD(lgekf_set_state(f, qs, 4, ws, 4, as, 4, P, 144), LGEKF_NOT_POSITIVE_DEFINITE);
-    BAD(lgekf_set_state(f, qs, 4, ws, 4, as, 4, P, 143), LGEKF_SIZE_MISMATCH);
-    for (k = 0; k < 144; ++k) P[k] = (k % 13 == 0) ? 1.0 : 0.0;
+    for (k = 0; k < nn2; ++k) P[k] = 1.0; /* rank 1: not positive definite */
+    BAD(lgekf_set_state(f, qs, 4, ws, 4, as, 4, P, nn2), LGEKF_NOT_POSITIVE_DEFINITE);
+    BAD(lgekf_set_state(f, qs, 4, ws, 4, as, 4, P, nn2 - 1), LGEKF_SIZE_MISMATCH);
+    for (k = 0; k < nn2; ++k) P[k] = (k % (nn + 1) == 0) ? 1.0 : 0.0;
     P[5] = NAN;
-    BAD(lgekf_set_state(f, qs, 4, ws, 4, as, 4, P, 144), LGEKF_NON_FINITE);
+    BAD(lgekf_set_state(f, qs, 4, ws, 4, as, 4, P, nn2), LGEKF_NON_FINITE);
+  }
+  /* gyroscope bias */
+  {
+    double b[3] = {0.01, -0.02, 0.03}, out[3] = {0, 0, 0}, still[30];
+    size_t imus = 0;
+    BAD(lgekf_set_gyro_bias(f, b, 2, 0.0), LGEKF_SIZE_MISMATCH);
+    BAD(lgekf_get_gyro_bias(f, out, 4), LGEKF_SIZE_MISMATCH);
+    b[1] = NAN;
+    BAD(lgekf_set_gyro_bias(f, b, 3, 0.0), LGEKF_NON_FINITE);
+    b[1] = -0.02;
+    for (k = 0; k < 30; ++k) still[k] = b[k % 3];
+    still[4] += 1.0; /* it moved */
+    BAD(lgekf_initialize_gyro_bias_from_still(f, still, 30, &imus), LGEKF_INVALID_ARGUMENT);
+    CHECK(imus == 0);
+    still[4] -= 1.0;
+    OK(lgekf_initialize_gyro_bias_from_still(f, still, 30, &imus));
+    CHECK(imus == 1);
+    OK(lgekf_get_gyro_bias(f, out, 3));
+    for (k = 0; k < 3; ++k) CHECK(fabs(out[k] - b[k]) < 1e-15);
+    OK(lgekf_set_gyro_bias(f, b, 3, 0.05));
   }
   /* getters: outputs untouched on error */
   for (k = 0; k < MAXN; ++k) q[k] = w[k] = a[k] = sentinel;

@@ -234,7 +234,7 @@ public static class LgekfTest
                     f.GetState(out q, out w, out a);
                     for (int i = 0; i < 4; i++) Check(Math.Abs(q[i] - QTrue[i]) < 1e-5, "state");
                     Check(f.JointQuaternions().Length == 8 && f.JointRotations().Length == 18, "rotations");
-                    Check(f.Covariance.Length == 144 && f.Velocities.Length == 4 && f.Accelerations.Length == 4, "sizes");
+                    Check(f.StateDim == 15 && f.Covariance.Length == 225 && f.GyroBias.Length == 3 && f.Velocities.Length == 4 && f.Accelerations.Length == 4, "sizes");
                     Check(f.MarkerStatus[0] == MarkerStatus.Used && !f.GateSuspended && f.MarkerNis.Length == 6, "stats");
                     Check(f.ReinitCount == 0 && !f.Reinitialized, "no re-initialisation while tracking");
                     z[3] = double.NaN;
@@ -309,8 +309,8 @@ public static class LgekfTest
                     Fails(Status.NonFinite, () => f.UpdateImu(new double[3], new double[] { 0, double.NegativeInfinity, 0 }), "infinite accel");
                     Fails(Status.SizeMismatch, () => f.SetState(new double[3], new double[4], new double[4]), "short q");
                     Fails(Status.NonFinite, () => f.SetState(new double[] { 0, double.NaN, 0, 0 }, new double[4], new double[4]), "NaN q");
-                    double[] ones = new double[144];
-                    for (int i = 0; i < 144; i++) ones[i] = 1;
+                    double[] ones = new double[225];
+                    for (int i = 0; i < 225; i++) ones[i] = 1;
                     Fails(Status.NotPositiveDefinite, () => f.SetState(new double[4], new double[4], new double[4], ones), "rank-1 P");
                     Check(Same(before, Snapshot(f)), "state unchanged");
                     Check(f.UpdateMarkers(occluded) == 0, "occlusion is normal input");

@@ -639,7 +639,7 @@ class Filter:
     def initialize_gyro_bias_from_still(self, gyro):
         """Bias = mean gyro over a still window ((frames, imus, 3) or (frames, 3·imus)).
 
-        Returns the number of IMUs set; a window that moves raises (LGEKF_OUT_OF_RANGE)."""
+        Returns the number of IMUs set; a window that moves raises (Status.INVALID_ARGUMENT)."""
         _a, p, n = _input(gyro)
         out = c_size_t()
         _check(_lib.lgekf_initialize_gyro_bias_from_still(self._h(), p, n, byref(out)))

@@ -143,7 +143,9 @@ def test_flow_tracks_a_static_arm(arm):
         assert np.all(np.isfinite(f.marker_nis)) and not f.gate_suspended
         assert f.reinit_count == 0 and not f.reinitialized
         P = f.covariance
-        assert P.shape == (12, 12) and np.array_equal(P, P.T) and np.all(np.diag(P) > 0)
+        # [θ; ω; α] of 4 dof and the forearm IMU's gyroscope bias
+        assert f.state_dim == 15
+        assert P.shape == (15, 15) and np.array_equal(P, P.T) and np.all(np.diag(P) > 0)
         R = f.joint_rotations()
         quat = f.joint_quaternions()
         w_, x, y, zq = quat[0]
@@ -167,7 +169,7 @@ def test_flow_tracks_a_static_arm(arm):
         assert f.imu_nis >= 0
         assert f.update_imu([[np.nan, 0.0, 0.0]], [[0.0, 0.0, 9.81]]) == 0
         # set_state / state round trip with a row-major covariance
-        P = np.diag(np.arange(1, 13) * 0.01)
+        P = np.diag(np.arange(1, 16) * 0.01)
         P[0, 1] = P[1, 0] = 0.001
         f.set_state([0.1, 0.2, -0.3, 0.4], [1, 2, 3, 4], [-1, -2, -3, -4], P)
         q, w, a = f.state
@@ -176,6 +178,18 @@ def test_flow_tracks_a_static_arm(arm):
         np.testing.assert_allclose(f.covariance, P, atol=1e-15)
         f.initialize_from_markers(z)
         np.testing.assert_allclose(f.state[0], Q_TRUE, atol=1e-6)
+        # gyroscope bias: set, read back, initialise from a still window; a moving one is refused
+        f.set_gyro_bias([0.01, -0.02, 0.03], std=0.05)
+        np.testing.assert_array_equal(f.gyro_bias, [[0.01, -0.02, 0.03]])
+        still = np.tile([0.02, 0.0, -0.01], (50, 1))
+        assert f.initialize_gyro_bias_from_still(still) == 1
+        np.testing.assert_allclose(f.gyro_bias, [[0.02, 0.0, -0.01]], atol=1e-15)
+        moving = still.copy()
+        moving[10:20, 0] += 1.0
+        with pytest.raises(LgekfError) as e:
+            f.initialize_gyro_bias_from_still(moving)
+        assert e.value.status == Status.INVALID_ARGUMENT
+        np.testing.assert_allclose(f.gyro_bias, [[0.02, 0.0, -0.01]], atol=1e-15)
 
 
 def test_euler_filter_runs_on_the_euler_model(arm):
@@ -271,7 +285,7 @@ def test_bad_inputs_raise_with_status_and_message_and_change_nothing(arm):
         fails(Status.NON_FINITE, f.update_imu, [0.0, 0.0, 0.0], [0.0, np.inf, 9.81])
         fails(Status.SIZE_MISMATCH, f.set_state, [0.0] * 3, [0.0] * 4, [0.0] * 4)
         fails(Status.NON_FINITE, f.set_state, [0.0, np.nan, 0, 0], [0.0] * 4, [0.0] * 4)
-        fails(Status.NOT_POSITIVE_DEFINITE, f.set_state, [0.0] * 4, [0.0] * 4, [0.0] * 4, np.ones((12, 12)))
+        fails(Status.NOT_POSITIVE_DEFINITE, f.set_state, [0.0] * 4, [0.0] * 4, [0.0] * 4, np.ones((15, 15)))
         fails(Status.SIZE_MISMATCH, f.set_state, [0.0] * 4, [0.0] * 4, [0.0] * 4, np.eye(11))
         assert np.array_equal(snapshot(f), before, equal_nan=True)
         # occlusion is normal input
