@@ -141,6 +141,9 @@ fn run(euler: bool, start: Start, t0: f64, seed: u64) -> Outcome {
         initial_position_std: 0.01,
         initial_velocity_std: 0.01,
         initial_acceleration_std: 0.1,
+        // The paper's V.B model: unbiased gyroscopes and no bias state (with it, the shoulder's
+        // covariance also moves while the IMU-only filter learns the bias: det max/min 7.1).
+        estimate_gyro_bias: false,
         ..FilterConfig::default()
     };
     let mut f = filter(&model, config.clone());

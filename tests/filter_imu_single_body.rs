@@ -71,6 +71,8 @@ fn run(motion: Motion, floating: bool, jerk_translation: f64) -> Outcome {
         gyro_std: 0.01,
         accel_std: 0.1,
         jerk_translation,
+        // Unbiased gyroscopes, and the model choice alone under test (no bias state).
+        estimate_gyro_bias: false,
         ..FilterConfig::default()
     };
     let mut f = filter(&model, config.clone());

@@ -137,13 +137,21 @@ impl Filter {
         let mut cov = DMatrix::identity(p, p);
         solve_lower_in_place(&info, &mut cov, p, p);
         solve_lower_transpose_in_place(&info, &mut cov, p, p);
-        // The gyroscope biases are not seen by markers: their mean and covariance block stay.
+        // The gyroscope biases are not seen by markers: their mean stays, and so does each
+        // variance (uncorrelated now; one that is not finite or beyond the configured initial
+        // variance, e.g. after a wild `set_state`, restarts at the initial variance).
         let n = self.P.nrows();
         let mut P = DMatrix::zeros(n, n);
         P.view_mut((0, 0), (p, p)).copy_from(&cov);
-        let nb = n - 3 * p;
-        P.view_mut((3 * p, 3 * p), (nb, nb))
-            .copy_from(&self.P.view((3 * p, 3 * p), (nb, nb)));
+        let b0 = self.config.initial_gyro_bias_std.powi(2);
+        for i in 3 * p..n {
+            let v = self.P[(i, i)];
+            P[(i, i)] = if v.is_finite() && v > 0.0 && v <= b0 {
+                v
+            } else {
+                b0
+            };
+        }
         for i in 0..p {
             P[(p + i, p + i)] = self.config.initial_velocity_std.powi(2);
             P[(2 * p + i, 2 * p + i)] = self.config.initial_acceleration_std.powi(2);
