@@ -20,6 +20,8 @@
 //!
 //! CMU data: data obtained from mocap.cs.cmu.edu, created with funding from NSF EIA-0196217.
 
+#![allow(non_snake_case)] // the math names P, H, world_R_sensor
+
 mod common;
 
 use std::sync::Arc;
@@ -128,7 +130,7 @@ fn smooth(model: &Model, raw: &[Vec<Element>]) -> Vec<Vec<Element>> {
                 .map(|(e, joint)| {
                     let (o, d) = (joint.offset, joint.dof());
                     if d == 0 {
-                        e.clone()
+                        *e
                     } else {
                         e.rplus(&tau[o..o + d])
                     }
@@ -518,7 +520,7 @@ fn imu_jacobian_bias_columns_equal_central_differences() {
     f.set_gyro_bias(&b0, None).unwrap();
     let mut H = DMatrix::zeros(6 * k, n);
     f.imu_jacobian(&mut H).unwrap();
-    let mut eval = |f: &mut Filter, c: usize, h: f64| -> Vec<f64> {
+    let eval = |f: &mut Filter, c: usize, h: f64| -> Vec<f64> {
         let (mut q, mut w, mut a, mut b) = (q0.clone(), w0.clone(), a0.clone(), b0.clone());
         if c < p {
             let joint = s

@@ -91,7 +91,7 @@ impl Filter {
             ));
         }
         let row = 3 * k;
-        if gyro.is_empty() || gyro.len() % row != 0 {
+        if gyro.is_empty() || !gyro.len().is_multiple_of(row) {
             return Err(FilterError::SizeMismatch {
                 what: "still gyroscope samples (frames × 3·imus)",
                 expected: row * (gyro.len() / row).max(1),
