@@ -377,6 +377,18 @@ static void test_flow(void) {
       CHECK(fabs(q[i] - q_set[i]) < 1e-12 && w[i] == w_set[i] && a[i] == a_set[i]);
     OK(lgekf_get_covariance(f, cov, n * n));
     for (i = 0; i < n * n; ++i) CHECK(fabs(cov[i] - P[i]) < 1e-15);
+    { /* gyroscope bias: from a still window, read back, set with a covariance */
+      double b[3] = {0.01, -0.02, 0.03}, out[3] = {0, 0, 0}, still[30];
+      size_t imus = 0;
+      for (k = 0; k < 30; ++k) still[k] = b[k % 3];
+      OK(lgekf_initialize_gyro_bias_from_still(f, still, 30, &imus));
+      CHECK(imus == 1);
+      OK(lgekf_get_gyro_bias(f, out, 3));
+      for (k = 0; k < 3; ++k) CHECK(fabs(out[k] - b[k]) < 1e-15);
+      OK(lgekf_set_gyro_bias(f, b, 3, 0.05));
+      OK(lgekf_get_covariance(f, cov, n * n));
+      CHECK(fabs(cov[n * n - 1] - 0.05 * 0.05) < 1e-15);
+    }
     OK(lgekf_set_state(f, q_true, dof, w_set, dof, a_set, dof, NULL, 0)); /* keeps P */
     OK(lgekf_get_covariance(f, cov, n * n));
     CHECK(cov[1] == 0.001 && cov[n + 1] == 0.02);
@@ -766,12 +778,7 @@ static void test_bad_inputs(void) {
     still[4] += 1.0; /* it moved */
     BAD(lgekf_initialize_gyro_bias_from_still(f, still, 30, &imus), LGEKF_INVALID_ARGUMENT);
     CHECK(imus == 0);
-    still[4] -= 1.0;
-    OK(lgekf_initialize_gyro_bias_from_still(f, still, 30, &imus));
-    CHECK(imus == 1);
-    OK(lgekf_get_gyro_bias(f, out, 3));
-    for (k = 0; k < 3; ++k) CHECK(fabs(out[k] - b[k]) < 1e-15);
-    OK(lgekf_set_gyro_bias(f, b, 3, 0.05));
+    BAD(lgekf_set_gyro_bias(f, b, 3, -1.0), LGEKF_INVALID_CONFIG);
   }
   /* getters: outputs untouched on error */
   for (k = 0; k < MAXN; ++k) q[k] = w[k] = a[k] = sentinel;
