@@ -337,10 +337,14 @@ fn fused_biased_imus_are_never_worse_than_markers_alone_on_cmu_motion() {
     };
     let full = std::env::var("LGEKF_BIAS_FULL").is_ok_and(|v| v == "1");
     // In CI: the walk, a kick and the pirouette (the fastest), two seeds each.
-    let sequences: Vec<usize> = if full {
-        (0..SEQUENCES.len()).collect()
-    } else {
-        vec![5, 0, 3]
+    // LGEKF_BIAS_SEQUENCES=3,4 picks sequences (indices into SEQUENCES) for a partial full run.
+    let picked: Option<Vec<usize>> = std::env::var("LGEKF_BIAS_SEQUENCES")
+        .ok()
+        .map(|v| v.split(',').filter_map(|k| k.trim().parse().ok()).collect());
+    let sequences: Vec<usize> = match picked {
+        Some(p) => p,
+        None if full => (0..SEQUENCES.len()).collect(),
+        None => vec![5, 0, 3],
     };
     let seeds: Vec<u64> = if full { (1..=5).collect() } else { vec![1, 2] };
     println!(
