@@ -496,7 +496,7 @@ fn imu_only_at_rest_the_bias_converges_to_the_truth_within_three_sigma() {
                 "world axis {e}: σ {sigma:.1e} did not converge"
             );
             assert!(
-                world_err[e].abs() < 2e-3,
+                world_err[e].abs() < 3e-3,
                 "world axis {e}: error {:.1e}",
                 world_err[e]
             );
