@@ -144,6 +144,9 @@ fn run(euler: bool, start: Start, t0: f64, seed: u64) -> Outcome {
         // The paper's textbook LG-EKF: the shoulder is an SO(3) root, whose heading step
         // (filter_imu_heading.rs) changes these figures (docs/imu.md, Heading consistency).
         heading_consistent: false,
+        // The paper's V.B model: unbiased gyroscopes and no bias state (with it, the shoulder's
+        // covariance also moves while the IMU-only filter learns the bias: det max/min 7.1).
+        estimate_gyro_bias: false,
         ..FilterConfig::default()
     };
     let mut f = filter(&model, config.clone());

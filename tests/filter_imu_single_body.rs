@@ -74,6 +74,8 @@ fn run(motion: Motion, floating: bool, jerk_translation: f64) -> Outcome {
         // The textbook EKF of the table in docs/imu.md; with `heading_consistent` the SO(3) body
         // keeps its heading (docs/imu.md, Heading consistency).
         heading_consistent: false,
+        // Unbiased gyroscopes, and the model choice alone under test (no bias state).
+        estimate_gyro_bias: false,
         ..FilterConfig::default()
     };
     let mut f = filter(&model, config.clone());
