@@ -154,6 +154,9 @@ fn config(heading_consistent: bool) -> FilterConfig {
         adapt_noise: false,
         auto_reinit: false,
         heading_consistent,
+        // The gyroscopes here are unbiased: the bias state's vertical component would only add
+        // heading variance (conservative, heading NEES 0.54 at rest) and hide the mechanism.
+        estimate_gyro_bias: false,
         ..FilterConfig::default()
     }
 }
