@@ -10,8 +10,8 @@
 //! - an error has a one-line message and leaves the filter bit-identical (state, velocities,
 //!   accelerations, covariance, NIS, marker status, flags: issue 16 item 4) and every output
 //!   array and out-parameter untouched;
-//! - a getter changes nothing; after a successful call the state is finite and `P` has a
-//!   positive diagonal;
+//! - a getter changes nothing; after a successful call the state is finite and `P` is symmetric
+//!   and positive definite (a full Cholesky factorisation succeeds: issue 16 item 4);
 //! - after every sequence the filter takes a good frame (`initialize_from_markers`, `predict`,
 //!   `update_markers` at the zero pose) with `LGEKF_OK`.
 //!
@@ -169,7 +169,7 @@ fn snapshot(f: *mut lgekf_filter, m: &Model) -> Snapshot {
     Snapshot(bits)
 }
 
-/// The state is finite and `P` has a positive diagonal.
+/// The state is finite and `P` symmetric positive definite (nalgebra's Cholesky succeeds).
 fn healthy(s: &Snapshot, m: &Model) -> Result<(), String> {
     let (p, n) = (m.dof, 3 * m.dof);
     let vals: Vec<f64> = s.0[..3 * p + n * n]
@@ -183,8 +183,27 @@ fn healthy(s: &Snapshot, m: &Model) -> Result<(), String> {
     if let Some(i) = (0..n).find(|&i| cov[i * n + i] <= 0.0) {
         return Err(format!("P[{i},{i}] = {}", cov[i * n + i]));
     }
+    let cov = nalgebra::DMatrix::from_row_slice(n, n, cov);
+    if cov != cov.transpose() {
+        return Err("P is not symmetric".into());
+    }
+    let d: Vec<f64> = (0..n).map(|i| cov[(i, i)]).collect();
+    if cov.cholesky().is_none() {
+        let (lo, hi) = (
+            d.iter().cloned().fold(f64::INFINITY, f64::min),
+            d.iter().cloned().fold(0.0, f64::max),
+        );
+        return Err(format!(
+            "P fails a Cholesky factorisation (diagonal {lo:.3e}…{hi:.3e})"
+        ));
+    }
     Ok(())
 }
+
+/// Failures after which a run stops (`LGEKF_FUZZ_MAX_FAILURES` raises it, to count them all).
+static FAILURE_CAP: std::sync::LazyLock<usize> = std::sync::LazyLock::new(|| {
+    std::env::var("LGEKF_FUZZ_MAX_FAILURES").ok().and_then(|s| s.parse().ok()).unwrap_or(50)
+});
 
 /// Sentinel for untouched outputs: a NaN with a payload no computation makes.
 const MARK: f64 = f64::from_bits(0x7ff8_dead_beef_0001);
@@ -769,7 +788,7 @@ fn sequence(rng: &mut Rng, m: &Model, calls: usize, t: &mut Tally, dog: &Watchdo
                 );
             }
         }
-        if t.failures.len() > 50 {
+        if t.failures.len() > *FAILURE_CAP {
             break;
         }
         current = after;
@@ -819,7 +838,7 @@ fn fuzz_c_api_call_sequences() {
     let mut t = Tally::default();
     let started = Instant::now();
     let mut seq = 0;
-    while t.calls < total && t.failures.len() <= 50 {
+    while t.calls < total && t.failures.len() <= *FAILURE_CAP {
         // One sequence in ten on the full body (its updates cost 20× the chain's).
         let m = if rng.one_in(10) { &body } else { &chain };
         let calls = 1 + rng.below(64);
@@ -856,6 +875,9 @@ fn fuzz_c_api_call_sequences() {
     }
     lgekf_model_destroy(chain.handle);
     lgekf_model_destroy(body.handle);
+    for f in &t.failures {
+        eprintln!("FAILURE {f}");
+    }
     assert!(
         t.failures.is_empty(),
         "{} failures, first:\n{}",
