@@ -32,13 +32,12 @@ fn converge(second_on_axis: bool, q_true: &[Element], iterations: usize) -> (Vec
         initial_velocity_std: 1.0,
         initial_acceleration_std: 1.0,
         marker_iterations: iterations,
-        // The paper's textbook filter is the experiment: fixed noise (σ 10 mm, jerk 1e-5), every
-        // marker used (eqs. 9–12 have no gate), no re-initialisation. From the zero pose every
-        // marker starts far off; the default outlier screen then leaves one out on some poses
-        // while the filter converges (7/10 converge instead of 8/10; see docs/tuning.md).
+        // The paper's noise is the experiment: fixed (σ 10 mm against 1 mm camera noise, jerk
+        // 1e-5), so no noise adaptation. The outlier screen and the re-initialisation are the
+        // defaults: from the zero pose every marker starts far off, outside the χ² gate, and the
+        // screen must use them (no consensus without a marker inside the gate; no "swap" without
+        // a last frame), as the paper's gate-free filter does.
         adapt_noise: false,
-        gate_chi2: f64::INFINITY,
-        auto_reinit: false,
         ..FilterConfig::default()
     };
     let mut f = filter(&model, config);

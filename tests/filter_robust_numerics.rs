@@ -255,3 +255,77 @@ fn a_10k_dof_model_gives_an_error_instead_of_an_abort() {
         other => panic!("expected ModelTooLarge, got {:?}", other.map(|_| ())),
     }
 }
+
+/// Strict positive definiteness at a per-frame cost (issue 16 item 4): on the CMU kick 10_03
+/// (62 dof, 41 markers, 1 mm noise, defaults + `marker_std` 1 mm) at 120 and 40 Hz, every call
+/// leaves a covariance that nalgebra's Cholesky factors, while the filter's own full Cholesky
+/// check (`transaction.rs`) runs only on the first frames, not per frame; after a 1 s coast
+/// without markers (`auto_reinit` off) the first update runs it.
+#[test]
+fn p_stays_positive_definite_with_the_full_check_only_where_at_risk() {
+    let rel = "cmu_asf_amc/terryum_athletic/10_03.amc";
+    if shared_data_or_skip(rel).is_none() {
+        return;
+    }
+    let (motion, lie) = cmu_sequence(
+        &data_path("cmu_asf_amc/terryum_athletic/10.asf"),
+        &data_path(rel),
+    );
+    let truth: Vec<_> = (0..motion.frames)
+        .map(|k| motion.configuration(&lie, k).unwrap())
+        .collect();
+    let (_, z) = lgekf_experiments::cmu::simulate_markers(&lie, &truth, 0.001, 3).unwrap();
+    let w0 = lgekf_experiments::cmu::start_velocity(&lie, &truth, motion.rate);
+    let n = 3 * lie.dof;
+    let mut cov = vec![0.0; n * n];
+    let mut pd = |f: &Filter, what: &str| {
+        f.covariance_into(&mut cov).unwrap();
+        let c = nalgebra::DMatrix::from_column_slice(n, n, &cov);
+        assert!(c.cholesky().is_some(), "{what}: P is not positive definite");
+    };
+    for step in [1, 3] {
+        let mut f = filter(
+            &lie,
+            FilterConfig {
+                marker_std: 0.001,
+                auto_reinit: false,
+                ..FilterConfig::default()
+            },
+        );
+        let zeros = vec![0.0; lie.dof];
+        f.set_state(&truth[0], &w0, &zeros, None).unwrap();
+        let dt = step as f64 / motion.rate;
+        let frames: Vec<usize> = (0..motion.frames).step_by(step).collect();
+        let before = f.full_pd_checks();
+        let mut calls = 0;
+        for (i, &k) in frames.iter().enumerate() {
+            if i > 0 {
+                f.predict(dt).unwrap();
+                pd(&f, "predict");
+            }
+            f.update_markers(&z[k]).unwrap();
+            pd(&f, "update");
+            calls += 2;
+        }
+        let checks = f.full_pd_checks() - before;
+        println!("step {step}: {checks} full checks in {calls} calls");
+        assert!(
+            checks <= 3,
+            "step {step}: {checks} full checks in {calls} calls"
+        );
+        // A 1 s coast, then markers again: that update is at risk and gets the full check.
+        let steps = (1.0 / dt).round() as usize;
+        for _ in 0..steps {
+            f.predict(dt).unwrap();
+        }
+        pd(&f, "coast");
+        let before = f.full_pd_checks();
+        f.update_markers(&z[frames[frames.len() - 1]]).unwrap();
+        pd(&f, "update after the coast");
+        assert_eq!(
+            f.full_pd_checks(),
+            before + 1,
+            "step {step}: no check after the coast"
+        );
+    }
+}

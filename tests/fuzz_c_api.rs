@@ -202,7 +202,10 @@ fn healthy(s: &Snapshot, m: &Model) -> Result<(), String> {
 
 /// Failures after which a run stops (`LGEKF_FUZZ_MAX_FAILURES` raises it, to count them all).
 static FAILURE_CAP: std::sync::LazyLock<usize> = std::sync::LazyLock::new(|| {
-    std::env::var("LGEKF_FUZZ_MAX_FAILURES").ok().and_then(|s| s.parse().ok()).unwrap_or(50)
+    std::env::var("LGEKF_FUZZ_MAX_FAILURES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(50)
 });
 
 /// Sentinel for untouched outputs: a NaN with a payload no computation makes.

@@ -179,6 +179,14 @@ impl Filter {
             S[(e, e)] += var;
             y[e] = meas - pred - hnu[e];
         }
+        // The conditioning indicator tr(H·P·Hᵀ)/min(σ_g², σ_a²), summed over the IMUs
+        // (`transaction.rs`).
+        let gain = (S.trace() - 3.0 * (sg + sa)) / sg.min(sa);
+        self.pd.risk = if self.pd.risk.is_nan() {
+            f64::NAN
+        } else {
+            self.pd.risk + gain
+        };
         let Some(chol) = S.cholesky() else {
             return Err(FilterError::NotPositiveDefinite);
         };

@@ -64,6 +64,8 @@ impl Filter {
         z: &[f64],
         start: Option<&[Element]>,
     ) -> Result<InitReport, FilterError> {
+        // The new covariance gets the full Cholesky check (`transaction.rs`).
+        self.pd.raise(f64::INFINITY);
         let model = self.model.clone();
         let (p, m) = (model.dof, model.markers.len());
         let visible: Vec<usize> = (0..m)

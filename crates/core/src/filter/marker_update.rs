@@ -39,7 +39,11 @@ impl Filter {
         self.settle_covariance();
         let used = match self.config.marker_update {
             MarkerUpdate::Ekf => self.update_markers_ekf(z),
-            MarkerUpdate::Ukf => self.update_markers_ukf(z),
+            MarkerUpdate::Ukf => {
+                // The UKF baseline's covariance gets the full check (`transaction.rs`).
+                self.pd.raise(f64::INFINITY);
+                self.update_markers_ukf(z)
+            }
         }?;
         if self.recovery_after_gate() {
             return self.reinitialize(z);
@@ -423,6 +427,11 @@ impl Filter {
         ws.Q.as_mut_slice().fill(0.0);
         ws.Q.fill_diagonal(1.0);
         add_product_nt(&mut ws.Q, p, p, 1.0, Factor::of(&ws.X), rt, p, true);
+        if commit {
+            // The conditioning indicator tr Q − p ≥ λ_max(Q) − 1 (`transaction.rs`).
+            let gain: f64 = (0..p).map(|i| ws.Q[(i, i)] - 1.0).sum();
+            self.pd.raise(gain);
+        }
         for j in 0..p {
             for i in j..p {
                 ws.L_rev[(i, j)] = ws.Q[(p - 1 - j, p - 1 - i)];

@@ -166,6 +166,8 @@ pub struct Filter {
     recovery: recovery::Recovery,
     /// The state before the running call (`transaction.rs`).
     backup: Box<transaction::Backup>,
+    /// The positive-definiteness check of every call (`transaction.rs`).
+    pd: transaction::PdCheck,
 }
 
 impl Filter {
@@ -174,10 +176,11 @@ impl Filter {
         config.validate().map_err(FilterError::InvalidConfig)?;
         let p = model.dof;
         let n = 3 * p;
-        // n×n: P, its backup and the scratch; n×p: BG; rows×n: W, rows²: S; UKF 3m×(2n+1).
+        // n×n: P, its backup, the scratch and the PD check; n×p: BG; rows×n: W, rows²: S; UKF
+        // 3m×(2n+1).
         let m3 = 3 * model.markers.len();
         let rows = m3.max(6 * model.imus.len());
-        let values = (3 * n * n + n * p + rows * n + rows * rows + 6 * n).saturating_add(
+        let values = (4 * n * n + n * p + rows * n + rows * rows + 6 * n).saturating_add(
             if config.marker_update == MarkerUpdate::Ukf {
                 m3 * (2 * n + 1)
             } else {
@@ -249,6 +252,7 @@ impl Filter {
             screen: outlier::Screen::new(&model),
             recovery: recovery::Recovery::new(&model.zero_configuration()),
             backup: Box::new(transaction::Backup::empty()),
+            pd: transaction::PdCheck::new(n),
             config,
             model,
         };

@@ -8,8 +8,8 @@
 //!
 //! 1. **Suspect**: `NIS_i = y_iᵀS_i⁻¹y_i > gate_chi2` (eq. 11's `S_i`). A NIS that is not finite
 //!    is an outlier outright (it never passes a gate).
-//! 2. **Label swap / ghost of another marker**: a suspect that was inside the gate in the
-//!    last frame now lies inside the gate of another visible marker `j`'s prediction, `(z_i − h_j)ᵀS_j⁻¹(z_i − h_j) ≤ gate_chi2`,
+//! 2. **Label swap / ghost of another marker**: a suspect that was seen inside the gate in the
+//!    last frame (not at a start or after an occlusion, when gates are wide) now lies inside the gate of another visible marker `j`'s prediction, `(z_i − h_j)ᵀS_j⁻¹(z_i − h_j) ≤ gate_chi2`,
 //!    or it and another marker jumped onto each other's tracks (`‖z_i − z_j⁻‖ < ‖z_i − z_i⁻‖/4`
 //!    and `‖z_j − z_i⁻‖ < ‖z_j − z_j⁻‖/4`, `⁻` the last frame): it is that marker's position, so it is rejected (both markers of a swap are), and
 //!    stays latched as swapped while above the gate, for at most [`SWAP_LATCH`] seconds.
@@ -195,7 +195,12 @@ impl Filter {
             // while its marker is out) until z_i jumps back.
             let above = status == MarkerStatus::Rejected;
             let latched = self.screen.swapped[i] > 0.0 && self.screen.swapped[i] + dt <= SWAP_LATCH;
-            let onset = above && self.stats.nis[i].is_finite() && !self.screen.prev_above[i];
+            // An onset needs a last frame in which the marker was seen inside the gate (at a
+            // start or after an occlusion there is none: a far-off start would otherwise see
+            // its markers inside each other's wide gates, "swapped").
+            let seen_before = self.screen.prev_z[3 * i].is_finite();
+            let onset =
+                above && seen_before && self.stats.nis[i].is_finite() && !self.screen.prev_above[i];
             // Latched: until the labels jump back. A new latch only on a mutual jump; a
             // measurement inside another marker's gate is rejected for this frame only (an
             // onset: a filter that has been off for a while, e.g. in a mirrored pose, sees its

@@ -42,6 +42,9 @@ impl Filter {
             self.predict_ws.F_theta[j] = theta_row_blocks(&ad, &self.predict_ws.Jr[j], dt);
         }
         self.reset_pending = false;
+        for (s, i) in self.predict_ws.sqrt_diag.iter_mut().zip(0..3 * p) {
+            *s = self.P[(i, i)].max(0.0).sqrt();
+        }
         // P⁻ = F·P·Fᵀ by blocks, with F = [[A, B, C], [0, I, dt·I], [0, 0, I]] over (θ, ω, α):
         // M = P·Fᵀ[:, θ] (n×p, column operations), P⁻[:, θ] = F·M (row operations per column),
         // P⁻_rr = E·P_rr·Eᵀ entry-wise (r = ω, α; exactly symmetric), P⁻_θr = (P⁻_rθ)ᵀ.
@@ -52,6 +55,8 @@ impl Filter {
         super::linalg::copy_block_transposed_tiled(&mut self.P, p, 0, 2 * p, p);
         super::linalg::symmetrize(&mut self.P, p);
         self.add_process_noise(dt, self.adapt.jerk_factor());
+        let kappa = self.predict_cancellation(dt);
+        self.pd.raise(kappa);
         // Mean: θ ← θ·Exp(Ω), ω ← ω + α·dt.
         for (j, joint) in model.joints.iter().enumerate() {
             if joint.dof() > 0 {
@@ -64,6 +69,41 @@ impl Filter {
         }
         self.adapt.predicted(dt);
         Ok(())
+    }
+
+    /// The conditioning indicator of the prediction (`transaction.rs`): the largest cancellation
+    /// of a diagonal entry of `F·P·Fᵀ`, `(Σ_k |F_ik|·√P_kk)² / P⁻_ii` (≥ 1 up to the process
+    /// noise), from the `√P_kk` before the prediction. O(Σ d²).
+    fn predict_cancellation(&self, dt: f64) -> f64 {
+        let p = self.model.dof;
+        let s = self.predict_ws.sqrt_diag.as_slice();
+        let mut worst = 0.0f64;
+        let mut raise = |bound: f64, now: f64| {
+            let k = bound * bound / now;
+            if !(k <= worst) {
+                worst = k;
+            }
+        };
+        for (j, joint) in self.model.joints.iter().enumerate() {
+            if joint.kind.factor().is_none() {
+                continue;
+            }
+            let (o, d) = (joint.offset, joint.dof());
+            let f = &self.predict_ws.F_theta[j];
+            for r in 0..d {
+                let mut b = 0.0;
+                for k in 0..d {
+                    b += f[0][(r, k)].abs() * s[o + k]
+                        + f[1][(r, k)].abs() * s[p + o + k]
+                        + f[2][(r, k)].abs() * s[2 * p + o + k];
+                }
+                raise(b, self.P[(o + r, o + r)]);
+            }
+        }
+        for i in 0..p {
+            raise(s[p + i] + dt * s[2 * p + i], self.P[(p + i, p + i)]);
+        }
+        worst
     }
 
     /// Adds `Φ(Ω)·Q·Φ(Ω)ᵀ` with `Q` the white-jerk noise per dof (times `scale`) and

@@ -110,6 +110,8 @@ impl Filter {
     ) -> Result<(), FilterError> {
         let p = self.model.dof;
         let n = 3 * p;
+        // What is stored gets the full Cholesky check (`transaction.rs`).
+        self.pd.raise(f64::INFINITY);
         if q.len() != self.model.joints.len() {
             return Err(FilterError::SizeMismatch {
                 what: "configuration",
@@ -191,7 +193,8 @@ impl Filter {
             let mut l = P.clone();
             super::linalg::symmetrize(&mut l, n);
             let stored = l.clone();
-            if !super::linalg::cholesky_in_place(&mut l, n) {
+            let mut diag = nalgebra::DVector::zeros(n);
+            if !super::transaction::positive_definite(&mut l, n, &mut diag) {
                 return Err(FilterError::NotPositiveDefinite);
             }
             self.P.copy_from(&stored);

@@ -1,11 +1,29 @@
 //! Transactional calls: every state-changing call (`predict`, `update_markers`, `update_imu`,
 //! `set_state`, `initialize_from_markers`) runs on the live state after a copy of it into a
 //! preallocated backup; if the call fails, or leaves a state that is not finite or a covariance
-//! whose diagonal is not positive, the backup is copied back (bit-identical) and the call
-//! returns an error ([`FilterError::NumericalFailure`] for a breakdown). The per-frame check is
-//! O(n²) (every entry of `P` finite, its diagonal > 0), the full positive-definiteness check
-//! (a Cholesky factorisation, O(n³)) runs where a covariance comes from outside (`set_state`).
-//! No allocation: the backup has the filter's shapes from the start.
+//! that is not symmetric positive definite, the backup is copied back (bit-identical) and the
+//! call returns an error ([`FilterError::NumericalFailure`] for a breakdown).
+//!
+//! Positive definiteness, in two tiers (a full Cholesky of the 186-dimensional full-body `P`
+//! would double a frame's cost):
+//! - every call, O(n²): every entry finite, `P_ii > 0`, and every 2×2 principal minor positive,
+//!   `|P_ij| < √P_ii·√P_jj` (necessary conditions);
+//! - a full Cholesky factorisation of the settled covariance (`J·P·Jᵀ` of eq. 12), O(n³), whose
+//!   pivots must be at least [`PIVOT_MARGIN`]`·n·ε` of their diagonal entries, whenever the
+//!   call's conditioning indicator `κ` exceeds [`RISK_FULL_CHECK`], and after `set_state`,
+//!   an initialisation and a UKF update. Rounding perturbs the computed `P` by about
+//!   `n·ε·κ` relative to its diagonal scale, so below the threshold it cannot reach a
+//!   covariance whose correlation matrix is farther than that from singular.
+//!   `κ` is the largest of: for a prediction, `max_i (Σ_k |F_ik|·√P_kk)² / P⁻_ii` (cancellation
+//!   in `F·P·Fᵀ`, eq. 8); for a marker update, `tr Q − p ≥ λ_max(Q) − 1` with
+//!   `Q = I + R_Aᵀ·P_θθ·R_A` of the information form (the largest prior-to-posterior variance
+//!   ratio along any direction is `λ_max(Q)`, so `P − W·Wᵀ` cancels at most that much); for an
+//!   IMU update, `Σ tr(H·P·Hᵀ) / min(σ_g², σ_a²)` over the IMUs (the same bound, eqs. 9–12).
+//!   In tracking `κ` stays in 1–10³; a first update after a long coast, a huge `P` from
+//!   `set_state` or an initialisation exceed it.
+//!
+//! No allocation: the backup and the factorisation scratch have the filter's shapes from the
+//! start.
 
 use nalgebra::{DMatrix, DVector};
 
@@ -14,6 +32,58 @@ use super::outlier::Screen;
 use super::state::MarkerStats;
 use super::{Filter, FilterError};
 use crate::lie::{Element, Mat6};
+
+/// The conditioning indicator above which a call runs the full Cholesky check (module docs).
+pub(crate) const RISK_FULL_CHECK: f64 = 1e6;
+/// The Cholesky pivots of an accepted covariance are at least `PIVOT_MARGIN·n·ε` times their
+/// diagonal entries, so that any other factorisation (rounding differently) succeeds too.
+pub(crate) const PIVOT_MARGIN: f64 = 16.0;
+
+/// Scratch and bookkeeping of the positive-definiteness check (module docs).
+#[derive(Clone, Debug)]
+pub(crate) struct PdCheck {
+    /// The settled covariance, factored in place (`n×n`).
+    L: DMatrix<f64>,
+    /// Its diagonal before factoring, then `√P_ii` for the 2×2 test (length n).
+    diag: DVector<f64>,
+    /// Conditioning indicator `κ` of the running call (0 at its start, NaN counts as large).
+    pub risk: f64,
+    /// Calls that ran the full factorisation (a diagnostic, not restored on failure).
+    pub full_checks: u64,
+}
+
+impl PdCheck {
+    /// Scratch for an `n×n` covariance.
+    pub fn new(n: usize) -> PdCheck {
+        PdCheck {
+            L: DMatrix::zeros(n, n),
+            diag: DVector::zeros(n),
+            risk: 0.0,
+            full_checks: 0,
+        }
+    }
+
+    /// Raises the call's indicator to `k` (a NaN `k` makes it NaN, which forces the check).
+    pub fn raise(&mut self, k: f64) {
+        if !(k <= self.risk) {
+            self.risk = k;
+        }
+    }
+}
+
+/// Whether the symmetric `a` (its lower triangle) is positive definite with pivots of at least
+/// [`PIVOT_MARGIN`]`·n·ε` of their diagonal entries; `a` is overwritten by its factor, `diag`
+/// (length ≥ n) by its diagonal.
+pub(crate) fn positive_definite(a: &mut DMatrix<f64>, n: usize, diag: &mut DVector<f64>) -> bool {
+    for i in 0..n {
+        diag[i] = a[(i, i)];
+    }
+    if !super::linalg::cholesky_in_place(a, n) {
+        return false;
+    }
+    let tol = PIVOT_MARGIN * n as f64 * f64::EPSILON;
+    (0..n).all(|i| a[(i, i)] * a[(i, i)] >= tol * diag[i])
+}
 
 /// A copy of everything a call may change (not the workspaces, which are rewritten before use).
 #[derive(Clone, Debug)]
@@ -114,18 +184,84 @@ impl Filter {
     }
 
     /// The state is usable: configuration, velocities, accelerations and every entry of `P`
-    /// finite, the diagonal of `P` positive. (The plausibility bounds apply to inputs; a state
-    /// may legitimately move fast while it converges.)
-    pub(super) fn state_ok(&self) -> bool {
-        self.q.iter().all(|e| element_ok(e, f64::MAX))
+    /// finite, `P` positive definite (the two tiers of the module docs). (The plausibility
+    /// bounds apply to inputs; a state may legitimately move fast while it converges.)
+    pub(super) fn state_ok(&mut self) -> bool {
+        let cheap = self.q.iter().all(|e| element_ok(e, f64::MAX))
             && self
                 .omega
                 .iter()
                 .chain(self.alpha.iter())
                 .all(|v| v.is_finite())
             && all_finite(self.P.as_slice())
-            && (0..self.P.nrows()).all(|i| self.P[(i, i)] > 0.0)
-            && self.settled_diagonal_ok()
+            && self.minors_ok()
+            && self.settled_diagonal_ok();
+        if !cheap {
+            return false;
+        }
+        if self.reset_pending {
+            let k = self.reset_conditioning();
+            self.pd.risk *= k;
+        }
+        if self.pd.risk <= RISK_FULL_CHECK {
+            return true;
+        }
+        self.pd.full_checks += 1;
+        let n = self.P.nrows();
+        let mut l = std::mem::replace(&mut self.pd.L, DMatrix::zeros(0, 0));
+        self.settled_covariance_into(l.as_mut_slice());
+        let ok = positive_definite(&mut l, n, &mut self.pd.diag);
+        self.pd.L = l;
+        ok
+    }
+
+    /// `P_ii > 0` and `|P_ij| < √P_ii·√P_jj` for `i > j` (every 2×2 principal minor positive),
+    /// on the lower triangle (`P` is kept exactly symmetric). O(n²), no allocation, no overflow.
+    fn minors_ok(&mut self) -> bool {
+        let n = self.P.nrows();
+        let s = &mut self.pd.diag;
+        for i in 0..n {
+            let d = self.P[(i, i)];
+            if !(d > 0.0) {
+                return false;
+            }
+            s[i] = d.sqrt();
+        }
+        let (ps, s) = (self.P.as_slice(), s.as_slice());
+        let mut worst = f64::NEG_INFINITY;
+        for (j, column) in ps.chunks_exact(n).enumerate() {
+            let sj = s[j];
+            for (x, si) in column[j + 1..].iter().zip(&s[j + 1..]) {
+                worst = worst.max(x.abs() - si * sj);
+            }
+        }
+        worst < 0.0
+    }
+
+    /// A bound on `κ(J)²` over the pending reset blocks `J` (eq. 12): the Frobenius condition
+    /// number `‖J‖_F·‖J⁻¹‖_F ≥ κ₂(J)` of each 3×3 or 6×6 block (3 or 6 at `J = I`), squared,
+    /// the largest over the joints; ∞ for a singular block (a rotation correction near 2π).
+    /// O(Σ d³) with fixed-size inverses, well under a microsecond for the full body.
+    fn reset_conditioning(&self) -> f64 {
+        fn kappa<const D: usize>(j: &Mat6) -> f64 {
+            let b: nalgebra::SMatrix<f64, D, D> = j.fixed_view::<D, D>(0, 0).into();
+            match b.try_inverse() {
+                Some(inv) => (b.norm() * inv.norm()).powi(2),
+                None => f64::INFINITY,
+            }
+        }
+        let mut worst = 1.0f64;
+        for (joint, jr) in self.model.joints.iter().zip(&self.J_reset) {
+            let k = match joint.dof() {
+                3 => kappa::<3>(jr),
+                6 => kappa::<6>(jr),
+                _ => continue,
+            };
+            if !(k <= worst) {
+                worst = k;
+            }
+        }
+        worst
     }
 
     /// While a reset `J·P·Jᵀ` is pending, the diagonal of the reset position blocks is positive
@@ -153,12 +289,19 @@ impl Filter {
         })
     }
 
+    /// How many calls ran the full Cholesky check of `P` (module docs of `transaction.rs`): a
+    /// diagnostic of the conditioning indicator, counted also for calls that then failed.
+    pub fn full_pd_checks(&self) -> u64 {
+        self.pd.full_checks
+    }
+
     /// Runs `call` as a transaction (see the module docs).
     pub(super) fn transaction<T>(
         &mut self,
         call: impl FnOnce(&mut Filter) -> Result<T, FilterError>,
     ) -> Result<T, FilterError> {
         self.save();
+        self.pd.risk = 0.0;
         let result = call(self).and_then(|v| {
             if self.state_ok() {
                 Ok(v)

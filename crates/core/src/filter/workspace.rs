@@ -20,6 +20,8 @@ pub(super) struct PredictStep {
     pub F_theta: Vec<[Mat6; 3]>,
     /// `(P·Fᵀ)[:, θ]` (n×p).
     pub PFt: DMatrix<f64>,
+    /// `√P_ii` before the prediction (length n), for its conditioning indicator.
+    pub sqrt_diag: DVector<f64>,
 }
 
 impl PredictStep {
@@ -30,6 +32,7 @@ impl PredictStep {
             Jr: vec![Mat6::identity(); joints],
             F_theta: vec![[Mat6::zeros(); 3]; joints],
             PFt: DMatrix::zeros(3 * p, p),
+            sqrt_diag: DVector::zeros(3 * p),
         }
     }
 }
