@@ -80,9 +80,7 @@ impl Filter {
         let mut worst = 0.0f64;
         let mut raise = |bound: f64, now: f64| {
             let k = bound * bound / now;
-            if !(k <= worst) {
-                worst = k;
-            }
+            super::transaction::raise_to(&mut worst, k);
         };
         for (j, joint) in self.model.joints.iter().enumerate() {
             if joint.kind.factor().is_none() {

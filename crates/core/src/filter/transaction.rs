@@ -65,9 +65,14 @@ impl PdCheck {
 
     /// Raises the call's indicator to `k` (a NaN `k` makes it NaN, which forces the check).
     pub fn raise(&mut self, k: f64) {
-        if !(k <= self.risk) {
-            self.risk = k;
-        }
+        raise_to(&mut self.risk, k);
+    }
+}
+
+/// `slot ← max(slot, k)`, where a NaN (in either) wins and stays.
+pub(crate) fn raise_to(slot: &mut f64, k: f64) {
+    if k.is_nan() || k > *slot {
+        *slot = k;
     }
 }
 
@@ -222,7 +227,7 @@ impl Filter {
         let s = &mut self.pd.diag;
         for i in 0..n {
             let d = self.P[(i, i)];
-            if !(d > 0.0) {
+            if d.is_nan() || d <= 0.0 {
                 return false;
             }
             s[i] = d.sqrt();
@@ -257,9 +262,7 @@ impl Filter {
                 6 => kappa::<6>(jr),
                 _ => continue,
             };
-            if !(k <= worst) {
-                worst = k;
-            }
+            raise_to(&mut worst, k);
         }
         worst
     }
