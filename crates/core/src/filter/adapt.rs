@@ -20,7 +20,7 @@
 //!   lag-1 test alone (`T_W → 0`) stops at a gain 4–5 times too low on smooth motion, whose lag
 //!   shows at longer lags than the noise's anticorrelation. Then
 //!   `a ← a + Δt·min(1, N_k/30)·g_k/τ_G` (`N_k` markers in the sum), an integral controller
-//!   towards `g = 0`.
+//!   towards `g = 0`, that stops raising `a` where `e^(a+c)` reaches [`JERK_CAP`].
 //! - `c` keeps the innovations consistent, so that the χ² gate and `P` mean what they say: with
 //!   `m_k` the mean NIS per coordinate of the used markers, `c ← c + Δt·ln(m_k)/τ_C`, which in
 //!   the linear steady state converges as `e^(−t/τ_C)` to `E[NIS] = 3`. The `c` in use moves
@@ -49,6 +49,12 @@ const TAU_C: f64 = 1.0;
 /// or motion much smoother than the configured jerk) to ×10 (motion faster than the configured
 /// jerk); the default jerk is chosen for fast motion, so more room below than above.
 const GAIN_RANGE: (f64, f64) = (-4.605170185988091, std::f64::consts::LN_10);
+/// Largest jerk factor `e^(a+c)` the gain integrator drives to (×5 of the configured jerk,
+/// whatever `c`): a plausibility bound on the motion. A diverging branch inflates both factors
+/// (its NIS raises `c`, its lagging innovations `a`), and a jerk ×100 above the configured one
+/// lets one bad frame throw the whole body off at low frame rates (CMU 10_02 at 40 Hz: ×170,
+/// then a 1 m divergence; docs/tuning.md).
+const JERK_CAP: f64 = 5.0;
 /// Range of `c` (σ² factor): σ from 1/10 to 10 times the configured one.
 const SCALE_RANGE: (f64, f64) = (-4.605170185988091, 4.605170185988091);
 /// Smallest change of `c` applied (`P` is rescaled then, O(n²), so not every frame).
@@ -186,8 +192,13 @@ impl Adapt {
         let dt = std::mem::take(&mut self.elapsed);
         if den > 0.0 {
             let weight = (pairs as f64 / FULL_SET).min(1.0);
-            self.log_gain = (self.log_gain + dt * weight * (num / den) / TAU_G)
-                .clamp(GAIN_RANGE.0, GAIN_RANGE.1);
+            // The gain integrator stops where the jerk factor e^(a+c) reaches JERK_CAP.
+            let hi = GAIN_RANGE
+                .1
+                .min(JERK_CAP.ln() - self.applied_scale)
+                .max(GAIN_RANGE.0);
+            self.log_gain =
+                (self.log_gain + dt * weight * (num / den) / TAU_G).clamp(GAIN_RANGE.0, hi);
         }
         if count > 0 && nis_sum > 0.0 {
             let m = nis_sum / (3.0 * count as f64);

@@ -55,7 +55,8 @@ pub struct FilterConfig {
     /// with the last 0.1 s of innovations: positive = the filter lags, raise the jerk; negative =
     /// it follows the noise, lower it), within ×1/100…×10 of the configured jerk; a common factor
     /// on `marker_std²` and the jerk keeps the mean NIS of the used markers at 3 (σ within
-    /// ×1/10…×10), so that the gate and `P` stay meaningful. Occluded and rejected markers do not
+    /// ×1/10…×10), so that the gate and `P` stay meaningful; the adapted jerk stays at most ×5 of
+    /// the configured one. Occluded and rejected markers do not
     /// count. Both settle within 1–3 s from the configured values, which stay the starting point
     /// (and come back with `initialize_from_markers`); [`Filter::noise_factors`] reports them.
     /// `false` keeps the configured noise fixed (a textbook EKF, reproducible tuning).
