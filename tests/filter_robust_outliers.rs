@@ -1,5 +1,6 @@
 //! The outlier screen (`crates/core/src/filter/outlier.rs`) with the library defaults: a limb the
-//! filter lags is used (the kick of CMU 10_03 at 120 Hz, where the old χ² gate lost the leg), and
+//! filter lags is used (the kick of CMU 10_03 at 120 Hz, where the old χ² gate lost the leg; the
+//! 10_02 kick at 40 Hz, where the jerk adaptation ran away), and
 //! what the gate exists for is still rejected: a label swap of two single-marker hands 0.5 m
 //! apart with noise adaptation on, one-frame ghosts of 5 cm–1 m, a stuck marker.
 //!
@@ -49,6 +50,26 @@ fn the_kick_of_10_03_is_tracked_at_120_hz_with_the_defaults() {
         assert!(mae <= 1.5, "seed {seed}: MAE {mae} mm");
         assert!(worst <= 15.0, "seed {seed}: worst frame {worst} mm");
     }
+}
+
+/// Regression (docs/tuning.md): CMU 10_02 at 40 Hz, noise seed 7, defaults + `marker_std` 1 mm
+/// gave 26.95 mm (the gate-free filter 1.85 mm): the left arm lagged, then the whole state
+/// diverged while the adaptation drove the jerk to ×170, until the NIS re-initialisation. With
+/// the jerk factor capped at ×5 it tracks.
+#[test]
+fn the_10_02_kick_at_40_hz_seed_7_does_not_diverge() {
+    if shared_data_or_skip("cmu_asf_amc/terryum_athletic/10_02.amc").is_none() {
+        return;
+    }
+    let (lie, truth, w0, rate) = sequence("terryum_athletic/10.asf", "terryum_athletic/10_02.amc");
+    let (t, z) = simulate_markers(&lie, &truth, 0.001, 7).unwrap();
+    let run = run_markers_only(&lie, &defaults(), &truth[0], &w0, &z, &t, rate, 3).unwrap();
+    let mae = run.mae(None);
+    let worst = run.mae_per_frame().into_iter().fold(0.0, f64::max);
+    println!("10_02, 40 Hz, seed 7: MAE {mae:.2} mm, worst frame {worst:.1} mm");
+    assert!(run.failure.is_none());
+    assert!(mae <= 2.5, "MAE {mae} mm (was 26.95 before the jerk cap)");
+    assert!(worst <= 100.0, "worst frame {worst} mm (was above 1 m)");
 }
 
 /// Torso fixed; two arms (spherical shoulder, revolute elbow) 0.5 m apart, one marker on each
