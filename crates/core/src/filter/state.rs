@@ -111,6 +111,8 @@ impl Filter {
         P: Option<&DMatrix<f64>>,
     ) -> Result<(), FilterError> {
         let (p, n) = (self.model.dof, self.state_dim());
+        // What is stored gets the full Cholesky check (`transaction.rs`).
+        self.pd.raise(f64::INFINITY);
         if q.len() != self.model.joints.len() {
             return Err(FilterError::SizeMismatch {
                 what: "configuration",
@@ -192,7 +194,8 @@ impl Filter {
             let mut l = P.clone();
             super::linalg::symmetrize(&mut l, n);
             let stored = l.clone();
-            if !super::linalg::cholesky_in_place(&mut l, n) {
+            let mut diag = nalgebra::DVector::zeros(n);
+            if !super::transaction::positive_definite(&mut l, n, &mut diag) {
                 return Err(FilterError::NotPositiveDefinite);
             }
             self.P.copy_from(&stored);
