@@ -93,10 +93,8 @@ impl Filter {
         let c =
             (quadratic(&self.imu_ws.P_before, o, d, &a) - quadratic(&self.P, o, d, &a)).max(0.0);
         let along: f64 = (0..d).map(|r| a[r] * self.nu[o + r]).sum();
+        add_rank_one_symmetric(&mut self.P, o, d, c, b.as_slice());
         for r in 0..d {
-            for k in 0..d {
-                self.P[(o + r, o + k)] += c * b[r] * b[k];
-            }
             self.nu[o + r] -= along * b[r];
         }
         Some(step)
@@ -144,11 +142,7 @@ impl Filter {
         let u = direction(&up, d);
         let c = var - quadratic(&self.P, o, d, &u);
         if c > 0.0 {
-            for r in 0..d {
-                for k in 0..d {
-                    self.P[(o + r, o + k)] += c * u[r] * u[k];
-                }
-            }
+            add_rank_one_symmetric(&mut self.P, o, d, c, u.as_slice());
         }
     }
 
@@ -208,4 +202,18 @@ fn padded(m: &Mat6, d: usize) -> Mat6 {
             0.0
         }
     })
+}
+
+/// `P[o.., o..] += c·v·vᵀ` over `d×d`, each product formed once and mirrored, so that a symmetric
+/// `P` stays exactly symmetric.
+fn add_rank_one_symmetric(P: &mut nalgebra::DMatrix<f64>, o: usize, d: usize, c: f64, v: &[f64]) {
+    for r in 0..d {
+        for k in 0..=r {
+            let x = c * v[r] * v[k];
+            P[(o + r, o + k)] += x;
+            if k != r {
+                P[(o + k, o + r)] += x;
+            }
+        }
+    }
 }
