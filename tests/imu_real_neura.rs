@@ -46,13 +46,15 @@ fn neura_walk_imu_only_and_with_joint_centres_against_vicon() {
     let fused = run(&rec, &setup, &RunOptions::new(true)).expect("IMU + joint centres run");
     println!("IMU-only {imu:?}\nIMU + joint centres {fused:?}");
     assert!(imu.frames > 900);
-    // Measured: IMU-only relative joints RMS 14.9° (max 21.9°, right ankle), absolute segments
-    // ≤ 20.3° after one heading alignment; IMU + joint centres 10.6° (max 12.4°), ≤ 10.8°.
-    assert!(imu.joint_rms() < 16.5, "{}", imu.joint_rms());
-    assert!(imu.joint_max() < 24.0, "{}", imu.joint_max());
+    // Measured with the library defaults (gyro-bias state and heading-consistent update on):
+    // IMU-only relative joints RMS 17.8° (max 24.5°, left knee), absolute segments ≤ 20.1° after
+    // one heading alignment; IMU + joint centres 10.9°, ≤ 12.0°. Without the bias state the
+    // IMU-only run is 14.9° (docs/imu.md, "Real recordings").
+    assert!(imu.joint_rms() < 19.5, "{}", imu.joint_rms());
+    assert!(imu.joint_max() < 27.0, "{}", imu.joint_max());
     assert!(imu.segment_max() < 22.5, "{}", imu.segment_max());
     assert!(fused.joint_rms() < 11.5, "{}", fused.joint_rms());
-    assert!(fused.segment_max() < 12.0, "{}", fused.segment_max());
+    assert!(fused.segment_max() < 13.0, "{}", fused.segment_max());
     assert!(fused.joint_rms() < imu.joint_rms());
     // The pelvis (three joint centres see it whole) within 4° when fused.
     assert!(fused.segments[0].1 < 4.0, "{:?}", fused.segments[0]);

@@ -68,8 +68,11 @@ fn ring_chain_imu_only_and_with_markers_against_omc() {
     println!("IMU-only {imu:?}\nIMU + markers {fused:?}");
     // Measured: IMU-only joints 5.0, 5.1, 1.8, 0.9° (RMS 3.7°), segments ≤ 4.2°;
     // IMU + markers 4.2, 4.4, 2.0, 1.4° (RMS 3.3°), segments ≤ 3.1°.
-    assert!(imu.joint_rms() < 4.1 && imu.joint_max() < 5.6, "{imu:?}");
-    assert!(imu.segment_max() < 4.7, "{imu:?}");
+    // With the library defaults (gyro-bias state on): IMU-only 6.3, 4.9, 2.0, 1.1° (RMS 4.2°),
+    // segments ≤ 5.7°; IMU + markers 3.3, 3.7, 1.3, 1.1° (RMS 2.6°), ≤ 2.5°. Without the bias
+    // state (the still-period bias removed by hand either way) IMU-only is 4.9, 4.4, 1.9, 1.0°.
+    assert!(imu.joint_rms() < 4.6 && imu.joint_max() < 7.0, "{imu:?}");
+    assert!(imu.segment_max() < 6.3, "{imu:?}");
     assert!(
         fused.joint_rms() < 3.6 && fused.joint_max() < 4.9,
         "{fused:?}"
