@@ -105,16 +105,10 @@ impl Filter {
         }
         // Per IMU axis: count, mean and spread of the non-dropout samples (two passes).
         let mut stats = vec![(0usize, 0.0f64, 0.0f64); row];
-        for frame in gyro.chunks_exact(row) {
-            for i in 0..k {
-                let s = &frame[3 * i..3 * i + 3];
-                if s.iter().any(|v| v.is_nan()) {
-                    continue;
-                }
-                for e in 0..3 {
-                    stats[3 * i + e].0 += 1;
-                    stats[3 * i + e].1 += s[e];
-                }
+        for (i, s) in seen_samples(gyro, k) {
+            for e in 0..3 {
+                stats[3 * i + e].0 += 1;
+                stats[3 * i + e].1 += s[e];
             }
         }
         for st in &mut stats {
@@ -122,15 +116,9 @@ impl Filter {
                 st.1 /= st.0 as f64;
             }
         }
-        for frame in gyro.chunks_exact(row) {
-            for i in 0..k {
-                let s = &frame[3 * i..3 * i + 3];
-                if s.iter().any(|v| v.is_nan()) {
-                    continue;
-                }
-                for e in 0..3 {
-                    stats[3 * i + e].2 += (s[e] - stats[3 * i + e].1).powi(2);
-                }
+        for (i, s) in seen_samples(gyro, k) {
+            for e in 0..3 {
+                stats[3 * i + e].2 += (s[e] - stats[3 * i + e].1).powi(2);
             }
         }
         let spread = |st: &(usize, f64, f64)| (st.2 / st.0.max(1) as f64).sqrt();
@@ -260,4 +248,11 @@ impl Filter {
             }
         }
     }
+}
+
+/// `(imu, sample)` for every IMU triple of every frame (`3·k` values each) without a dropout.
+fn seen_samples(gyro: &[f64], k: usize) -> impl Iterator<Item = (usize, &[f64])> {
+    gyro.chunks_exact(3 * k)
+        .flat_map(move |frame| (0..k).map(move |i| (i, &frame[3 * i..3 * i + 3])))
+        .filter(|(_, s)| !s.iter().any(|v| v.is_nan()))
 }
