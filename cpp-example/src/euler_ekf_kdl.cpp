@@ -346,6 +346,7 @@ int run(const Scenario &sc) {
   cfg.marker_iterations = 1;
   cfg.marker_update = LGEKF_MARKER_UPDATE_EKF;
   cfg.adapt_noise = 0;  // the C++ EKF keeps its noise fixed
+  cfg.estimate_gyro_bias = 0;  // markers only: the state is [q; q'; q''] as in the C++ EKF
   lgekf_config cfg_euler = cfg, cfg_lie = cfg;
   cfg_euler.representation = LGEKF_REPRESENTATION_EULER;
   cfg_lie.representation = LGEKF_REPRESENTATION_LIE;
