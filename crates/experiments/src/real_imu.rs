@@ -534,15 +534,21 @@ pub fn read_x_xy(text: &str) -> Result<Vec<XmlBody>, String> {
     Ok(bodies)
 }
 
+/// The samples `j, j + 1` around time `t` (s) of a stream of `len` samples at `rate`, and the
+/// fraction `u` of the way from `j`; `None` outside the stream or with fewer than two samples.
+fn bracket(len: usize, rate: f64, t: f64) -> Option<(usize, f64)> {
+    let x = t * rate;
+    if len < 2 || !(0.0..=(len - 1) as f64).contains(&x) {
+        return None;
+    }
+    let j = (x.floor() as usize).min(len - 2);
+    Some((j, x - j as f64))
+}
+
 /// The rotation at time `t` (s) of a stream sampled at `rate`, by geodesic interpolation;
 /// `None` outside the stream.
 pub fn sample_rotation(r: &[Mat3], rate: f64, t: f64) -> Option<Mat3> {
-    let x = t * rate;
-    if x < 0.0 || x > (r.len() - 1) as f64 {
-        return None;
-    }
-    let j = (x.floor() as usize).min(r.len().saturating_sub(2));
-    let u = x - j as f64;
+    let (j, u) = bracket(r.len(), rate, t)?;
     let (a, b) = (
         SO3::from_matrix_unchecked(r[j]),
         SO3::from_matrix_unchecked(r[j + 1]),
@@ -552,12 +558,7 @@ pub fn sample_rotation(r: &[Mat3], rate: f64, t: f64) -> Option<Mat3> {
 
 /// The vector at time `t` (s) of a stream sampled at `rate`, by linear interpolation.
 pub fn sample_vec(v: &[Vec3], rate: f64, t: f64) -> Option<Vec3> {
-    let x = t * rate;
-    if x < 0.0 || x > (v.len() - 1) as f64 {
-        return None;
-    }
-    let j = (x.floor() as usize).min(v.len().saturating_sub(2));
-    let u = x - j as f64;
+    let (j, u) = bracket(v.len(), rate, t)?;
     Some(v[j] * (1.0 - u) + v[j + 1] * u)
 }
 
