@@ -328,7 +328,7 @@ impl MarkerTrajectory {
         rotations: Option<&[lgekf_core::lie::Mat3]>,
         segments: &[usize],
     ) -> Result<(MarkerTrajectory, Vec<bool>), IoError> {
-        use lgekf_core::lie::{Mat3, Vec3};
+        use lgekf_core::lie::{Mat3, Vec3, SO3};
         let m = self.labels.len();
         if segments.len() != m {
             return Err(IoError::new(format!(
@@ -360,15 +360,13 @@ impl MarkerTrajectory {
             for (a, b) in &pairs {
                 h += (b - cf) * (a - ce).transpose();
             }
-            let svd = h.svd(true, true);
-            let spread = svd.singular_values;
+            let spread = h.singular_values();
             let mut sorted = [spread[0], spread[1], spread[2]];
             sorted.sort_by(|a, b| b.total_cmp(a));
-            // Three or more markers spanning a plane (second singular value above (5 mm)²).
+            // Three or more markers spanning a plane (second singular value above (5 mm)²): the
+            // rotation of the segment's markers (Wahba: the rotation nearest to `h`).
             let r = if pairs.len() >= 3 && sorted[1] > 25e-6 {
-                let (u, v_t) = (svd.u?, svd.v_t?);
-                let d = (u * v_t).determinant().signum();
-                u * Mat3::from_diagonal(&Vec3::new(1.0, 1.0, d)) * v_t
+                *SO3::from_matrix(&h).matrix()
             } else {
                 let r = rotations?;
                 r[f * m + i] * r[e * m + i].transpose()
