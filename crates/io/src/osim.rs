@@ -21,6 +21,8 @@ use lgekf_core::model::{
 };
 use roxmltree::{Document, Node};
 
+mod v3;
+
 use super::asf::{ChainBuilder, Part};
 use super::{read_file_text, IoError};
 
@@ -366,7 +368,7 @@ pub fn read_osim_str(text: &str) -> Result<OsimModel, IoError> {
         child(root, "Model").ok_or_else(|| IoError::new("no <Model> element"))?
     };
     let mname = name_of(model_node);
-    let ground = child(model_node, "Ground")
+    let mut ground = child(model_node, "Ground")
         .map(name_of)
         .filter(|n| !n.is_empty())
         .unwrap_or_else(|| "ground".to_string());
@@ -377,143 +379,30 @@ pub fn read_osim_str(text: &str) -> Result<OsimModel, IoError> {
         }
     }
     let global = offset_frames(model_node)?;
-    let js = child(model_node, "JointSet")
-        .ok_or_else(|| IoError::new("no <JointSet>: OpenSim 3 models (joints inside bodies) are not read; open and save the model in OpenSim 4 first"))?;
-    let jobjs = child(js, "objects").unwrap_or(js);
+    let sources = match child(model_node, "JointSet") {
+        Some(js) => joints_v4(js, &global, &bodies)?,
+        None => {
+            let (g, b, s) = v3::joints(model_node)?;
+            (ground, bodies) = (g, b);
+            s
+        }
+    };
     let mut coordinates: Vec<OsimCoordinate> = Vec::new();
     let mut raw = Vec::new();
     let mut warnings = Vec::new();
-    for j in jobjs.children().filter(|c| c.is_element()) {
-        let kind = j.tag_name().name().to_string();
-        let name = name_of(j);
-        let local = child(j, "frames")
-            .map(offset_frames)
-            .transpose()?
-            .unwrap_or_default();
-        let pf = text_of(j, "socket_parent_frame").unwrap_or_default();
-        let cf = text_of(j, "socket_child_frame").unwrap_or_default();
-        let (parent, parent_offset) = resolve(&pf, &local, &global, &bodies)
-            .map_err(|e| IoError::new(format!("joint '{name}': {}", e.problem())))?;
-        let (child_b, child_offset) = resolve(&cf, &local, &global, &bodies)
-            .map_err(|e| IoError::new(format!("joint '{name}': {}", e.problem())))?;
+    for src in sources {
         let mut coords = Vec::new();
-        if let Some(cs) = child(j, "coordinates") {
-            for c in cs.children().filter(|c| c.has_tag_name("Coordinate")) {
-                coords.push(parse_coordinate(c, None)?);
-            }
+        for c in &src.coordinates {
+            coords.push(parse_coordinate(*c, None)?);
         }
-        let z = Vec3::z();
-        let (x, y) = (Vec3::x(), Vec3::y());
-        let c = |k: usize| coords.get(k);
-        let axes: Vec<Axis> = match kind.as_str() {
-            "CustomJoint" => {
-                let st = child(j, "SpatialTransform").ok_or_else(|| {
-                    IoError::new(format!(
-                        "joint '{name}': CustomJoint without SpatialTransform"
-                    ))
-                })?;
-                let mut axes = Vec::new();
-                for ta in st.children().filter(|c| c.has_tag_name("TransformAxis")) {
-                    let an = name_of(ta);
-                    let what = format!("joint '{name}' axis '{an}'");
-                    let axis = vec3(ta, "axis", &what)?;
-                    let cn: Vec<String> = text_of(ta, "coordinates")
-                        .unwrap_or_default()
-                        .split_whitespace()
-                        .map(str::to_string)
-                        .collect();
-                    if cn.len() > 1 {
-                        return Err(IoError::new(format!(
-                            "{what}: a function of {} coordinates is not supported",
-                            cn.len()
-                        )));
-                    }
-                    let func = match ta
-                        .children()
-                        .find(|c| c.is_element() && c.attribute("name") == Some("function"))
-                    {
-                        Some(f) => parse_function(f, &what)?,
-                        None => match ta.children().find(|c| c.has_tag_name("function")) {
-                            Some(f) => match f.children().find(|c| c.is_element()) {
-                                Some(g) => parse_function(g, &what)?,
-                                None => Func::Constant(0.0),
-                            },
-                            None => Func::Linear(1.0, 0.0),
-                        },
-                    };
-                    let (func, coordinate) = match (cn.first(), func) {
-                        (None, Func::Linear(_, b)) => (Func::Constant(b), None),
-                        (None, Func::Spline(s)) => (Func::Constant(s.eval(0.0).0), None),
-                        (None, f) => (f, None),
-                        (Some(c), f) => (f, Some(c.clone())),
-                    };
-                    let norm = axis.norm();
-                    if norm == 0.0 {
-                        if matches!(func, Func::Constant(v) if v == 0.0) {
-                            continue;
-                        }
-                        return Err(IoError::new(format!("{what}: zero axis")));
-                    }
-                    axes.push(Axis {
-                        rotation: an.starts_with("rotation"),
-                        axis: axis / norm,
-                        coordinate,
-                        func,
-                    });
-                }
-                axes
-            }
-            "PinJoint" => vec![ident_axis(true, z, c(0))],
-            "SliderJoint" => vec![ident_axis(false, x, c(0))],
-            "UniversalJoint" => vec![ident_axis(true, x, c(0)), ident_axis(true, y, c(1))],
-            "BallJoint" | "GimbalJoint" => vec![
-                ident_axis(true, x, c(0)),
-                ident_axis(true, y, c(1)),
-                ident_axis(true, z, c(2)),
-            ],
-            "PlanarJoint" => vec![
-                ident_axis(true, z, c(0)),
-                ident_axis(false, x, c(1)),
-                ident_axis(false, y, c(2)),
-            ],
-            "FreeJoint" => vec![
-                ident_axis(true, x, c(0)),
-                ident_axis(true, y, c(1)),
-                ident_axis(true, z, c(2)),
-                ident_axis(false, x, c(3)),
-                ident_axis(false, y, c(4)),
-                ident_axis(false, z, c(5)),
-            ],
-            "WeldJoint" => Vec::new(),
-            other => {
-                return Err(IoError::new(format!(
-                    "joint '{name}': unsupported joint type {other}"
-                )))
-            }
-        };
-        for a in &axes {
-            if let Some(cn) = &a.coordinate {
-                if let Some(c) = coords.iter_mut().find(|c| &c.name == cn) {
-                    if !a.rotation && a.func.coupling().is_some() {
-                        // A coordinate that only drives translations is a translation.
-                        c.translational |= !axes
-                            .iter()
-                            .any(|b| b.rotation && b.coordinate.as_ref() == Some(cn));
-                    }
-                } else {
-                    return Err(IoError::new(format!(
-                        "joint '{name}': an axis names coordinate '{cn}' of another joint"
-                    )));
-                }
-            }
-        }
+        let axes = joint_axes(src.node, &src.name, &mut coords)?;
         coordinates.extend(coords);
         raw.push(RawJoint {
-            name,
-            parent,
-            parent_offset,
-            child: child_b,
-            child_offset,
+            name: src.name,
+            parent: src.parent,
+            parent_offset: src.parent_offset,
+            child: src.child,
+            child_offset: src.child_offset,
             axes,
         });
     }
@@ -645,6 +534,176 @@ pub fn read_osim_str(text: &str) -> Result<OsimModel, IoError> {
         body_offsets,
         fixed_markers,
     })
+}
+
+/// A joint element with its frames resolved: from a 4.x `JointSet` or a 3.x `Body`'s `Joint`.
+pub(crate) struct JointSource<'a, 'i> {
+    /// The joint element (`CustomJoint`, `PinJoint`, ...).
+    pub node: Node<'a, 'i>,
+    /// Joint name.
+    pub name: String,
+    /// Parent body and `P_body_T_joint-parent-frame`.
+    pub parent: String,
+    /// See `parent`.
+    pub parent_offset: SE3,
+    /// Child body and `B_T_M`.
+    pub child: String,
+    /// See `child`.
+    pub child_offset: SE3,
+    /// The joint's `Coordinate` elements in file order.
+    pub coordinates: Vec<Node<'a, 'i>>,
+}
+
+/// The joints of a 4.x `JointSet` (frames through `PhysicalOffsetFrame`s).
+fn joints_v4<'a, 'i>(
+    js: Node<'a, 'i>,
+    global: &HashMap<String, (String, SE3)>,
+    bodies: &[String],
+) -> Result<Vec<JointSource<'a, 'i>>, IoError> {
+    let jobjs = child(js, "objects").unwrap_or(js);
+    let mut out = Vec::new();
+    for j in jobjs.children().filter(|c| c.is_element()) {
+        let name = name_of(j);
+        let local = child(j, "frames")
+            .map(offset_frames)
+            .transpose()?
+            .unwrap_or_default();
+        let pf = text_of(j, "socket_parent_frame").unwrap_or_default();
+        let cf = text_of(j, "socket_child_frame").unwrap_or_default();
+        let (parent, parent_offset) = resolve(&pf, &local, global, bodies)
+            .map_err(|e| IoError::new(format!("joint '{name}': {}", e.problem())))?;
+        let (child_b, child_offset) = resolve(&cf, &local, global, bodies)
+            .map_err(|e| IoError::new(format!("joint '{name}': {}", e.problem())))?;
+        let coordinates = child(j, "coordinates")
+            .map(|cs| {
+                cs.children()
+                    .filter(|c| c.has_tag_name("Coordinate"))
+                    .collect()
+            })
+            .unwrap_or_default();
+        out.push(JointSource {
+            node: j,
+            name,
+            parent,
+            parent_offset,
+            child: child_b,
+            child_offset,
+            coordinates,
+        });
+    }
+    Ok(out)
+}
+
+/// The axes of joint element `j` (its `SpatialTransform`, or those of a standard joint type, eq.
+/// O2), marking coordinates that only drive translations as translational.
+fn joint_axes(j: Node, name: &str, coords: &mut [OsimCoordinate]) -> Result<Vec<Axis>, IoError> {
+    let kind = j.tag_name().name().to_string();
+    let z = Vec3::z();
+    let (x, y) = (Vec3::x(), Vec3::y());
+    let c = |k: usize| coords.get(k);
+    let axes: Vec<Axis> = match kind.as_str() {
+        "CustomJoint" => {
+            let st = child(j, "SpatialTransform").ok_or_else(|| {
+                IoError::new(format!(
+                    "joint '{name}': CustomJoint without SpatialTransform"
+                ))
+            })?;
+            let mut axes = Vec::new();
+            for ta in st.children().filter(|c| c.has_tag_name("TransformAxis")) {
+                let an = name_of(ta);
+                let what = format!("joint '{name}' axis '{an}'");
+                let axis = vec3(ta, "axis", &what)?;
+                let cn: Vec<String> = text_of(ta, "coordinates")
+                    .unwrap_or_default()
+                    .split_whitespace()
+                    .map(str::to_string)
+                    .collect();
+                if cn.len() > 1 {
+                    return Err(IoError::new(format!(
+                        "{what}: a function of {} coordinates is not supported",
+                        cn.len()
+                    )));
+                }
+                let func = match ta
+                    .children()
+                    .find(|c| c.is_element() && c.attribute("name") == Some("function"))
+                {
+                    Some(f) => parse_function(f, &what)?,
+                    None => match ta.children().find(|c| c.has_tag_name("function")) {
+                        Some(f) => match f.children().find(|c| c.is_element()) {
+                            Some(g) => parse_function(g, &what)?,
+                            None => Func::Constant(0.0),
+                        },
+                        None => Func::Linear(1.0, 0.0),
+                    },
+                };
+                let (func, coordinate) = match (cn.first(), func) {
+                    (None, Func::Linear(_, b)) => (Func::Constant(b), None),
+                    (None, Func::Spline(s)) => (Func::Constant(s.eval(0.0).0), None),
+                    (None, f) => (f, None),
+                    (Some(c), f) => (f, Some(c.clone())),
+                };
+                let norm = axis.norm();
+                if norm == 0.0 {
+                    if matches!(func, Func::Constant(v) if v == 0.0) {
+                        continue;
+                    }
+                    return Err(IoError::new(format!("{what}: zero axis")));
+                }
+                axes.push(Axis {
+                    rotation: an.starts_with("rotation"),
+                    axis: axis / norm,
+                    coordinate,
+                    func,
+                });
+            }
+            axes
+        }
+        "PinJoint" => vec![ident_axis(true, z, c(0))],
+        "SliderJoint" => vec![ident_axis(false, x, c(0))],
+        "UniversalJoint" => vec![ident_axis(true, x, c(0)), ident_axis(true, y, c(1))],
+        "BallJoint" | "GimbalJoint" => vec![
+            ident_axis(true, x, c(0)),
+            ident_axis(true, y, c(1)),
+            ident_axis(true, z, c(2)),
+        ],
+        "PlanarJoint" => vec![
+            ident_axis(true, z, c(0)),
+            ident_axis(false, x, c(1)),
+            ident_axis(false, y, c(2)),
+        ],
+        "FreeJoint" => vec![
+            ident_axis(true, x, c(0)),
+            ident_axis(true, y, c(1)),
+            ident_axis(true, z, c(2)),
+            ident_axis(false, x, c(3)),
+            ident_axis(false, y, c(4)),
+            ident_axis(false, z, c(5)),
+        ],
+        "WeldJoint" => Vec::new(),
+        other => {
+            return Err(IoError::new(format!(
+                "joint '{name}': unsupported joint type {other}"
+            )))
+        }
+    };
+    for a in &axes {
+        if let Some(cn) = &a.coordinate {
+            if let Some(c) = coords.iter_mut().find(|c| &c.name == cn) {
+                if !a.rotation && a.func.coupling().is_some() {
+                    // A coordinate that only drives translations is a translation.
+                    c.translational |= !axes
+                        .iter()
+                        .any(|b| b.rotation && b.coordinate.as_ref() == Some(cn));
+                }
+            } else {
+                return Err(IoError::new(format!(
+                    "joint '{name}': an axis names coordinate '{cn}' of another joint"
+                )));
+            }
+        }
+    }
+    Ok(axes)
 }
 
 /// The Lie-joint index of the group starting at part `start` relative to the chain's first.
