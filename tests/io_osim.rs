@@ -285,6 +285,7 @@ fn track_against_ik(t: &Trial) -> Vec<(String, f64)> {
         })
         .collect();
     let mut sums = vec![(0.0, 0usize); wanted.len()];
+    let mut bias = vec![0.0; wanted.len()];
     for k in k0..traj.frames {
         if k > k0 {
             filter.predict(dt).unwrap();
@@ -300,7 +301,7 @@ fn track_against_ik(t: &Trial) -> Vec<(String, f64)> {
             continue;
         };
         let ours = t.osim.coordinates_of(filter.configuration());
-        if std::env::var("OSIM_DEBUG").is_ok() && k % 100 == 0 {
+        if std::env::var("OSIM_DEBUG").is_ok() && k % 25 == 0 {
             println!(
                 "t={time:.2} ours {:?}",
                 idx.iter()
@@ -323,12 +324,46 @@ fn track_against_ik(t: &Trial) -> Vec<(String, f64)> {
             s.0 += d * d;
             s.1 += 1;
         }
+        for (b, (&ci, w)) in bias.iter_mut().zip(idx.iter().zip(&wanted)) {
+            *b += ours[ci].to_degrees() - row[t.mot.column_index(w).unwrap()];
+        }
+    }
+    if std::env::var("OSIM_DEBUG").is_ok() {
+        let n = sums[0].1.max(1) as f64;
+        println!("mean differences (deg): {:?}", bias.iter().map(|b| (b / n * 10.0).round() / 10.0).collect::<Vec<_>>());
     }
     wanted
         .iter()
         .zip(&sums)
         .map(|(w, s)| (w.to_string(), (s.0 / s.1.max(1) as f64).sqrt()))
         .collect()
+}
+
+/// The marker weights of the marker placer in OpenSim's scale setup of this subject
+/// (`Pipelines/Hamner/Setup_Scale.xml` of opensim-models): anatomical landmarks only, the
+/// clusters left out.
+fn placer_weights() -> HashMap<String, f64> {
+    let mut w = HashMap::new();
+    for side in ["R", "L"] {
+        for (m, v) in [
+            ("ASIS", 100.0),
+            ("Acromium", 50.0),
+            ("Elbow", 50.0),
+            ("Wrist.Med", 50.0),
+            ("Wrist.Lat", 50.0),
+            ("Knee.Lat", 50.0),
+            ("Knee.Med", 50.0),
+            ("Ankle.Lat", 50.0),
+            ("Ankle.Med", 50.0),
+            ("Heel", 10.0),
+            ("Toe.Tip", 10.0),
+        ] {
+            w.insert(format!("{side}.{m}"), v);
+        }
+    }
+    w.insert("V.Sacral".into(), 100.0);
+    w.insert("Sternum".into(), 10.0);
+    w
 }
 
 #[test]
@@ -352,8 +387,22 @@ fn tracking_reproduces_opensim_flexion_angles() {
     println!("Hamner run, markers as in the file: {rms:.2?}");
     let mut st = read_trc(h.join("subject02_static.trc")).unwrap();
     st.occlude_exact_zeros();
-    let (placed, report) = t.osim.place_markers(&st, 3, None).unwrap();
-    println!("Hamner marker placement: {report:?}");
+    // OpenSim's marker-placer weights for this subject (anatomical landmarks, clusters out).
+    let options = lgekf_io::osim::PlacementOptions {
+        weights: placer_weights(),
+        default_weight: 0.0,
+        ..Default::default()
+    };
+    let (placed, report) = t.osim.place_markers(&st, &options).unwrap();
+    println!(
+        "Hamner marker placement: {} moved, static fit {:.1} mm (initial) / {:.1} mm (weighted), \
+         {} iterations, largest move {:.1} mm",
+        report.moved,
+        report.rms[0] * 1e3,
+        report.rms[1] * 1e3,
+        report.iterations,
+        report.largest_move * 1e3
+    );
     t.osim = placed;
     let (fk, _, n) = fk_rms(&t, None);
     println!(
@@ -361,9 +410,12 @@ fn tracking_reproduces_opensim_flexion_angles() {
         fk * 1e3
     );
     let rms = track_against_ik(&t);
-    println!(
-        "Hamner run, placed markers (not asserted): flexion RMS vs OpenSim IK (deg): {rms:.2?}"
-    );
+    println!("Hamner run, placed markers: flexion RMS vs OpenSim IK (deg): {rms:.2?}");
+    // Measured 6.24 / 6.36 (hips), 3.09 / 3.51 (knees), 2.34 / 3.39 (ankles); floors with margin.
+    for (c, r) in &rms {
+        let floor = if c.starts_with("hip") { 7.0 } else { 4.0 };
+        assert!(*r <= floor, "Hamner: {c} RMS {r:.2}° (floor {floor}°)");
+    }
 }
 
 /// A `.mot` of tracked coordinates written by lgekf reads back identically through its reader.

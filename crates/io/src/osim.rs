@@ -1075,29 +1075,107 @@ impl OsimModel {
 /// What [`OsimModel::place_markers`] did.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PlacementReport {
-    /// Markers moved (seen in the static trial).
+    /// Markers moved (seen in the static trial, not `fixed`).
     pub moved: usize,
-    /// RMS marker fit (m) of the static pose before placement and after each pass.
+    /// Weighted RMS marker fit (m) of the static pose with the model's markers as they were:
+    /// after the initial fit (the filter's, unweighted) and after the weighted solve (eq. O3).
     pub rms: Vec<f64>,
+    /// Levenberg–Marquardt iterations of the weighted solve.
+    pub iterations: usize,
     /// Largest distance (m) a marker moved.
     pub largest_move: f64,
+    /// The static pose (OpenSim coordinate values, rad/m, file order).
+    pub pose: Vec<f64>,
+}
+
+/// How [`OsimModel::place_markers`] weighs the static pose (OpenSim's marker-placer task set).
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlacementOptions {
+    /// Marker weights by name (OpenSim `IKMarkerTask` weights, see [`read_ik_tasks`]); weight 0
+    /// leaves a marker out of the pose (it is still moved).
+    pub weights: HashMap<String, f64>,
+    /// Weight of a marker `weights` does not name.
+    pub default_weight: f64,
+    /// Weight (per rad², against marker weights per m²) pulling every unlocked rotational
+    /// coordinate outside the floating base to its `default_value` (the placer's coordinate
+    /// tasks; a standing subject is near the default pose). 0 turns it off.
+    pub prior_weight: f64,
+    /// Huber threshold (m) of the marker residuals: beyond it a marker counts linearly, so that
+    /// a generic marker far from its subject's place does not tilt the pose. `INFINITY` = plain
+    /// least squares.
+    pub huber: f64,
+}
+
+/// Iteration cap of the weighted static solve (eq. O3).
+const MAX_ITERATIONS: usize = 500;
+
+/// A floating-base rotation whose axis is within 25° of the vertical is the heading (eq. O3).
+const HEADING_COS: f64 = 0.906_307_787_036_649_9;
+
+impl Default for PlacementOptions {
+    /// Every marker weight 1, prior weight 1 (the scale of the coordinate tasks of OpenSim's
+    /// shipped scale setups: 1–10 per rad² against marker weights 1–100 per m²), Huber
+    /// threshold 5 cm.
+    fn default() -> Self {
+        PlacementOptions {
+            weights: HashMap::new(),
+            default_weight: 1.0,
+            prior_weight: 1.0,
+            huber: 0.05,
+        }
+    }
+}
+
+/// The marker weights of an OpenSim IK task set (`Tasks_IK.xml`, or the `IKTaskSet` of a scale
+/// setup): `IKMarkerTask` name → `weight`, 0 where `apply` is false.
+pub fn read_ik_tasks(path: impl AsRef<Path>) -> Result<HashMap<String, f64>, IoError> {
+    let path = path.as_ref();
+    let text = read_file_text(path)?;
+    let doc = Document::parse(&text).map_err(|e| xml_err(e).in_file(path))?;
+    let mut out = HashMap::new();
+    for t in doc
+        .descendants()
+        .filter(|d| d.has_tag_name("IKMarkerTask"))
+    {
+        let name = name_of(t);
+        let what = format!("IKMarkerTask '{name}'");
+        let apply = text_of(t, "apply").is_none_or(|a| !a.eq_ignore_ascii_case("false"));
+        let w = numbers(t, "weight", &what)
+            .map_err(|e| e.in_file(path))?
+            .first()
+            .copied()
+            .unwrap_or(1.0);
+        if w < 0.0 {
+            return Err(IoError::new(format!("{what}: negative weight {w}")).in_file(path));
+        }
+        out.insert(name, if apply { w } else { 0.0 });
+    }
+    if out.is_empty() {
+        return Err(IoError::new("no <IKMarkerTask> elements").in_file(path));
+    }
+    Ok(out)
 }
 
 impl OsimModel {
-    /// Marker placement from a static trial, as OpenSim's ScaleTool does after scaling: the
-    /// static pose is solved from the mean of the static frames (the filter's initial fit), and
-    /// every marker the trial sees is moved to where it was measured, in its link frame (eq. O3:
-    /// `r = R_Lᵀ·(z − p_L)`); `passes` times, each solving the pose with the moved markers.
-    /// With `pose_markers`, only those markers (the anatomical ones the scaling placed, as in
-    /// OpenSim's marker-placer task set) fix the static pose; all seen markers are moved.
+    /// Marker placement from a static trial, as OpenSim's ScaleTool marker placer: (1) the
+    /// static pose is solved with the model's markers as they are, from the mean of the static
+    /// frames, by the filter's initial fit and then weighted Levenberg–Marquardt on the Euler
+    /// form (eq. O3: `min Σᵢ wᵢ·ρ(‖zᵢ − hᵢ(q)‖) + λ·Σ_c (q_c − q̄_c)²`, ρ Huber, `q̄` the
+    /// defaults, `options`); (2) every seen marker that is not `fixed` is moved to where it was
+    /// measured at that pose, in its link frame (eq. O5: `r = R_Lᵀ·(z − p_L)`).
     pub fn place_markers(
         &self,
         static_trial: &crate::MarkerTrajectory,
-        passes: usize,
-        pose_markers: Option<&[&str]>,
+        options: &PlacementOptions,
     ) -> Result<(OsimModel, PlacementReport), IoError> {
         use lgekf_core::filter::{Filter, FilterConfig};
-        use lgekf_core::kinematics::{forward_kinematics, Data};
+        use lgekf_core::kinematics::{forward_kinematics, marker_jacobians, marker_positions, Data};
+        let bad = |m: String| IoError::new(format!("marker placement: {m}"));
+        if !(options.prior_weight >= 0.0 && options.default_weight >= 0.0 && options.huber > 0.0)
+            || options.weights.values().any(|w| !(*w >= 0.0 && w.is_finite()))
+        {
+            return Err(bad("weights must be finite and ≥ 0, the Huber threshold > 0".into()));
+        }
         let names: Vec<&str> = self.model.markers.iter().map(|m| m.name.as_str()).collect();
         let t = static_trial.select(&names);
         let n = names.len();
@@ -1113,60 +1191,192 @@ impl OsimModel {
                 }
             }
         }
-        let mut model = self.model.clone();
-        let mut report = PlacementReport {
-            moved: 0,
-            rms: Vec::new(),
-            largest_move: 0.0,
-        };
-        let original: Vec<Vec3> = model.markers.iter().map(|m| m.position).collect();
-        for pass in 0..=passes {
-            let mut filter =
-                Filter::new(std::sync::Arc::new(model.clone()), FilterConfig::default())
-                    .map_err(|e| IoError::new(format!("marker placement: {e}")))?;
-            let mut z = mean.clone();
-            if let Some(keep) = pose_markers {
-                for (i, name) in names.iter().enumerate() {
-                    if !keep.contains(name) {
-                        z[3 * i..3 * i + 3].fill(f64::NAN);
-                    }
+        let weight: Vec<f64> = (0..n)
+            .map(|i| {
+                if mean[3 * i].is_finite() {
+                    options
+                        .weights
+                        .get(names[i])
+                        .copied()
+                        .unwrap_or(options.default_weight)
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        // (1a) the filter's initial fit: a robust start for the floating base and the limbs.
+        let model = &self.model;
+        let mut filter = Filter::new(std::sync::Arc::new(model.clone()), FilterConfig::default())
+            .map_err(|e| bad(e.to_string()))?;
+        let fit = filter
+            .initialize_from_markers(&mean)
+            .map_err(|e| bad(format!("static pose: {e}")))?;
+        let euler = &self.euler;
+        if euler.markers.len() != n {
+            return Err(bad("the Euler form lost markers".into()));
+        }
+        let mut qe = model.configuration_to_euler(euler, filter.configuration());
+        // (1b) weighted LM on the Euler form (one scalar per joint).
+        let dof = euler.dof;
+        let mut prior: Vec<(usize, usize, f64)> = Vec::new(); // (joint, column, target value)
+        if options.prior_weight > 0.0 {
+            // World axes at the zero pose: the heading (a floating-base rotation about OpenSim's
+            // vertical y) has no neutral value.
+            let mut zero = Data::new(euler);
+            forward_kinematics(euler, &mut zero, &euler.zero_configuration());
+            for c in &self.coordinates {
+                let Some(j) = c.joint.as_deref().and_then(|j| euler.joint_index(j)) else {
+                    continue;
+                };
+                let lie = euler.joints[j].lie_joint.0;
+                let heading = matches!(model.joints[lie].kind, JointKind::Floating)
+                    && match &euler.joints[j].kind {
+                        JointKind::Revolute { axis } => {
+                            (zero.world_R_moving[j] * axis).y.abs() > HEADING_COS
+                        }
+                        _ => true,
+                    };
+                if !c.translational && !heading {
+                    prior.push((j, euler.joints[j].offset, c.slope * c.default + c.intercept));
                 }
             }
-            let fit = filter
-                .initialize_from_markers(&z)
-                .map_err(|e| IoError::new(format!("marker placement: static pose: {e}")))?;
-            report.rms.push(fit.rms);
-            if pass == passes {
-                break;
+        }
+        let value = |q: &Element| match q {
+            Element::SO2(r) => r.angle(),
+            Element::R(d) => *d,
+            _ => 0.0,
+        };
+        let mut data = Data::new(euler);
+        // Cost, gradient system (JᵀWJ, JᵀWr) at qe; Huber as IRLS weights.
+        let system = |qe: &[Element], data: &mut Data, want_jac: bool| {
+            forward_kinematics(euler, data, qe);
+            marker_positions(euler, data);
+            if want_jac {
+                marker_jacobians(euler, data);
             }
-            let mut data = Data::new(&model);
-            forward_kinematics(&model, &mut data, filter.configuration());
-            let mut moved = 0;
-            for (i, m) in model.markers.iter_mut().enumerate() {
-                let z = Vec3::new(mean[3 * i], mean[3 * i + 1], mean[3 * i + 2]);
-                if !z.iter().all(|v| v.is_finite()) || self.fixed_markers.contains(&m.name) {
+            let mut cost = 0.0;
+            let mut a = nalgebra::DMatrix::<f64>::zeros(dof, dof);
+            let mut g = nalgebra::DVector::<f64>::zeros(dof);
+            for i in 0..n {
+                if weight[i] == 0.0 {
                     continue;
                 }
-                m.position =
-                    data.world_R_link[m.link].transpose() * (z - data.world_p_link[m.link]);
-                moved += 1;
+                let z = Vec3::new(mean[3 * i], mean[3 * i + 1], mean[3 * i + 2]);
+                let r = z - data.marker_world[i];
+                let d = r.norm();
+                let (rho, w) = if d <= options.huber {
+                    (d * d, 1.0)
+                } else {
+                    (options.huber * (2.0 * d - options.huber), options.huber / d)
+                };
+                cost += weight[i] * rho;
+                if want_jac {
+                    let h = data.marker_jac.rows(3 * i, 3);
+                    let wi = weight[i] * w;
+                    a += wi * h.transpose() * h;
+                    g += wi * h.transpose() * r;
+                }
             }
-            report.moved = moved;
+            for &(j, col, target) in &prior {
+                let e = target - value(&qe[j]);
+                let e = (e + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                    - std::f64::consts::PI;
+                cost += options.prior_weight * e * e;
+                if want_jac {
+                    a[(col, col)] += options.prior_weight;
+                    g[col] += options.prior_weight * e;
+                }
+            }
+            (cost, a, g)
+        };
+        let wsum: f64 = weight.iter().sum::<f64>().max(f64::MIN_POSITIVE);
+        let step = |qe: &[Element], dx: &nalgebra::DVector<f64>| -> Vec<Element> {
+            qe.iter()
+                .zip(&euler.joints)
+                .map(|(q, j)| match q {
+                    _ if j.kind.dof() == 0 => q.clone(),
+                    Element::SO2(r) => Element::SO2(SO2::exp(r.angle() + dx[j.offset])),
+                    Element::R(d) => Element::R(d + dx[j.offset]),
+                    other => other.clone(),
+                })
+                .collect()
+        };
+        let (mut cost, mut a, mut g) = system(&qe, &mut data, true);
+        let mut mu = 1e-3;
+        let mut iterations = 0;
+        for _ in 0..MAX_ITERATIONS {
+            iterations += 1;
+            let mut m = a.clone();
+            for k in 0..dof {
+                m[(k, k)] += mu * (a[(k, k)] + 1e-9);
+            }
+            let Some(ch) = m.cholesky() else {
+                mu *= 10.0;
+                continue;
+            };
+            let dx = ch.solve(&g);
+            let trial = step(&qe, &dx);
+            let (c2, _, _) = system(&trial, &mut data, false);
+            if c2 < cost {
+                let done = cost - c2 < 1e-10 * cost.max(1e-12) || dx.amax() < 1e-9;
+                qe = trial;
+                (cost, a, g) = system(&qe, &mut data, true);
+                mu = (mu / 3.0).max(1e-9);
+                if done {
+                    break;
+                }
+            } else {
+                mu *= 4.0;
+                if mu > 1e8 {
+                    break;
+                }
+            }
         }
-        report.largest_move = model
-            .markers
-            .iter()
-            .zip(&original)
-            .map(|(m, o)| (m.position - o).norm())
-            .fold(0.0, f64::max);
-        let euler = model.try_euler(EulerOrder::XYZ).map_err(model_err)?;
+        let mut data_e = data;
+        // (2) move the markers at the solved pose (eq. O5), in the Lie form's link frames.
+        let q = euler.configuration_to_lie(model, &qe);
+        let mut out = model.clone();
+        let mut data = Data::new(&out);
+        forward_kinematics(&out, &mut data, &q);
+        let mut moved = 0;
+        let mut largest_move: f64 = 0.0;
+        for (i, m) in out.markers.iter_mut().enumerate() {
+            let z = Vec3::new(mean[3 * i], mean[3 * i + 1], mean[3 * i + 2]);
+            if !z.iter().all(|v| v.is_finite()) || self.fixed_markers.contains(&m.name) {
+                continue;
+            }
+            let r = data.world_R_link[m.link].transpose() * (z - data.world_p_link[m.link]);
+            largest_move = largest_move.max((r - m.position).norm());
+            m.position = r;
+            moved += 1;
+        }
+        let pose = self.coordinates_of(&q);
+        let euler_out = out.try_euler(EulerOrder::XYZ).map_err(model_err)?;
+        let wfit = {
+            forward_kinematics(euler, &mut data_e, &qe);
+            marker_positions(euler, &mut data_e);
+            let s: f64 = (0..n)
+                .filter(|&i| weight[i] > 0.0)
+                .map(|i| {
+                    let z = Vec3::new(mean[3 * i], mean[3 * i + 1], mean[3 * i + 2]);
+                    weight[i] * (z - data_e.marker_world[i]).norm_squared()
+                })
+                .sum();
+            (s / wsum).sqrt()
+        };
         Ok((
             OsimModel {
-                model,
-                euler,
+                model: out,
+                euler: euler_out,
                 ..self.clone()
             },
-            report,
+            PlacementReport {
+                moved,
+                rms: vec![fit.rms, wfit],
+                iterations,
+                largest_move,
+                pose,
+            },
         ))
     }
 }
