@@ -330,7 +330,12 @@ fn track_against_ik(t: &Trial) -> Vec<(String, f64)> {
     }
     if std::env::var("OSIM_DEBUG").is_ok() {
         let n = sums[0].1.max(1) as f64;
-        println!("mean differences (deg): {:?}", bias.iter().map(|b| (b / n * 10.0).round() / 10.0).collect::<Vec<_>>());
+        println!(
+            "mean differences (deg): {:?}",
+            bias.iter()
+                .map(|b| (b / n * 10.0).round() / 10.0)
+                .collect::<Vec<_>>()
+        );
     }
     wanted
         .iter()
@@ -809,4 +814,135 @@ fn segment_gap_filling_is_exact_on_a_rigid_body() {
     assert!(truth
         .gap_filled_by_segments(&predicted, None, &segments[..4])
         .is_err());
+}
+
+/// OpenSim IK task sets: marker weights (0 where not applied) and coordinate tasks; bad task
+/// sets are clear errors.
+#[test]
+fn ik_task_sets_read_weights_and_coordinate_tasks() {
+    use lgekf_io::osim::read_ik_tasks;
+    let Some(h) = common::shared_or_skip("data/opensim_hamner_run") else {
+        return;
+    };
+    let t = read_ik_tasks(h.join("Tasks_IK.xml")).unwrap();
+    assert_eq!(t.markers.len(), 38);
+    assert_eq!(t.markers["R.ASIS"], 50.0);
+    assert_eq!(t.markers["Sternum"], 1.0);
+    assert!(t.coordinates.is_empty());
+    let dir = std::env::temp_dir().join(format!("lgekf-iktasks-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let write = |name: &str, body: &str| {
+        let p = dir.join(name);
+        std::fs::write(
+            &p,
+            format!("<IKTaskSet><objects>{body}</objects></IKTaskSet>"),
+        )
+        .unwrap();
+        p
+    };
+    let ok = write(
+        "ok.xml",
+        "<IKMarkerTask name=\"A\"><apply>false</apply><weight>7</weight></IKMarkerTask>\
+         <IKCoordinateTask name=\"knee\"><apply>true</apply><weight>5</weight>\
+         <value_type>manual_value</value_type><value>0.25</value></IKCoordinateTask>\
+         <IKCoordinateTask name=\"hip\"><weight>2</weight></IKCoordinateTask>\
+         <IKCoordinateTask name=\"off\"><apply>false</apply></IKCoordinateTask>",
+    );
+    let t = read_ik_tasks(&ok).unwrap();
+    assert_eq!(t.markers["A"], 0.0);
+    assert_eq!(t.coordinates["knee"], (5.0, Some(0.25)));
+    assert_eq!(t.coordinates["hip"], (2.0, None));
+    assert!(!t.coordinates.contains_key("off"));
+    for (name, body, needle) in [
+        (
+            "file.xml",
+            "<IKCoordinateTask name=\"k\"><value_type>from_file</value_type></IKCoordinateTask>",
+            "from_file",
+        ),
+        (
+            "neg.xml",
+            "<IKMarkerTask name=\"A\"><weight>-1</weight></IKMarkerTask>",
+            "negative weight",
+        ),
+        ("empty.xml", "", "no <IKMarkerTask>"),
+    ] {
+        let e = read_ik_tasks(write(name, body)).unwrap_err().to_string();
+        assert!(e.contains(needle), "{e}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Marker placement solves the static pose with the markers as they are (the weight-0 ones left
+/// out) and only then moves the markers: on a synthetic static of the gait2392 model with two
+/// markers displaced, the pose comes back and exactly those two markers move, by their offsets.
+#[test]
+fn marker_placement_solves_the_pose_then_moves_the_markers() {
+    let Some(g) = common::shared_or_skip("data/opensim_gait2392_walk") else {
+        return;
+    };
+    let osim = read_osim(g.join("subject01_simbody.osim")).unwrap();
+    let truth: HashMap<String, f64> = [
+        ("pelvis_rotation", 0.4),
+        ("pelvis_tilt", -0.05),
+        ("pelvis_tx", 0.5),
+        ("pelvis_ty", 0.95),
+        ("hip_flexion_r", 0.15),
+        ("knee_angle_r", -0.3),
+        ("hip_flexion_l", -0.1),
+        ("ankle_angle_l", 0.1),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
+    let q = osim.configuration_at(&truth);
+    let model = &osim.model;
+    let mut data = Data::new(model);
+    forward_kinematics(model, &mut data, &q);
+    marker_positions(model, &mut data);
+    let shift: HashMap<&str, nalgebra::Vector3<f64>> = HashMap::from([
+        ("R.Thigh.Front", nalgebra::Vector3::new(0.03, 0.0, 0.0)),
+        ("L.Shank.Front", nalgebra::Vector3::new(0.0, 0.02, 0.01)),
+    ]);
+    let mut xyz = Vec::new();
+    for (m, p) in model.markers.iter().zip(&data.marker_world) {
+        let p = p + shift.get(m.name.as_str()).copied().unwrap_or_default();
+        xyz.extend_from_slice(&[p.x, p.y, p.z]);
+    }
+    let labels = model.markers.iter().map(|m| m.name.clone()).collect();
+    let st = lgekf_io::MarkerTrajectory::new(labels, 100.0, 1, xyz).unwrap();
+    let options = lgekf_io::osim::PlacementOptions {
+        weights: shift.keys().map(|k| (k.to_string(), 0.0)).collect(),
+        prior_weight: 0.0,
+        ..Default::default()
+    };
+    let (placed, report) = osim.place_markers(&st, &options).unwrap();
+    println!(
+        "synthetic placement: {} moved, fit {:.2e} m, {} iterations",
+        report.moved, report.rms[1], report.iterations
+    );
+    for (c, v) in osim.coordinates.iter().zip(&report.pose) {
+        let want = truth.get(&c.name).copied().unwrap_or(c.default);
+        assert!((v - want).abs() < 1e-6, "{}: {v} vs {want}", c.name);
+    }
+    for (a, b) in placed.model.markers.iter().zip(&model.markers) {
+        let moved = (a.position - b.position).norm();
+        let want = shift.get(a.name.as_str()).map_or(0.0, |s| s.norm());
+        assert!(
+            (moved - want).abs() < 1e-6,
+            "{} moved {moved} m, want {want}",
+            a.name
+        );
+    }
+    assert!((report.largest_move - 0.03).abs() < 1e-6);
+    let bad = lgekf_io::osim::PlacementOptions {
+        huber: 0.0,
+        ..Default::default()
+    };
+    assert!(osim.place_markers(&st, &bad).is_err());
+    let bad = lgekf_io::osim::PlacementOptions {
+        coordinate_tasks: HashMap::from([("nope".to_string(), (1.0, None))]),
+        ..Default::default()
+    };
+    let e = osim.place_markers(&st, &bad).unwrap_err().to_string();
+    assert!(e.contains("'nope'"), "{e}");
 }

@@ -38,10 +38,7 @@ fn last(p: &str) -> String {
 fn to_v3(text: &str) -> String {
     let doc = Document::parse(text).unwrap();
     let src = |n: Node| text[n.range()].to_string();
-    let model = doc
-        .descendants()
-        .find(|n| n.has_tag_name("Model"))
-        .unwrap();
+    let model = doc.descendants().find(|n| n.has_tag_name("Model")).unwrap();
     let mut joint_of: HashMap<String, String> = HashMap::new();
     let jobjs = el(el(model, "JointSet").unwrap(), "objects").unwrap();
     for j in jobjs.children().filter(|c| c.is_element()) {
@@ -49,7 +46,10 @@ fn to_v3(text: &str) -> String {
         let name = j.attribute("name").unwrap();
         let mut frames = HashMap::new();
         if let Some(fs) = el(j, "frames") {
-            for f in fs.children().filter(|c| c.has_tag_name("PhysicalOffsetFrame")) {
+            for f in fs
+                .children()
+                .filter(|c| c.has_tag_name("PhysicalOffsetFrame"))
+            {
                 frames.insert(
                     f.attribute("name").unwrap().to_string(),
                     (
@@ -124,7 +124,10 @@ fn to_v3(text: &str) -> String {
             joint_of.remove(name).unwrap_or_default()
         ));
     }
-    assert!(joint_of.is_empty(), "joints of unknown bodies: {joint_of:?}");
+    assert!(
+        joint_of.is_empty(),
+        "joints of unknown bodies: {joint_of:?}"
+    );
     out.push_str("</objects></BodySet><MarkerSet><objects>");
     if let Some(ms) = el(model, "MarkerSet").and_then(|m| el(m, "objects")) {
         for m in ms.children().filter(|c| c.has_tag_name("Marker")) {
@@ -194,7 +197,11 @@ fn same_as_v4(osim: &std::path::Path, mot: &std::path::Path) {
         let mut values = HashMap::new();
         for c in &v4.coordinates {
             if let Some(k) = table.column_index(&c.name) {
-                let v = if c.translational { row[k] } else { row[k].to_radians() };
+                let v = if c.translational {
+                    row[k]
+                } else {
+                    row[k].to_radians()
+                };
                 values.insert(c.name.clone(), v);
             }
         }
@@ -304,7 +311,11 @@ fn hand_written_opensim3_model_puts_markers_where_computed() {
         // Eq. O4: thigh at (0,1,0) turned Rz(a); shank origin 0.4 + 0.05 below along Rz(a+b);
         // the foot turned Ry(π/2), so its x = 0.1 lands on −0.1 z.
         let (s, c) = (f64::sin, f64::cos);
-        let thi = [0.05 * c(a) + 0.2 * s(a), 1.0 + 0.05 * s(a) - 0.2 * c(a), 0.0];
+        let thi = [
+            0.05 * c(a) + 0.2 * s(a),
+            1.0 + 0.05 * s(a) - 0.2 * c(a),
+            0.0,
+        ];
         let toe = [
             0.4 * s(a) + 0.45 * s(a + b),
             1.0 - 0.4 * c(a) - 0.45 * c(a + b),
@@ -325,7 +336,10 @@ fn bad_opensim3_models_are_clear_errors() {
         assert!(e.contains(needle), "{e}");
     };
     bad(
-        HAND.replace("<parent_body>thigh</parent_body>", "<parent_body>femur</parent_body>"),
+        HAND.replace(
+            "<parent_body>thigh</parent_body>",
+            "<parent_body>femur</parent_body>",
+        ),
         "parent body 'femur' is not in the BodySet",
     );
     bad(
@@ -352,8 +366,10 @@ fn bad_opensim3_models_are_clear_errors() {
         "hand",
     );
     bad(
-        HAND.replace("<location_in_parent>0 -0.4 0</location_in_parent><orientation_in_parent>0 0 0",
-            "<location_in_parent>0 -0.4</location_in_parent><orientation_in_parent>0 0 0"),
+        HAND.replace(
+            "<location_in_parent>0 -0.4 0</location_in_parent><orientation_in_parent>0 0 0",
+            "<location_in_parent>0 -0.4</location_in_parent><orientation_in_parent>0 0 0",
+        ),
         "holds 2 numbers",
     );
 }

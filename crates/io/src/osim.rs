@@ -1100,6 +1100,10 @@ pub struct PlacementOptions {
     /// coordinate outside the floating base to its `default_value` (the placer's coordinate
     /// tasks; a standing subject is near the default pose). 0 turns it off.
     pub prior_weight: f64,
+    /// OpenSim `IKCoordinateTask`s by coordinate name: `(weight, value)`, value in rad/m,
+    /// `None` for the coordinate's default. A named coordinate takes its task instead of
+    /// `prior_weight` (any coordinate, the floating base's included).
+    pub coordinate_tasks: HashMap<String, (f64, Option<f64>)>,
     /// Huber threshold (m) of the marker residuals: beyond it a marker counts linearly, so that
     /// a generic marker far from its subject's place does not tilt the pose. `INFINITY` = plain
     /// least squares.
@@ -1121,24 +1125,36 @@ impl Default for PlacementOptions {
             weights: HashMap::new(),
             default_weight: 1.0,
             prior_weight: 1.0,
+            coordinate_tasks: HashMap::new(),
             huber: 0.05,
         }
     }
 }
 
-/// The marker weights of an OpenSim IK task set (`Tasks_IK.xml`, or the `IKTaskSet` of a scale
-/// setup): `IKMarkerTask` name → `weight`, 0 where `apply` is false.
-pub fn read_ik_tasks(path: impl AsRef<Path>) -> Result<HashMap<String, f64>, IoError> {
+/// The tasks of an OpenSim IK task set (`Tasks_IK.xml`, or the `IKTaskSet` of a scale setup's
+/// `MarkerPlacer`), as [`PlacementOptions`] wants them.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct IkTasks {
+    /// `IKMarkerTask` name → `weight`, 0 where `apply` is false.
+    pub markers: HashMap<String, f64>,
+    /// Applied `IKCoordinateTask`s: name → `(weight, value)`, value `None` for
+    /// `default_value`, `value` (rad/m) for `manual_value`.
+    pub coordinates: HashMap<String, (f64, Option<f64>)>,
+}
+
+/// Reads an OpenSim IK task set (see [`IkTasks`]); a `from_file` coordinate task is an error.
+pub fn read_ik_tasks(path: impl AsRef<Path>) -> Result<IkTasks, IoError> {
     let path = path.as_ref();
     let text = read_file_text(path)?;
     let doc = Document::parse(&text).map_err(|e| xml_err(e).in_file(path))?;
-    let mut out = HashMap::new();
+    let mut out = IkTasks::default();
     for t in doc
         .descendants()
-        .filter(|d| d.has_tag_name("IKMarkerTask"))
+        .filter(|d| d.has_tag_name("IKMarkerTask") || d.has_tag_name("IKCoordinateTask"))
     {
         let name = name_of(t);
-        let what = format!("IKMarkerTask '{name}'");
+        let kind = t.tag_name().name();
+        let what = format!("{kind} '{name}'");
         let apply = text_of(t, "apply").is_none_or(|a| !a.eq_ignore_ascii_case("false"));
         let w = numbers(t, "weight", &what)
             .map_err(|e| e.in_file(path))?
@@ -1148,10 +1164,36 @@ pub fn read_ik_tasks(path: impl AsRef<Path>) -> Result<HashMap<String, f64>, IoE
         if w < 0.0 {
             return Err(IoError::new(format!("{what}: negative weight {w}")).in_file(path));
         }
-        out.insert(name, if apply { w } else { 0.0 });
+        if kind == "IKMarkerTask" {
+            out.markers.insert(name, if apply { w } else { 0.0 });
+            continue;
+        }
+        if !apply {
+            continue;
+        }
+        let value = match text_of(t, "value_type")
+            .as_deref()
+            .unwrap_or("default_value")
+        {
+            "default_value" => None,
+            "manual_value" => Some(
+                numbers(t, "value", &what)
+                    .map_err(|e| e.in_file(path))?
+                    .first()
+                    .copied()
+                    .unwrap_or(0.0),
+            ),
+            other => {
+                return Err(IoError::new(format!(
+                    "{what}: value_type '{other}' is not supported (default_value, manual_value)"
+                ))
+                .in_file(path))
+            }
+        };
+        out.coordinates.insert(name, (w, value));
     }
-    if out.is_empty() {
-        return Err(IoError::new("no <IKMarkerTask> elements").in_file(path));
+    if out.markers.is_empty() && out.coordinates.is_empty() {
+        return Err(IoError::new("no <IKMarkerTask> or <IKCoordinateTask> elements").in_file(path));
     }
     Ok(out)
 }
@@ -1169,12 +1211,23 @@ impl OsimModel {
         options: &PlacementOptions,
     ) -> Result<(OsimModel, PlacementReport), IoError> {
         use lgekf_core::filter::{Filter, FilterConfig};
-        use lgekf_core::kinematics::{forward_kinematics, marker_jacobians, marker_positions, Data};
+        use lgekf_core::kinematics::{
+            forward_kinematics, marker_jacobians, marker_positions, Data,
+        };
         let bad = |m: String| IoError::new(format!("marker placement: {m}"));
         if !(options.prior_weight >= 0.0 && options.default_weight >= 0.0 && options.huber > 0.0)
-            || options.weights.values().any(|w| !(*w >= 0.0 && w.is_finite()))
+            || options
+                .weights
+                .values()
+                .any(|w| !(*w >= 0.0 && w.is_finite()))
+            || options
+                .coordinate_tasks
+                .values()
+                .any(|(w, v)| !(*w >= 0.0 && w.is_finite()) || v.is_some_and(|v| !v.is_finite()))
         {
-            return Err(bad("weights must be finite and ≥ 0, the Huber threshold > 0".into()));
+            return Err(bad(
+                "weights must be finite and ≥ 0, the Huber threshold > 0".into(),
+            ));
         }
         let names: Vec<&str> = self.model.markers.iter().map(|m| m.name.as_str()).collect();
         let t = static_trial.select(&names);
@@ -1218,8 +1271,16 @@ impl OsimModel {
         let mut qe = model.configuration_to_euler(euler, filter.configuration());
         // (1b) weighted LM on the Euler form (one scalar per joint).
         let dof = euler.dof;
-        let mut prior: Vec<(usize, usize, f64)> = Vec::new(); // (joint, column, target value)
-        if options.prior_weight > 0.0 {
+        // (joint, column, target joint value, weight per joint-unit²)
+        let mut prior: Vec<(usize, usize, f64, f64)> = Vec::new();
+        for (name, _) in &options.coordinate_tasks {
+            if !self.coordinates.iter().any(|c| &c.name == name) {
+                return Err(bad(format!(
+                    "a coordinate task names '{name}', not a coordinate"
+                )));
+            }
+        }
+        {
             // World axes at the zero pose: the heading (a floating-base rotation about OpenSim's
             // vertical y) has no neutral value.
             let mut zero = Data::new(euler);
@@ -1236,8 +1297,14 @@ impl OsimModel {
                         }
                         _ => true,
                     };
-                if !c.translational && !heading {
-                    prior.push((j, euler.joints[j].offset, c.slope * c.default + c.intercept));
+                let col = euler.joints[j].offset;
+                let target = |v: f64| c.slope * v + c.intercept;
+                if let Some(&(w, v)) = options.coordinate_tasks.get(&c.name) {
+                    let v = v.unwrap_or(c.default);
+                    prior.push((j, col, target(v), w / (c.slope * c.slope)));
+                } else if options.prior_weight > 0.0 && !c.translational && !heading {
+                    let w = options.prior_weight / (c.slope * c.slope);
+                    prior.push((j, col, target(c.default), w));
                 }
             }
         }
@@ -1277,14 +1344,16 @@ impl OsimModel {
                     g += wi * h.transpose() * r;
                 }
             }
-            for &(j, col, target) in &prior {
-                let e = target - value(&qe[j]);
-                let e = (e + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
-                    - std::f64::consts::PI;
-                cost += options.prior_weight * e * e;
+            for &(j, col, target, w) in &prior {
+                let mut e = target - value(&qe[j]);
+                if matches!(qe[j], Element::SO2(_)) {
+                    e = (e + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                        - std::f64::consts::PI;
+                }
+                cost += w * e * e;
                 if want_jac {
-                    a[(col, col)] += options.prior_weight;
-                    g[col] += options.prior_weight * e;
+                    a[(col, col)] += w;
+                    g[col] += w * e;
                 }
             }
             (cost, a, g)
