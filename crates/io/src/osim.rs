@@ -1273,7 +1273,7 @@ impl OsimModel {
         let dof = euler.dof;
         // (joint, column, target joint value, weight per joint-unit²)
         let mut prior: Vec<(usize, usize, f64, f64)> = Vec::new();
-        for (name, _) in &options.coordinate_tasks {
+        for name in options.coordinate_tasks.keys() {
             if !self.coordinates.iter().any(|c| &c.name == name) {
                 return Err(bad(format!(
                     "a coordinate task names '{name}', not a coordinate"
@@ -1363,10 +1363,10 @@ impl OsimModel {
             qe.iter()
                 .zip(&euler.joints)
                 .map(|(q, j)| match q {
-                    _ if j.kind.dof() == 0 => q.clone(),
+                    _ if j.kind.dof() == 0 => *q,
                     Element::SO2(r) => Element::SO2(SO2::exp(r.angle() + dx[j.offset])),
                     Element::R(d) => Element::R(d + dx[j.offset]),
-                    other => other.clone(),
+                    other => *other,
                 })
                 .collect()
         };
