@@ -134,7 +134,7 @@ pub struct ModelArgs {
     /// `builtin` (the built-in skeleton with the marker set detected from the recording's labels:
     /// CMU 41, Plug-in Gait full or lower body, OpenSim running), `builtin:cmu`, `builtin:pig`,
     /// `builtin:pig-lower`, `builtin:opensim`, or a file: `.urdf` (with --layout), `.bioMod`,
-    /// `.asf` (CMU markers placed), `.osim` (OpenSim 4, its MarkerSet; `track` then also writes
+    /// `.asf` (CMU markers placed), `.osim` (OpenSim 4 or 3.x, its MarkerSet; `track` then also writes
     /// `coordinates.mot`).
     #[arg(long, short = 'm', value_name = "M")]
     pub model: String,

@@ -1,5 +1,5 @@
 //! OpenSim `.osim` models (format 4.x: `BodySet`, `JointSet` with `PhysicalOffsetFrame`s,
-//! `MarkerSet`) and OpenSim marker-set files, as an lgekf [`Model`] plus the table of OpenSim
+//! `MarkerSet`; format 3.x/2.x with joints inside bodies, see `v3`) and OpenSim marker-set files, as an lgekf [`Model`] plus the table of OpenSim
 //! coordinates. See `docs/opensim.md` for what is read, the approximations and the conventions.
 //!
 //! Frames: link `B` of the lgekf model is the joint's child frame `M` (the body's
