@@ -16,7 +16,7 @@ pub(super) fn joints<'a, 'i>(
     model: Node<'a, 'i>,
 ) -> Result<(String, Vec<String>, Vec<JointSource<'a, 'i>>), IoError> {
     let set = child(model, "BodySet").ok_or_else(|| {
-        IoError::new("neither a <JointSet> (OpenSim 4) nor a <BodySet> with joints (OpenSim 3)")
+        IoError::new("no <JointSet> (OpenSim 4) and no <BodySet> with joints (OpenSim 3)")
     })?;
     let objects = child(set, "objects").unwrap_or(set);
     let list: Vec<Node> = objects
@@ -24,6 +24,11 @@ pub(super) fn joints<'a, 'i>(
         .filter(|c| c.has_tag_name("Body"))
         .collect();
     let bodies: Vec<String> = list.iter().map(|b| name_of(*b)).collect();
+    if !list.iter().any(|b| child(*b, "Joint").is_some()) {
+        return Err(IoError::new(
+            "no <JointSet> (OpenSim 4) and no <Joint> inside a <Body> (OpenSim 3)",
+        ));
+    }
     let mut jointless = Vec::new();
     let mut out = Vec::new();
     for b in &list {
