@@ -301,7 +301,7 @@ fn track_against_ik(t: &Trial) -> Vec<(String, f64)> {
             continue;
         };
         let ours = t.osim.coordinates_of(filter.configuration());
-        if std::env::var("OSIM_DEBUG").is_ok() && k % 25 == 0 {
+        if std::env::var("OSIM_DEBUG").is_ok() && k % 100 == 0 {
             println!(
                 "t={time:.2} ours {:?}",
                 idx.iter()
