@@ -1077,8 +1077,9 @@ impl OsimModel {
 pub struct PlacementReport {
     /// Markers moved (seen in the static trial, not `fixed`).
     pub moved: usize,
-    /// Weighted RMS marker fit (m) of the static pose with the model's markers as they were:
-    /// after the initial fit (the filter's, unweighted) and after the weighted solve (eq. O3).
+    /// RMS marker fit (m) of the static pose with the model's markers as they were: of the
+    /// initial fit (the filter's, unweighted), then weighted by the marker weights at the solved
+    /// pose (eq. O3).
     pub rms: Vec<f64>,
     /// Levenberg–Marquardt iterations of the weighted solve.
     pub iterations: usize,
