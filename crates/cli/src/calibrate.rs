@@ -102,6 +102,11 @@ pub fn run(a: &CalibrateArgs) -> CliResult<()> {
             None if loaded.osim.is_some() => 2f64.to_radians(),
             None => f64::INFINITY,
         },
+        hip_centre_prior: if a.hip_prior > 0.0 {
+            a.hip_prior * 1e-3
+        } else {
+            f64::INFINITY
+        },
         ..CalibrationOptions::default()
     };
     let started = std::time::Instant::now();
@@ -127,6 +132,13 @@ pub fn run(a: &CalibrateArgs) -> CliResult<()> {
         let _ = write!(scales, " {name} {s:.2}");
     }
     outln!("segment length to each joint (× template):{scales}");
+    if !c.hip_prior.is_empty() {
+        let mut hips = String::new();
+        for (name, d) in &c.hip_prior {
+            let _ = write!(hips, " {name} {:.1} mm", d * 1e3);
+        }
+        outln!("hip centres from the pelvis markers (Harrington regression, σ {:.0} mm), off it:{hips}", a.hip_prior);
+    }
     if !c.poorly_fitting.is_empty() {
         outln!(
             "warning: {} markers fit no segment within {:.0} mm (wrong link in the layout, a \

@@ -123,6 +123,10 @@ pub struct CalibrateArgs {
     /// put them, as in OpenSim's ScaleTool), none otherwise.
     #[arg(long, value_name = "DEG")]
     pub segment_rotation_prior: Option<f64>,
+    /// Prior σ (mm) of each hip centre about the pelvis-marker regression (Harrington 2007;
+    /// used where both ASIS and both PSIS or a sacral marker are in the layout; 0: none).
+    #[arg(long, value_name = "MM", default_value_t = 10.0)]
+    pub hip_prior: f64,
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,

@@ -17,6 +17,7 @@
 //! each segment's marker cluster from turning as a whole off the template (eq. K1), which fixes
 //! the segment frame's orientation (a gauge) as the template markers define it.
 
+mod pelvis;
 mod solve;
 
 use crate::model::Model;
@@ -37,6 +38,11 @@ pub struct CalibrationOptions {
     /// does, where the data cannot orient it (a gauge: turning a link frame with its markers and
     /// child joints changes no marker).
     pub cluster_rotation_prior: f64,
+    /// Prior σ of each hip centre about the pelvis-marker regression (eq. K2, Harrington 2007),
+    /// m (0.01, the regression's error; `f64::INFINITY`: none). Applies where a link holds both
+    /// ASIS markers and both PSIS or a sacral marker (recognised by name: `LASI`, `R.ASIS`,
+    /// `L_IAS`, `RPSI`, `SACR`, `V.Sacral`, …).
+    pub hip_centre_prior: f64,
     /// Prior σ of a joint centre along its bone, as a fraction of the bone length (0.15).
     pub length_prior: f64,
     /// Prior σ of a joint centre across its bone, m (0.02).
@@ -56,6 +62,7 @@ impl Default for CalibrationOptions {
             marker_std: 0.005,
             marker_prior_std: 0.05,
             cluster_rotation_prior: f64::INFINITY,
+            hip_centre_prior: 0.01,
             length_prior: 0.15,
             centre_prior_std: 0.02,
             huber: 0.01,
@@ -87,6 +94,9 @@ pub struct Calibration {
     /// Markers whose residual after calibration exceeds `warn_residual` (they fit no segment:
     /// wrong link in the layout, a loose marker, or a mislabelled one).
     pub poorly_fitting: Vec<String>,
+    /// Per hip centre given eq. K2's prior: its joint and its distance (m) from the regression
+    /// after calibration; empty where the pelvis markers are not all there.
+    pub hip_prior: Vec<(String, f64)>,
     /// Levenberg–Marquardt iterations run.
     pub iterations: usize,
 }
@@ -208,6 +218,12 @@ fn check_options(o: &CalibrationOptions) -> Result<(), CalibrationError> {
         return Err(CalibrationError::InvalidOptions(format!(
             "cluster_rotation_prior must be > 0 (infinity: none), got {}",
             o.cluster_rotation_prior
+        )));
+    }
+    if o.hip_centre_prior.is_nan() || o.hip_centre_prior <= 0.0 {
+        return Err(CalibrationError::InvalidOptions(format!(
+            "hip_centre_prior must be > 0 (infinity: none), got {}",
+            o.hip_centre_prior
         )));
     }
     let positive = [

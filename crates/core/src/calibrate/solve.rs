@@ -5,6 +5,7 @@ use std::sync::Arc;
 
 use nalgebra::{DMatrix, DVector};
 
+use super::pelvis::{self, HipPrior};
 use super::{Calibration, CalibrationError, CalibrationOptions};
 use crate::filter::{Filter, FilterConfig};
 use crate::kinematics::{forward_kinematics, marker_jacobians, marker_positions, Data};
@@ -25,6 +26,8 @@ struct Shared {
     /// Per link with three or more calibrated markers not on one line: `(marker, M_i)` with
     /// `ω = Σ M_i·(r_i − r̄_i)` the cluster's mean rotation off the template (eq. K1).
     clusters: Vec<Vec<(usize, Mat3)>>,
+    /// The pelvis markers and hips of eq. K2, where the model has them.
+    hip_prior: Option<HipPrior>,
     dim: usize,
 }
 
@@ -173,6 +176,23 @@ pub(super) fn run(
         )
         .collect();
     let marker_rms_after = MarkerStats::rms(&after);
+    let hip_prior = match shared
+        .hip_prior
+        .as_ref()
+        .filter(|_| o.hip_centre_prior.is_finite())
+    {
+        Some(hp) => {
+            let p: Vec<Vec3> = hp.markers.iter().map(|&i| x.positions[i]).collect();
+            hp.hips
+                .iter()
+                .map(|&(j, s)| {
+                    let off = (x.origins[j] - pelvis::regression(&p, s)).norm();
+                    (template.joints[j].name.clone(), off)
+                })
+                .collect()
+        }
+        None => Vec::new(),
+    };
     let poorly_fitting = template
         .markers
         .iter()
@@ -189,6 +209,7 @@ pub(super) fn run(
         mean_after: MarkerStats::mean(&after),
         scales,
         poorly_fitting,
+        hip_prior,
         iterations,
     })
 }
@@ -293,7 +314,10 @@ fn shared_layout(model: &Model, z: &[&[f64]]) -> Shared {
     };
     let above = above_of(&joint_col);
     let above_coupled = above_of(&coupled_col);
+    let flags = |cols: &[Option<usize>]| cols.iter().map(Option::is_some).collect::<Vec<_>>();
+    let hip_prior = pelvis::find(model, &flags(&marker_col), &flags(&joint_col));
     Shared {
+        hip_prior,
         clusters: clusters(model, &marker_col),
         marker_col,
         joint_col,
@@ -370,6 +394,17 @@ fn total_cost(
     let w2 = o.cluster_rotation_prior * o.cluster_rotation_prior;
     for cl in &shared.clusters {
         cost += 0.5 * cluster_rotation(template, cl, x).norm_squared() / w2;
+    }
+    if let Some(hp) = shared
+        .hip_prior
+        .as_ref()
+        .filter(|_| o.hip_centre_prior.is_finite())
+    {
+        let p: Vec<Vec3> = hp.markers.iter().map(|&i| x.positions[i]).collect();
+        for &(j, s) in &hp.hips {
+            let e = x.origins[j] - pelvis::regression(&p, s);
+            cost += 0.5 * e.norm_squared() / (o.hip_centre_prior * o.hip_centre_prior);
+        }
     }
     for (j, joint) in template.joints.iter().enumerate() {
         if shared.joint_col[j].is_some() {
@@ -500,6 +535,39 @@ fn normal_equations(
             }
             for a in 0..3 {
                 gs[c1 + a] -= g[a];
+            }
+        }
+    }
+    if let Some(hp) = shared
+        .hip_prior
+        .as_ref()
+        .filter(|_| o.hip_centre_prior.is_finite())
+    {
+        // Eq. K2: e = t_hip − HJC(r), J = [I, −∂HJC/∂r].
+        let inv = 1.0 / (o.hip_centre_prior * o.hip_centre_prior);
+        let p: Vec<Vec3> = hp.markers.iter().map(|&i| x.positions[i]).collect();
+        for &(j, s) in &hp.hips {
+            let e = x.origins[j] - pelvis::regression(&p, s);
+            let mut jac: Vec<(usize, Mat3)> = vec![(
+                shared.joint_col[j].expect("calibrated hip"),
+                Mat3::identity(),
+            )];
+            for (&i, d) in hp.markers.iter().zip(pelvis::regression_jacobian(&p, s)) {
+                jac.push((shared.marker_col[i].expect("calibrated marker"), -d));
+            }
+            for &(c1, m1) in &jac {
+                let g = m1.transpose() * e * inv;
+                for a in 0..3 {
+                    gs[c1 + a] -= g[a];
+                }
+                for &(c2, m2) in &jac {
+                    let blk = m1.transpose() * m2 * inv;
+                    for a in 0..3 {
+                        for b in 0..3 {
+                            c[(c1 + a, c2 + b)] += blk[(a, b)];
+                        }
+                    }
+                }
             }
         }
     }
