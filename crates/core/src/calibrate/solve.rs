@@ -32,9 +32,15 @@ struct Shared {
 }
 
 /// The rotation of each link's marker cluster off its template placement (eq. K1):
-/// `ω = J⁻¹·Σ aᵢ × (rᵢ − r̄ᵢ)`, `aᵢ = r̄ᵢ − c̄`, `J = Σ (‖aᵢ‖²I − aᵢaᵢᵀ)`, the least-squares
-/// small rotation about the cluster's centroid that the markers' displacements make.
+/// `ω = P·J⁻¹·Σ aᵢ × (rᵢ − r̄ᵢ)`, `aᵢ = r̄ᵢ − c̄`, `J = Σ (‖aᵢ‖²I − aᵢaᵢᵀ)`, the least-squares
+/// small rotation about the cluster's centroid that the markers' displacements make, projected
+/// by `P` ([`k1_projector`]) on the turns of the link frame that its joint centres leave free.
 fn clusters(model: &Model, marker_col: &[Option<usize>]) -> Vec<Vec<(usize, Mat3)>> {
+    let marked: Vec<bool> = (0..model.links.len())
+        .map(|l| {
+            (0..model.markers.len()).any(|i| model.markers[i].link == l && marker_col[i].is_some())
+        })
+        .collect();
     let mut out = Vec::new();
     for link in 0..model.links.len() {
         let members: Vec<usize> = (0..model.markers.len())
@@ -61,13 +67,62 @@ fn clusters(model: &Model, marker_col: &[Option<usize>]) -> Vec<Vec<(usize, Mat3
         let Some(j_inv) = (smallest > 1e-4).then(|| j.try_inverse()).flatten() else {
             continue;
         };
+        let p = k1_projector(model, &marked, link);
+        if p.norm() < 1e-9 {
+            continue;
+        }
         out.push(
             members
                 .iter()
                 .zip(&a)
-                .map(|(&i, v)| (i, j_inv * v.cross_matrix()))
+                .map(|(&i, v)| (i, p * j_inv * v.cross_matrix()))
                 .collect(),
         );
+    }
+    out
+}
+
+/// Projector on the turns of `link`'s frame that eq. K1 holds: those its bone lines (from its
+/// joint centre to each child joint centre with markers below, through unmarked links) leave
+/// free. A line fixes every turn but the one about it, so eq. K1 holds all three turns of a link
+/// without one (the root, whose origin is no joint centre; a foot, a hand, the head: the markers
+/// orient it), the turn about the bone of a thigh or a shank (the joint centres orient the rest,
+/// as OpenSim's knee and ankle landmarks do), and none of a link with two lines apart (the lines
+/// count as one within about 30°).
+fn k1_projector(model: &Model, marked: &[bool], link: usize) -> Mat3 {
+    let has_centre = model.links[link]
+        .parent_joint
+        .is_some_and(|j| !matches!(model.joints[j].kind, JointKind::Floating));
+    let mut lines: Vec<Vec3> = Vec::new();
+    // Every path down to a marked link through unmarked ones: its first joint's placement.
+    let mut stack: Vec<(usize, Option<Vec3>)> = vec![(link, None)];
+    while let Some((at, first)) = stack.pop() {
+        for joint in model.joints.iter().filter(|j| j.parent == at) {
+            let t = first.unwrap_or(joint.origin.t);
+            if marked[joint.child] {
+                if has_centre && t.norm() > 0.01 {
+                    lines.push(t / t.norm());
+                }
+            } else {
+                stack.push((joint.child, Some(t)));
+            }
+        }
+    }
+    if lines.is_empty() {
+        return Mat3::identity();
+    }
+    // The turns every line leaves free: where Σ (I − uuᵀ) is small (1 − cos 30°).
+    let m: Mat3 = lines
+        .iter()
+        .map(|u| Mat3::identity() - u * u.transpose())
+        .sum();
+    let eig = m.symmetric_eigen();
+    let mut out = Mat3::zeros();
+    for k in 0..3 {
+        if eig.eigenvalues[k] < 0.134 {
+            let v = eig.eigenvectors.column(k);
+            out += v * v.transpose();
+        }
     }
     out
 }
