@@ -121,8 +121,8 @@ fn generic_gait2392_calibrated_from_the_static_trial_matches_opensims_scaled_mod
         None,
         "subject01_simbody.osim",
     );
-    // Measured (K1 2°, K2 10 mm): thighs +3.7 / +1.6 %, shanks +1.4 / −0.5 %, hips +15.6 %
-    // (K1 alone +26.4 %). Harrington's regression itself puts the hips 9.8 % wider apart than
+    // Measured (K1 2°, K2 10 mm): thighs +4.8 / +1.6 %, shanks +1.2 / −1.0 %, hips +14.8 %.
+    // Harrington's regression itself puts the hips 9.8 % wider apart than
     // OpenSim's scaled model (which scales the generic ones): issue 19's 5 % holds for thighs
     // and shanks, not the pelvis width.
     assert!(
@@ -151,8 +151,8 @@ fn generic_hamner_calibrated_from_the_static_and_running_trials_against_opensims
         "subject02_scaled.osim",
     );
     // Measured (K1 2°, K2 10 mm; 20 frames of the running trial joining 20 of the static one):
-    // thighs +3.6 / +2.0 %, shanks −3.6 / −4.5 %, hips +12.5 % (K1 alone +12.7 %, neither
-    // +8.9 %; Harrington's regression itself +9.9 %): issue 19's 5 % holds for thighs and
+    // thighs +4.2 / +2.3 %, shanks −3.7 / −4.7 %, hips +13.1 % (Harrington's
+    // regression itself +9.9 %): issue 19's 5 % holds for thighs and
     // shanks, not the pelvis width.
     assert!(
         worst <= 0.05,

@@ -323,6 +323,10 @@ fn generic_osim_calibrated_and_tracked(
     let (report, tracked) =
         calibrate_then_track(name, &cal_args, &d.join(stat), &d.join(trial), &[]);
     println!("{report}\n{tracked}");
+    assert!(
+        report.contains("hip centres from the pelvis markers"),
+        "eq. K2 did not apply:\n{report}"
+    );
     let residual = number_after(&tracked, "seen samples): mean");
     let out = scratch_dir(name).join("track");
     let ours = lgekf_io::read_mot(out.join("coordinates.mot")).expect("track wrote a .mot");
@@ -365,13 +369,12 @@ fn generic_gait2392_calibrated_from_static_and_walk_tracks_like_opensim_ik() {
     if rms.is_empty() {
         return;
     }
-    // Measured: 8.4 mm; hip 2.5/2.4°, knee 6.5/5.2°, ankle 1.5/2.8° (r/l). The knees keep a
-    // +5–6° offset (the shank frame's orientation, a gauge the markers do not pin; docs/opensim.md):
-    // issue 19's 5° holds for hips and ankles only.
+    // Measured: 8.4 mm; hip 2.4/2.3°, knee 4.3/4.5°, ankle 1.5/2.3° (r/l), with eq. K1 holding
+    // only the turns the bone lines leave free (before: knees 6.5/5.2°, the shank frame turned
+    // with its cluster markers).
     assert!(residual <= 12.0, "mean residual {residual} mm");
-    let bound = |c: &str| if c.starts_with("knee") { 7.0 } else { 5.0 };
     for (c, r) in FLEXION.iter().zip(&rms) {
-        assert!(*r <= bound(c), "{c}: {r:.2}° RMS vs OpenSim IK");
+        assert!(*r <= 5.0, "{c}: {r:.2}° RMS vs OpenSim IK");
     }
 }
 
@@ -389,11 +392,10 @@ fn generic_hamner_calibrated_from_static_and_run_tracks_like_opensim_ik() {
     if rms.is_empty() {
         return;
     }
-    // Measured: 7.3 mm; hip 4.1/4.7°, knee 2.6/4.5°, ankle 6.9/3.8° (r/l): the right ankle keeps
-    // a −6.4° offset (the foot frame's orientation); issue 19's 5° holds for the rest.
+    // Measured: 7.2 mm; hip 4.0/4.6°, knee 2.4/2.3°, ankle 3.2/4.4° (r/l) (before eq. K1's
+    // projection: the right ankle 6.9°, the foot frame turned with the shank's cluster).
     assert!(residual <= 12.0, "mean residual {residual} mm");
-    let bound = |c: &str| if c == "ankle_angle_r" { 7.5 } else { 5.0 };
     for (c, r) in FLEXION.iter().zip(&rms) {
-        assert!(*r <= bound(c), "{c}: {r:.2}° RMS vs OpenSim IK");
+        assert!(*r <= 5.0, "{c}: {r:.2}° RMS vs OpenSim IK");
     }
 }
