@@ -176,6 +176,49 @@ mod tests {
     }
 
     #[test]
+    fn the_builtin_plug_in_gait_pelvis_gets_the_prior_and_cmu_does_not() {
+        use crate::model::builtin;
+        let pig = builtin::skeleton()
+            .with_layout(&builtin::pig_layout())
+            .unwrap();
+        let all_m = vec![true; pig.markers.len()];
+        let all_j = vec![true; pig.joints.len()];
+        let hp = find(&pig, &all_m, &all_j).expect("LASI/RASI/LPSI/RPSI found");
+        assert_eq!(hp.markers.len(), 4);
+        let names: Vec<&str> = hp
+            .hips
+            .iter()
+            .map(|&(j, _)| pig.joints[j].name.as_str())
+            .collect();
+        assert_eq!(hp.hips[0].1, 1.0);
+        assert!(
+            names
+                .iter()
+                .all(|n| n.contains("hip") || n.contains("femur")),
+            "{names:?}"
+        );
+        assert_ne!(hp.hips[0].0, hp.hips[1].0);
+        // Without both PSIS and without a sacral marker there is no prior.
+        let mut seen = all_m.clone();
+        seen[pig.marker_index("LPSI").unwrap()] = false;
+        for (i, m) in pig.markers.iter().enumerate() {
+            if role(&m.name) == Some(Role::Sacrum) {
+                seen[i] = false;
+            }
+        }
+        assert!(find(&pig, &seen, &all_j).is_none());
+        let cmu = builtin::skeleton()
+            .with_layout(&builtin::cmu_layout())
+            .unwrap();
+        assert!(find(
+            &cmu,
+            &vec![true; cmu.markers.len()],
+            &vec![true; cmu.joints.len()]
+        )
+        .is_none());
+    }
+
+    #[test]
     fn regression_matches_harrington_in_the_pelvis_frame() {
         // x anterior, y up, z right; PW 0.25 m, PD 0.16 m.
         let p = [
