@@ -17,6 +17,9 @@ use super::track::{read_markers, rotation_to_z, up_axis};
 use super::{create_dir, CalibrateArgs, CliResult};
 
 pub fn run(a: &CalibrateArgs) -> CliResult<()> {
+    if !(a.hip_prior >= 0.0 && a.hip_prior.is_finite()) {
+        return Err(format!("--hip-prior must be ≥ 0 mm (0: none), got {}", a.hip_prior).into());
+    }
     let (mut traj, warnings) = read_markers(&a.markers)?;
     let loaded = load_for(&a.model, Some(&traj.labels))?;
     let model = loaded.model.clone();

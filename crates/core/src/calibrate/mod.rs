@@ -15,7 +15,10 @@
 //! of motion in the chosen frames is a functional estimate (the point its child markers rotate
 //! about, as a sphere fit); without one the prior keeps it at the template. A last prior holds
 //! each segment's marker cluster from turning as a whole off the template (eq. K1), which fixes
-//! the segment frame's orientation (a gauge) as the template markers define it.
+//! the segment frame's orientation (a gauge) as the template markers define it, on the turns its
+//! bone lines (joint centre to child joint centre) leave free. Where the pelvis carries ASIS and
+//! PSIS or sacral markers, each hip centre gets a prior at the Harrington regression from them
+//! (eq. K2, `pelvis`), combined with the functional evidence by their information.
 
 mod pelvis;
 mod solve;
@@ -36,7 +39,8 @@ pub struct CalibrationOptions {
     /// (eq. K1), rad (default `f64::INFINITY`: none; `lgekf calibrate` uses 2° for OpenSim
     /// models): ties the segment frame to the template markers, as OpenSim's marker placement
     /// does, where the data cannot orient it (a gauge: turning a link frame with its markers and
-    /// child joints changes no marker).
+    /// child joints changes no marker). Only the turns the link's bone lines leave free are held:
+    /// all three for the root and end segments, the turn about the bone for a thigh or a shank.
     pub cluster_rotation_prior: f64,
     /// Prior σ of each hip centre about the pelvis-marker regression (eq. K2, Harrington 2007),
     /// m (0.01, the regression's error; `f64::INFINITY`: none). Applies where a link holds both
