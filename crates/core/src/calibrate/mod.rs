@@ -15,8 +15,12 @@
 //! of motion in the chosen frames is a functional estimate (the point its child markers rotate
 //! about, as a sphere fit); without one the prior keeps it at the template. A last prior holds
 //! each segment's marker cluster from turning as a whole off the template (eq. K1), which fixes
-//! the segment frame's orientation (a gauge) as the template markers define it.
+//! the segment frame's orientation (a gauge) as the template markers define it, on the turns its
+//! bone lines (joint centre to child joint centre) leave free. Where the pelvis carries ASIS and
+//! PSIS or sacral markers, each hip centre gets a prior at the Harrington regression from them
+//! (eq. K2, `pelvis`), combined with the functional evidence by their information.
 
+mod pelvis;
 mod solve;
 
 use crate::model::Model;
@@ -35,8 +39,14 @@ pub struct CalibrationOptions {
     /// (eq. K1), rad (default `f64::INFINITY`: none; `lgekf calibrate` uses 2° for OpenSim
     /// models): ties the segment frame to the template markers, as OpenSim's marker placement
     /// does, where the data cannot orient it (a gauge: turning a link frame with its markers and
-    /// child joints changes no marker).
+    /// child joints changes no marker). Only the turns the link's bone lines leave free are held:
+    /// all three for the root and end segments, the turn about the bone for a thigh or a shank.
     pub cluster_rotation_prior: f64,
+    /// Prior σ of each hip centre about the pelvis-marker regression (eq. K2, Harrington 2007),
+    /// m (0.01, the regression's error; `f64::INFINITY`: none). Applies where a link holds both
+    /// ASIS markers and both PSIS or a sacral marker (recognised by name: `LASI`, `R.ASIS`,
+    /// `L_IAS`, `RPSI`, `SACR`, `V.Sacral`, …).
+    pub hip_centre_prior: f64,
     /// Prior σ of a joint centre along its bone, as a fraction of the bone length (0.15).
     pub length_prior: f64,
     /// Prior σ of a joint centre across its bone, m (0.02).
@@ -56,6 +66,7 @@ impl Default for CalibrationOptions {
             marker_std: 0.005,
             marker_prior_std: 0.05,
             cluster_rotation_prior: f64::INFINITY,
+            hip_centre_prior: 0.01,
             length_prior: 0.15,
             centre_prior_std: 0.02,
             huber: 0.01,
@@ -87,6 +98,9 @@ pub struct Calibration {
     /// Markers whose residual after calibration exceeds `warn_residual` (they fit no segment:
     /// wrong link in the layout, a loose marker, or a mislabelled one).
     pub poorly_fitting: Vec<String>,
+    /// Per hip centre given eq. K2's prior: its joint and its distance (m) from the regression
+    /// after calibration; empty where the pelvis markers are not all there.
+    pub hip_prior: Vec<(String, f64)>,
     /// Levenberg–Marquardt iterations run.
     pub iterations: usize,
 }
@@ -208,6 +222,12 @@ fn check_options(o: &CalibrationOptions) -> Result<(), CalibrationError> {
         return Err(CalibrationError::InvalidOptions(format!(
             "cluster_rotation_prior must be > 0 (infinity: none), got {}",
             o.cluster_rotation_prior
+        )));
+    }
+    if o.hip_centre_prior.is_nan() || o.hip_centre_prior <= 0.0 {
+        return Err(CalibrationError::InvalidOptions(format!(
+            "hip_centre_prior must be > 0 (infinity: none), got {}",
+            o.hip_centre_prior
         )));
     }
     let positive = [

@@ -5,6 +5,7 @@ use std::sync::Arc;
 
 use nalgebra::{DMatrix, DVector};
 
+use super::pelvis::{self, HipPrior};
 use super::{Calibration, CalibrationError, CalibrationOptions};
 use crate::filter::{Filter, FilterConfig};
 use crate::kinematics::{forward_kinematics, marker_jacobians, marker_positions, Data};
@@ -25,13 +26,21 @@ struct Shared {
     /// Per link with three or more calibrated markers not on one line: `(marker, M_i)` with
     /// `ω = Σ M_i·(r_i − r̄_i)` the cluster's mean rotation off the template (eq. K1).
     clusters: Vec<Vec<(usize, Mat3)>>,
+    /// The pelvis markers and hips of eq. K2, where the model has them.
+    hip_prior: Option<HipPrior>,
     dim: usize,
 }
 
 /// The rotation of each link's marker cluster off its template placement (eq. K1):
-/// `ω = J⁻¹·Σ aᵢ × (rᵢ − r̄ᵢ)`, `aᵢ = r̄ᵢ − c̄`, `J = Σ (‖aᵢ‖²I − aᵢaᵢᵀ)`, the least-squares
-/// small rotation about the cluster's centroid that the markers' displacements make.
+/// `ω = P·J⁻¹·Σ aᵢ × (rᵢ − r̄ᵢ)`, `aᵢ = r̄ᵢ − c̄`, `J = Σ (‖aᵢ‖²I − aᵢaᵢᵀ)`, the least-squares
+/// small rotation about the cluster's centroid that the markers' displacements make, projected
+/// by `P` ([`k1_projector`]) on the turns of the link frame that its joint centres leave free.
 fn clusters(model: &Model, marker_col: &[Option<usize>]) -> Vec<Vec<(usize, Mat3)>> {
+    let marked: Vec<bool> = (0..model.links.len())
+        .map(|l| {
+            (0..model.markers.len()).any(|i| model.markers[i].link == l && marker_col[i].is_some())
+        })
+        .collect();
     let mut out = Vec::new();
     for link in 0..model.links.len() {
         let members: Vec<usize> = (0..model.markers.len())
@@ -58,13 +67,62 @@ fn clusters(model: &Model, marker_col: &[Option<usize>]) -> Vec<Vec<(usize, Mat3
         let Some(j_inv) = (smallest > 1e-4).then(|| j.try_inverse()).flatten() else {
             continue;
         };
+        let p = k1_projector(model, &marked, link);
+        if p.norm() < 1e-9 {
+            continue;
+        }
         out.push(
             members
                 .iter()
                 .zip(&a)
-                .map(|(&i, v)| (i, j_inv * v.cross_matrix()))
+                .map(|(&i, v)| (i, p * j_inv * v.cross_matrix()))
                 .collect(),
         );
+    }
+    out
+}
+
+/// Projector on the turns of `link`'s frame that eq. K1 holds: those its bone lines (from its
+/// joint centre to each child joint centre with markers below, through unmarked links) leave
+/// free. A line fixes every turn but the one about it, so eq. K1 holds all three turns of a link
+/// without one (the root, whose origin is no joint centre; a foot, a hand, the head: the markers
+/// orient it), the turn about the bone of a thigh or a shank (the joint centres orient the rest,
+/// as OpenSim's knee and ankle landmarks do), and none of a link with two lines apart (the lines
+/// count as one within about 30°).
+fn k1_projector(model: &Model, marked: &[bool], link: usize) -> Mat3 {
+    let has_centre = model.links[link]
+        .parent_joint
+        .is_some_and(|j| !matches!(model.joints[j].kind, JointKind::Floating));
+    let mut lines: Vec<Vec3> = Vec::new();
+    // Every path down to a marked link through unmarked ones: its first joint's placement.
+    let mut stack: Vec<(usize, Option<Vec3>)> = vec![(link, None)];
+    while let Some((at, first)) = stack.pop() {
+        for joint in model.joints.iter().filter(|j| j.parent == at) {
+            let t = first.unwrap_or(joint.origin.t);
+            if marked[joint.child] {
+                if has_centre && t.norm() > 0.01 {
+                    lines.push(t / t.norm());
+                }
+            } else {
+                stack.push((joint.child, Some(t)));
+            }
+        }
+    }
+    if lines.is_empty() {
+        return Mat3::identity();
+    }
+    // The turns every line leaves free: where Σ (I − uuᵀ) is small (1 − cos 30°).
+    let m: Mat3 = lines
+        .iter()
+        .map(|u| Mat3::identity() - u * u.transpose())
+        .sum();
+    let eig = m.symmetric_eigen();
+    let mut out = Mat3::zeros();
+    for k in 0..3 {
+        if eig.eigenvalues[k] < 0.134 {
+            let v = eig.eigenvectors.column(k);
+            out += v * v.transpose();
+        }
     }
     out
 }
@@ -173,6 +231,23 @@ pub(super) fn run(
         )
         .collect();
     let marker_rms_after = MarkerStats::rms(&after);
+    let hip_prior = match shared
+        .hip_prior
+        .as_ref()
+        .filter(|_| o.hip_centre_prior.is_finite())
+    {
+        Some(hp) => {
+            let p: Vec<Vec3> = hp.markers.iter().map(|&i| x.positions[i]).collect();
+            hp.hips
+                .iter()
+                .map(|&(j, s)| {
+                    let off = (x.origins[j] - pelvis::regression(&p, s)).norm();
+                    (template.joints[j].name.clone(), off)
+                })
+                .collect()
+        }
+        None => Vec::new(),
+    };
     let poorly_fitting = template
         .markers
         .iter()
@@ -189,6 +264,7 @@ pub(super) fn run(
         mean_after: MarkerStats::mean(&after),
         scales,
         poorly_fitting,
+        hip_prior,
         iterations,
     })
 }
@@ -293,7 +369,10 @@ fn shared_layout(model: &Model, z: &[&[f64]]) -> Shared {
     };
     let above = above_of(&joint_col);
     let above_coupled = above_of(&coupled_col);
+    let flags = |cols: &[Option<usize>]| cols.iter().map(Option::is_some).collect::<Vec<_>>();
+    let hip_prior = pelvis::find(model, &flags(&marker_col), &flags(&joint_col));
     Shared {
+        hip_prior,
         clusters: clusters(model, &marker_col),
         marker_col,
         joint_col,
@@ -370,6 +449,17 @@ fn total_cost(
     let w2 = o.cluster_rotation_prior * o.cluster_rotation_prior;
     for cl in &shared.clusters {
         cost += 0.5 * cluster_rotation(template, cl, x).norm_squared() / w2;
+    }
+    if let Some(hp) = shared
+        .hip_prior
+        .as_ref()
+        .filter(|_| o.hip_centre_prior.is_finite())
+    {
+        let p: Vec<Vec3> = hp.markers.iter().map(|&i| x.positions[i]).collect();
+        for &(j, s) in &hp.hips {
+            let e = x.origins[j] - pelvis::regression(&p, s);
+            cost += 0.5 * e.norm_squared() / (o.hip_centre_prior * o.hip_centre_prior);
+        }
     }
     for (j, joint) in template.joints.iter().enumerate() {
         if shared.joint_col[j].is_some() {
@@ -500,6 +590,39 @@ fn normal_equations(
             }
             for a in 0..3 {
                 gs[c1 + a] -= g[a];
+            }
+        }
+    }
+    if let Some(hp) = shared
+        .hip_prior
+        .as_ref()
+        .filter(|_| o.hip_centre_prior.is_finite())
+    {
+        // Eq. K2: e = t_hip − HJC(r), J = [I, −∂HJC/∂r].
+        let inv = 1.0 / (o.hip_centre_prior * o.hip_centre_prior);
+        let p: Vec<Vec3> = hp.markers.iter().map(|&i| x.positions[i]).collect();
+        for &(j, s) in &hp.hips {
+            let e = x.origins[j] - pelvis::regression(&p, s);
+            let mut jac: Vec<(usize, Mat3)> = vec![(
+                shared.joint_col[j].expect("calibrated hip"),
+                Mat3::identity(),
+            )];
+            for (&i, d) in hp.markers.iter().zip(pelvis::regression_jacobian(&p, s)) {
+                jac.push((shared.marker_col[i].expect("calibrated marker"), -d));
+            }
+            for &(c1, m1) in &jac {
+                let g = m1.transpose() * e * inv;
+                for a in 0..3 {
+                    gs[c1 + a] -= g[a];
+                }
+                for &(c2, m2) in &jac {
+                    let blk = m1.transpose() * m2 * inv;
+                    for a in 0..3 {
+                        for b in 0..3 {
+                            c[(c1 + a, c2 + b)] += blk[(a, b)];
+                        }
+                    }
+                }
             }
         }
     }
