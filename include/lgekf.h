@@ -826,7 +826,7 @@ lgekf_status lgekf_model_from_urdf_file(const char *urdf_path,
                                         struct lgekf_model **out_model);
 
 /**
- * Loads an OpenSim 4 `.osim` model (bodies, joints incl. CustomJoint splines, its MarkerSet)
+ * Loads an OpenSim 4 or 3.x `.osim` model (bodies, joints incl. CustomJoint splines, its MarkerSet)
  * and, when `marker_set_path` is not NULL, an OpenSim marker-set XML whose markers are added
  * (replacing same-named ones). Paths are NUL-terminated UTF-8. The model is the Lie form
  * (revolute triples fused into SO(3), the ground joint into SE(3)); joint names are the

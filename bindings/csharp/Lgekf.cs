@@ -401,7 +401,7 @@ namespace Lgekf
             return new Model(h);
         }
 
-        /// <summary>Loads an OpenSim 4 .osim model, optionally adding an OpenSim marker-set XML.</summary>
+        /// <summary>Loads an OpenSim 4 or 3.x .osim model, optionally adding an OpenSim marker-set XML.</summary>
         public static Model FromOsimFile(string osimPath, string markerSetPath = null)
         {
             ModelHandle h;

@@ -263,7 +263,7 @@ class Model:
 
     @classmethod
     def from_osim_file(cls, osim_path, marker_set_path=None):
-        """Loads an OpenSim 4 .osim model, optionally adding an OpenSim marker-set XML."""
+        """Loads an OpenSim 4 or 3.x .osim model, optionally adding an OpenSim marker-set XML."""
         out = c_void_p()
         _check(
             _lib.lgekf_model_from_osim_file(

@@ -27,7 +27,7 @@ pub struct Loaded {
 /// replaces the built-in sensors. Files by extension:
 /// `.urdf` (revolute triples fused, floating base per `--floating-base`), `.biomod` (biorbd),
 /// `.asf` (Acclaim; the CMU 41-marker set is placed when the skeleton has the CMU bones);
-/// `.osim` (OpenSim 4; its `MarkerSet`, and with a `--layout` ending in `.xml` an OpenSim
+/// `.osim` (OpenSim 4 or 3.x; its `MarkerSet`, and with a `--layout` ending in `.xml` an OpenSim
 /// marker-set file instead); a layout adds to their sensors.
 pub fn load(args: &ModelArgs) -> CliResult<Loaded> {
     load_for(args, None)
