@@ -124,6 +124,13 @@ pub struct lgekf_config {
     pub gyro_bias_walk: c_double,
     /// Initial standard deviation of every gyroscope bias coordinate, rad/s (1e-9–10). Default 0.02.
     pub initial_gyro_bias_std: c_double,
+    /// Correlation time of the floating base's linear acceleration, s (1e-3–INFINITY): a
+    /// mean-reverting (Singer) model that makes the base tilt observable from IMUs (see
+    /// `FilterConfig::base_accel_time_constant`); INFINITY is the white-jerk model. Default 1.
+    pub base_accel_time_constant: c_double,
+    /// Correlation time of the floating base's linear velocity, s (1e-3–INFINITY; see
+    /// `FilterConfig::base_velocity_time_constant`); INFINITY: constant velocity. Default 5.
+    pub base_velocity_time_constant: c_double,
 }
 
 impl lgekf_config {
@@ -160,6 +167,8 @@ impl lgekf_config {
             estimate_gyro_bias: u32::from(c.estimate_gyro_bias),
             gyro_bias_walk: c.gyro_bias_walk,
             initial_gyro_bias_std: c.initial_gyro_bias_std,
+            base_accel_time_constant: c.base_accel_time_constant,
+            base_velocity_time_constant: c.base_velocity_time_constant,
         }
     }
 
@@ -225,6 +234,8 @@ impl lgekf_config {
             estimate_gyro_bias,
             gyro_bias_walk: self.gyro_bias_walk,
             initial_gyro_bias_std: self.initial_gyro_bias_std,
+            base_accel_time_constant: self.base_accel_time_constant,
+            base_velocity_time_constant: self.base_velocity_time_constant,
         };
         Ok((config, representation, order))
     }

@@ -165,6 +165,8 @@ fn config_round_trips_every_field_through_c() {
         estimate_gyro_bias: false,
         gyro_bias_walk: 2e-3,
         initial_gyro_bias_std: 0.05,
+        base_accel_time_constant: 0.5,
+        base_velocity_time_constant: 7.0,
         ..FilterConfig::default()
     };
     let c = crate::filter::lgekf_config::from_rust(&rust);

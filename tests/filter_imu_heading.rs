@@ -157,6 +157,9 @@ fn config(heading_consistent: bool) -> FilterConfig {
         // The gyroscopes here are unbiased: the bias state's vertical component would only add
         // heading variance (conservative, heading NEES 0.54 at rest) and hide the mechanism.
         estimate_gyro_bias: false,
+        base_accel_time_constant: std::env::var("TAU").map_or(1.0, |v| v.parse().unwrap()),
+        base_velocity_time_constant: std::env::var("TAUV").map_or(5.0, |v| v.parse().unwrap()),
+        jerk_translation: std::env::var("QT").map_or(1e3, |v| v.parse().unwrap()),
         ..FilterConfig::default()
     }
 }
@@ -306,6 +309,24 @@ fn run(model: &Arc<Model>, moving: bool, heading_consistent: bool, seed: u64, se
         out.heading_nees
             .push(up.dot(&e).powi(2) / up.dot(&(block * up)));
         out.heading_std.push(sigma);
+        if std::env::var("DEBUG").is_ok() && k % 200 == 0 {
+            let up = base_up(model, &mut est_data, f.configuration());
+            let h = up.dot(&e);
+            let tilt = Matrix3::identity() - up * up.transpose();
+            let o = model.joints[b].offset;
+            let v = f.velocities().rows(o, 3).norm();
+            let a = f.accelerations().rows(o, 3);
+            let ta = state.2.rows(o, 3);
+            eprintln!(
+                "t {:.0} tilt err {:.3} σ {:.3} |v̂| {:.2} â {:.2} {:.2} {:.2} true a {:.2} {:.2} {:.2} σv {:.2} σa {:.2}",
+                k as f64 * DT,
+                (e - up * h).norm(),
+                (tilt * block * tilt).trace().sqrt(),
+                v, a[0], a[1], a[2], ta[0], ta[1], ta[2],
+                P[(model.dof + o, model.dof + o)].sqrt(),
+                P[(2 * model.dof + o, 2 * model.dof + o)].sqrt(),
+            );
+        }
         if k == frames {
             let h = up.dot(&e);
             let tilt = Matrix3::identity() - up * up.transpose();

@@ -119,6 +119,8 @@ class Config(ctypes.Structure):
         ("estimate_gyro_bias", c_uint32),
         ("gyro_bias_walk", c_double),
         ("initial_gyro_bias_std", c_double),
+        ("base_accel_time_constant", c_double),
+        ("base_velocity_time_constant", c_double),
     ]
 
 

@@ -113,6 +113,24 @@ pub struct FilterConfig {
     /// Initial standard deviation of every gyroscope bias coordinate (rad/s, default 0.02, a few
     /// times the spread of uncalibrated MEMS gyros). Range 1e-9–10.
     pub initial_gyro_bias_std: f64,
+    /// Correlation time τ of the floating base's linear acceleration (s, default 1; range
+    /// 1e-3–∞): the base's translational acceleration follows the mean-reverting Singer model
+    /// `α̇ = −α/τ + w` (eq. M1 of `crates/core/src/filter/singer.rs`, intensity
+    /// `jerk_translation`) instead of a random walk, because a person's root cannot keep
+    /// accelerating one way for longer than about a second. This makes the base tilt observable
+    /// from the accelerometers' gravity, which a constant world acceleration `g × δ` would
+    /// otherwise absorb (`docs/imu.md`). `f64::INFINITY` is the white-jerk model of every other
+    /// dof. Only the SE(3) base's translation (of a model whose world link carries exactly one
+    /// floating joint) is affected.
+    pub base_accel_time_constant: f64,
+    /// Correlation time τ_v of the floating base's linear velocity (s, default 5; range
+    /// 1e-3–∞): `ω̇ = −ω/τ_v + α` on the base's translation (eq. M1), because a person's root
+    /// does not keep one velocity forever without a reason to. IMU-only, the base velocity is
+    /// unobservable; without it the estimate drifts (50 m/s in a minute at rest) and its
+    /// cross-terms in the accelerometer model (`ω × v`) make the tilt spuriously certain.
+    /// With markers it is a pull of `dt/τ_v` per step that the markers override.
+    /// `f64::INFINITY` is the constant-velocity limit.
+    pub base_velocity_time_constant: f64,
 }
 
 impl Default for FilterConfig {
@@ -121,7 +139,8 @@ impl Default for FilterConfig {
     /// σ 1 (position), 1 (velocity), 10 (acceleration), gate 16.27, g = (0, 0, −9.81), noise
     /// adaptation on, plausibility bounds 1e4 m, 1e5 rad/s, 1e4 m/s², dt ≤ 1 s, automatic re-initialisation
     /// after 0.5 s of total occlusion or 0.25 s with a mean NIS per coordinate above 100,
-    /// heading-consistent IMU updates, gyroscope bias estimated (random walk 1e-3 rad/s/√s, initial σ 0.02 rad/s).
+    /// heading-consistent IMU updates, gyroscope bias estimated (random walk 1e-3 rad/s/√s, initial σ 0.02 rad/s),
+    /// base acceleration correlation time 1 s.
     fn default() -> Self {
         FilterConfig {
             marker_std: 0.005,
@@ -151,6 +170,8 @@ impl Default for FilterConfig {
             estimate_gyro_bias: true,
             gyro_bias_walk: 1e-3,
             initial_gyro_bias_std: 0.02,
+            base_accel_time_constant: 1.0,
+            base_velocity_time_constant: 5.0,
         }
     }
 }
@@ -158,7 +179,7 @@ impl Default for FilterConfig {
 /// Documented ranges of the numeric settings (inclusive): outside them every update would fail
 /// or lose all precision (e.g. `marker_std = 1e-20` makes `R⁻¹` overflow the information matrix,
 /// `jerk = 1e20` makes `Q` swamp `P` in one step).
-pub const CONFIG_RANGES: [(&str, f64, f64); 17] = [
+pub const CONFIG_RANGES: [(&str, f64, f64); 19] = [
     ("marker_std", 1e-6, 10.0),
     ("gyro_std", 1e-9, 1e3),
     ("accel_std", 1e-9, 1e4),
@@ -176,10 +197,12 @@ pub const CONFIG_RANGES: [(&str, f64, f64); 17] = [
     ("reinit_nis_time", 0.0, 3600.0),
     ("gyro_bias_walk", 0.0, 1.0),
     ("initial_gyro_bias_std", 1e-9, 10.0),
+    ("base_accel_time_constant", 1e-3, f64::INFINITY),
+    ("base_velocity_time_constant", 1e-3, f64::INFINITY),
 ];
 
 impl FilterConfig {
-    /// Checks every number is finite and inside [`CONFIG_RANGES`]; names the first bad field.
+    /// Checks every number is inside [`CONFIG_RANGES`] (finite, except the base time constants' `∞`); names the first bad field.
     pub fn validate(&self) -> Result<(), String> {
         let values = [
             self.marker_std,
@@ -199,6 +222,8 @@ impl FilterConfig {
             self.reinit_nis_time,
             self.gyro_bias_walk,
             self.initial_gyro_bias_std,
+            self.base_accel_time_constant,
+            self.base_velocity_time_constant,
         ];
         for ((name, lo, hi), v) in CONFIG_RANGES.iter().zip(values) {
             if !(v >= *lo && v <= *hi) {

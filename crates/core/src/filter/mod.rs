@@ -25,6 +25,7 @@ mod outlier;
 mod predict;
 mod recovery;
 mod reset;
+mod singer;
 mod state;
 mod transaction;
 mod ukf;

@@ -1,8 +1,12 @@
-//! Prediction with the constant-acceleration model on the group (eqs. 6–8).
+//! Prediction with the constant-acceleration model on the group (eqs. 6–8); the floating
+//! base's translation uses the mean-reverting model instead (eqs. M1–M4, `singer.rs`): per dof
+//! the discrete `F` (3×3 over `(θ, ω, α)`) and `Q/q` of [`singer::Discrete`], white jerk
+//! (`F = [[1, dt, dt²/2], [0, 1, dt], [0, 0, 1]]`) everywhere else.
 
 use nalgebra::{DMatrix, SMatrix};
 
 use super::linalg::add_product_nt_slices;
+use super::singer::{self, Discrete};
 use super::{Filter, FilterError};
 use crate::lie::product::{adj_exp_neg, rjac};
 use crate::lie::Mat6;
@@ -23,15 +27,18 @@ impl Filter {
         self.recovery_predicted(dt);
         let model = self.model.clone();
         let p = model.dof;
+        let rates = self.rate_models(dt);
         // Ω_θ = ω·dt + α·dt²/2 per joint (eq. 6), and the blocks Ad(Exp(−Ω)), J_r(Ω) of eq. (8).
         for (j, joint) in model.joints.iter().enumerate() {
             let Some(kind) = joint.kind.factor() else {
                 continue;
             };
             let (o, d) = (joint.offset, joint.dof());
-            let mut tau = [0.0; 6];
+            let (mut tau, mut cw, mut ca) = ([0.0; 6], [0.0; 6], [0.0; 6]);
             for (k, t) in tau.iter_mut().enumerate().take(d) {
-                *t = self.omega[o + k] * dt + 0.5 * self.alpha[o + k] * dt * dt;
+                let f = &rates.of(o + k).f;
+                (cw[k], ca[k]) = (f[(0, 1)], f[(0, 2)]);
+                *t = cw[k] * self.omega[o + k] + ca[k] * self.alpha[o + k];
                 self.predict_ws.Omega[o + k] = *t;
             }
             let mut ad = adj_exp_neg(kind, &tau[..d]);
@@ -40,7 +47,7 @@ impl Filter {
                 // F·J_r(ν): the last update's covariance reset (eq. 12) rides on this product.
                 ad = super::reset::block_product(&ad, &self.J_reset[j], d);
             }
-            self.predict_ws.F_theta[j] = theta_row_blocks(&ad, &self.predict_ws.Jr[j], dt);
+            self.predict_ws.F_theta[j] = theta_row_blocks(&ad, &self.predict_ws.Jr[j], &cw, &ca);
         }
         self.reset_pending = false;
         for (s, i) in self.predict_ws.sqrt_diag.iter_mut().zip(0..3 * p) {
@@ -53,14 +60,14 @@ impl Filter {
         let n = self.P.nrows();
         let coef = &self.predict_ws.F_theta;
         theta_columns_times_ft(&model, coef, &self.P, &mut self.predict_ws.PFt);
-        propagate_rate_blocks(&mut self.P, p, dt);
-        f_times_theta_columns(&model, coef, dt, &self.predict_ws.PFt, &mut self.P);
+        propagate_rate_blocks(&mut self.P, p, &rates);
+        f_times_theta_columns(&model, coef, &rates, &self.predict_ws.PFt, &mut self.P);
         super::linalg::copy_block_transposed_tiled(&mut self.P, p, 0, n - p, p);
         super::linalg::symmetrize(&mut self.P, p);
-        self.add_process_noise(dt, self.adapt.jerk_factor());
-        let kappa = self.predict_cancellation(dt);
+        self.add_process_noise(&rates, self.adapt.jerk_factor());
+        let kappa = self.predict_cancellation(&rates);
         self.pd.raise(kappa);
-        // Mean: θ ← θ·Exp(Ω), ω ← ω + α·dt.
+        // Mean: θ ← θ·Exp(Ω), (ω, α) ← F_rr·(ω, α) (eq. M2; ω + dt·α for white jerk).
         for (j, joint) in model.joints.iter().enumerate() {
             if joint.dof() > 0 {
                 let (o, d) = (joint.offset, joint.dof());
@@ -68,7 +75,9 @@ impl Filter {
             }
         }
         for i in 0..p {
-            self.omega[i] += self.alpha[i] * dt;
+            let f = &rates.of(i).f;
+            self.omega[i] = f[(1, 1)] * self.omega[i] + f[(1, 2)] * self.alpha[i];
+            self.alpha[i] *= f[(2, 2)];
         }
         self.heading_floor(heading);
         self.adapt.predicted(dt);
@@ -78,7 +87,7 @@ impl Filter {
     /// The conditioning indicator of the prediction (`transaction.rs`): the largest cancellation
     /// of a diagonal entry of `F·P·Fᵀ`, `(Σ_k |F_ik|·√P_kk)² / P⁻_ii` (≥ 1 up to the process
     /// noise), from the `√P_kk` before the prediction. O(Σ d²).
-    fn predict_cancellation(&self, dt: f64) -> f64 {
+    fn predict_cancellation(&self, rates: &RateModels) -> f64 {
         let p = self.model.dof;
         let s = self.predict_ws.sqrt_diag.as_slice();
         let mut worst = 0.0f64;
@@ -103,59 +112,125 @@ impl Filter {
             }
         }
         for i in 0..p {
-            raise(s[p + i] + dt * s[2 * p + i], self.P[(p + i, p + i)]);
+            let f = &rates.of(i).f;
+            let b = f[(1, 1)].abs() * s[p + i] + f[(1, 2)].abs() * s[2 * p + i];
+            raise(b, self.P[(p + i, p + i)]);
         }
         worst
     }
 
-    /// Adds `Φ(Ω)·Q·Φ(Ω)ᵀ` with `Q` the white-jerk noise per dof (times `scale`) and
-    /// `Φ = diag(J_r(Ω), I, I)`, and the bias random walk `Q_b = gyro_bias_walk²·dt·I`.
-    fn add_process_noise(&mut self, dt: f64, scale: f64) {
+    /// The discrete model of every dof for a step `dt`: white jerk, the mean-reverting model
+    /// (eqs. M1–M4) on the floating base's translation when `base_velocity_time_constant` or
+    /// `base_accel_time_constant` is finite.
+    fn rate_models(&self, dt: f64) -> RateModels {
+        let (tv, ta) = (
+            self.config.base_velocity_time_constant,
+            self.config.base_accel_time_constant,
+        );
+        let reverting = tv.is_finite() || ta.is_finite();
+        let singer_dofs = match super::heading::heading_base(&self.model) {
+            Some(j) if reverting && self.model.joints[j].dof() == 6 => {
+                let o = self.model.joints[j].offset;
+                o..o + 3
+            }
+            _ => 0..0,
+        };
+        let (dt2, dt3) = (dt * dt, dt.powi(3));
+        let white = Discrete {
+            f: nalgebra::Matrix3::new(1.0, dt, 0.5 * dt2, 0.0, 1.0, dt, 0.0, 0.0, 1.0),
+            q: [dt.powi(5) / 20.0, dt.powi(4) / 8.0, dt3 / 6.0, dt3 / 3.0, dt2 / 2.0, dt],
+        };
+        RateModels {
+            dt,
+            white,
+            singer: if singer_dofs.is_empty() {
+                white
+            } else {
+                singer::discrete(dt, tv, ta)
+            },
+            singer_dofs,
+        }
+    }
+
+    /// Adds `Φ(Ω)·Q·Φ(Ω)ᵀ` with `Q` the discrete noise per dof (white jerk, or Singer on the
+    /// base translation, eq. M3; times `scale`) and `Φ = diag(J_r(Ω), I, I)`, and the bias
+    /// random walk `Q_b = gyro_bias_walk²·dt·I`.
+    fn add_process_noise(&mut self, rates: &RateModels, scale: f64) {
         let model = &self.model;
         let (p, n) = (model.dof, self.P.nrows());
-        let qb = self.config.gyro_bias_walk.powi(2) * dt;
+        let qb = self.config.gyro_bias_walk.powi(2) * rates.dt;
         for i in 3 * p..n {
             self.P[(i, i)] += qb;
         }
-        let (dt2, dt3, dt4, dt5) = (dt * dt, dt.powi(3), dt.powi(4), dt.powi(5));
         let ps = self.P.as_mut_slice();
         for (j, joint) in model.joints.iter().enumerate() {
             let (o, d) = (joint.offset, joint.dof());
             let jr = &self.predict_ws.Jr[j];
-            let mut q = [0.0; 6];
+            // Per dof k: q_k·[θθ, θω, θα, ωω, ωα, αα] of eq. (M3).
+            let mut q = [[0.0; 6]; 6];
             for (k, qk) in q.iter_mut().enumerate().take(d) {
-                *qk = self.jerk[o + k] * scale;
+                let (jerk, model) = (self.jerk[o + k] * scale, rates.of(o + k));
+                *qk = model.q.map(|v| v * jerk);
             }
             for r in 0..d {
                 for c in 0..d {
-                    let tt: f64 = (0..d).map(|k| jr[(r, k)] * jr[(c, k)] * q[k]).sum();
-                    ps[(o + c) * n + o + r] += tt * dt5 / 20.0;
+                    let tt: f64 = (0..d).map(|k| jr[(r, k)] * jr[(c, k)] * q[k][0]).sum();
+                    ps[(o + c) * n + o + r] += tt;
                 }
-                for (k, &qk) in q.iter().enumerate().take(d) {
+                for (k, qk) in q.iter().enumerate().take(d) {
                     let (w, a) = (p + o + k, 2 * p + o + k);
-                    let tw = jr[(r, k)] * qk * dt4 / 8.0;
-                    let ta = jr[(r, k)] * qk * dt3 / 6.0;
+                    let tw = jr[(r, k)] * qk[1];
+                    let ta = jr[(r, k)] * qk[2];
                     ps[w * n + o + r] += tw;
                     ps[(o + r) * n + w] += tw;
                     ps[a * n + o + r] += ta;
                     ps[(o + r) * n + a] += ta;
                 }
             }
-            for (k, &qk) in q.iter().enumerate().take(d) {
+            for (k, qk) in q.iter().enumerate().take(d) {
                 let (w, a) = (p + o + k, 2 * p + o + k);
-                ps[w * n + w] += qk * dt3 / 3.0;
-                ps[a * n + w] += qk * dt2 / 2.0;
-                ps[w * n + a] += qk * dt2 / 2.0;
-                ps[a * n + a] += qk * dt;
+                ps[w * n + w] += qk[3];
+                ps[a * n + w] += qk[4];
+                ps[w * n + a] += qk[4];
+                ps[a * n + a] += qk[5];
             }
         }
     }
 }
 
+/// The discrete model of every dof for one step (eq. M2): white jerk except the Singer dofs.
+struct RateModels {
+    /// The step (s).
+    dt: f64,
+    /// White jerk (eqs. 7–8).
+    white: Discrete,
+    /// The mean-reverting model (eqs. M1–M4) of the base translation.
+    singer: Discrete,
+    /// The base translation's dofs (empty when the model has no floating base or τ = ∞).
+    singer_dofs: std::ops::Range<usize>,
+}
+
+impl RateModels {
+    /// The model of dof `i`.
+    fn of(&self, i: usize) -> &Discrete {
+        if self.singer_dofs.contains(&i) {
+            &self.singer
+        } else {
+            &self.white
+        }
+    }
+}
+
 /// The θ rows of `F` of eq. (8) for one joint, as the blocks over its sources θ_j, ω_j, α_j:
-/// `[A_j, dt·J_r(Ω), dt²/2·J_r(Ω)]` (leading `d×d` of each).
-fn theta_row_blocks(ad: &Mat6, jr: &Mat6, dt: f64) -> [Mat6; 3] {
-    [*ad, jr * dt, jr * (0.5 * dt * dt)]
+/// `[A_j, J_r(Ω)·diag(F_θω), J_r(Ω)·diag(F_θα)]` (leading `d×d` of each; `F_θω = dt`,
+/// `F_θα = dt²/2` for white jerk, eq. M2 for the base translation).
+fn theta_row_blocks(ad: &Mat6, jr: &Mat6, cw: &[f64; 6], ca: &[f64; 6]) -> [Mat6; 3] {
+    let (mut w, mut a) = (*jr, *jr);
+    for k in 0..6 {
+        w.column_mut(k).scale_mut(cw[k]);
+        a.column_mut(k).scale_mut(ca[k]);
+    }
+    [*ad, w, a]
 }
 
 /// `dst = (src·Fᵀ)[:, θ]` (`n×p`) by joints: `dst[:,θ_j] = src[:,θ_j]·A_jᵀ + src[:,ω_j]·(dt·J_r)ᵀ
@@ -182,16 +257,18 @@ fn theta_columns_times_ft(
     }
 }
 
-/// `dst[:, θ] = F·m` column by column (`m` is `n×p`): θ_j rows `A_j·m_θj + dt·J_r·m_ωj +
-/// dt²/2·J_r·m_αj`, ω rows `m_ω + dt·m_α`, α rows `m_α`, bias rows `m_b`.
+/// `dst[:, θ] = F·m` column by column (`m` is `n×p`): θ_j rows `A_j·m_θj + J_r·diag(F_θω)·m_ωj
+/// + J_r·diag(F_θα)·m_αj`, ω rows `m_ω + dt·m_α`, α rows `m_α` (the base translation's with its
+/// `F_rr`, eq. M2), bias rows `m_b`.
 fn f_times_theta_columns(
     model: &crate::model::Model,
     blocks: &[[Mat6; 3]],
-    dt: f64,
+    rates: &RateModels,
     m: &DMatrix<f64>,
     dst: &mut DMatrix<f64>,
 ) {
     let p = model.dof;
+    let dt = rates.dt;
     for c in 0..p {
         let mut out = dst.column_mut(c);
         let mc = m.column(c);
@@ -199,6 +276,11 @@ fn f_times_theta_columns(
         out.rows_mut(p, p).copy_from(&w);
         out.rows_mut(p, p).axpy(dt, &a, 1.0);
         out.rows_mut(2 * p, p).copy_from(&a);
+        for i in rates.singer_dofs.clone() {
+            let f = &rates.singer.f;
+            out[p + i] = f[(1, 1)] * mc[p + i] + f[(1, 2)] * mc[2 * p + i];
+            out[2 * p + i] = f[(2, 2)] * mc[2 * p + i];
+        }
         let nb = mc.nrows() - 3 * p;
         out.rows_mut(3 * p, nb).copy_from(&mc.rows(3 * p, nb));
     }
@@ -234,9 +316,14 @@ fn theta_rows<const D: usize>(
 
 /// `P_rr ← E·P_rr·Eᵀ` in place for the rate blocks (`E = [[I, dt·I, 0], [0, I, 0], [0, 0, I]]`
 /// over ω, α, b): `ωω += dt·(αω + ωα) + dt²·αα`, `αω += dt·αα`, `ωα += dt·αα`, `bω += dt·bα`,
-/// `ωb += dt·αb` (`bb`, `αb` unchanged); symmetric input stays exactly symmetric.
-fn propagate_rate_blocks(P: &mut DMatrix<f64>, p: usize, dt: f64) {
+/// `ωb += dt·αb` (`bb`, `αb` unchanged), after the base translation's rows and columns got
+/// their own `F_rr` (eq. M2, [`singer_rate_rows`]); symmetric input stays exactly symmetric.
+fn propagate_rate_blocks(P: &mut DMatrix<f64>, p: usize, rates: &RateModels) {
+    if !rates.singer_dofs.is_empty() {
+        singer_rate_rows(P, p, rates);
+    }
     let n = P.nrows();
+    let dt = rates.dt;
     let dt2 = dt * dt;
     let (_, rates) = P.as_mut_slice().split_at_mut(p * n);
     let (w_cols, rest) = rates.split_at_mut(p * n);
@@ -258,5 +345,32 @@ fn propagate_rate_blocks(P: &mut DMatrix<f64>, p: usize, dt: f64) {
         for (wi, ai) in w.iter_mut().zip(a.iter()) {
             *wi += dt * ai;
         }
+    }
+}
+
+/// The base translation's part of [`propagate_rate_blocks`], applied first: `E = E_w·D` with
+/// `E_w` the white-jerk map and `D = I` except, per such dof `i`, the 2×2 block over
+/// `(ω_i, α_i)` `D = E_w⁻¹·F_rr = [[F_ωω, F_ωα − dt·F_αα], [0, F_αα]]`. `P_rr ← D·P_rr·Dᵀ` touches
+/// only these dofs' ω and α rows and columns of the rate block: O(n) per dof; the θ rows and
+/// columns are rewritten by the caller.
+fn singer_rate_rows(P: &mut DMatrix<f64>, p: usize, rates: &RateModels) {
+    let f = &rates.singer.f;
+    let (d, g, e) = (f[(1, 1)], f[(1, 2)] - rates.dt * f[(2, 2)], f[(2, 2)]);
+    let n = P.nrows();
+    for i in rates.singer_dofs.clone() {
+        let (w, a) = (p + i, 2 * p + i);
+        // Rows: ω_i ← d·ω_i + g·α_i, α_i ← e·α_i (D·P); then the same on columns (·Dᵀ).
+        for c in p..n {
+            let (pw, pa) = (P[(w, c)], P[(a, c)]);
+            P[(w, c)] = d * pw + g * pa;
+            P[(a, c)] = e * pa;
+        }
+        for r in p..n {
+            let (pw, pa) = (P[(r, w)], P[(r, a)]);
+            P[(r, w)] = d * pw + g * pa;
+            P[(r, a)] = e * pa;
+        }
+        // The 2×2 block's two orders of rounding: keep it exactly symmetric.
+        P[(a, w)] = P[(w, a)];
     }
 }
