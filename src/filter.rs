@@ -126,10 +126,10 @@ pub struct lgekf_config {
     pub initial_gyro_bias_std: c_double,
     /// Correlation time of the floating base's linear acceleration, s (1e-3–INFINITY): a
     /// mean-reverting (Singer) model that makes the base tilt observable from IMUs (see
-    /// `FilterConfig::base_accel_time_constant`); INFINITY is the white-jerk model. Default 1.
+    /// `FilterConfig::base_accel_time_constant`); INFINITY is the white-jerk model. Default 0.1.
     pub base_accel_time_constant: c_double,
     /// Correlation time of the floating base's linear velocity, s (1e-3–INFINITY; see
-    /// `FilterConfig::base_velocity_time_constant`); INFINITY: constant velocity. Default 5.
+    /// `FilterConfig::base_velocity_time_constant`); INFINITY: constant velocity. Default 1.
     pub base_velocity_time_constant: c_double,
 }
 

@@ -1,7 +1,8 @@
 //! Heading consistency of IMU-only tracking (issue 20, `FilterConfig::heading_consistent`,
 //! `crates/core/src/filter/heading.rs`): gyroscopes and accelerometers never see the whole-body
 //! heading, so its σ must never decrease, and the NEES of the base orientation must sit in the
-//! 95 % χ² band. The textbook right-error EKF (flag off) shrinks the heading σ and is
+//! 95 % χ² band (the tilt thanks to the mean-reverting base translation, eqs. M1–M4 of
+//! `crates/core/src/filter/singer.rs`). The textbook right-error EKF (flag off) shrinks the heading σ and is
 //! overconfident. Synthetic IMUs from the model's own measurement model (exact), gyro σ 0.01
 //! rad/s, accelerometer σ 0.1 m/s², 100 Hz, 60 s, the initial error drawn from the initial
 //! covariance (heading σ 1 rad, every other position σ 0.1). Numbers: docs/imu.md.
@@ -157,9 +158,6 @@ fn config(heading_consistent: bool) -> FilterConfig {
         // The gyroscopes here are unbiased: the bias state's vertical component would only add
         // heading variance (conservative, heading NEES 0.54 at rest) and hide the mechanism.
         estimate_gyro_bias: false,
-        base_accel_time_constant: std::env::var("TAU").map_or(1.0, |v| v.parse().unwrap()),
-        base_velocity_time_constant: std::env::var("TAUV").map_or(5.0, |v| v.parse().unwrap()),
-        jerk_translation: std::env::var("QT").map_or(1e3, |v| v.parse().unwrap()),
         ..FilterConfig::default()
     }
 }
@@ -309,24 +307,6 @@ fn run(model: &Arc<Model>, moving: bool, heading_consistent: bool, seed: u64, se
         out.heading_nees
             .push(up.dot(&e).powi(2) / up.dot(&(block * up)));
         out.heading_std.push(sigma);
-        if std::env::var("DEBUG").is_ok() && k % 200 == 0 {
-            let up = base_up(model, &mut est_data, f.configuration());
-            let h = up.dot(&e);
-            let tilt = Matrix3::identity() - up * up.transpose();
-            let o = model.joints[b].offset;
-            let v = f.velocities().rows(o, 3).norm();
-            let a = f.accelerations().rows(o, 3);
-            let ta = state.2.rows(o, 3);
-            eprintln!(
-                "t {:.0} tilt err {:.3} σ {:.3} |v̂| {:.2} â {:.2} {:.2} {:.2} true a {:.2} {:.2} {:.2} σv {:.2} σa {:.2}",
-                k as f64 * DT,
-                (e - up * h).norm(),
-                (tilt * block * tilt).trace().sqrt(),
-                v, a[0], a[1], a[2], ta[0], ta[1], ta[2],
-                P[(model.dof + o, model.dof + o)].sqrt(),
-                P[(2 * model.dof + o, 2 * model.dof + o)].sqrt(),
-            );
-        }
         if k == frames {
             let h = up.dot(&e);
             let tilt = Matrix3::identity() - up * up.transpose();
@@ -421,12 +401,15 @@ fn check(name: &str, model: Model, moving: bool, seeds: &[u64]) {
     // The heading σ never decreases with the flag (1e-9 relative) and does without it.
     assert!(min_ratio(&on) >= 1.0 - 1e-9, "{}", min_ratio(&on));
     assert!(min_ratio(&off) < 0.99, "{}", min_ratio(&off));
-    // The heading part of the error is consistent with the flag, overconfident without it.
+    // The heading part of the error is consistent with the flag, more overconfident without it
+    // (above the band for the skeleton; the floating body's textbook heading NEES is in it since
+    // the base motion model reverts, docs/imu.md, although its σ shrinks).
     assert!(hn_on.inside() && hn_on.in_band > 0.9, "{hn_on:?}");
-    assert!(hn_off.mean > hn_off.band.1, "{hn_off:?}");
-    // The tilt (the rest of the base orientation) is not (docs/imu.md); the flag only lowers
-    // the 3-dof NEES.
-    assert!(nees_on.mean < nees_off.mean, "{nees_on:?} {nees_off:?}");
+    assert!(hn_off.mean > hn_on.mean, "{hn_off:?} {hn_on:?}");
+    // The whole base orientation (tilt included) is consistent with the mean-reverting base
+    // translation (eqs. M1–M4): the 3-dof NEES in its band, in at least 70 % of the frames
+    // (76–100 % measured; 6–15 % with the white-jerk base, NEES 180–630).
+    assert!(nees_on.inside() && nees_on.in_band >= 0.7, "{nees_on:?}");
 }
 
 const SEEDS: [u64; 8] = [1, 2, 3, 4, 5, 6, 7, 8];

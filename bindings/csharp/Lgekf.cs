@@ -116,9 +116,9 @@ namespace Lgekf
         public double GyroBiasWalk;
         /// <summary>Initial σ of every gyroscope bias coordinate, rad/s (default 0.02).</summary>
         public double InitialGyroBiasStd;
-        /// <summary>Correlation time of the floating base's linear acceleration, s (default 1; +∞: white jerk).</summary>
+        /// <summary>Correlation time of the floating base's linear acceleration, s (default 0.1; +∞: white jerk).</summary>
         public double BaseAccelTimeConstant;
-        /// <summary>Correlation time of the floating base's linear velocity, s (default 5; +∞: constant velocity).</summary>
+        /// <summary>Correlation time of the floating base's linear velocity, s (default 1; +∞: constant velocity).</summary>
         public double BaseVelocityTimeConstant;
 
         /// <summary>The library defaults (human motion at 30–120 Hz).</summary>

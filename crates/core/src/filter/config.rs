@@ -113,22 +113,26 @@ pub struct FilterConfig {
     /// Initial standard deviation of every gyroscope bias coordinate (rad/s, default 0.02, a few
     /// times the spread of uncalibrated MEMS gyros). Range 1e-9–10.
     pub initial_gyro_bias_std: f64,
-    /// Correlation time τ of the floating base's linear acceleration (s, default 1; range
-    /// 1e-3–∞): the base's translational acceleration follows the mean-reverting Singer model
-    /// `α̇ = −α/τ + w` (eq. M1 of `crates/core/src/filter/singer.rs`, intensity
-    /// `jerk_translation`) instead of a random walk, because a person's root cannot keep
-    /// accelerating one way for longer than about a second. This makes the base tilt observable
-    /// from the accelerometers' gravity, which a constant world acceleration `g × δ` would
-    /// otherwise absorb (`docs/imu.md`). `f64::INFINITY` is the white-jerk model of every other
-    /// dof. Only the SE(3) base's translation (of a model whose world link carries exactly one
-    /// floating joint) is affected.
+    /// Correlation time τ_a of the floating base's linear acceleration (s, default 0.1; range
+    /// 1e-3–∞): the base's translational acceleration follows the mean-reverting (Singer) model
+    /// `α̇ = −α/τ_a + w` (eq. M1 of `crates/core/src/filter/singer.rs`, intensity
+    /// `jerk_translation`) instead of a random walk. A person's pelvis acceleration reverses
+    /// with every step (≈ 2 steps/s in walking, its autocorrelation falls to zero within a
+    /// quarter step, 0.1–0.15 s) and is bounded (a few m/s², `Var(α) = q·τ_a/2` = (7 m/s²)² with
+    /// the default jerk): a constant world acceleration `g × δ`, which would hide a base tilt
+    /// `δ` from the accelerometers, is then implausible and the tilt observable (`docs/imu.md`).
+    /// `f64::INFINITY` (with `base_velocity_time_constant` ∞) is the white-jerk model of every
+    /// other dof. Only the SE(3) base's translation (of a model whose world link carries exactly
+    /// one floating joint) is affected.
     pub base_accel_time_constant: f64,
-    /// Correlation time τ_v of the floating base's linear velocity (s, default 5; range
-    /// 1e-3–∞): `ω̇ = −ω/τ_v + α` on the base's translation (eq. M1), because a person's root
-    /// does not keep one velocity forever without a reason to. IMU-only, the base velocity is
-    /// unobservable; without it the estimate drifts (50 m/s in a minute at rest) and its
-    /// cross-terms in the accelerometer model (`ω × v`) make the tilt spuriously certain.
-    /// With markers it is a pull of `dt/τ_v` per step that the markers override.
+    /// Correlation time τ_v of the floating base's linear velocity (s, default 1; range
+    /// 1e-3–∞): `ω̇ = −ω/τ_v + α` on the base's translation (eq. M1): the pelvis velocity of a
+    /// person changes within a stride (≈ 1 s: its vertical and lateral parts reverse every
+    /// step, the forward one with every start, stop and turn). IMU-only, the base velocity is
+    /// unobservable: without the reversion its estimate drifts (50 m/s after a minute at rest)
+    /// and its cross-terms in the accelerometer model (`ω × v`) make the tilt spuriously
+    /// certain; with it an IMU-only walk's mean speed is pulled toward zero (it is not
+    /// observable anyway). With markers it is a pull of `dt/τ_v` per step that they override.
     /// `f64::INFINITY` is the constant-velocity limit.
     pub base_velocity_time_constant: f64,
 }
@@ -140,7 +144,7 @@ impl Default for FilterConfig {
     /// adaptation on, plausibility bounds 1e4 m, 1e5 rad/s, 1e4 m/s², dt ≤ 1 s, automatic re-initialisation
     /// after 0.5 s of total occlusion or 0.25 s with a mean NIS per coordinate above 100,
     /// heading-consistent IMU updates, gyroscope bias estimated (random walk 1e-3 rad/s/√s, initial σ 0.02 rad/s),
-    /// base acceleration correlation time 1 s.
+    /// base acceleration and velocity correlation times 0.1 s and 1 s.
     fn default() -> Self {
         FilterConfig {
             marker_std: 0.005,
@@ -170,8 +174,8 @@ impl Default for FilterConfig {
             estimate_gyro_bias: true,
             gyro_bias_walk: 1e-3,
             initial_gyro_bias_std: 0.02,
-            base_accel_time_constant: 1.0,
-            base_velocity_time_constant: 5.0,
+            base_accel_time_constant: 0.1,
+            base_velocity_time_constant: 1.0,
         }
     }
 }
