@@ -9,7 +9,7 @@ mod common;
 
 use std::sync::Arc;
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, Matrix3};
 use rand::Rng;
 
 use common::*;
@@ -140,9 +140,43 @@ fn assert_state(
     println!("{what}: covariance {dp:.1e} (relative), mean {worst:.1e}");
 }
 
+/// The floating base's translation dofs (the 6-dof joint from a root link), if any.
+fn base_translation(model: &Model) -> std::ops::Range<usize> {
+    let bases: Vec<_> = model
+        .joints
+        .iter()
+        .filter(|j| j.dof() >= 3 && model.links[j.parent].parent_joint.is_none())
+        .collect();
+    match bases[..] {
+        [j] if j.dof() == 6 => j.offset..j.offset + 3,
+        _ => 0..0,
+    }
+}
+
+/// The mean-reverting base model (eqs. M1–M3 of `singer.rs`) per unit jerk, independently:
+/// `F = exp(A·dt)` and Van Loan's `Q = F·[exp(M·dt)]₁₂`, `M = [[−A, e₃e₃ᵀ], [0, Aᵀ]]`.
+fn reverting_model(dt: f64) -> (Matrix3<f64>, Matrix3<f64>) {
+    let c = config();
+    let (bv, ba) = (
+        1.0 / c.base_velocity_time_constant,
+        1.0 / c.base_accel_time_constant,
+    );
+    let a = Matrix3::new(0.0, 1.0, 0.0, 0.0, -bv, 1.0, 0.0, 0.0, -ba);
+    let mut m = nalgebra::Matrix6::zeros();
+    m.fixed_view_mut::<3, 3>(0, 0).copy_from(&(-a));
+    m[(2, 5)] = 1.0;
+    m.fixed_view_mut::<3, 3>(3, 3).copy_from(&a.transpose());
+    let e = (m * dt).exp();
+    let f = e.fixed_view::<3, 3>(3, 3).transpose();
+    let q = f * e.fixed_view::<3, 3>(0, 3);
+    (f, 0.5 * (q + q.transpose()))
+}
+
 /// The textbook prediction (eqs. 6–8) with a dense `F` (identity on the biases) and the
-/// white-jerk `Q` mapped by `Φ = diag(J_r(Ω), I, I)` at jerk 50, plus the bias random walk
-/// `gyro_bias_walk²·dt·I`: returns `P⁻` and the mean's change `ν = (Ω, α·dt, 0, 0)`.
+/// white-jerk `Q` mapped by `Φ = diag(J_r(Ω), I, I)` at jerk 50 (the floating base's
+/// translation with the mean-reverting `F_m`, `Q_m` of [`reverting_model`]), plus the bias
+/// random walk `gyro_bias_walk²·dt·I`: returns `P⁻` and the mean's change `ν = (Ω, α·dt, 0, 0)`
+/// (base translation: `(F_m·(ω, α) − (ω, α))`).
 fn dense_predict(
     model: &Model,
     omega0: &[f64],
@@ -155,26 +189,34 @@ fn dense_predict(
     let mut F = DMatrix::identity(n, n);
     let mut Phi = DMatrix::identity(n, n);
     let mut step = DVector::zeros(n);
+    let base = base_translation(model);
+    let (fm, qm) = reverting_model(dt);
+    let white = Matrix3::new(1.0, dt, 0.5 * dt * dt, 0.0, 1.0, dt, 0.0, 0.0, 1.0);
+    let fm_of = |i: usize| if base.contains(&i) { fm } else { white };
     for joint in &model.joints {
         let (o, d) = (joint.offset, joint.dof());
         let Some(kind) = joint.kind.factor() else {
             continue;
         };
         let tau: Vec<f64> = (0..d)
-            .map(|k| omega0[o + k] * dt + 0.5 * alpha0[o + k] * dt * dt)
+            .map(|k| {
+                let f = fm_of(o + k);
+                omega0[o + k] * f[(0, 1)] + alpha0[o + k] * f[(0, 2)]
+            })
             .collect();
         let (ad, jr) = (adj_exp_neg(kind, &tau), rjac(kind, &tau));
         for r in 0..d {
             step[o + r] = tau[r];
             for c in 0..d {
                 F[(o + r, o + c)] = ad[(r, c)];
-                F[(o + r, p + o + c)] = dt * jr[(r, c)];
-                F[(o + r, 2 * p + o + c)] = 0.5 * dt * dt * jr[(r, c)];
+                F[(o + r, p + o + c)] = fm_of(o + c)[(0, 1)] * jr[(r, c)];
+                F[(o + r, 2 * p + o + c)] = fm_of(o + c)[(0, 2)] * jr[(r, c)];
                 Phi[(o + r, o + c)] = jr[(r, c)];
             }
-            F[(p + o + r, p + o + r)] = 1.0;
-            F[(p + o + r, 2 * p + o + r)] = dt;
-            F[(2 * p + o + r, 2 * p + o + r)] = 1.0;
+            let f = fm_of(o + r);
+            F[(p + o + r, p + o + r)] = f[(1, 1)];
+            F[(p + o + r, 2 * p + o + r)] = f[(1, 2)];
+            F[(2 * p + o + r, 2 * p + o + r)] = f[(2, 2)];
         }
     }
     let mut Q = DMatrix::zeros(n, n);
@@ -190,6 +232,13 @@ fn dense_predict(
         Q[(w, a)] = qd(2, 2.0);
         Q[(a, w)] = qd(2, 2.0);
         Q[(a, a)] = qd(1, 1.0);
+        if base.contains(&i) {
+            for (r, x) in [t, w, a].into_iter().enumerate() {
+                for (c, y) in [t, w, a].into_iter().enumerate() {
+                    Q[(x, y)] = jerk * qm[(r, c)];
+                }
+            }
+        }
     }
     for i in 3 * p..n {
         Q[(i, i)] = config().gyro_bias_walk.powi(2) * dt;
@@ -198,7 +247,9 @@ fn dense_predict(
     let mut nu = DVector::zeros(n);
     nu.rows_mut(0, p).copy_from(&step.rows(0, p));
     for i in 0..p {
-        nu[p + i] = alpha0[i] * dt;
+        let f = fm_of(i);
+        nu[p + i] = (f[(1, 1)] - 1.0) * omega0[i] + f[(1, 2)] * alpha0[i];
+        nu[2 * p + i] = (f[(2, 2)] - 1.0) * alpha0[i];
     }
     (P1, nu)
 }

@@ -19,6 +19,110 @@ pub const STILL_GYRO_STD: f64 = 0.05;
 /// micro-motion of a person standing still, which the mean over the window cannot tell from bias.
 pub const STILL_BIAS_STD_FLOOR: f64 = 1e-3;
 
+/// Length of the window [`find_still_window`] tests (s): long enough that the mean of the gyro
+/// noise (σ 0.01 rad/s at 100 Hz: 1.4e-3 rad/s over 0.5 s) is below the standing micro-motion
+/// floor [`STILL_BIAS_STD_FLOOR`], short enough to fit the pause before a trial.
+pub const STILL_WINDOW: f64 = 0.5;
+
+/// Largest mean gyroscope magnitude of a still window (rad/s): above the bias of uncalibrated
+/// MEMS gyros (≤ 0.05 rad/s) plus noise, below the slowest deliberate turn (≈ 6°/s); standing
+/// sway stays under 0.05 rad/s.
+pub const STILL_GYRO_MAGNITUDE: f64 = 0.1;
+
+/// Largest standard deviation of the accelerometer norm over a still window (m/s²): twice a
+/// MEMS accelerometer's noise (0.1 m/s²) plus standing sway (≤ 0.05 m/s²); walking moves the
+/// norm by 2–5 m/s².
+pub const STILL_ACCEL_NORM_STD: f64 = 0.25;
+
+/// Largest difference between the mean accelerometer norm of a still window and `|g|` (m/s²):
+/// rules out a steady acceleration (a lift, a vehicle) that the variance alone would accept.
+pub const STILL_ACCEL_NORM_OFFSET: f64 = 0.5;
+
+/// The first still period in IMU streams (`gyro`, `accel`: `frames × 3·imus` values each,
+/// frame-major, NaN = dropout; `dt` the sample interval; `gravity` = `|g|`): the frames
+/// `start..end` of the first window of [`STILL_WINDOW`] seconds in which every IMU with samples
+/// (at least half of the window) has a mean gyro magnitude ≤ [`STILL_GYRO_MAGNITUDE`], a per-axis
+/// gyro spread ≤ [`STILL_GYRO_STD`], an accelerometer-norm spread ≤ [`STILL_ACCEL_NORM_STD`] and
+/// mean norm within [`STILL_ACCEL_NORM_OFFSET`] of `gravity`, extended frame by frame while the
+/// window ending there stays still (the whole still period, for the best mean), less a tenth
+/// of a window at an edge where motion starts or ends. `None` when the
+/// streams have no such window (or sizes that do not fit `imus`). O(frames·imus).
+pub fn find_still_window(
+    gyro: &[f64],
+    accel: &[f64],
+    imus: usize,
+    dt: f64,
+    gravity: f64,
+) -> Option<std::ops::Range<usize>> {
+    let row = 3 * imus;
+    if imus == 0 || gyro.len() != accel.len() || !gyro.len().is_multiple_of(row) {
+        return None;
+    }
+    if !(dt.is_finite() && dt > 0.0) {
+        return None;
+    }
+    let frames = gyro.len() / row;
+    let w = ((STILL_WINDOW / dt).round() as usize).max(2);
+    if frames < w {
+        return None;
+    }
+    // Prefix sums per IMU over frames: count, |gyro|, gyro, gyro², |accel|, |accel|² (10 values).
+    const S: usize = 10;
+    let mut prefix = vec![0.0; (frames + 1) * imus * S];
+    for f in 0..frames {
+        for i in 0..imus {
+            let (g, a) = (&gyro[f * row + 3 * i..][..3], &accel[f * row + 3 * i..][..3]);
+            let (src, dst) = prefix.split_at_mut((f + 1) * imus * S);
+            let (prev, cur) = (&src[(f * imus + i) * S..][..S], &mut dst[i * S..][..S]);
+            cur.copy_from_slice(prev);
+            if g.iter().chain(a).any(|v| !v.is_finite()) {
+                continue;
+            }
+            let an = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+            cur[0] += 1.0;
+            cur[1] += (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+            for e in 0..3 {
+                cur[2 + e] += g[e];
+                cur[5 + e] += g[e] * g[e];
+            }
+            cur[8] += an;
+            cur[9] += an * an;
+        }
+    }
+    let still = |start: usize, end: usize| {
+        let mut seen = 0;
+        for i in 0..imus {
+            let (a, b) = (&prefix[(start * imus + i) * S..][..S], &prefix[(end * imus + i) * S..][..S]);
+            let d: [f64; S] = std::array::from_fn(|k| b[k] - a[k]);
+            let n = d[0];
+            if n < 0.5 * (end - start) as f64 {
+                continue;
+            }
+            seen += 1;
+            let spread = |sum: f64, sq: f64| (sq / n - (sum / n).powi(2)).max(0.0).sqrt();
+            let quiet = d[1] / n <= STILL_GYRO_MAGNITUDE
+                && (0..3).all(|e| spread(d[2 + e], d[5 + e]) <= STILL_GYRO_STD)
+                && spread(d[8], d[9]) <= STILL_ACCEL_NORM_STD
+                && (d[8] / n - gravity).abs() <= STILL_ACCEL_NORM_OFFSET;
+            if !quiet {
+                return false;
+            }
+        }
+        seen > 0
+    };
+    let start = (0..=frames - w).find(|&s| still(s, s + w))?;
+    let mut end = start + w;
+    while end < frames && still(end + 1 - w, end + 1) {
+        end += 1;
+    }
+    // A window statistic tolerates a few frames of the motion that starts (or ends) the
+    // period: trim a tenth of a window at a moving edge.
+    let trim = w / 10;
+    let start = if start > 0 { start + trim } else { start };
+    let end = if end < frames { end - trim } else { end };
+    Some(start..end)
+}
+
 /// The six IMU rows (gyro, accelerometer) of the bias column `axis` (0–2) of the IMU's own bias:
 /// `∂gyro/∂b = I`, `∂accel/∂b = 0`.
 pub(super) fn gyro_bias_rows(axis: usize, h: &mut [f64]) {
@@ -155,6 +259,37 @@ impl Filter {
             }
             Ok(set)
         })
+    }
+
+    /// Initialises the gyroscope bias from the first still period of IMU streams, when there is
+    /// one ([`find_still_window`] with the filter's `|gravity|`; `dt` the sample interval):
+    /// [`Filter::initialize_gyro_bias_from_still`] on the frames of that period. Returns the
+    /// period (frames) or `None` (nothing changed: no still period, or the filter has no bias
+    /// state). Sizes that do not fit the model are a [`FilterError::SizeMismatch`].
+    pub fn initialize_gyro_bias_from_first_still(
+        &mut self,
+        gyro: &[f64],
+        accel: &[f64],
+        dt: f64,
+    ) -> Result<Option<std::ops::Range<usize>>, FilterError> {
+        let k = self.model.imus.len();
+        if gyro.len() != accel.len() || k == 0 || !gyro.len().is_multiple_of(3 * k) {
+            return Err(FilterError::SizeMismatch {
+                what: "IMU streams (gyro and accel, frames × 3·imus each)",
+                expected: gyro.len().max(3 * k),
+                got: accel.len(),
+            });
+        }
+        if self.gyro_bias.is_empty() {
+            return Ok(None);
+        }
+        let g = self.config.gravity.norm();
+        let Some(range) = find_still_window(gyro, accel, k, dt, g) else {
+            return Ok(None);
+        };
+        let row = 3 * k;
+        self.initialize_gyro_bias_from_still(&gyro[range.start * row..range.end * row])?;
+        Ok(Some(range))
     }
 
     /// Bias coordinate `k` gets variance `var` and no correlation with anything else (`P` stays

@@ -31,6 +31,10 @@ mod transaction;
 mod ukf;
 mod workspace;
 
+pub use bias::{
+    find_still_window, STILL_ACCEL_NORM_OFFSET, STILL_ACCEL_NORM_STD, STILL_BIAS_STD_FLOOR,
+    STILL_GYRO_MAGNITUDE, STILL_GYRO_STD, STILL_WINDOW,
+};
 pub use config::{FilterConfig, MarkerUpdate, CONFIG_RANGES};
 pub use init::InitReport;
 pub use state::MarkerStatus;
