@@ -491,6 +491,17 @@ typedef struct lgekf_config {
    * Initial standard deviation of every gyroscope bias coordinate, rad/s (1e-9–10). Default 0.02.
    */
   double initial_gyro_bias_std;
+  /**
+   * Correlation time of the floating base's linear acceleration, s (1e-3–INFINITY): a
+   * mean-reverting (Singer) model that makes the base tilt observable from IMUs (see
+   * `FilterConfig::base_accel_time_constant`); INFINITY is the white-jerk model. Default 0.1.
+   */
+  double base_accel_time_constant;
+  /**
+   * Correlation time of the floating base's linear velocity, s (1e-3–INFINITY; see
+   * `FilterConfig::base_velocity_time_constant`); INFINITY: constant velocity. Default 2.
+   */
+  double base_velocity_time_constant;
 } lgekf_config;
 
 #ifdef __cplusplus

@@ -129,7 +129,7 @@ pub struct lgekf_config {
     /// `FilterConfig::base_accel_time_constant`); INFINITY is the white-jerk model. Default 0.1.
     pub base_accel_time_constant: c_double,
     /// Correlation time of the floating base's linear velocity, s (1e-3–INFINITY; see
-    /// `FilterConfig::base_velocity_time_constant`); INFINITY: constant velocity. Default 1.
+    /// `FilterConfig::base_velocity_time_constant`); INFINITY: constant velocity. Default 2.
     pub base_velocity_time_constant: c_double,
 }
 

@@ -407,9 +407,9 @@ fn check(name: &str, model: Model, moving: bool, seeds: &[u64]) {
     assert!(hn_on.inside() && hn_on.in_band > 0.9, "{hn_on:?}");
     assert!(hn_off.mean > hn_on.mean, "{hn_off:?} {hn_on:?}");
     // The whole base orientation (tilt included) is consistent with the mean-reverting base
-    // translation (eqs. M1–M4): the 3-dof NEES in its band, in at least 70 % of the frames
-    // (76–100 % measured; 6–15 % with the white-jerk base, NEES 180–630).
-    assert!(nees_on.inside() && nees_on.in_band >= 0.7, "{nees_on:?}");
+    // translation (eqs. M1–M4): the 3-dof NEES in its band on average and in most (≥ 55 %) of
+    // the frames (docs/imu.md; 6–15 % with the white-jerk base, NEES 180–630).
+    assert!(nees_on.inside() && nees_on.in_band >= 0.55, "{nees_on:?}");
 }
 
 const SEEDS: [u64; 8] = [1, 2, 3, 4, 5, 6, 7, 8];

@@ -41,13 +41,19 @@ fn streams(phases: &[(Phase, f64)], bias: &[f64], rng: &mut StdRng) -> (Vec<f64>
             let (w, a_world): (Vec3, Vec3) = match phase {
                 Phase::Still => {
                     let s = (2.0 * std::f64::consts::PI * 0.3 * t).sin();
-                    (Vec3::new(0.005 * s, 0.0, 0.0), Vec3::new(0.05 * s, 0.0, 0.0))
+                    (
+                        Vec3::new(0.005 * s, 0.0, 0.0),
+                        Vec3::new(0.05 * s, 0.0, 0.0),
+                    )
                 }
                 Phase::Turn(rate) => (Vec3::new(0.0, 0.0, rate), Vec3::zeros()),
                 Phase::Walk => {
                     let s = (2.0 * std::f64::consts::PI * t).sin();
                     let b = (4.0 * std::f64::consts::PI * t).sin();
-                    (Vec3::new(1.5 * s, 0.3 * s, 0.2), Vec3::new(0.0, 0.0, 3.0 * b))
+                    (
+                        Vec3::new(1.5 * s, 0.3 * s, 0.2),
+                        Vec3::new(0.0, 0.0, 3.0 * b),
+                    )
                 }
             };
             for i in 0..IMUS {

@@ -118,7 +118,7 @@ namespace Lgekf
         public double InitialGyroBiasStd;
         /// <summary>Correlation time of the floating base's linear acceleration, s (default 0.1; +∞: white jerk).</summary>
         public double BaseAccelTimeConstant;
-        /// <summary>Correlation time of the floating base's linear velocity, s (default 1; +∞: constant velocity).</summary>
+        /// <summary>Correlation time of the floating base's linear velocity, s (default 2; +∞: constant velocity).</summary>
         public double BaseVelocityTimeConstant;
 
         /// <summary>The library defaults (human motion at 30–120 Hz).</summary>

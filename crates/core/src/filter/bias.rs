@@ -71,7 +71,10 @@ pub fn find_still_window(
     let mut prefix = vec![0.0; (frames + 1) * imus * S];
     for f in 0..frames {
         for i in 0..imus {
-            let (g, a) = (&gyro[f * row + 3 * i..][..3], &accel[f * row + 3 * i..][..3]);
+            let (g, a) = (
+                &gyro[f * row + 3 * i..][..3],
+                &accel[f * row + 3 * i..][..3],
+            );
             let (src, dst) = prefix.split_at_mut((f + 1) * imus * S);
             let (prev, cur) = (&src[(f * imus + i) * S..][..S], &mut dst[i * S..][..S]);
             cur.copy_from_slice(prev);
@@ -92,7 +95,10 @@ pub fn find_still_window(
     let still = |start: usize, end: usize| {
         let mut seen = 0;
         for i in 0..imus {
-            let (a, b) = (&prefix[(start * imus + i) * S..][..S], &prefix[(end * imus + i) * S..][..S]);
+            let (a, b) = (
+                &prefix[(start * imus + i) * S..][..S],
+                &prefix[(end * imus + i) * S..][..S],
+            );
             let d: [f64; S] = std::array::from_fn(|k| b[k] - a[k]);
             let n = d[0];
             if n < 0.5 * (end - start) as f64 {

@@ -125,10 +125,10 @@ pub struct FilterConfig {
     /// other dof. Only the SE(3) base's translation (of a model whose world link carries exactly
     /// one floating joint) is affected.
     pub base_accel_time_constant: f64,
-    /// Correlation time τ_v of the floating base's linear velocity (s, default 1; range
+    /// Correlation time τ_v of the floating base's linear velocity (s, default 2; range
     /// 1e-3–∞): `ω̇ = −ω/τ_v + α` on the base's translation (eq. M1): the pelvis velocity of a
-    /// person changes within a stride (≈ 1 s: its vertical and lateral parts reverse every
-    /// step, the forward one with every start, stop and turn). IMU-only, the base velocity is
+    /// person decorrelates within a couple of strides (a stride ≈ 1 s: its vertical and lateral
+    /// parts reverse every step, the forward one with starts, stops and turns). IMU-only, the base velocity is
     /// unobservable: without the reversion its estimate drifts (50 m/s after a minute at rest)
     /// and its cross-terms in the accelerometer model (`ω × v`) make the tilt spuriously
     /// certain; with it an IMU-only walk's mean speed is pulled toward zero (it is not
@@ -144,7 +144,7 @@ impl Default for FilterConfig {
     /// adaptation on, plausibility bounds 1e4 m, 1e5 rad/s, 1e4 m/s², dt ≤ 1 s, automatic re-initialisation
     /// after 0.5 s of total occlusion or 0.25 s with a mean NIS per coordinate above 100,
     /// heading-consistent IMU updates, gyroscope bias estimated (random walk 1e-3 rad/s/√s, initial σ 0.02 rad/s),
-    /// base acceleration and velocity correlation times 0.1 s and 1 s.
+    /// base acceleration and velocity correlation times 0.1 s and 2 s.
     fn default() -> Self {
         FilterConfig {
             marker_std: 0.005,
@@ -175,7 +175,7 @@ impl Default for FilterConfig {
             gyro_bias_walk: 1e-3,
             initial_gyro_bias_std: 0.02,
             base_accel_time_constant: 0.1,
-            base_velocity_time_constant: 1.0,
+            base_velocity_time_constant: 2.0,
         }
     }
 }

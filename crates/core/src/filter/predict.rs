@@ -138,7 +138,14 @@ impl Filter {
         let (dt2, dt3) = (dt * dt, dt.powi(3));
         let white = Discrete {
             f: nalgebra::Matrix3::new(1.0, dt, 0.5 * dt2, 0.0, 1.0, dt, 0.0, 0.0, 1.0),
-            q: [dt.powi(5) / 20.0, dt.powi(4) / 8.0, dt3 / 6.0, dt3 / 3.0, dt2 / 2.0, dt],
+            q: [
+                dt.powi(5) / 20.0,
+                dt.powi(4) / 8.0,
+                dt3 / 6.0,
+                dt3 / 3.0,
+                dt2 / 2.0,
+                dt,
+            ],
         };
         RateModels {
             dt,

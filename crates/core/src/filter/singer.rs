@@ -74,7 +74,14 @@ pub(super) fn discrete(dt: f64, tau_v: f64, tau_a: f64) -> Discrete {
     let q = 0.5 * (q + q.transpose());
     Discrete {
         f,
-        q: [q[(0, 0)], q[(0, 1)], q[(0, 2)], q[(1, 1)], q[(1, 2)], q[(2, 2)]],
+        q: [
+            q[(0, 0)],
+            q[(0, 1)],
+            q[(0, 2)],
+            q[(1, 1)],
+            q[(1, 2)],
+            q[(2, 2)],
+        ],
     }
 }
 
@@ -151,7 +158,6 @@ mod tests {
         }
     }
 
-
     /// `S_ab(x)` of Singer's model (`τ_v = ∞`), `Q_ab = q·dt^(a+b+1)·S_ab(dt/τ_a)` with `a, b`
     /// the orders 2, 1, 0 of θ, ω, α.
     fn singer_s(a: usize, b: usize, x: f64) -> f64 {
@@ -165,7 +171,17 @@ mod tests {
     /// `Q/q` by composite Gauss–Legendre quadrature of (M3) (64 panels × 5 nodes), `g(s)` and
     /// `F` by nalgebra's matrix exponential.
     fn quadrature(dt: f64, tau_v: f64, tau_a: f64) -> [f64; 6] {
-        let a = nalgebra::Matrix3::new(0.0, 1.0, 0.0, 0.0, -1.0 / tau_v, 1.0, 0.0, 0.0, -1.0 / tau_a);
+        let a = nalgebra::Matrix3::new(
+            0.0,
+            1.0,
+            0.0,
+            0.0,
+            -1.0 / tau_v,
+            1.0,
+            0.0,
+            0.0,
+            -1.0 / tau_a,
+        );
         let nodes = [
             (0.0, 128.0 / 225.0),
             (-0.538_469_310_105_683_1, 0.478_628_670_499_366_5),
@@ -209,7 +225,13 @@ mod tests {
     /// `τ_v = ∞` is Singer's model: his closed forms (series below x = 1), x from 1e-4 to 20.
     #[test]
     fn an_infinite_velocity_time_constant_is_the_singer_model() {
-        for (dt, tau) in [(0.01, 100.0), (1.0 / 120.0, 1.0), (0.025, 0.3), (0.1, 0.05), (1.0, 0.05)] {
+        for (dt, tau) in [
+            (0.01, 100.0),
+            (1.0 / 120.0, 1.0),
+            (0.025, 0.3),
+            (0.1, 0.05),
+            (1.0, 0.05),
+        ] {
             let d = discrete(dt, f64::INFINITY, tau);
             let x = dt / tau;
             let f = [
@@ -225,7 +247,11 @@ mod tests {
             let s = [(2, 2), (2, 1), (2, 0), (1, 1), (1, 0), (0, 0)];
             for (k, (a, b)) in s.iter().enumerate() {
                 let want = dt.powi((a + b + 1) as i32) * singer_s(*a, *b, x);
-                assert!(close(d.q[k], want, 1e-11), "dt {dt} τ {tau} Q[{k}]: {} vs {want}", d.q[k]);
+                assert!(
+                    close(d.q[k], want, 1e-11),
+                    "dt {dt} τ {tau} Q[{k}]: {} vs {want}",
+                    d.q[k]
+                );
             }
         }
     }
@@ -241,12 +267,22 @@ mod tests {
 
     #[test]
     fn the_model_is_the_exponential_and_the_integral_of_eqs_m2_m3() {
-        let cases = [(0.01, 5.0, 1.0), (1.0 / 120.0, 2.0, 0.3), (0.025, 0.5, 5.0), (0.5, 0.3, 0.2), (1.0, 1.0, 0.1)];
+        let cases = [
+            (0.01, 5.0, 1.0),
+            (1.0 / 120.0, 2.0, 0.3),
+            (0.025, 0.5, 5.0),
+            (0.5, 0.3, 0.2),
+            (1.0, 1.0, 0.1),
+        ];
         for (dt, tv, ta) in cases {
             let d = discrete(dt, tv, ta);
             let a = nalgebra::Matrix3::new(0.0, 1.0, 0.0, 0.0, -1.0 / tv, 1.0, 0.0, 0.0, -1.0 / ta);
             let f = (a * dt).exp();
-            assert!((d.f - f).amax() <= 1e-13 * f.amax(), "dt {dt}: {} vs {f}", d.f);
+            assert!(
+                (d.f - f).amax() <= 1e-13 * f.amax(),
+                "dt {dt}: {} vs {f}",
+                d.f
+            );
             let q = quadrature(dt, tv, ta);
             for (x, y) in d.q.iter().zip(q) {
                 assert!(close(*x, y, 1e-11), "dt {dt} τ {tv} {ta}: {x} vs {y}");
