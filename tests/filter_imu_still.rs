@@ -3,7 +3,8 @@
 //! gyro bias (σ 0.02 rad/s per axis), white noise (gyro 0.01 rad/s, accelerometer 0.1 m/s²),
 //! gravity in the sensor frame of a tilted, swaying (standing) or moving (turning, walking-like
 //! bouncing) body; the detected window must lie inside the still period, the bias come out
-//! within 4.6 mrad/s (the sway's mean is 2.5 mrad/s), and a stream without a still period must change nothing.
+//! within 4.6 mrad/s (the sway's mean is 2.5 mrad/s), and a stream without a still period must
+//! change nothing; on the shared real recordings the detector agrees with `real_imu::still_bias`.
 
 mod common;
 
@@ -162,4 +163,56 @@ fn bad_sizes_are_refused_and_dropouts_tolerated() {
     // A dropout (NaN) in one IMU's frame is skipped, not fatal.
     gyro[6 * 10] = f64::NAN;
     assert_eq!(find_still_window(&gyro, &accel, IMUS, DT, G), Some(0..100));
+}
+
+/// The real recordings (`../shared/data`, skipped outside CI when absent): the detector's first
+/// still period against `real_imu::still_bias` (the longest period with every gyroscope below
+/// 0.1 rad/s, no accelerometer test); printed, and the detected biases within 5 mrad/s of it
+/// when both find one (a still period is a still period).
+#[test]
+fn real_recordings_still_periods() {
+    use lgekf_experiments::real_imu::{read_neura, read_ring, read_x_xy, still_bias, Recording};
+    let check = |rec: &Recording| {
+        let (k, n) = (rec.imus.len(), rec.imu_samples());
+        let flat = |pick: fn(&lgekf_experiments::real_imu::ImuSignal) -> &Vec<Vec3>| {
+            (0..n)
+                .flat_map(|i| {
+                    rec.imus
+                        .iter()
+                        .flat_map(move |m| pick(m)[i].iter().copied())
+                })
+                .collect::<Vec<f64>>()
+        };
+        let (gyro, accel) = (flat(|m| &m.gyro), flat(|m| &m.accel));
+        let dt = 1.0 / rec.imu_rate;
+        let window = find_still_window(&gyro, &accel, k, dt, G);
+        let (theirs, len) = still_bias(rec);
+        println!(
+            "{}: detected still frames {window:?} ({:.2} s), still_bias period {len:.2} s",
+            rec.name,
+            window.as_ref().map_or(0.0, |w| w.len() as f64 * dt)
+        );
+        if let (Some(w), true) = (window, len > 0.0) {
+            for (i, b) in theirs.iter().enumerate() {
+                let mine: Vec3 = (w.clone())
+                    .map(|f| Vec3::from_column_slice(&gyro[(f * k + i) * 3..][..3]))
+                    .sum::<Vec3>()
+                    / w.len() as f64;
+                println!(
+                    "  IMU {i}: bias {:.4?} vs {:.4?}",
+                    mine.as_slice(),
+                    b.as_slice()
+                );
+                assert!((mine - b).norm() < 5e-3, "IMU {i}: {mine:?} vs {b:?}");
+            }
+        }
+    };
+    if let Some(dir) = shared_data_or_skip("imu_vicon_neura_sparse_gaittoolbox") {
+        check(&read_neura(&dir, "S02-Trial-Walk-1").expect("the trial reads"));
+    }
+    if let Some(dir) = shared_data_or_skip("imu_omc_ring_chain") {
+        let xml = std::fs::read_to_string(dir.join("arm.xml")).expect("arm.xml");
+        let chain = read_x_xy(&xml).expect("arm.xml parses");
+        check(&read_ring(&dir, &chain, false).expect("trial1 reads"));
+    }
 }
