@@ -1,7 +1,8 @@
 //! Heading consistency of IMU-only tracking (issue 20, `FilterConfig::heading_consistent`,
 //! `crates/core/src/filter/heading.rs`): gyroscopes and accelerometers never see the whole-body
 //! heading, so its σ must never decrease, and the NEES of the base orientation must sit in the
-//! 95 % χ² band. The textbook right-error EKF (flag off) shrinks the heading σ and is
+//! 95 % χ² band (the tilt thanks to the mean-reverting base translation, eqs. M1–M4 of
+//! `crates/core/src/filter/singer.rs`). The textbook right-error EKF (flag off) shrinks the heading σ and is
 //! overconfident. Synthetic IMUs from the model's own measurement model (exact), gyro σ 0.01
 //! rad/s, accelerometer σ 0.1 m/s², 100 Hz, 60 s, the initial error drawn from the initial
 //! covariance (heading σ 1 rad, every other position σ 0.1). Numbers: docs/imu.md.
@@ -400,12 +401,15 @@ fn check(name: &str, model: Model, moving: bool, seeds: &[u64]) {
     // The heading σ never decreases with the flag (1e-9 relative) and does without it.
     assert!(min_ratio(&on) >= 1.0 - 1e-9, "{}", min_ratio(&on));
     assert!(min_ratio(&off) < 0.99, "{}", min_ratio(&off));
-    // The heading part of the error is consistent with the flag, overconfident without it.
+    // The heading part of the error is consistent with the flag, more overconfident without it
+    // (above the band for the skeleton; the floating body's textbook heading NEES is in it since
+    // the base motion model reverts, docs/imu.md, although its σ shrinks).
     assert!(hn_on.inside() && hn_on.in_band > 0.9, "{hn_on:?}");
-    assert!(hn_off.mean > hn_off.band.1, "{hn_off:?}");
-    // The tilt (the rest of the base orientation) is not (docs/imu.md); the flag only lowers
-    // the 3-dof NEES.
-    assert!(nees_on.mean < nees_off.mean, "{nees_on:?} {nees_off:?}");
+    assert!(hn_off.mean > hn_on.mean, "{hn_off:?} {hn_on:?}");
+    // The whole base orientation (tilt included) is consistent with the mean-reverting base
+    // translation (eqs. M1–M4): the 3-dof NEES in its band on average and in most (≥ 55 %) of
+    // the frames (docs/imu.md; 6–15 % with the white-jerk base, NEES 180–630).
+    assert!(nees_on.inside() && nees_on.in_band >= 0.55, "{nees_on:?}");
 }
 
 const SEEDS: [u64; 8] = [1, 2, 3, 4, 5, 6, 7, 8];

@@ -113,6 +113,28 @@ pub struct FilterConfig {
     /// Initial standard deviation of every gyroscope bias coordinate (rad/s, default 0.02, a few
     /// times the spread of uncalibrated MEMS gyros). Range 1e-9–10.
     pub initial_gyro_bias_std: f64,
+    /// Correlation time τ_a of the floating base's linear acceleration (s, default 0.1; range
+    /// 1e-3–∞): the base's translational acceleration follows the mean-reverting (Singer) model
+    /// `α̇ = −α/τ_a + w` (eq. M1 of `crates/core/src/filter/singer.rs`, intensity
+    /// `jerk_translation`) instead of a random walk. A person's pelvis acceleration reverses
+    /// with every step (≈ 2 steps/s in walking, its autocorrelation falls to zero within a
+    /// quarter step, 0.1–0.15 s) and is bounded (a few m/s², `Var(α) = q·τ_a/2` = (7 m/s²)² with
+    /// the default jerk): a constant world acceleration `g × δ`, which would hide a base tilt
+    /// `δ` from the accelerometers, is then implausible and the tilt observable (`docs/imu.md`).
+    /// `f64::INFINITY` (with `base_velocity_time_constant` ∞) is the white-jerk model of every
+    /// other dof. Only the SE(3) base's translation (of a model whose world link carries exactly
+    /// one floating joint) is affected.
+    pub base_accel_time_constant: f64,
+    /// Correlation time τ_v of the floating base's linear velocity (s, default 2; range
+    /// 1e-3–∞): `ω̇ = −ω/τ_v + α` on the base's translation (eq. M1): the pelvis velocity of a
+    /// person decorrelates within a couple of strides (a stride ≈ 1 s: its vertical and lateral
+    /// parts reverse every step, the forward one with starts, stops and turns). IMU-only, the base velocity is
+    /// unobservable: without the reversion its estimate drifts (50 m/s after a minute at rest)
+    /// and its cross-terms in the accelerometer model (`ω × v`) make the tilt spuriously
+    /// certain; with it an IMU-only walk's mean speed is pulled toward zero (it is not
+    /// observable anyway). With markers it is a pull of `dt/τ_v` per step that they override.
+    /// `f64::INFINITY` is the constant-velocity limit.
+    pub base_velocity_time_constant: f64,
 }
 
 impl Default for FilterConfig {
@@ -121,7 +143,8 @@ impl Default for FilterConfig {
     /// σ 1 (position), 1 (velocity), 10 (acceleration), gate 16.27, g = (0, 0, −9.81), noise
     /// adaptation on, plausibility bounds 1e4 m, 1e5 rad/s, 1e4 m/s², dt ≤ 1 s, automatic re-initialisation
     /// after 0.5 s of total occlusion or 0.25 s with a mean NIS per coordinate above 100,
-    /// heading-consistent IMU updates, gyroscope bias estimated (random walk 1e-3 rad/s/√s, initial σ 0.02 rad/s).
+    /// heading-consistent IMU updates, gyroscope bias estimated (random walk 1e-3 rad/s/√s, initial σ 0.02 rad/s),
+    /// base acceleration and velocity correlation times 0.1 s and 2 s.
     fn default() -> Self {
         FilterConfig {
             marker_std: 0.005,
@@ -151,6 +174,8 @@ impl Default for FilterConfig {
             estimate_gyro_bias: true,
             gyro_bias_walk: 1e-3,
             initial_gyro_bias_std: 0.02,
+            base_accel_time_constant: 0.1,
+            base_velocity_time_constant: 2.0,
         }
     }
 }
@@ -158,7 +183,7 @@ impl Default for FilterConfig {
 /// Documented ranges of the numeric settings (inclusive): outside them every update would fail
 /// or lose all precision (e.g. `marker_std = 1e-20` makes `R⁻¹` overflow the information matrix,
 /// `jerk = 1e20` makes `Q` swamp `P` in one step).
-pub const CONFIG_RANGES: [(&str, f64, f64); 17] = [
+pub const CONFIG_RANGES: [(&str, f64, f64); 19] = [
     ("marker_std", 1e-6, 10.0),
     ("gyro_std", 1e-9, 1e3),
     ("accel_std", 1e-9, 1e4),
@@ -176,10 +201,12 @@ pub const CONFIG_RANGES: [(&str, f64, f64); 17] = [
     ("reinit_nis_time", 0.0, 3600.0),
     ("gyro_bias_walk", 0.0, 1.0),
     ("initial_gyro_bias_std", 1e-9, 10.0),
+    ("base_accel_time_constant", 1e-3, f64::INFINITY),
+    ("base_velocity_time_constant", 1e-3, f64::INFINITY),
 ];
 
 impl FilterConfig {
-    /// Checks every number is finite and inside [`CONFIG_RANGES`]; names the first bad field.
+    /// Checks every number is inside [`CONFIG_RANGES`] (finite, except the base time constants' `∞`); names the first bad field.
     pub fn validate(&self) -> Result<(), String> {
         let values = [
             self.marker_std,
@@ -199,6 +226,8 @@ impl FilterConfig {
             self.reinit_nis_time,
             self.gyro_bias_walk,
             self.initial_gyro_bias_std,
+            self.base_accel_time_constant,
+            self.base_velocity_time_constant,
         ];
         for ((name, lo, hi), v) in CONFIG_RANGES.iter().zip(values) {
             if !(v >= *lo && v <= *hi) {
