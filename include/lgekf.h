@@ -62,7 +62,7 @@
 /**
  * Version of the C ABI: bumped on any incompatible change of a signature, struct or enum value.
  */
-#define LGEKF_ABI_VERSION 2
+#define LGEKF_ABI_VERSION 3
 
 /**
  * Loading flag: put a virtual root link `world` and a floating (SE(3)) joint
@@ -807,6 +807,24 @@ lgekf_status lgekf_initialize_gyro_bias_from_still(struct lgekf_filter *filter,
                                                    const double *gyro,
                                                    size_t gyro_len,
                                                    size_t *out_imus);
+
+/**
+ * Finds the first still period in whole IMU recordings and initialises the gyroscope biases from
+ * it (`lgekf_initialize_gyro_bias_from_still` on those frames): `gyro` and `accel` hold
+ * `frames × 3·imus` doubles each, frame-major (NaN = dropout), `dt` the sample interval (s). A
+ * still period is at least 0.5 s in which every IMU's mean gyro magnitude is ≤ 0.1 rad/s, its
+ * per-axis spread ≤ 0.05 rad/s and its accelerometer norm within 0.5 m/s² of |g| with a spread
+ * ≤ 0.25 m/s² (docs/imu.md). `*out_start` / `*out_end` (may be NULL) receive its frames
+ * `start..end`, both 0 when there is none or the filter has no bias state (then nothing changes).
+ * Lengths that are not equal multiples of `3·imus` are `LGEKF_SIZE_MISMATCH`.
+ */
+lgekf_status lgekf_initialize_gyro_bias_from_first_still(struct lgekf_filter *filter,
+                                                         const double *gyro,
+                                                         const double *accel,
+                                                         size_t len,
+                                                         double dt,
+                                                         size_t *out_start,
+                                                         size_t *out_end);
 
 /**
  * Loads a model from URDF text and an optional JSON sensor layout.

@@ -819,3 +819,39 @@ pub extern "C" fn lgekf_initialize_gyro_bias_from_still(
         Ok(())
     })
 }
+
+/// Finds the first still period in whole IMU recordings and initialises the gyroscope biases from
+/// it (`lgekf_initialize_gyro_bias_from_still` on those frames): `gyro` and `accel` hold
+/// `frames × 3·imus` doubles each, frame-major (NaN = dropout), `dt` the sample interval (s). A
+/// still period is at least 0.5 s in which every IMU's mean gyro magnitude is ≤ 0.1 rad/s, its
+/// per-axis spread ≤ 0.05 rad/s and its accelerometer norm within 0.5 m/s² of |g| with a spread
+/// ≤ 0.25 m/s² (docs/imu.md). `*out_start` / `*out_end` (may be NULL) receive its frames
+/// `start..end`, both 0 when there is none or the filter has no bias state (then nothing changes).
+/// Lengths that are not equal multiples of `3·imus` are `LGEKF_SIZE_MISMATCH`.
+#[no_mangle]
+pub extern "C" fn lgekf_initialize_gyro_bias_from_first_still(
+    filter: *mut lgekf_filter,
+    gyro: *const c_double,
+    accel: *const c_double,
+    len: size_t,
+    dt: c_double,
+    out_start: *mut size_t,
+    out_end: *mut size_t,
+) -> lgekf_status {
+    ffi_guard!({
+        let mut f = filter_mut(c_arg!(mut filter, "filter")?)?;
+        let g = c_arg!(slice gyro, len, "gyro")?;
+        let a = c_arg!(slice accel, len, "accel")?;
+        let range = f
+            .filter
+            .initialize_gyro_bias_from_first_still(g, a, dt)?
+            .unwrap_or(0..0);
+        if !out_start.is_null() {
+            *c_arg!(mut out_start, "out_start")? = range.start;
+        }
+        if !out_end.is_null() {
+            *c_arg!(mut out_end, "out_end")? = range.end;
+        }
+        Ok(())
+    })
+}

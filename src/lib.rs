@@ -45,7 +45,7 @@ pub const LGEKF_VERSION_MINOR: u32 = 1;
 /// Patch version of the library.
 pub const LGEKF_VERSION_PATCH: u32 = 0;
 /// Version of the C ABI: bumped on any incompatible change of a signature, struct or enum value.
-pub const LGEKF_ABI_VERSION: u32 = 2;
+pub const LGEKF_ABI_VERSION: u32 = 3;
 
 const VERSION: &CStr =
     match CStr::from_bytes_with_nul(concat!(env!("CARGO_PKG_VERSION"), "\0").as_bytes()) {

@@ -320,6 +320,7 @@ namespace Lgekf
         [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_get_gyro_bias(FilterHandle f, [Out] double[] b, UIntPtr len);
         [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_set_gyro_bias(FilterHandle f, double[] b, UIntPtr len, double std);
         [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_initialize_gyro_bias_from_still(FilterHandle f, double[] gyro, UIntPtr len, out UIntPtr imus);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_initialize_gyro_bias_from_first_still(FilterHandle f, double[] gyro, double[] accel, UIntPtr len, double dt, out UIntPtr start, out UIntPtr end);
         [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_filter_state_dim(FilterHandle f, out UIntPtr dim);
     }
 
@@ -544,6 +545,17 @@ namespace Lgekf
             return (int)n;
         }
 
+        /// <summary>Biases from the first still period of whole recordings (frames × 3·imus each, dt the sample interval): false when there is none (nothing changed), else its frames start..end.</summary>
+        public bool InitializeGyroBiasFromFirstStill(double[] gyro, double[] accel, double dt, out int start, out int end)
+        {
+            if (gyro.Length != accel.Length) throw new ArgumentException("gyro and accel must have the same length");
+            UIntPtr s, e;
+            Native.Check(Native.lgekf_initialize_gyro_bias_from_first_still(handle, gyro, accel, (UIntPtr)gyro.Length, dt, out s, out e));
+            start = (int)s;
+            end = (int)e;
+            return end > start;
+        }
+
         public Filter(Model model, Config config)
         {
             Native.Check(Native.lgekf_create(model.Handle, ref config, out handle));
@@ -679,7 +691,7 @@ namespace Lgekf
     public static class Library
     {
         /// <summary>The C ABI these declarations follow: LGEKF_ABI_VERSION of include/lgekf.h.</summary>
-        public const uint AbiVersion = 2;
+        public const uint AbiVersion = 3;
 
         /// <summary>Version of the loaded native library, e.g. "0.1.0".</summary>
         public static string Version { get { return Native.Utf8(Native.lgekf_version()); } }

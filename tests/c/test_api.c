@@ -389,6 +389,28 @@ static void test_flow(void) {
       OK(lgekf_get_covariance(f, cov, n * n));
       CHECK(fabs(cov[n * n - 1] - 0.05 * 0.05) < 1e-15);
     }
+    { /* the first still period of a whole recording: 1 s moving, then 1 s still at 100 Hz */
+      static double g[600], acc[600];
+      double b[3] = {0.004, -0.006, 0.002}, out[3] = {1, 1, 1};
+      size_t start = 99, end = 99;
+      for (k = 0; k < 200; ++k) {
+        for (i = 0; i < 3; ++i) {
+          g[3 * k + i] = k < 100 ? 0.8 * sin(0.2 * (double)k + (double)i) : b[i];
+          acc[3 * k + i] = i == 2 ? 9.81 : 0.0;
+        }
+      }
+      OK(lgekf_initialize_gyro_bias_from_first_still(f, g, acc, 300, 0.01, &start, &end));
+      CHECK(start == 0 && end == 0); /* the first second moves: none, nothing changed */
+      OK(lgekf_initialize_gyro_bias_from_first_still(f, g, acc, 600, 0.01, &start, &end));
+      CHECK(start >= 100 && start <= 110 && end == 200);
+      OK(lgekf_get_gyro_bias(f, out, 3));
+      for (k = 0; k < 3; ++k) CHECK(fabs(out[k] - b[k]) < 1e-12);
+      BAD(lgekf_initialize_gyro_bias_from_first_still(f, g, acc, 599, 0.01, &start, &end),
+          LGEKF_SIZE_MISMATCH);
+      BAD(lgekf_initialize_gyro_bias_from_first_still(f, NULL, acc, 600, 0.01, &start, &end),
+          LGEKF_NULL_POINTER);
+      OK(lgekf_set_gyro_bias(f, b, 3, 0.05));
+    }
     OK(lgekf_set_state(f, q_true, dof, w_set, dof, a_set, dof, NULL, 0)); /* keeps P */
     OK(lgekf_get_covariance(f, cov, n * n));
     CHECK(cov[1] == 0.001 && cov[n + 1] == 0.02);

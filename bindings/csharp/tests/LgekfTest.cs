@@ -244,6 +244,15 @@ public static class LgekfTest
                     f.SetState(new double[] { 0.1, 0.2, -0.3, 0.4 }, new double[] { 1, 2, 3, 4 }, new double[] { -1, -2, -3, -4 });
                     f.GetState(out q, out w, out a);
                     Check(Math.Abs(q[3] - 0.4) < 1e-12 && w[2] == 3 && a[1] == -2, "set_state");
+                    double[] gs = new double[600], acs = new double[600];
+                    for (int k = 0; k < 200; k++)
+                        for (int i = 0; i < 3; i++)
+                        {
+                            gs[3 * k + i] = k < 100 ? 0.8 * Math.Sin(0.2 * k + i) : 0.002 * (i + 1);
+                            acs[3 * k + i] = i == 2 ? 9.81 : 0.0;
+                        }
+                    int s0, s1;
+                    Check(f.InitializeGyroBiasFromFirstStill(gs, acs, 0.01, out s0, out s1) && s0 >= 100 && s0 <= 110 && s1 == 200 && Math.Abs(f.GyroBias[2] - 0.006) < 1e-12, "bias from the first still period");
                 }
                 cfg.Representation = Representation.Euler;
                 using (Filter e = new Filter(m, cfg))

@@ -645,6 +645,20 @@ class Filter:
         _check(_lib.lgekf_initialize_gyro_bias_from_still(self._h(), p, n, byref(out)))
         return out.value
 
+    def initialize_gyro_bias_from_first_still(self, gyro, accel, dt):
+        """Finds the first still period of whole IMU recordings (gyro, accel: (frames, imus, 3) or
+        (frames, 3·imus); dt the sample interval) and sets the biases from it.
+
+        Returns the period's frames as a range, or None when there is none (nothing changed)."""
+        _g, gp, gn = _input(gyro)
+        _a, ap, an = _input(accel)
+        if gn != an:
+            raise ValueError("gyro and accel must have the same shape")
+        start, end = c_size_t(), c_size_t()
+        _check(_lib.lgekf_initialize_gyro_bias_from_first_still(
+            self._h(), gp, ap, gn, float(dt), byref(start), byref(end)))
+        return range(start.value, end.value) if end.value > start.value else None
+
     @property
     def imu_nis(self):
         out = c_double()

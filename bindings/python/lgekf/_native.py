@@ -28,7 +28,7 @@ from ctypes import (
 _NAMES = ("liblgekf.so", "liblgekf.dylib", "lgekf.dll")
 
 #: The C ABI these declarations follow: ``LGEKF_ABI_VERSION`` of include/lgekf.h.
-ABI_VERSION = 2
+ABI_VERSION = 3
 
 
 class AbiMismatchError(ImportError):
@@ -214,6 +214,8 @@ _SIGNATURES = {
     "lgekf_get_gyro_bias": ([_FILTER, _D, c_size_t], None),
     "lgekf_set_gyro_bias": ([_FILTER, _D, c_size_t, c_double], None),
     "lgekf_initialize_gyro_bias_from_still": ([_FILTER, _D, c_size_t, _SZ], None),
+    "lgekf_initialize_gyro_bias_from_first_still": (
+        [_FILTER, _D, _D, c_size_t, c_double, _SZ, _SZ], None),
 }
 
 for _name, (_args, _res) in _SIGNATURES.items():

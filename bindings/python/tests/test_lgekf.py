@@ -191,6 +191,15 @@ def test_flow_tracks_a_static_arm(arm):
             f.initialize_gyro_bias_from_still(moving)
         assert e.value.status == Status.INVALID_ARGUMENT
         np.testing.assert_allclose(f.gyro_bias, [[0.02, 0.0, -0.01]], atol=1e-15)
+        # the first still period of a whole recording: 1 s moving, then 1 s still at 100 Hz
+        t = np.arange(200)
+        gyro = np.tile([0.004, -0.006, 0.002], (200, 1))
+        gyro[:100] = 0.8 * np.sin(0.2 * t[:100, None] + np.arange(3))
+        accel = np.tile([0.0, 0.0, 9.81], (200, 1))
+        assert f.initialize_gyro_bias_from_first_still(gyro[:100], accel[:100], 0.01) is None
+        r = f.initialize_gyro_bias_from_first_still(gyro, accel, 0.01)
+        assert 100 <= r.start <= 110 and r.stop == 200
+        np.testing.assert_allclose(f.gyro_bias, [[0.004, -0.006, 0.002]], atol=1e-12)
 
 
 def test_euler_filter_runs_on_the_euler_model(arm):

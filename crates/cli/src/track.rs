@@ -567,6 +567,9 @@ pub fn trial(
         k0 as f64 * dt,
         init_rms * 1e3
     );
+    if let Some(s) = &imu {
+        still_gyro_bias(&mut filter, s, log)?;
+    }
 
     // Outputs.
     create_dir(out)?;
@@ -888,6 +891,36 @@ pub fn trial(
         us_per_frame: 1e6 * filter_time / tracked.max(1) as f64,
         warnings: warnings.len(),
     })
+}
+
+/// Initialises the gyroscope biases from the first still period of the IMU recording, when the
+/// filter has bias state and the recording has such a period (`find_still_window`), and says
+/// which; the sample interval is the median spacing of the IMU times.
+fn still_gyro_bias(
+    filter: &mut Filter,
+    s: &lgekf_io::csv::ImuSamples,
+    log: &mut Log,
+) -> CliResult<()> {
+    if !filter.config().estimate_gyro_bias || s.time.len() < 2 {
+        return Ok(());
+    }
+    let mut steps: Vec<f64> = s.time.windows(2).map(|w| w[1] - w[0]).collect();
+    steps.sort_by(f64::total_cmp);
+    let dt = steps[steps.len() / 2];
+    match filter.initialize_gyro_bias_from_first_still(&s.gyro, &s.accel, dt)? {
+        Some(r) => logln!(
+            log,
+            "gyro bias: initialised from the still period t = {:.2}–{:.2} s",
+            s.time[r.start],
+            s.time[r.end - 1]
+        ),
+        None => logln!(
+            log,
+            "gyro bias: no still period in the IMU recording; the biases start at 0 (σ {} rad/s)",
+            filter.config().initial_gyro_bias_std
+        ),
+    }
+    Ok(())
 }
 
 /// The first `.c3d`/`.trc` of `--markers` (a file, or the first such file of a folder).

@@ -429,6 +429,11 @@ fn track_with_imu_samples() {
     let (dir, out) = track("track_imu", "builtin", trc.to_str().unwrap(), &extra);
     print_summary("synthetic static pose, markers + IMUs", &out);
     assert!(out.contains("240 samples for 15 of the model's 15 IMUs"));
+    // The recording stands still throughout: the biases start from all of it.
+    assert!(
+        out.contains("gyro bias: initialised from the still period t = 0.00–1.99 s"),
+        "{out}"
+    );
     assert_eq!(check_track_outputs(&dir, &out, 41), 120);
     // The template is the truth here: the residuals vanish.
     let mean = number_after(&out, "marker residual", "mean");
