@@ -140,15 +140,28 @@ fn assert_state(
     println!("{what}: covariance {dp:.1e} (relative), mean {worst:.1e}");
 }
 
-/// The floating base's translation dofs (the 6-dof joint from a root link), if any.
+/// The floating base's translation dofs (the 6-dof joint from a root link; in the Euler form
+/// the prismatic parts of the one joint expanded into six), if any.
 fn base_translation(model: &Model) -> std::ops::Range<usize> {
     let bases: Vec<_> = model
         .joints
         .iter()
         .filter(|j| j.dof() >= 3 && model.links[j.parent].parent_joint.is_none())
         .collect();
-    match bases[..] {
-        [j] if j.dof() == 6 => j.offset..j.offset + 3,
+    let parts = |i: usize| model.joints.iter().filter(|k| k.lie_joint.0 == i).count();
+    let prismatic: Vec<_> = model
+        .joints
+        .iter()
+        .filter(|j| {
+            matches!(j.kind, lgekf_core::model::JointKind::Prismatic { .. })
+                && parts(j.lie_joint.0) == 6
+        })
+        .collect();
+    match (&bases[..], &prismatic[..]) {
+        ([j], _) if j.dof() == 6 => j.offset..j.offset + 3,
+        ([], [x, _, _]) if model.representation == lgekf_core::model::Representation::Euler => {
+            x.offset..x.offset + 3
+        }
         _ => 0..0,
     }
 }

@@ -128,12 +128,10 @@ impl Filter {
             self.config.base_accel_time_constant,
         );
         let reverting = tv.is_finite() || ta.is_finite();
-        let singer_dofs = match super::heading::heading_base(&self.model) {
-            Some(j) if reverting && self.model.joints[j].dof() == 6 => {
-                let o = self.model.joints[j].offset;
-                o..o + 3
-            }
-            _ => 0..0,
+        let singer_dofs = if reverting {
+            base_translation_dofs(&self.model)
+        } else {
+            0..0
         };
         let (dt2, dt3) = (dt * dt, dt.powi(3));
         let white = Discrete {
@@ -380,4 +378,33 @@ fn singer_rate_rows(P: &mut DMatrix<f64>, p: usize, rates: &RateModels) {
         // The 2×2 block's two orders of rounding: keep it exactly symmetric.
         P[(a, w)] = P[(w, a)];
     }
+}
+
+/// The dofs of the base's translation, which follow the mean-reverting model (eqs. M1–M4): the
+/// first three of the floating base (the body-frame translation of the SE(3) tangent) in the
+/// Lie form, its three root prismatic joints (world-frame translations) in the Euler form, so
+/// that the two forms are compared on the same motion model. Empty without a floating base.
+fn base_translation_dofs(model: &crate::model::Model) -> std::ops::Range<usize> {
+    use crate::model::JointKind;
+    if let Some(j) = super::heading::heading_base(model) {
+        let joint = &model.joints[j];
+        return if joint.dof() == 6 {
+            joint.offset..joint.offset + 3
+        } else {
+            0..0
+        };
+    }
+    let js = &model.joints;
+    for j in 0..js.len().saturating_sub(2) {
+        let part = |k: usize| {
+            let q = &js[j + k];
+            matches!(q.kind, JointKind::Prismatic { .. })
+                && q.lie_joint == (js[j].lie_joint.0, k)
+                && q.offset == js[j].offset + k
+        };
+        if model.links[js[j].parent].parent_joint.is_none() && (0..3).all(part) {
+            return js[j].offset..js[j].offset + 3;
+        }
+    }
+    0..0
 }
