@@ -8,7 +8,7 @@ use lgekf_experiments::support;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use lgekf_core::filter::{Filter, FilterConfig};
-use lgekf_core::model::{Model, SensorLayout, UrdfOptions};
+use lgekf_core::model::{ImuSpec, Model, SensorLayout, UrdfOptions};
 
 /// A chain of `dof` degrees of freedom: spherical joints (plus one revolute for the remainder),
 /// links 0.1 m, two markers and one IMU per link.
@@ -128,7 +128,35 @@ fn fullbody3d() -> lgekf_io::BioMod {
     lgekf_io::read_biomod(path).expect("fullbody3d.bioMod")
 }
 
+/// The 62-dof CMU skeleton (02.asf) with the CMU 41 markers and 15 IMUs (pelvis, thorax, head,
+/// humeri, radii, hands, femurs, tibias, feet; 2–4 cm off the bone and turned against it), the
+/// layout of `tests/filter_imu_bias.rs` (issue 20: the IMU update ≤ 150 µs).
+fn cmu62() -> Model {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../../shared/data/cmu_asf_amc/taiyoshoe_motioncapturepy/02.asf"
+    );
+    let skel = lgekf_io::read_asf(path).expect("02.asf");
+    let mut layout = lgekf_io::cmu_marker_layout(&skel).expect("CMU markers");
+    let links = [
+        "root", "thorax", "head", "lhumerus", "rhumerus", "lradius", "rradius", "lhand", "rhand",
+        "lfemur", "rfemur", "ltibia", "rtibia", "lfoot", "rfoot",
+    ];
+    for (i, link) in links.iter().enumerate() {
+        let s = i as f64;
+        layout.imus.push(ImuSpec {
+            name: format!("imu_{link}"),
+            link: link.to_string(),
+            position: [0.02 + 0.001 * s, -0.03, 0.04 - 0.002 * s],
+            rpy: Some([0.3 - 0.04 * s, -0.2, 0.5 + 0.1 * s]),
+            quaternion_wxyz: None,
+        });
+    }
+    skel.lie_model().unwrap().with_layout(&layout).unwrap()
+}
+
 fn full_body(c: &mut Criterion) {
+    bench_model(c, "fullbody", "cmu62_imu15", cmu62());
     bench_model(
         c,
         "fullbody",

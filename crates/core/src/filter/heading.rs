@@ -63,8 +63,26 @@ pub(super) fn heading_base(model: &Model) -> Option<usize> {
 }
 
 impl Filter {
-    /// The Schmidt update (H1) on the result of the standard IMU update: `imu_ws.P_before` holds
-    /// the stored `P` before it, `self.P` and `self.nu` the standard result (in the coordinates
+    /// The base joint's block of the stored `P` into `imu_ws.P_base`, before an IMU update (for
+    /// [`Filter::heading_consider`]; nothing when the flag is off or the model has no base).
+    pub(super) fn save_heading_block(&mut self) {
+        if !self.config.heading_consistent {
+            return;
+        }
+        let Some(j) = heading_base(&self.model) else {
+            return;
+        };
+        let (o, d) = (self.model.joints[j].offset, self.model.joints[j].dof());
+        let block = &mut self.imu_ws.P_base;
+        for c in 0..d {
+            for r in 0..d {
+                block[(r, c)] = self.P[(o + r, o + c)];
+            }
+        }
+    }
+
+    /// The Schmidt update (H1) on the result of the standard IMU update: `imu_ws.P_base` holds
+    /// the base block of the stored `P` before it ([`Filter::save_heading_block`]), `self.P` and `self.nu` the standard result (in the coordinates
     /// of the stored `P`, before the pending reset is applied to `ν`), `self.q` the linearisation
     /// point. `None` (nothing done) when the flag is off or the model has no base.
     pub(super) fn heading_consider(&mut self) -> Option<HeadingStep> {
@@ -91,7 +109,7 @@ impl Filter {
         // solution the textbook update stands.
         let b = jo.lu().solve(&u)?;
         let c =
-            (quadratic(&self.imu_ws.P_before, o, d, &a) - quadratic(&self.P, o, d, &a)).max(0.0);
+            (quadratic_block(&self.imu_ws.P_base, d, &a) - quadratic(&self.P, o, d, &a)).max(0.0);
         let along: f64 = (0..d).map(|r| a[r] * self.nu[o + r]).sum();
         add_rank_one_symmetric(&mut self.P, o, d, c, b.as_slice());
         for r in 0..d {
@@ -180,6 +198,13 @@ impl Filter {
 fn quadratic(P: &DMatrix<f64>, o: usize, d: usize, a: &Vector6<f64>) -> f64 {
     (0..d)
         .map(|r| a[r] * (0..d).map(|c| P[(o + r, o + c)] * a[c]).sum::<f64>())
+        .sum()
+}
+
+/// `aᵀ·B[..d, ..d]·a` over the first `d` entries of `a`, in the order of [`quadratic`].
+fn quadratic_block(B: &Mat6, d: usize, a: &Vector6<f64>) -> f64 {
+    (0..d)
+        .map(|r| a[r] * (0..d).map(|c| B[(r, c)] * a[c]).sum::<f64>())
         .sum()
 }
 

@@ -69,9 +69,10 @@ impl Filter {
         imu_jacobians(&model, &mut self.data, &g);
         let (sg, sa) = (self.config.gyro_std.powi(2), self.config.accel_std.powi(2));
         // Sequential processing, one IMU (6 rows) at a time at the same linearisation point: exact
-        // for independent noises. Each IMU's gain touches only its path columns when forming
-        // P·Hᵀ; the rank-6 downdates of P are applied IMU_BATCH at a time.
-        self.imu_ws.P_before.copy_from(&self.P); // restored if a step fails
+        // for independent noises (the block Cholesky of the stacked S). Each IMU's gain touches
+        // only its path columns when forming P·Hᵀ; the rank-6 downdates of P are applied
+        // together, one symmetric rank-6·used product (one pass over P) at the end.
+        self.save_heading_block(); // the base block of P before the update (heading.rs, H1)
         self.nu.fill(0.0);
         let mut nis = 0.0;
         let (mut used, mut pending) = (0, 0);
@@ -81,15 +82,10 @@ impl Filter {
                 continue;
             }
             used += 1;
-            match self.imu_gain(i, pending, gi, ai, sg, sa) {
-                Ok(v) => nis += v,
-                Err(e) => {
-                    std::mem::swap(&mut self.P, &mut self.imu_ws.P_before);
-                    return Err(e);
-                }
-            }
+            // On failure the transaction restores P (nothing has been written to it yet).
+            nis += self.imu_gain(i, pending, gi, ai, sg, sa)?;
             pending += 1;
-            if pending == IMU_BATCH {
+            if pending == self.imu_ws.batch {
                 self.downdate_imus(pending);
                 pending = 0;
             }
@@ -111,9 +107,9 @@ impl Filter {
     }
 
     /// One IMU's gain into columns `6·slot..6·slot+6` of `imu_ws.V`, with P = the stored P less
-    /// the `slot` pending downdates `V_s·V_sᵀ` before it: `PHᵀ = P·Hᵀ − Σ_s V_s·(H·V_s)ᵀ` over the
-    /// IMU's path columns, `S = H·PHᵀ + R = Ls·Lsᵀ`, `V = PHᵀ·Ls⁻ᵀ`, `w = Ls⁻¹·(y − H·ν)`,
-    /// `ν += V·w`. Returns `‖w‖²`.
+    /// the `slot` pending downdates `V_<·V_<ᵀ` before it: `PHᵀ = P[:, cols]·Hᵀ − V_<·(H·V_<)ᵀ`
+    /// over the IMU's path columns, `S = H·PHᵀ + R = Ls·Lsᵀ`, `V = PHᵀ·Ls⁻ᵀ`,
+    /// `w = Ls⁻¹·(y − H·ν)`, `ν += V·w`. Returns `‖w‖²`.
     fn imu_gain(
         &mut self,
         i: usize,
@@ -158,21 +154,29 @@ impl Filter {
             }
         }
         // P·Hᵀ = P[:, cols]·H_iᵀ (P is symmetric between batches; the gyroscope rows are zero on
-        // the α columns, the last `path` of `cols`), less the pending downdates.
+        // the α columns, the last `path` of `cols`), less the pending downdates:
+        // PHᵀ −= V_<·Dᵀ with D = H_i·V_<[cols, :] (6 × 6·slot), V_< the earlier gains of the batch.
         let (done, u) = ws.V.as_mut_slice().split_at_mut(6 * slot * n);
         let u = &mut u[..6 * n];
         u.fill(0.0);
         let alpha_from = k - path.len();
         add_columns_times_rows6(&self.P, n, cols, &ws.H[..6 * k], alpha_from, u);
-        // The pending downdates: PHᵀ −= V_s·D_sᵀ with D_s = H_i·V_s[cols, :], so S = H_i·PHᵀ + R
-        // loses D_s·D_sᵀ.
-        let mut S = path_product(&ws.H, cols, &DMatrixView::from_slice(u, n, 6));
-        for s_ in 0..slot {
-            let vs = &done[6 * s_ * n..6 * (s_ + 1) * n];
-            let dm = path_product(&ws.H, cols, &DMatrixView::from_slice(vs, n, 6));
-            S -= dm * dm.transpose();
-            add_product_nt_slices(u, n, n, 6, -1.0, (vs, n), (dm.as_slice(), 6), 6);
+        if slot > 0 {
+            let d = &mut ws.D[..36 * slot];
+            d.fill(0.0);
+            for (t, &c) in cols.iter().enumerate() {
+                let ht = Vector6::from_column_slice(&ws.H[6 * t..6 * t + 6]);
+                for (f, column) in d.chunks_exact_mut(6).enumerate() {
+                    let v = done[f * n + c];
+                    for e in 0..6 {
+                        column[e] += ht[e] * v;
+                    }
+                }
+            }
+            add_product_nt_slices(u, n, n, 6, -1.0, (done, n), (d, 6), 6 * slot);
         }
+        // S = H_i·(P·Hᵀ) + R over the path rows of P·Hᵀ.
+        let mut S = path_product(&ws.H, cols, &DMatrixView::from_slice(u, n, 6));
         let mut u = DMatrixViewMut::from_slice(u, n, 6);
         let mut hnu = Vector6::<f64>::zeros();
         for (t, &c) in cols.iter().enumerate() {
@@ -253,8 +257,9 @@ impl Filter {
     }
 }
 
-/// IMUs whose rank-6 downdates of P are applied together (one rank-`6·IMU_BATCH` product).
-pub(super) const IMU_BATCH: usize = 2;
+/// At most this many IMUs' rank-6 downdates of P are applied together (one rank-`6·IMU_BATCH`
+/// product; a model with more IMUs takes several passes over P).
+pub(super) const IMU_BATCH: usize = 32;
 
 /// `H_i·X[cols, :]` (6×6) for `h[6t + e] = H_i[e, cols[t]]` and the six columns of `x` (`n` rows
 /// each), as a sum of outer products over the path columns (36 independent accumulators).

@@ -253,7 +253,7 @@ impl Filter {
             data: Data::new(&model),
             predict_ws: workspace::PredictStep::new(&model, n),
             marker_ws: workspace::MarkerStep::new(&model, n),
-            imu_ws: workspace::ImuStep::new(n),
+            imu_ws: workspace::ImuStep::new(&model, n),
             ukf_ws: workspace::UkfStep::new(&model, n, config.marker_update),
             stats: state::MarkerStats::new(m),
             imu_nis: 0.0,

@@ -120,11 +120,14 @@ impl MarkerStep {
 /// IMU update (eqs. 9–12), one IMU (six rows) at a time.
 #[derive(Clone, Debug)]
 pub(super) struct ImuStep {
-    /// `P` before the update, restored if a step fails (n×n).
-    pub P_before: DMatrix<f64>,
-    /// `V = P·Hᵀ·Ls⁻ᵀ` of the IMUs whose downdates `P −= V·Vᵀ` are pending
-    /// (n × 6·[`imu_update::IMU_BATCH`]).
+    /// The base joint's block of `P` before the update (the heading step H1, `heading.rs`).
+    pub P_base: Mat6,
+    /// IMUs whose downdates are applied together: `min(imus, IMU_BATCH)`.
+    pub batch: usize,
+    /// `V = P·Hᵀ·Ls⁻ᵀ` of the IMUs whose downdates `P −= V·Vᵀ` are pending (n × 6·`batch`).
     pub V: DMatrix<f64>,
+    /// `D = H_i·V_<[cols, :]`, one IMU's rows against the pending gains (6 × 6·`batch`).
+    pub D: Vec<f64>,
     /// One IMU's six Jacobian rows over its path state columns, step-major (`6t + e`).
     pub H: Vec<f64>,
     /// The IMU's state columns: θ, then ω of the joints on its path, its own three bias
@@ -133,10 +136,13 @@ pub(super) struct ImuStep {
 }
 
 impl ImuStep {
-    pub fn new(n: usize) -> ImuStep {
+    pub fn new(model: &Model, n: usize) -> ImuStep {
+        let batch = model.imus.len().clamp(1, imu_update::IMU_BATCH);
         ImuStep {
-            P_before: DMatrix::zeros(n, n),
-            V: DMatrix::zeros(n, 6 * imu_update::IMU_BATCH),
+            P_base: Mat6::zeros(),
+            batch,
+            V: DMatrix::zeros(n, 6 * batch),
+            D: vec![0.0; 36 * batch],
             H: vec![0.0; 6 * n],
             cols: Vec::with_capacity(n),
         }
