@@ -6,8 +6,8 @@ use nalgebra::{
 };
 
 use super::linalg::{
-    add_columns_times_rows6, add_gram_lower, add_product_nt_slices, cholesky_in_place,
-    mirror_lower, solve_lower_in_place, symmetrize,
+    add_columns_times_rows6, add_columns_times_rows6_slices, add_gram_lower, add_product_nt_slices,
+    cholesky_in_place, mirror_lower, solve_lower_in_place, symmetrize,
 };
 use super::{Filter, FilterError};
 use crate::kinematics::{forward_kinematics, forward_velocities, imu_jacobians, imu_predictions};
@@ -162,18 +162,25 @@ impl Filter {
         let alpha_from = k - path.len();
         add_columns_times_rows6(&self.P, n, cols, &ws.H[..6 * k], alpha_from, u);
         if slot > 0 {
-            let d = &mut ws.D[..36 * slot];
-            d.fill(0.0);
-            for (t, &c) in cols.iter().enumerate() {
-                let ht = Vector6::from_column_slice(&ws.H[6 * t..6 * t + 6]);
-                for (f, column) in d.chunks_exact_mut(6).enumerate() {
-                    let v = done[f * n + c];
-                    for e in 0..6 {
-                        column[e] += ht[e] * v;
-                    }
+            // Dᵀ = V_<ᵀ[:, cols]·H_iᵀ from the rows of V kept as columns of Vᵀ (contiguous).
+            let (m, ld) = (6 * slot, ws.Vt.nrows());
+            let dt = &mut ws.Dt[..6 * m];
+            dt.fill(0.0);
+            add_columns_times_rows6_slices(
+                (ws.Vt.as_slice(), ld),
+                m,
+                cols,
+                &ws.H[..6 * k],
+                alpha_from,
+                (dt, m),
+            );
+            let d = &mut ws.D[..6 * m];
+            for (f, column) in d.chunks_exact_mut(6).enumerate() {
+                for (e, v) in column.iter_mut().enumerate() {
+                    *v = dt[e * m + f];
                 }
             }
-            add_product_nt_slices(u, n, n, 6, -1.0, (done, n), (d, 6), 6 * slot);
+            add_product_nt_slices(u, n, n, 6, -1.0, (done, n), (d, 6), m);
         }
         // S = H_i·(P·Hᵀ) + R over the path rows of P·Hᵀ.
         let mut S = path_product(&ws.H, cols, &DMatrixView::from_slice(u, n, 6));
@@ -197,9 +204,11 @@ impl Filter {
             S[(e, e)] += var;
             y[e] = meas - pred - hnu[e];
         }
-        // The conditioning indicator tr(H·P·Hᵀ)/min(σ_g², σ_a²), summed over the IMUs
+        // The conditioning indicator tr(R^-½·H·P·Hᵀ·R^-½) ≥ λ_max, summed over the IMUs
         // (`transaction.rs`).
-        let gain = (S.trace() - 3.0 * (sg + sa)) / sg.min(sa);
+        let gain = (0..3)
+            .map(|e| (S[(e, e)] - sg) / sg + (S[(e + 3, e + 3)] - sa) / sa)
+            .sum::<f64>();
         self.pd.risk = if self.pd.risk.is_nan() {
             f64::NAN
         } else {
@@ -219,6 +228,13 @@ impl Filter {
             right /= ls[(e, e)];
         }
         self.nu.gemv(1.0, &u, &w, 1.0);
+        // Vᵀ keeps this IMU's gain as six rows, for the next IMUs' D (contiguous per state column).
+        let (vt, ld) = (ws.Vt.as_mut_slice(), 6 * ws.batch);
+        for e in 0..6 {
+            for (r, &x) in u.column(e).iter().enumerate() {
+                vt[r * ld + 6 * slot + e] = x;
+            }
+        }
         Ok(w.norm_squared())
     }
 
@@ -258,8 +274,10 @@ impl Filter {
 }
 
 /// At most this many IMUs' rank-6 downdates of P are applied together (one rank-`6·IMU_BATCH`
-/// product; a model with more IMUs takes several passes over P).
-pub(super) const IMU_BATCH: usize = 32;
+/// product and one mirror per batch). Each pending gain costs the later IMUs of its batch an
+/// `n×6×6` correction, each batch a pass over P: 4–5 is fastest for 15 IMUs on n = 231 (2 is
+/// 8 % slower, 15 10 %; docs/imu.md).
+pub(super) const IMU_BATCH: usize = 5;
 
 /// `H_i·X[cols, :]` (6×6) for `h[6t + e] = H_i[e, cols[t]]` and the six columns of `x` (`n` rows
 /// each), as a sum of outer products over the path columns (36 independent accumulators).

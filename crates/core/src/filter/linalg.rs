@@ -197,6 +197,19 @@ pub fn add_columns_times_rows6(
     kernels::add_columns_times_rows6(p.as_slice(), p.nrows(), n, cols, h, top_zero_from, u, n);
 }
 
+/// [`add_columns_times_rows6`] for column-major slices with their leading dimensions
+/// (`(data, ld)`): `U[r, e] += Σ_t A[r, cols[t]]·h[6t + e]` for `r < rows`.
+pub fn add_columns_times_rows6_slices(
+    a: (&[f64], usize),
+    rows: usize,
+    cols: &[usize],
+    h: &[f64],
+    top_zero_from: usize,
+    u: (&mut [f64], usize),
+) {
+    kernels::add_columns_times_rows6(a.0, a.1, rows, cols, h, top_zero_from, u.0, u.1);
+}
+
 /// Copies the strict lower triangle of the leading `n×n` block onto the upper one, by 4×4 tiles
 /// ([`lgekf_kernels::mirror_lower`]).
 pub fn mirror_lower(a: &mut DMatrix<f64>, n: usize) {

@@ -18,7 +18,7 @@
 //!   in `F·P·Fᵀ`, eq. 8); for a marker update, `tr Q − p ≥ λ_max(Q) − 1` with
 //!   `Q = I + R_Aᵀ·P_θθ·R_A` of the information form (the largest prior-to-posterior variance
 //!   ratio along any direction is `λ_max(Q)`, so `P − W·Wᵀ` cancels at most that much); for an
-//!   IMU update, `Σ tr(H·P·Hᵀ) / min(σ_g², σ_a²)` over the IMUs (the same bound, eqs. 9–12).
+//!   IMU update, `Σ tr(R^-½·H·P·Hᵀ·R^-½)` over the IMUs (the same bound, eqs. 9–12).
 //!   In tracking `κ` stays in 1–10³; a first update after a long coast, a huge `P` from
 //!   `set_state` or an initialisation exceed it.
 //!

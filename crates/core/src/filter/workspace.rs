@@ -126,7 +126,11 @@ pub(super) struct ImuStep {
     pub batch: usize,
     /// `V = P·Hᵀ·Ls⁻ᵀ` of the IMUs whose downdates `P −= V·Vᵀ` are pending (n × 6·`batch`).
     pub V: DMatrix<f64>,
-    /// `D = H_i·V_<[cols, :]`, one IMU's rows against the pending gains (6 × 6·`batch`).
+    /// `Vᵀ` (6·`batch` × n): the pending gains as rows, contiguous per state column.
+    pub Vt: DMatrix<f64>,
+    /// `Dᵀ = V_<ᵀ[:, cols]·H_iᵀ` (6·`slot` × 6, column-major).
+    pub Dt: Vec<f64>,
+    /// `D = H_i·V_<[cols, :]`, one IMU's rows against the pending gains (6 × 6·`slot`).
     pub D: Vec<f64>,
     /// One IMU's six Jacobian rows over its path state columns, step-major (`6t + e`).
     pub H: Vec<f64>,
@@ -142,6 +146,8 @@ impl ImuStep {
             P_base: Mat6::zeros(),
             batch,
             V: DMatrix::zeros(n, 6 * batch),
+            Vt: DMatrix::zeros(6 * batch, n),
+            Dt: vec![0.0; 36 * batch],
             D: vec![0.0; 36 * batch],
             H: vec![0.0; 6 * n],
             cols: Vec::with_capacity(n),
