@@ -230,9 +230,9 @@ impl Filter {
         self.nu.gemv(1.0, &u, &w, 1.0);
         // Vᵀ keeps this IMU's gain as six rows, for the next IMUs' D (contiguous per state column).
         let (vt, ld) = (ws.Vt.as_mut_slice(), 6 * ws.batch);
-        for e in 0..6 {
-            for (r, &x) in u.column(e).iter().enumerate() {
-                vt[r * ld + 6 * slot + e] = x;
+        for (r, row) in vt.chunks_exact_mut(ld).enumerate() {
+            for (e, x) in row[6 * slot..6 * slot + 6].iter_mut().enumerate() {
+                *x = u[(r, e)];
             }
         }
         Ok(w.norm_squared())

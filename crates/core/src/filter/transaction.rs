@@ -239,14 +239,22 @@ impl Filter {
             s[i] = d.sqrt();
         }
         let (ps, s) = (self.P.as_slice(), s.as_slice());
-        let mut worst = f64::NEG_INFINITY;
+        // Four running maxima, so that the reduction vectorises (one is a serial chain).
+        let mut worst = [f64::NEG_INFINITY; 4];
         for (j, column) in ps.chunks_exact(n).enumerate() {
             let sj = s[j];
-            for (x, si) in column[j + 1..].iter().zip(&s[j + 1..]) {
-                worst = worst.max(x.abs() - si * sj);
+            let (xs, ss) = (&column[j + 1..], &s[j + 1..]);
+            let (xc, sc) = (xs.chunks_exact(4), ss.chunks_exact(4));
+            for (x, si) in xc.remainder().iter().zip(sc.remainder()) {
+                worst[0] = worst[0].max(x.abs() - si * sj);
+            }
+            for (x, si) in xc.zip(sc) {
+                for l in 0..4 {
+                    worst[l] = worst[l].max(x[l].abs() - si[l] * sj);
+                }
             }
         }
-        worst < 0.0
+        worst.iter().all(|&w| w < 0.0)
     }
 
     /// A bound on `κ(J)²` over the pending reset blocks `J` (eq. 12): the Frobenius condition
