@@ -293,3 +293,98 @@ fn path_product<S: RawStorage<f64, Dyn, Dyn>>(
     }
     m
 }
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use nalgebra::{DMatrix, DVector};
+
+    use super::super::{Filter, FilterConfig};
+    use crate::kinematics::{
+        forward_kinematics, forward_velocities, imu_jacobians, imu_predictions, Data,
+    };
+
+    /// The batched, path-column update equals the dense textbook update `K = P·Hᵀ·S⁻¹`,
+    /// `ν = K·y`, `P⁺ = P − K·S·Kᵀ` over the used rows, with dropouts inside the batches (15 IMUs,
+    /// 3 dropped: batches of 5, 5, 2), and leaves `P` exactly symmetric.
+    #[test]
+    fn batched_update_with_dropouts_equals_the_dense_update() {
+        let model = Arc::new(crate::model::builtin::full_body());
+        let config = FilterConfig {
+            heading_consistent: false,
+            ..FilterConfig::default()
+        };
+        let mut f = Filter::new(model.clone(), config).unwrap();
+        let (p, k, n) = (model.dof, model.imus.len(), f.P.nrows());
+        assert!(k - 3 > 2 * super::IMU_BATCH, "the test needs three batches");
+        let mut seed = 3u64;
+        let mut next = || super::super::linalg::uniform(&mut seed);
+        for i in 0..p {
+            f.omega[i] = 0.5 * next();
+            f.alpha[i] = 2.0 * next();
+        }
+        f.predict(0.01).unwrap();
+        f.predict(0.01).unwrap();
+        assert!(!f.reset_pending);
+        let mut data = Data::new(&model);
+        let g = f.config.gravity;
+        forward_kinematics(&model, &mut data, &f.q);
+        forward_velocities(
+            &model,
+            &mut data,
+            &f.q,
+            f.omega.as_slice(),
+            f.alpha.as_slice(),
+        );
+        imu_predictions(&model, &mut data, &g);
+        imu_jacobians(&model, &mut data, &g);
+        let dropped = [2, 6, 7];
+        let (mut gyro, mut accel) = (vec![0.0; 3 * k], vec![0.0; 3 * k]);
+        let used: Vec<usize> = (0..k).filter(|i| !dropped.contains(i)).collect();
+        let rows = 6 * used.len();
+        let mut H = DMatrix::zeros(rows, n);
+        let mut y = DVector::zeros(rows);
+        let mut R = DMatrix::zeros(rows, rows);
+        let (sg, sa) = (f.config.gyro_std.powi(2), f.config.accel_std.powi(2));
+        for i in 0..k {
+            for e in 0..3 {
+                gyro[3 * i + e] = data.gyro[i][e] + f.gyro_bias[3 * i + e] + 0.02 * next();
+                accel[3 * i + e] = data.accel[i][e] + 0.2 * next();
+            }
+            if dropped.contains(&i) {
+                gyro[3 * i] = f64::NAN;
+            }
+        }
+        for (u, &i) in used.iter().enumerate() {
+            H.view_mut((6 * u, 0), (6, 3 * p))
+                .copy_from(&data.imu_jac.view((6 * i, 0), (6, 3 * p)));
+            for e in 0..3 {
+                H[(6 * u + e, 3 * p + 3 * i + e)] = 1.0;
+                y[6 * u + e] = gyro[3 * i + e] - data.gyro[i][e] - f.gyro_bias[3 * i + e];
+                y[6 * u + 3 + e] = accel[3 * i + e] - data.accel[i][e];
+                R[(6 * u + e, 6 * u + e)] = sg;
+                R[(6 * u + 3 + e, 6 * u + 3 + e)] = sa;
+            }
+        }
+        let P = f.P.clone();
+        let S = &H * &P * H.transpose() + R;
+        let Si = S.clone().cholesky().unwrap().inverse();
+        let K = &P * H.transpose() * &Si;
+        let nu = &K * &y;
+        let P_plus = &P - &K * &S * K.transpose();
+        assert_eq!(f.update_imu(&gyro, &accel).unwrap(), used.len());
+        let scale = P.amax();
+        let dp = (&f.P - &P_plus).amax() / scale;
+        let dn = (&f.nu - &nu).amax() / nu.amax();
+        assert!(dp < 1e-10, "covariance differs by {dp:e} (relative)");
+        assert!(dn < 1e-9, "correction differs by {dn:e} (relative)");
+        assert_eq!(f.P, f.P.transpose(), "P not exactly symmetric");
+        let nis = y.dot(&(&Si * &y));
+        assert!(
+            (f.imu_nis - nis).abs() < 1e-9 * nis,
+            "NIS {} vs {nis}",
+            f.imu_nis
+        );
+    }
+}
