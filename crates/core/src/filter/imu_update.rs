@@ -6,8 +6,8 @@ use nalgebra::{
 };
 
 use super::linalg::{
-    add_columns_times_rows6, add_gram_lower, add_product_nt_slices, cholesky_in_place,
-    mirror_lower, solve_lower_in_place, symmetrize,
+    add_columns_times_rows6, add_columns_times_rows6_slices, add_gram_lower, add_product_nt_slices,
+    cholesky_in_place, mirror_lower, solve_lower_in_place, symmetrize,
 };
 use super::{Filter, FilterError};
 use crate::kinematics::{forward_kinematics, forward_velocities, imu_jacobians, imu_predictions};
@@ -69,9 +69,10 @@ impl Filter {
         imu_jacobians(&model, &mut self.data, &g);
         let (sg, sa) = (self.config.gyro_std.powi(2), self.config.accel_std.powi(2));
         // Sequential processing, one IMU (6 rows) at a time at the same linearisation point: exact
-        // for independent noises. Each IMU's gain touches only its path columns when forming
-        // P·Hᵀ; the rank-6 downdates of P are applied IMU_BATCH at a time.
-        self.imu_ws.P_before.copy_from(&self.P); // restored if a step fails
+        // for independent noises (the block Cholesky of the stacked S). Each IMU's gain touches
+        // only its path columns when forming P·Hᵀ; the rank-6 downdates of P are applied
+        // together, one symmetric rank-6·used product (one pass over P) at the end.
+        self.save_heading_block(); // the base block of P before the update (heading.rs, H1)
         self.nu.fill(0.0);
         let mut nis = 0.0;
         let (mut used, mut pending) = (0, 0);
@@ -81,15 +82,10 @@ impl Filter {
                 continue;
             }
             used += 1;
-            match self.imu_gain(i, pending, gi, ai, sg, sa) {
-                Ok(v) => nis += v,
-                Err(e) => {
-                    std::mem::swap(&mut self.P, &mut self.imu_ws.P_before);
-                    return Err(e);
-                }
-            }
+            // On failure the transaction restores P (nothing has been written to it yet).
+            nis += self.imu_gain(i, pending, gi, ai, sg, sa)?;
             pending += 1;
-            if pending == IMU_BATCH {
+            if pending == self.imu_ws.batch {
                 self.downdate_imus(pending);
                 pending = 0;
             }
@@ -111,9 +107,9 @@ impl Filter {
     }
 
     /// One IMU's gain into columns `6·slot..6·slot+6` of `imu_ws.V`, with P = the stored P less
-    /// the `slot` pending downdates `V_s·V_sᵀ` before it: `PHᵀ = P·Hᵀ − Σ_s V_s·(H·V_s)ᵀ` over the
-    /// IMU's path columns, `S = H·PHᵀ + R = Ls·Lsᵀ`, `V = PHᵀ·Ls⁻ᵀ`, `w = Ls⁻¹·(y − H·ν)`,
-    /// `ν += V·w`. Returns `‖w‖²`.
+    /// the `slot` pending downdates `V_<·V_<ᵀ` before it: `PHᵀ = P[:, cols]·Hᵀ − V_<·(H·V_<)ᵀ`
+    /// over the IMU's path columns, `S = H·PHᵀ + R = Ls·Lsᵀ`, `V = PHᵀ·Ls⁻ᵀ`,
+    /// `w = Ls⁻¹·(y − H·ν)`, `ν += V·w`. Returns `‖w‖²`.
     fn imu_gain(
         &mut self,
         i: usize,
@@ -158,21 +154,36 @@ impl Filter {
             }
         }
         // P·Hᵀ = P[:, cols]·H_iᵀ (P is symmetric between batches; the gyroscope rows are zero on
-        // the α columns, the last `path` of `cols`), less the pending downdates.
+        // the α columns, the last `path` of `cols`), less the pending downdates:
+        // PHᵀ −= V_<·Dᵀ with D = H_i·V_<[cols, :] (6 × 6·slot), V_< the earlier gains of the batch.
         let (done, u) = ws.V.as_mut_slice().split_at_mut(6 * slot * n);
         let u = &mut u[..6 * n];
         u.fill(0.0);
         let alpha_from = k - path.len();
         add_columns_times_rows6(&self.P, n, cols, &ws.H[..6 * k], alpha_from, u);
-        // The pending downdates: PHᵀ −= V_s·D_sᵀ with D_s = H_i·V_s[cols, :], so S = H_i·PHᵀ + R
-        // loses D_s·D_sᵀ.
-        let mut S = path_product(&ws.H, cols, &DMatrixView::from_slice(u, n, 6));
-        for s_ in 0..slot {
-            let vs = &done[6 * s_ * n..6 * (s_ + 1) * n];
-            let dm = path_product(&ws.H, cols, &DMatrixView::from_slice(vs, n, 6));
-            S -= dm * dm.transpose();
-            add_product_nt_slices(u, n, n, 6, -1.0, (vs, n), (dm.as_slice(), 6), 6);
+        if slot > 0 {
+            // Dᵀ = V_<ᵀ[:, cols]·H_iᵀ from the rows of V kept as columns of Vᵀ (contiguous).
+            let (m, ld) = (6 * slot, ws.Vt.nrows());
+            let dt = &mut ws.Dt[..6 * m];
+            dt.fill(0.0);
+            add_columns_times_rows6_slices(
+                (ws.Vt.as_slice(), ld),
+                m,
+                cols,
+                &ws.H[..6 * k],
+                alpha_from,
+                (dt, m),
+            );
+            let d = &mut ws.D[..6 * m];
+            for (f, column) in d.chunks_exact_mut(6).enumerate() {
+                for (e, v) in column.iter_mut().enumerate() {
+                    *v = dt[e * m + f];
+                }
+            }
+            add_product_nt_slices(u, n, n, 6, -1.0, (done, n), (d, 6), m);
         }
+        // S = H_i·(P·Hᵀ) + R over the path rows of P·Hᵀ.
+        let mut S = path_product(&ws.H, cols, &DMatrixView::from_slice(u, n, 6));
         let mut u = DMatrixViewMut::from_slice(u, n, 6);
         let mut hnu = Vector6::<f64>::zeros();
         for (t, &c) in cols.iter().enumerate() {
@@ -193,9 +204,11 @@ impl Filter {
             S[(e, e)] += var;
             y[e] = meas - pred - hnu[e];
         }
-        // The conditioning indicator tr(H·P·Hᵀ)/min(σ_g², σ_a²), summed over the IMUs
+        // The conditioning indicator tr(R^-½·H·P·Hᵀ·R^-½) ≥ λ_max, summed over the IMUs
         // (`transaction.rs`).
-        let gain = (S.trace() - 3.0 * (sg + sa)) / sg.min(sa);
+        let gain = (0..3)
+            .map(|e| (S[(e, e)] - sg) / sg + (S[(e + 3, e + 3)] - sa) / sa)
+            .sum::<f64>();
         self.pd.risk = if self.pd.risk.is_nan() {
             f64::NAN
         } else {
@@ -215,6 +228,13 @@ impl Filter {
             right /= ls[(e, e)];
         }
         self.nu.gemv(1.0, &u, &w, 1.0);
+        // Vᵀ keeps this IMU's gain as six rows, for the next IMUs' D (contiguous per state column).
+        let (vt, ld) = (ws.Vt.as_mut_slice(), 6 * ws.batch);
+        for (r, row) in vt.chunks_exact_mut(ld).enumerate() {
+            for (e, x) in row[6 * slot..6 * slot + 6].iter_mut().enumerate() {
+                *x = u[(r, e)];
+            }
+        }
         Ok(w.norm_squared())
     }
 
@@ -253,8 +273,11 @@ impl Filter {
     }
 }
 
-/// IMUs whose rank-6 downdates of P are applied together (one rank-`6·IMU_BATCH` product).
-pub(super) const IMU_BATCH: usize = 2;
+/// At most this many IMUs' rank-6 downdates of P are applied together (one rank-`6·IMU_BATCH`
+/// product and one mirror per batch). Each pending gain costs the later IMUs of its batch an
+/// `n×6×6` correction, each batch a pass over P: 4–5 is fastest for 15 IMUs on n = 231 (2 is
+/// 8 % slower, 15 10 %; docs/imu.md).
+pub(super) const IMU_BATCH: usize = 5;
 
 /// `H_i·X[cols, :]` (6×6) for `h[6t + e] = H_i[e, cols[t]]` and the six columns of `x` (`n` rows
 /// each), as a sum of outer products over the path columns (36 independent accumulators).
@@ -269,4 +292,99 @@ fn path_product<S: RawStorage<f64, Dyn, Dyn>>(
         m += ht * RowVector6::from_fn(|_, f| x[(c, f)]);
     }
     m
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use nalgebra::{DMatrix, DVector};
+
+    use super::super::{Filter, FilterConfig};
+    use crate::kinematics::{
+        forward_kinematics, forward_velocities, imu_jacobians, imu_predictions, Data,
+    };
+
+    /// The batched, path-column update equals the dense textbook update `K = P·Hᵀ·S⁻¹`,
+    /// `ν = K·y`, `P⁺ = P − K·S·Kᵀ` over the used rows, with dropouts inside the batches (15 IMUs,
+    /// 3 dropped: batches of 5, 5, 2), and leaves `P` exactly symmetric.
+    #[test]
+    fn batched_update_with_dropouts_equals_the_dense_update() {
+        let model = Arc::new(crate::model::builtin::full_body());
+        let config = FilterConfig {
+            heading_consistent: false,
+            ..FilterConfig::default()
+        };
+        let mut f = Filter::new(model.clone(), config).unwrap();
+        let (p, k, n) = (model.dof, model.imus.len(), f.P.nrows());
+        assert!(k - 3 > 2 * super::IMU_BATCH, "the test needs three batches");
+        let mut seed = 3u64;
+        let mut next = || super::super::linalg::uniform(&mut seed);
+        for i in 0..p {
+            f.omega[i] = 0.5 * next();
+            f.alpha[i] = 2.0 * next();
+        }
+        f.predict(0.01).unwrap();
+        f.predict(0.01).unwrap();
+        assert!(!f.reset_pending);
+        let mut data = Data::new(&model);
+        let g = f.config.gravity;
+        forward_kinematics(&model, &mut data, &f.q);
+        forward_velocities(
+            &model,
+            &mut data,
+            &f.q,
+            f.omega.as_slice(),
+            f.alpha.as_slice(),
+        );
+        imu_predictions(&model, &mut data, &g);
+        imu_jacobians(&model, &mut data, &g);
+        let dropped = [2, 6, 7];
+        let (mut gyro, mut accel) = (vec![0.0; 3 * k], vec![0.0; 3 * k]);
+        let used: Vec<usize> = (0..k).filter(|i| !dropped.contains(i)).collect();
+        let rows = 6 * used.len();
+        let mut H = DMatrix::zeros(rows, n);
+        let mut y = DVector::zeros(rows);
+        let mut R = DMatrix::zeros(rows, rows);
+        let (sg, sa) = (f.config.gyro_std.powi(2), f.config.accel_std.powi(2));
+        for i in 0..k {
+            for e in 0..3 {
+                gyro[3 * i + e] = data.gyro[i][e] + f.gyro_bias[3 * i + e] + 0.02 * next();
+                accel[3 * i + e] = data.accel[i][e] + 0.2 * next();
+            }
+            if dropped.contains(&i) {
+                gyro[3 * i] = f64::NAN;
+            }
+        }
+        for (u, &i) in used.iter().enumerate() {
+            H.view_mut((6 * u, 0), (6, 3 * p))
+                .copy_from(&data.imu_jac.view((6 * i, 0), (6, 3 * p)));
+            for e in 0..3 {
+                H[(6 * u + e, 3 * p + 3 * i + e)] = 1.0;
+                y[6 * u + e] = gyro[3 * i + e] - data.gyro[i][e] - f.gyro_bias[3 * i + e];
+                y[6 * u + 3 + e] = accel[3 * i + e] - data.accel[i][e];
+                R[(6 * u + e, 6 * u + e)] = sg;
+                R[(6 * u + 3 + e, 6 * u + 3 + e)] = sa;
+            }
+        }
+        let P = f.P.clone();
+        let S = &H * &P * H.transpose() + R;
+        let Si = S.clone().cholesky().unwrap().inverse();
+        let K = &P * H.transpose() * &Si;
+        let nu = &K * &y;
+        let P_plus = &P - &K * &S * K.transpose();
+        assert_eq!(f.update_imu(&gyro, &accel).unwrap(), used.len());
+        let scale = P.amax();
+        let dp = (&f.P - &P_plus).amax() / scale;
+        let dn = (&f.nu - &nu).amax() / nu.amax();
+        assert!(dp < 1e-10, "covariance differs by {dp:e} (relative)");
+        assert!(dn < 1e-9, "correction differs by {dn:e} (relative)");
+        assert_eq!(f.P, f.P.transpose(), "P not exactly symmetric");
+        let nis = y.dot(&(&Si * &y));
+        assert!(
+            (f.imu_nis - nis).abs() < 1e-9 * nis,
+            "NIS {} vs {nis}",
+            f.imu_nis
+        );
+    }
 }

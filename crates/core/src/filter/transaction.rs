@@ -18,7 +18,7 @@
 //!   in `F·P·Fᵀ`, eq. 8); for a marker update, `tr Q − p ≥ λ_max(Q) − 1` with
 //!   `Q = I + R_Aᵀ·P_θθ·R_A` of the information form (the largest prior-to-posterior variance
 //!   ratio along any direction is `λ_max(Q)`, so `P − W·Wᵀ` cancels at most that much); for an
-//!   IMU update, `Σ tr(H·P·Hᵀ) / min(σ_g², σ_a²)` over the IMUs (the same bound, eqs. 9–12).
+//!   IMU update, `Σ tr(R^-½·H·P·Hᵀ·R^-½)` over the IMUs (the same bound, eqs. 9–12).
 //!   In tracking `κ` stays in 1–10³; a first update after a long coast, a huge `P` from
 //!   `set_state` or an initialisation exceed it.
 //!
@@ -239,14 +239,22 @@ impl Filter {
             s[i] = d.sqrt();
         }
         let (ps, s) = (self.P.as_slice(), s.as_slice());
-        let mut worst = f64::NEG_INFINITY;
+        // Four running maxima, so that the reduction vectorises (one is a serial chain).
+        let mut worst = [f64::NEG_INFINITY; 4];
         for (j, column) in ps.chunks_exact(n).enumerate() {
             let sj = s[j];
-            for (x, si) in column[j + 1..].iter().zip(&s[j + 1..]) {
-                worst = worst.max(x.abs() - si * sj);
+            let (xs, ss) = (&column[j + 1..], &s[j + 1..]);
+            let (xc, sc) = (xs.chunks_exact(4), ss.chunks_exact(4));
+            for (x, si) in xc.remainder().iter().zip(sc.remainder()) {
+                worst[0] = worst[0].max(x.abs() - si * sj);
+            }
+            for (x, si) in xc.zip(sc) {
+                for l in 0..4 {
+                    worst[l] = worst[l].max(x[l].abs() - si[l] * sj);
+                }
             }
         }
-        worst < 0.0
+        worst.iter().all(|&w| w < 0.0)
     }
 
     /// A bound on `κ(J)²` over the pending reset blocks `J` (eq. 12): the Frobenius condition
