@@ -329,3 +329,57 @@ fn p_stays_positive_definite_with_the_full_check_only_where_at_risk() {
         );
     }
 }
+
+/// Eq. (V1): a CMU skeleton (62 dof, 14 of them without a marker: fingers, thumbs, toes) tracked
+/// standing still for 60 s at 120 Hz. Without a ceiling the unseen dofs' variance grows as
+/// `q·t⁵/20` (6·10⁹ rad² at 40 s) and the prediction lost definiteness on frame 5275 (44 s);
+/// with it every call succeeds, every variance stays within its ceiling and the markers stay fitted.
+#[test]
+fn a_long_still_trial_with_unmarked_dofs_stays_positive_definite() {
+    use lgekf_core::filter::{ROTATION_CEILING, TRANSLATION_CEILING};
+    use lgekf_core::kinematics::{forward_kinematics, marker_positions, Data};
+    let Some(dir) = shared_or_skip("data/cmu_asf_amc/taiyoshoe_motioncapturepy") else {
+        return;
+    };
+    let skel = lgekf_io::read_asf(dir.join("02.asf")).unwrap();
+    let layout = lgekf_io::cmu_marker_layout(&skel).unwrap();
+    let model = Arc::new(skel.lie_model().unwrap().with_layout(&layout).unwrap());
+    let mut data = Data::new(&model);
+    forward_kinematics(&model, &mut data, &model.zero_configuration());
+    marker_positions(&model, &mut data);
+    let z: Vec<f64> = data
+        .marker_world
+        .iter()
+        .flat_map(|p| [p.x, p.y, p.z])
+        .collect();
+    let mut f = Filter::new(model.clone(), FilterConfig::default()).unwrap();
+    f.initialize_from_markers(&z).unwrap();
+    for k in 0..7200 {
+        f.predict(1.0 / 120.0)
+            .unwrap_or_else(|e| panic!("predict, frame {k}: {e}"));
+        f.update_markers(&z)
+            .unwrap_or_else(|e| panic!("update, frame {k}: {e}"));
+    }
+    let p = f.covariance().clone();
+    let dof = model.dof;
+    let largest = |r: std::ops::Range<usize>| r.map(|i| p[(i, i)]).fold(0.0, f64::max);
+    let (theta, rates) = (largest(0..dof), largest(dof..3 * dof));
+    println!("after 60 s: largest pose variance {theta:.3e}, largest rate variance {rates:.3e}");
+    assert!(
+        theta <= TRANSLATION_CEILING[0].max(ROTATION_CEILING[0]),
+        "{theta}"
+    );
+    assert!(
+        rates <= TRANSLATION_CEILING[2].max(ROTATION_CEILING[2]),
+        "{rates}"
+    );
+    assert!(p.clone().cholesky().is_some(), "P factors");
+    let mut pred = vec![0.0; z.len()];
+    f.predicted_markers(&mut pred).unwrap();
+    let err = pred
+        .iter()
+        .zip(&z)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(err < 1e-3, "markers off by {err} m");
+}

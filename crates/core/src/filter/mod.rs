@@ -37,6 +37,7 @@ pub use bias::{
 };
 pub use config::{FilterConfig, MarkerUpdate, CONFIG_RANGES};
 pub use init::InitReport;
+pub use predict::{ROTATION_CEILING, TRANSLATION_CEILING};
 pub use state::MarkerStatus;
 
 use std::sync::Arc;

@@ -10,6 +10,13 @@ use super::singer::{self, Discrete};
 use super::{Filter, FilterError};
 use crate::lie::product::{adj_exp_neg, rjac};
 use crate::lie::Mat6;
+use crate::model::JointKind;
+
+/// Variance ceilings of a rotation dof's `(θ, ω, α)` (eq. V1): σ = π rad (any angle), 100 rad/s,
+/// 10⁴ rad/s² (above every human joint's speed and acceleration).
+pub const ROTATION_CEILING: [f64; 3] = [std::f64::consts::PI * std::f64::consts::PI, 1e4, 1e8];
+/// Variance ceilings of a translation dof's `(θ, ω, α)` (eq. V1): σ = 100 m, 100 m/s, 10⁴ m/s².
+pub const TRANSLATION_CEILING: [f64; 3] = [1e4, 1e4, 1e8];
 
 impl Filter {
     /// Propagates the state by `dt` seconds (eqs. 6–8): `μ⁻ = μ·Exp(Ω(μ))`,
@@ -65,6 +72,7 @@ impl Filter {
         super::linalg::copy_block_transposed_tiled(&mut self.P, p, 0, n - p, p);
         super::linalg::symmetrize(&mut self.P, p);
         self.add_process_noise(&rates, self.adapt.jerk_factor());
+        self.cap_unseen_variances();
         let kappa = self.predict_cancellation(&rates);
         self.pd.raise(kappa);
         // Mean: θ ← θ·Exp(Ω), (ω, α) ← F_rr·(ω, α) (eq. M2; ω + dt·α for white jerk).
@@ -160,6 +168,43 @@ impl Filter {
     /// Adds `Φ(Ω)·Q·Φ(Ω)ᵀ` with `Q` the discrete noise per dof (white jerk, or Singer on the
     /// base translation, eq. M3; times `scale`) and `Φ = diag(J_r(Ω), I, I)`, and the bias
     /// random walk `Q_b = gyro_bias_walk²·dt·I`.
+    /// Eq. (V1): a dof no measurement has seen for long (an unmarked finger, an occluded limb)
+    /// has a variance growing as `q·t⁵/20` (eq. 8) without bound: 6·10⁹ rad² after 40 s, where
+    /// `F·P·Fᵀ` loses definiteness to round-off. Each entry `P_ii` above its ceiling
+    /// ([`ROTATION_CEILING`], [`TRANSLATION_CEILING`]: nothing is known beyond them) is brought
+    /// down to it by the congruence `P ← D·P·D`, `D = diag(1, …, √(c/P_ii), …, 1)`, which keeps the
+    /// correlations, positive definiteness and exact symmetry. O(n) per capped entry.
+    fn cap_unseen_variances(&mut self) {
+        let model = &self.model;
+        let (p, n) = (model.dof, self.P.nrows());
+        for joint in &model.joints {
+            for k in 0..joint.dof() {
+                let translation = match joint.kind {
+                    JointKind::Prismatic { .. } => true,
+                    JointKind::Floating => k < 3,
+                    _ => false,
+                };
+                let ceiling = if translation {
+                    TRANSLATION_CEILING
+                } else {
+                    ROTATION_CEILING
+                };
+                for (order, c) in ceiling.iter().enumerate() {
+                    let i = order * p + joint.offset + k;
+                    let v = self.P[(i, i)];
+                    if v > *c {
+                        let s = (c / v).sqrt();
+                        for j in 0..n {
+                            self.P[(i, j)] *= s;
+                            self.P[(j, i)] *= s;
+                        }
+                        self.P[(i, i)] = *c;
+                    }
+                }
+            }
+        }
+    }
+
     fn add_process_noise(&mut self, rates: &RateModels, scale: f64) {
         let model = &self.model;
         let (p, n) = (model.dof, self.P.nrows());
