@@ -87,14 +87,9 @@ fn setup(model: &Arc<Model>) -> (Filter, Vec<f64>, Vec<f64>, Vec<f64>) {
     (f, z, gyro, accel)
 }
 
+/// predict, update_markers and frame (predict + update_markers) of `model`; with IMUs also
+/// update_imu and predict_update_imu (an IMU-only frame).
 fn bench_model(c: &mut Criterion, group: &str, label: &str, model: Model) {
-    bench_ops(c, group, label, model, true);
-}
-
-/// [`bench_model`]; with IMUs also `predict_update_imu` (an IMU-only frame), the marker `frame`
-/// only with `frame` (the CMU skeleton's marker update loses definiteness after thousands of
-/// repeats of the same frame, before and after issue 20's IMU work).
-fn bench_ops(c: &mut Criterion, group: &str, label: &str, model: Model, frame: bool) {
     let model = Arc::new(model);
     let mut g = c.benchmark_group(group);
     let id = |op: &str| BenchmarkId::new(op, label);
@@ -117,15 +112,13 @@ fn bench_ops(c: &mut Criterion, group: &str, label: &str, model: Model, frame: b
             })
         });
     }
-    if frame {
-        let (mut f, ..) = setup(&model);
-        g.bench_function(id("frame"), |b| {
-            b.iter(|| {
-                f.predict(0.01).unwrap();
-                f.update_markers(&z).unwrap()
-            })
-        });
-    }
+    let (mut f, ..) = setup(&model);
+    g.bench_function(id("frame"), |b| {
+        b.iter(|| {
+            f.predict(0.01).unwrap();
+            f.update_markers(&z).unwrap()
+        })
+    });
     g.finish();
 }
 
@@ -172,7 +165,7 @@ fn cmu62() -> Model {
 }
 
 fn full_body(c: &mut Criterion) {
-    bench_ops(c, "fullbody", "cmu62_imu15", cmu62(), false);
+    bench_model(c, "fullbody", "cmu62_imu15", cmu62());
     bench_model(
         c,
         "fullbody",
