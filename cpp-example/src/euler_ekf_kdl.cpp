@@ -347,6 +347,9 @@ int run(const Scenario &sc) {
   cfg.marker_update = LGEKF_MARKER_UPDATE_EKF;
   cfg.adapt_noise = 0;  // the C++ EKF keeps its noise fixed
   cfg.estimate_gyro_bias = 0;  // markers only: the state is [q; q'; q''] as in the C++ EKF
+  // White jerk on every dof (eqs. 7-8) as in the C++ EKF, also on the base translation.
+  cfg.base_accel_time_constant = std::numeric_limits<double>::infinity();
+  cfg.base_velocity_time_constant = std::numeric_limits<double>::infinity();
   lgekf_config cfg_euler = cfg, cfg_lie = cfg;
   cfg_euler.representation = LGEKF_REPRESENTATION_EULER;
   cfg_lie.representation = LGEKF_REPRESENTATION_LIE;

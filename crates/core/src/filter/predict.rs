@@ -12,11 +12,12 @@ use crate::lie::product::{adj_exp_neg, rjac};
 use crate::lie::Mat6;
 use crate::model::JointKind;
 
-/// Variance ceilings of a rotation dof's `(θ, ω, α)` (eq. V1): σ = π rad (any angle), 100 rad/s,
-/// 10⁴ rad/s² (above every human joint's speed and acceleration).
-pub const ROTATION_CEILING: [f64; 3] = [std::f64::consts::PI * std::f64::consts::PI, 1e4, 1e8];
-/// Variance ceilings of a translation dof's `(θ, ω, α)` (eq. V1): σ = 100 m, 100 m/s, 10⁴ m/s².
-pub const TRANSLATION_CEILING: [f64; 3] = [1e4, 1e4, 1e8];
+/// Variance ceilings of a rotation dof's `(θ, ω, α)` (eq. V1): σ ≈ 10π rad, 1000 rad/s,
+/// 10⁵ rad/s², ten times beyond anything a human joint does, so that they guard the numerics
+/// and leave the estimate alone.
+pub const ROTATION_CEILING: [f64; 3] = [1e3, 1e6, 1e10];
+/// Variance ceilings of a translation dof's `(θ, ω, α)` (eq. V1): σ ≈ 30 m, 1000 m/s, 10⁵ m/s².
+pub const TRANSLATION_CEILING: [f64; 3] = [1e3, 1e6, 1e10];
 
 impl Filter {
     /// Propagates the state by `dt` seconds (eqs. 6–8): `μ⁻ = μ·Exp(Ω(μ))`,
