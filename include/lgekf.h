@@ -816,7 +816,8 @@ lgekf_status lgekf_initialize_gyro_bias_from_still(struct lgekf_filter *filter,
  * per-axis spread ≤ 0.05 rad/s and its accelerometer norm within 0.5 m/s² of |g| with a spread
  * ≤ 0.25 m/s² (docs/imu.md). `*out_start` / `*out_end` (may be NULL) receive its frames
  * `start..end`, both 0 when there is none or the filter has no bias state (then nothing changes).
- * Lengths that are not equal multiples of `3·imus` are `LGEKF_SIZE_MISMATCH`.
+ * Lengths that are not equal multiples of `3·imus` are `LGEKF_SIZE_MISMATCH`, a `dt` that is not
+ * finite and positive `LGEKF_INVALID_DT`.
  */
 lgekf_status lgekf_initialize_gyro_bias_from_first_still(struct lgekf_filter *filter,
                                                          const double *gyro,

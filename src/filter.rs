@@ -827,7 +827,8 @@ pub extern "C" fn lgekf_initialize_gyro_bias_from_still(
 /// per-axis spread ≤ 0.05 rad/s and its accelerometer norm within 0.5 m/s² of |g| with a spread
 /// ≤ 0.25 m/s² (docs/imu.md). `*out_start` / `*out_end` (may be NULL) receive its frames
 /// `start..end`, both 0 when there is none or the filter has no bias state (then nothing changes).
-/// Lengths that are not equal multiples of `3·imus` are `LGEKF_SIZE_MISMATCH`.
+/// Lengths that are not equal multiples of `3·imus` are `LGEKF_SIZE_MISMATCH`, a `dt` that is not
+/// finite and positive `LGEKF_INVALID_DT`.
 #[no_mangle]
 pub extern "C" fn lgekf_initialize_gyro_bias_from_first_still(
     filter: *mut lgekf_filter,

@@ -160,6 +160,12 @@ fn bad_sizes_are_refused_and_dropouts_tolerated() {
         .initialize_gyro_bias_from_first_still(&gyro, &accel[..accel.len() - 6], DT)
         .is_err());
     assert_eq!(find_still_window(&gyro, &accel, IMUS, 0.0, G), None);
+    for dt in [0.0, -DT, f64::NAN] {
+        assert!(matches!(
+            f.initialize_gyro_bias_from_first_still(&gyro, &accel, dt),
+            Err(lgekf_core::filter::FilterError::InvalidDt(_))
+        ));
+    }
     // A dropout (NaN) in one IMU's frame is skipped, not fatal.
     gyro[6 * 10] = f64::NAN;
     assert_eq!(find_still_window(&gyro, &accel, IMUS, DT, G), Some(0..100));

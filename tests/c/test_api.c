@@ -409,6 +409,8 @@ static void test_flow(void) {
           LGEKF_SIZE_MISMATCH);
       BAD(lgekf_initialize_gyro_bias_from_first_still(f, NULL, acc, 600, 0.01, &start, &end),
           LGEKF_NULL_POINTER);
+      BAD(lgekf_initialize_gyro_bias_from_first_still(f, g, acc, 600, 0.0, &start, &end),
+          LGEKF_INVALID_DT);
       OK(lgekf_set_gyro_bias(f, b, 3, 0.05));
     }
     OK(lgekf_set_state(f, q_true, dof, w_set, dof, a_set, dof, NULL, 0)); /* keeps P */

@@ -271,7 +271,8 @@ impl Filter {
     /// one ([`find_still_window`] with the filter's `|gravity|`; `dt` the sample interval):
     /// [`Filter::initialize_gyro_bias_from_still`] on the frames of that period. Returns the
     /// period (frames) or `None` (nothing changed: no still period, or the filter has no bias
-    /// state). Sizes that do not fit the model are a [`FilterError::SizeMismatch`].
+    /// state). Sizes that do not fit the model are a [`FilterError::SizeMismatch`], a `dt` that is
+    /// not finite and positive a [`FilterError::InvalidDt`].
     pub fn initialize_gyro_bias_from_first_still(
         &mut self,
         gyro: &[f64],
@@ -285,6 +286,9 @@ impl Filter {
                 expected: gyro.len().max(3 * k),
                 got: accel.len(),
             });
+        }
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(FilterError::InvalidDt(dt));
         }
         if self.gyro_bias.is_empty() {
             return Ok(None);
