@@ -31,7 +31,7 @@ use lgekf_core::analysis::frobenius_rotation_error;
 use lgekf_core::filter::{Filter, FilterConfig, FilterError};
 use lgekf_core::kinematics::{forward_kinematics, forward_velocities, imu_predictions, Data};
 use lgekf_core::lie::{Element, Mat3, Vec3, SO3};
-use lgekf_core::model::{ImuSpec, Model, SensorLayout};
+use lgekf_core::model::Model;
 use lgekf_experiments::cmu::{
     experiment_filter_config, observable_rotation_joints, prior_joints, simulate_markers,
     PRIOR_JERK, SEQUENCES,
@@ -39,34 +39,10 @@ use lgekf_experiments::cmu::{
 use nalgebra::DMatrix;
 use rand_distr::{Distribution, Normal};
 
-/// The 15 IMU links on a CMU ASF skeleton: pelvis, thorax, head, both humeri, radii, hands,
-/// femurs, tibias, feet.
-const IMU_LINKS: [&str; 15] = [
-    "root", "thorax", "head", "lhumerus", "rhumerus", "lradius", "rradius", "lhand", "rhand",
-    "lfemur", "rfemur", "ltibia", "rtibia", "lfoot", "rfoot",
-];
-
 const GYRO_STD: f64 = 0.01;
 const ACCEL_STD: f64 = 0.1;
 const BIAS_STD: f64 = 0.01;
 const MARKER_STD: f64 = 0.001;
-
-/// The CMU 41 markers plus the 15 IMUs, each 2–4 cm off its bone and turned against it (so that
-/// the lever-arm terms and the sensor rotation are exercised).
-fn with_imus(skel: &lgekf_io::AsfSkeleton) -> Model {
-    let mut layout: SensorLayout = lgekf_io::cmu_marker_layout(skel).unwrap();
-    for (i, link) in IMU_LINKS.iter().enumerate() {
-        let s = i as f64;
-        layout.imus.push(ImuSpec {
-            name: format!("imu_{link}"),
-            link: link.to_string(),
-            position: [0.02 + 0.001 * s, -0.03, 0.04 - 0.002 * s],
-            rpy: Some([0.3 - 0.04 * s, -0.2, 0.5 + 0.1 * s]),
-            quaternion_wxyz: None,
-        });
-    }
-    skel.lie_model().unwrap().with_layout(&layout).unwrap()
-}
 
 /// One CMU sequence: the markers-only model, the same with IMUs, the truth (frames 1..N−1 of the
 /// AMC, where the central differences exist), its ω and α, and the true IMU signals.
@@ -147,7 +123,7 @@ fn load(k: usize, frames: Option<usize>) -> Sequence {
     let motion = lgekf_io::read_amc(data_path(&format!("cmu_asf_amc/{amc}")), &skel).unwrap();
     let layout = lgekf_io::cmu_marker_layout(&skel).unwrap();
     let markers_only = Arc::new(skel.lie_model().unwrap().with_layout(&layout).unwrap());
-    let fused = Arc::new(with_imus(&skel));
+    let fused = Arc::new(lgekf_experiments::support::cmu_with_imus(&skel));
     let raw: Vec<Vec<Element>> = (0..frames.map_or(motion.frames, |f| f.min(motion.frames)))
         .map(|f| motion.configuration(&fused, f).unwrap())
         .collect();
@@ -629,48 +605,4 @@ fn a_still_window_initialises_the_bias_and_a_moving_one_is_refused() {
         off.initialize_gyro_bias_from_still(&window),
         Err(FilterError::InvalidConfig(_))
     ));
-}
-
-/// Cost of the bias state: mean time of `update_imu` and `predict` on the 62-dof CMU skeleton
-/// with 15 IMUs, bias state on and off (test profile; `cargo bench -p lgekf-experiments --bench
-/// filter -- imu_bias` measures the 54-dof human in release).
-#[test]
-#[ignore = "timing: cargo test --test filter_imu_bias -- --ignored --nocapture"]
-fn imu_update_cost_with_and_without_bias_state() {
-    let Some(_) = shared_data_or_skip("cmu_asf_amc") else {
-        return;
-    };
-    let s = load(5, Some(40));
-    let mut mean = [[0.0; 2]; 2];
-    for (slot, on) in [true, false].into_iter().enumerate() {
-        let config = FilterConfig {
-            estimate_gyro_bias: on,
-            ..FilterConfig::default()
-        };
-        let mut f = Filter::new(s.fused.clone(), config).unwrap();
-        f.set_state(&s.truth[0], &s.omega[0], &s.alpha[0], None)
-            .unwrap();
-        let (mut tu, mut tp, n) = (0.0, 0.0, 2000);
-        for i in 0..n {
-            let (gyro, accel) = &s.imu[i % s.imu.len()];
-            let t0 = std::time::Instant::now();
-            f.predict(1.0 / 120.0).unwrap();
-            let t1 = std::time::Instant::now();
-            f.update_imu(gyro, accel).unwrap();
-            tu += t1.elapsed().as_secs_f64();
-            tp += (t1 - t0).as_secs_f64();
-        }
-        mean[slot] = [1e6 * tu / n as f64, 1e6 * tp / n as f64];
-        println!(
-            "bias state {on}: state dim {}, update_imu {:.0} µs, predict {:.0} µs",
-            f.state_dim(),
-            mean[slot][0],
-            mean[slot][1]
-        );
-    }
-    println!(
-        "ratio on/off: update_imu {:.2}, predict {:.2}",
-        mean[0][0] / mean[1][0],
-        mean[0][1] / mean[1][1]
-    );
 }

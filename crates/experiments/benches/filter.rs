@@ -8,7 +8,7 @@ use lgekf_experiments::support;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use lgekf_core::filter::{Filter, FilterConfig};
-use lgekf_core::model::{ImuSpec, Model, SensorLayout, UrdfOptions};
+use lgekf_core::model::{Model, SensorLayout, UrdfOptions};
 
 /// A chain of `dof` degrees of freedom: spherical joints (plus one revolute for the remainder),
 /// links 0.1 m, two markers and one IMU per link.
@@ -137,31 +137,15 @@ fn fullbody3d() -> lgekf_io::BioMod {
     lgekf_io::read_biomod(path).expect("fullbody3d.bioMod")
 }
 
-/// The 62-dof CMU skeleton (02.asf) with the CMU 41 markers and 15 IMUs (pelvis, thorax, head,
-/// humeri, radii, hands, femurs, tibias, feet; 2–4 cm off the bone and turned against it), the
-/// layout of `tests/filter_imu_bias.rs` (issue 20: the IMU update ≤ 150 µs).
+/// The 62-dof CMU skeleton (02.asf) with the CMU 41 markers and 15 IMUs
+/// ([`support::cmu_with_imus`], the layout of `tests/filter_imu_bias.rs`; issue 20: the IMU
+/// update ≤ 150 µs).
 fn cmu62() -> Model {
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../../../shared/data/cmu_asf_amc/taiyoshoe_motioncapturepy/02.asf"
     );
-    let skel = lgekf_io::read_asf(path).expect("02.asf");
-    let mut layout = lgekf_io::cmu_marker_layout(&skel).expect("CMU markers");
-    let links = [
-        "root", "thorax", "head", "lhumerus", "rhumerus", "lradius", "rradius", "lhand", "rhand",
-        "lfemur", "rfemur", "ltibia", "rtibia", "lfoot", "rfoot",
-    ];
-    for (i, link) in links.iter().enumerate() {
-        let s = i as f64;
-        layout.imus.push(ImuSpec {
-            name: format!("imu_{link}"),
-            link: link.to_string(),
-            position: [0.02 + 0.001 * s, -0.03, 0.04 - 0.002 * s],
-            rpy: Some([0.3 - 0.04 * s, -0.2, 0.5 + 0.1 * s]),
-            quaternion_wxyz: None,
-        });
-    }
-    skel.lie_model().unwrap().with_layout(&layout).unwrap()
+    support::cmu_with_imus(&lgekf_io::read_asf(path).expect("02.asf"))
 }
 
 fn full_body(c: &mut Criterion) {
@@ -193,25 +177,32 @@ fn full_body(c: &mut Criterion) {
     );
 }
 
-/// The IMU update of the 54-dof human with its 17 IMUs, with and without the gyroscope bias state
+/// The IMU update and a predict + IMU update frame of the 54-dof human with its 17 IMUs and of
+/// the 62-dof CMU skeleton with 15, with and without the gyroscope bias state
 /// (`FilterConfig::estimate_gyro_bias`; docs/imu.md reports the ratio).
 fn imu_bias(c: &mut Criterion) {
-    let model = Arc::new(human48());
-    let (_, gyro, accel) = support::steady_frame(&model);
     let mut g = c.benchmark_group("imu_bias");
-    for on in [true, false] {
-        let config = FilterConfig {
-            estimate_gyro_bias: on,
-            ..FilterConfig::default()
-        };
-        let mut f = Filter::new(model.clone(), config).unwrap();
-        let label = if on { "bias_state" } else { "no_bias_state" };
-        g.bench_function(BenchmarkId::new("update_imu", label), |b| {
-            b.iter(|| f.update_imu(&gyro, &accel).unwrap())
-        });
-        g.bench_function(BenchmarkId::new("predict", label), |b| {
-            b.iter(|| f.predict(0.01).unwrap())
-        });
+    for (name, model) in [("human48", human48()), ("cmu62", cmu62())] {
+        let model = Arc::new(model);
+        let (_, gyro, accel) = support::steady_frame(&model);
+        for on in [true, false] {
+            let config = FilterConfig {
+                estimate_gyro_bias: on,
+                ..FilterConfig::default()
+            };
+            let label = format!("{name}_{}", if on { "bias_state" } else { "no_bias_state" });
+            let mut f = Filter::new(model.clone(), config.clone()).unwrap();
+            g.bench_function(BenchmarkId::new("update_imu", &label), |b| {
+                b.iter(|| f.update_imu(&gyro, &accel).unwrap())
+            });
+            let mut f = Filter::new(model.clone(), config).unwrap();
+            g.bench_function(BenchmarkId::new("predict_update_imu", &label), |b| {
+                b.iter(|| {
+                    f.predict(1.0 / 120.0).unwrap();
+                    f.update_imu(&gyro, &accel).unwrap()
+                })
+            });
+        }
     }
     g.finish();
 }

@@ -37,3 +37,31 @@ pub fn human48_floating() -> Model {
     )
     .expect("48-dof URDF")
 }
+
+/// The 15 IMU links on a CMU ASF skeleton: pelvis, thorax, head, both humeri, radii, hands,
+/// femurs, tibias, feet.
+pub const CMU_IMU_LINKS: [&str; 15] = [
+    "root", "thorax", "head", "lhumerus", "rhumerus", "lradius", "rradius", "lhand", "rhand",
+    "lfemur", "rfemur", "ltibia", "rtibia", "lfoot", "rfoot",
+];
+
+/// A CMU ASF skeleton with the CMU 41 markers plus 15 IMUs on [`CMU_IMU_LINKS`], each 2–4 cm off
+/// its bone and turned against it (so that the lever-arm terms and the sensor rotation are
+/// exercised): the layout of the IMU tests and benchmarks of issue 20.
+pub fn cmu_with_imus(skel: &lgekf_io::AsfSkeleton) -> Model {
+    let mut layout = lgekf_io::cmu_marker_layout(skel).expect("CMU markers");
+    for (i, link) in CMU_IMU_LINKS.iter().enumerate() {
+        let s = i as f64;
+        layout.imus.push(lgekf_core::model::ImuSpec {
+            name: format!("imu_{link}"),
+            link: link.to_string(),
+            position: [0.02 + 0.001 * s, -0.03, 0.04 - 0.002 * s],
+            rpy: Some([0.3 - 0.04 * s, -0.2, 0.5 + 0.1 * s]),
+            quaternion_wxyz: None,
+        });
+    }
+    skel.lie_model()
+        .expect("Lie form")
+        .with_layout(&layout)
+        .expect("layout")
+}
