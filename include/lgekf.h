@@ -779,6 +779,24 @@ lgekf_status lgekf_get_reinitialized(const struct lgekf_filter *filter, uint8_t 
 lgekf_status lgekf_get_imu_nis(const struct lgekf_filter *filter, double *out_nis);
 
 /**
+ * Sets each marker's weight, `weights_len` = markers doubles in model marker order (default 1):
+ * marker `i`'s noise becomes `marker_std/√wᵢ`, as OpenSim's IK weighs its squared error by `wᵢ`;
+ * a weight of 0 ignores the marker (it reads as occluded). Weights must be finite and in
+ * `[0, 1e6]`; nothing changes on error (`LGEKF_SIZE_MISMATCH`, `LGEKF_NON_FINITE`,
+ * `LGEKF_INVALID_ARGUMENT`).
+ */
+lgekf_status lgekf_set_marker_weights(struct lgekf_filter *filter,
+                                      const double *weights,
+                                      size_t weights_len);
+
+/**
+ * The marker weights in use, `weights_len` = markers doubles (see `lgekf_set_marker_weights`).
+ */
+lgekf_status lgekf_get_marker_weights(const struct lgekf_filter *filter,
+                                      double *weights,
+                                      size_t weights_len);
+
+/**
  * The gyroscope bias estimates, 3 doubles per IMU (rad/s, sensor frame, model IMU order):
  * `bias_len` must be 3·imus, or 0 when the filter has no bias state (`estimate_gyro_bias` 0 or
  * no IMUs).

@@ -765,6 +765,41 @@ pub extern "C" fn lgekf_get_imu_nis(
     })
 }
 
+/// Sets each marker's weight, `weights_len` = markers doubles in model marker order (default 1):
+/// marker `i`'s noise becomes `marker_std/√wᵢ`, as OpenSim's IK weighs its squared error by `wᵢ`;
+/// a weight of 0 ignores the marker (it reads as occluded). Weights must be finite and in
+/// `[0, 1e6]`; nothing changes on error (`LGEKF_SIZE_MISMATCH`, `LGEKF_NON_FINITE`,
+/// `LGEKF_INVALID_ARGUMENT`).
+#[no_mangle]
+pub extern "C" fn lgekf_set_marker_weights(
+    filter: *mut lgekf_filter,
+    weights: *const c_double,
+    weights_len: size_t,
+) -> lgekf_status {
+    ffi_guard!({
+        let mut f = filter_mut(c_arg!(mut filter, "filter")?)?;
+        let w = c_arg!(slice weights, weights_len, "weights")?;
+        f.filter.set_marker_weights(w)?;
+        Ok(())
+    })
+}
+
+/// The marker weights in use, `weights_len` = markers doubles (see `lgekf_set_marker_weights`).
+#[no_mangle]
+pub extern "C" fn lgekf_get_marker_weights(
+    filter: *const lgekf_filter,
+    weights: *mut c_double,
+    weights_len: size_t,
+) -> lgekf_status {
+    get_vector(
+        filter,
+        weights,
+        weights_len,
+        "weights",
+        Filter::marker_weights,
+    )
+}
+
 /// The gyroscope bias estimates, 3 doubles per IMU (rad/s, sensor frame, model IMU order):
 /// `bias_len` must be 3·imus, or 0 when the filter has no bias state (`estimate_gyro_bias` 0 or
 /// no IMUs).

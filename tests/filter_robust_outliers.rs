@@ -105,55 +105,68 @@ fn two_hands_truth(t: f64) -> Vec<Element> {
     vec![l[0], l[1], r[0], r[1]]
 }
 
+/// Both hands' labels swapped for 1 s: rejected on every swap frame, and tracked again 0.5 s after,
+/// over 12 noise seeds. Before the limb recovery (eq. R2 in `recovery.rs`) 3 of the 12 seeds kept
+/// one arm 25–45 mm off, its shoulder caught in a wrong turn after the coast.
 #[test]
 fn a_swap_of_two_single_marker_hands_is_rejected_with_adaptation_on() {
     let model = Arc::new(two_hands());
-    let mut f = filter(&model, defaults());
-    assert!(f.config().adapt_noise);
     let (lh, rh) = (
         model.marker_index("lh").unwrap(),
         model.marker_index("rh").unwrap(),
     );
-    let mut r = rng(7);
-    let dt = 0.01;
-    let (mut swapped, mut rejected, mut worst_after) = (0, 0, 0.0f64);
-    for k in 0..800 {
-        let t = k as f64 * dt;
-        let truth = markers_at(&model, &two_hands_truth(t));
-        let mut z = truth.clone();
-        add_noise(&mut z, 0.001, &mut r);
-        let swap = (3.0..4.0).contains(&t);
-        if swap {
-            for e in 0..3 {
-                z.swap(3 * lh + e, 3 * rh + e);
+    for seed in 1..=12 {
+        let mut f = filter(&model, defaults());
+        assert!(f.config().adapt_noise);
+        let mut r = rng(seed);
+        let dt = 0.01;
+        let (mut swapped, mut rejected, mut worst_after) = (0, 0, 0.0f64);
+        for k in 0..800 {
+            let t = k as f64 * dt;
+            let truth = markers_at(&model, &two_hands_truth(t));
+            let mut z = truth.clone();
+            add_noise(&mut z, 0.001, &mut r);
+            let swap = (3.0..4.0).contains(&t);
+            if swap {
+                for e in 0..3 {
+                    z.swap(3 * lh + e, 3 * rh + e);
+                }
+            }
+            if k == 0 {
+                f.set_state(&two_hands_truth(0.0), &[0.0; 8], &[0.0; 8], None)
+                    .unwrap();
+            } else {
+                f.predict(dt).unwrap();
+            }
+            f.update_markers(&z).unwrap();
+            if swap {
+                swapped += 1;
+                let s = f.marker_status();
+                rejected +=
+                    usize::from(s[lh] == MarkerStatus::Rejected && s[rh] == MarkerStatus::Rejected);
+            }
+            if t >= 4.5 {
+                let mut pred = vec![0.0; 12];
+                f.predicted_markers(&mut pred).unwrap();
+                worst_after = worst_after.max(lgekf_core::analysis::marker_mae_mm(&pred, &truth));
             }
         }
-        if k == 0 {
-            f.set_state(&two_hands_truth(0.0), &[0.0; 8], &[0.0; 8], None)
-                .unwrap();
-        } else {
-            f.predict(dt).unwrap();
-        }
-        f.update_markers(&z).unwrap();
-        if swap {
-            swapped += 1;
-            let s = f.marker_status();
-            rejected +=
-                usize::from(s[lh] == MarkerStatus::Rejected && s[rh] == MarkerStatus::Rejected);
-        }
-        if t >= 4.5 {
-            let mut pred = vec![0.0; 12];
-            f.predicted_markers(&mut pred).unwrap();
-            worst_after = worst_after.max(lgekf_core::analysis::marker_mae_mm(&pred, &truth));
-        }
+        let frac = rejected as f64 / swapped as f64;
+        println!(
+            "seed {seed}: both hands rejected in {:.0} % of the swap frames; worst MAE after \
+             {worst_after:.2} mm, {} re-fits",
+            100.0 * frac,
+            f.reinit_count()
+        );
+        assert!(
+            frac >= 0.99,
+            "seed {seed}: swap rejected in {frac} of its frames"
+        );
+        assert!(
+            worst_after < 5.0,
+            "seed {seed}: {worst_after} mm after the swap"
+        );
     }
-    let frac = rejected as f64 / swapped as f64;
-    println!(
-        "both hands rejected in {:.0} % of the swap frames; worst MAE after {worst_after:.2} mm",
-        100.0 * frac
-    );
-    assert!(frac >= 0.99, "swap rejected in {frac} of its frames");
-    assert!(worst_after < 5.0);
 }
 
 /// Runs CMU 02_01 (walk) at 120 Hz with `corrupt(frame, z)` applied to the noisy frames; returns

@@ -7,6 +7,7 @@ mod common;
 use std::collections::HashMap;
 
 use lgekf_core::kinematics::{forward_kinematics, marker_positions, Data};
+use lgekf_io::osim::read_ik_tasks;
 use lgekf_io::{read_marker_set, read_mot, read_osim, read_trc, OsimModel};
 
 /// `(model, trc, mot)` of a shared trial.
@@ -247,15 +248,20 @@ fn coupled_knee_marker_jacobian_matches_central_differences() {
     assert!(worst < 1e-7, "{worst}");
 }
 
-/// Tracks the TRC with the scaled model (default filter settings) and returns the RMS (deg) of
-/// hip, knee and ankle flexion against OpenSim's IK over the overlap, per coordinate.
-fn track_against_ik(t: &Trial) -> Vec<(String, f64)> {
+/// Tracks the TRC with the scaled model (default filter settings; with `tasks`, OpenSim's IK
+/// marker weights as filter weights) and returns the RMS (deg) of hip, knee and ankle flexion
+/// against OpenSim's IK over the overlap, per coordinate.
+fn track_against_ik(t: &Trial, tasks: Option<&lgekf_io::osim::IkTasks>) -> Vec<(String, f64)> {
     use lgekf_core::filter::{Filter, FilterConfig};
     let model = &t.osim.model;
     let names: Vec<&str> = model.markers.iter().map(|m| m.name.as_str()).collect();
     let traj = t.trc.select(&names);
     let mut filter =
         Filter::new(std::sync::Arc::new(model.clone()), FilterConfig::default()).unwrap();
+    if let Some(tasks) = tasks {
+        let w = tasks.marker_weights(names.iter().copied());
+        filter.set_marker_weights(&w).unwrap();
+    }
     let k0 = (0..traj.frames)
         .find(|&k| match filter.initialize_from_markers(traj.frame(k)) {
             Ok(r) => {
@@ -379,16 +385,23 @@ fn tracking_reproduces_opensim_flexion_angles() {
     ) else {
         return;
     };
-    let rms = track_against_ik(&gait(&g));
+    let g = gait(&g);
+    let rms = track_against_ik(&g, None);
     println!("gait2392 walk: flexion RMS vs OpenSim IK (deg): {rms:.2?}");
     for (c, r) in &rms {
         assert!(*r <= 5.0, "gait2392: {c} RMS {r:.2}°");
+    }
+    let tasks = read_ik_tasks(h.join("../opensim_gait2392_walk/subject01_Setup_IK.xml")).unwrap();
+    let rms = track_against_ik(&g, Some(&tasks));
+    println!("gait2392 walk, its IK setup's marker weights: {rms:.2?}");
+    for (c, r) in &rms {
+        assert!(*r <= 5.0, "gait2392 weighted: {c} RMS {r:.2}°");
     }
     // The shared Hamner model's markers are the generic set, not placed on this subject (its IK
     // used another, registered model): place them from the static trial first, as OpenSim's
     // ScaleTool does (docs/opensim.md).
     let mut t = hamner(&h);
-    let rms = track_against_ik(&t);
+    let rms = track_against_ik(&t, None);
     println!("Hamner run, markers as in the file: {rms:.2?}");
     let mut st = read_trc(h.join("subject02_static.trc")).unwrap();
     st.occlude_exact_zeros();
@@ -414,12 +427,19 @@ fn tracking_reproduces_opensim_flexion_angles() {
         "Hamner, placed markers: FK at IK angles vs TRC over {n} markers: RMS {:.1} mm",
         fk * 1e3
     );
-    let rms = track_against_ik(&t);
+    let rms = track_against_ik(&t, None);
     println!("Hamner run, placed markers: flexion RMS vs OpenSim IK (deg): {rms:.2?}");
-    // Measured 6.24 / 6.36 (hips), 3.09 / 3.51 (knees), 2.34 / 3.39 (ankles); floors with margin.
+    // Measured 4.57 / 4.71 (hips), 2.48 / 2.94 (knees), 2.59 / 2.87 (ankles).
     for (c, r) in &rms {
-        let floor = if c.starts_with("hip") { 7.0 } else { 4.0 };
-        assert!(*r <= floor, "Hamner: {c} RMS {r:.2}° (floor {floor}°)");
+        assert!(*r <= 5.0, "Hamner: {c} RMS {r:.2}°");
+    }
+    // With the marker weights of the trial's own IK task set (Tasks_IK.xml), as OpenSim's IK ran.
+    let tasks = read_ik_tasks(h.join("Tasks_IK.xml")).unwrap();
+    let rms = track_against_ik(&t, Some(&tasks));
+    println!("Hamner run, placed markers, Tasks_IK.xml weights: {rms:.2?}");
+    // Measured 3.52 / 3.31 (hips), 2.37 / 2.44 (knees), 2.10 / 1.69 (ankles).
+    for (c, r) in &rms {
+        assert!(*r <= 4.0, "Hamner weighted: {c} RMS {r:.2}°");
     }
 }
 

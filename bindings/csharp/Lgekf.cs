@@ -319,6 +319,8 @@ namespace Lgekf
         [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_get_imu_nis(FilterHandle f, out double nis);
         [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_get_gyro_bias(FilterHandle f, [Out] double[] b, UIntPtr len);
         [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_set_gyro_bias(FilterHandle f, double[] b, UIntPtr len, double std);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_set_marker_weights(FilterHandle f, double[] w, UIntPtr len);
+        [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_get_marker_weights(FilterHandle f, [Out] double[] w, UIntPtr len);
         [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_initialize_gyro_bias_from_still(FilterHandle f, double[] gyro, UIntPtr len, out UIntPtr imus);
         [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_initialize_gyro_bias_from_first_still(FilterHandle f, double[] gyro, double[] accel, UIntPtr len, double dt, out UIntPtr start, out UIntPtr end);
         [DllImport(Lib, CallingConvention = C)] internal static extern int lgekf_filter_state_dim(FilterHandle f, out UIntPtr dim);
@@ -530,6 +532,15 @@ namespace Lgekf
 
         /// <summary>Gyroscope bias estimates, 3 per IMU (rad/s, sensor frame); empty without bias state.</summary>
         public double[] GyroBias { get { return Get(Native.lgekf_get_gyro_bias, StateDim - 3 * Dof); } }
+
+        /// <summary>Per-marker weights (1 by default): σᵢ = marker_std/√wᵢ; 0 ignores the marker.</summary>
+        public double[] MarkerWeights { get { return Get(Native.lgekf_get_marker_weights, Model.MarkerNames.Length); } }
+
+        /// <summary>Sets the per-marker weights (model marker order).</summary>
+        public void SetMarkerWeights(double[] weights)
+        {
+            Native.Check(Native.lgekf_set_marker_weights(handle, weights, (UIntPtr)weights.Length));
+        }
 
         /// <summary>Replaces the bias mean; with std &gt; 0 also its covariance std²·I.</summary>
         public void SetGyroBias(double[] bias, double std = 0.0)

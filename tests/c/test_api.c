@@ -804,6 +804,21 @@ static void test_bad_inputs(void) {
     CHECK(imus == 0);
     BAD(lgekf_set_gyro_bias(f, b, 3, -1.0), LGEKF_INVALID_CONFIG);
   }
+  /* marker weights: wrong length, NaN, negative, beyond 1e6; the weights stay 1 */
+  {
+    double mw[6] = {1, 1, 1, 1, 1, 1}, got[6] = {0, 0, 0, 0, 0, 0};
+    BAD(lgekf_set_marker_weights(f, mw, 5), LGEKF_SIZE_MISMATCH);
+    BAD(lgekf_set_marker_weights(f, NULL, 6), LGEKF_NULL_POINTER);
+    mw[2] = NAN;
+    BAD(lgekf_set_marker_weights(f, mw, 6), LGEKF_NON_FINITE);
+    mw[2] = -1.0;
+    BAD(lgekf_set_marker_weights(f, mw, 6), LGEKF_INVALID_ARGUMENT);
+    mw[2] = 2e6;
+    BAD(lgekf_set_marker_weights(f, mw, 6), LGEKF_INVALID_ARGUMENT);
+    BAD(lgekf_get_marker_weights(f, got, 5), LGEKF_SIZE_MISMATCH);
+    OK(lgekf_get_marker_weights(f, got, 6));
+    CHECK(got[0] == 1.0 && got[2] == 1.0 && got[5] == 1.0);
+  }
   /* getters: outputs untouched on error */
   for (k = 0; k < MAXN; ++k) q[k] = w[k] = a[k] = sentinel;
   BAD(lgekf_get_state(f, q, 3, w, 4, a, 4), LGEKF_SIZE_MISMATCH);
@@ -838,6 +853,19 @@ static void test_bad_inputs(void) {
     for (k = 0; k < 18; ++k) occluded[k] = NAN;
     OK(lgekf_update_markers(f, occluded, 18, &used));
     CHECK(used == 0);
+  }
+  /* A marker of weight 0 is ignored: it reads as occluded. */
+  {
+    double mw[6] = {1, 1, 0, 1, 1, 1}, got[6];
+    int32_t status[6];
+    OK(lgekf_set_marker_weights(f, mw, 6));
+    OK(lgekf_get_marker_weights(f, got, 6));
+    CHECK(got[2] == 0.0 && got[3] == 1.0);
+    OK(lgekf_model_marker_positions(model, q0, 4, z, 18));
+    OK(lgekf_initialize_from_markers(f, z, 18));
+    OK(lgekf_update_markers(f, z, 18, &used));
+    OK(lgekf_get_marker_status(f, status, 6));
+    CHECK(used == 5 && status[2] == LGEKF_MARKER_OCCLUDED && status[3] == LGEKF_MARKER_USED);
   }
   CHECK(strcmp(lgekf_status_string(999), "LGEKF_UNKNOWN_STATUS") == 0);
   CHECK(strcmp(lgekf_status_string(LGEKF_POISONED), "LGEKF_POISONED") == 0);

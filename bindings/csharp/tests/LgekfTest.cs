@@ -240,6 +240,14 @@ public static class LgekfTest
                     z[3] = double.NaN;
                     f.Predict(0.01);
                     Check(f.UpdateMarkers(z) == 5 && f.MarkerStatus[1] == MarkerStatus.Occluded, "occlusion");
+                    Check(f.MarkerWeights.Length == 6 && f.MarkerWeights[0] == 1.0, "weights default to 1");
+                    f.SetMarkerWeights(new double[] { 1, 1, 1, 1, 0, 1 });
+                    f.Predict(0.01);
+                    Check(f.UpdateMarkers(z) == 4 && f.MarkerStatus[4] == MarkerStatus.Occluded, "weight 0 ignores a marker");
+                    Fails(Status.InvalidArgument, () => f.SetMarkerWeights(new double[] { 1, 1, -1, 1, 1, 1 }), "negative weight");
+                    Fails(Status.SizeMismatch, () => f.SetMarkerWeights(new double[] { 1 }), "one weight");
+                    Check(f.MarkerWeights[4] == 0.0, "weights unchanged after an error");
+                    f.SetMarkerWeights(new double[] { 1, 1, 1, 1, 1, 1 });
                     Check(f.UpdateImu(new double[] { 0, 0, 0 }, new double[] { 0, 0, 9.81 }) == 1 && f.ImuNis >= 0, "imu");
                     f.SetState(new double[] { 0.1, 0.2, -0.3, 0.4 }, new double[] { 1, 2, 3, 4 }, new double[] { -1, -2, -3, -4 });
                     f.GetState(out q, out w, out a);

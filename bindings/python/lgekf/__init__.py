@@ -631,6 +631,16 @@ class Filter:
         nb = self.state_dim - 3 * self.dof
         return self._vector(_lib.lgekf_get_gyro_bias, nb).reshape(-1, 3)
 
+    @property
+    def marker_weights(self):
+        """(markers,) weight of each marker (1 by default; see set_marker_weights)."""
+        return self._vector(_lib.lgekf_get_marker_weights, len(self.model.marker_names))
+
+    def set_marker_weights(self, weights):
+        """Per-marker weights (markers,): σᵢ = marker_std/√wᵢ, 0 ignores the marker."""
+        _a, p, n = _input(weights)
+        _check(_lib.lgekf_set_marker_weights(self._h(), p, n))
+
     def set_gyro_bias(self, bias, std=0.0):
         """Replaces the bias mean ((imus, 3)); with std > 0 also its covariance std²·I."""
         _a, p, n = _input(bias)

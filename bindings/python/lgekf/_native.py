@@ -213,6 +213,8 @@ _SIGNATURES = {
     "lgekf_get_imu_nis": ([_FILTER, _D], None),
     "lgekf_get_gyro_bias": ([_FILTER, _D, c_size_t], None),
     "lgekf_set_gyro_bias": ([_FILTER, _D, c_size_t, c_double], None),
+    "lgekf_set_marker_weights": ([_FILTER, _D, c_size_t], None),
+    "lgekf_get_marker_weights": ([_FILTER, _D, c_size_t], None),
     "lgekf_initialize_gyro_bias_from_still": ([_FILTER, _D, c_size_t, _SZ], None),
     "lgekf_initialize_gyro_bias_from_first_still": (
         [_FILTER, _D, _D, c_size_t, c_double, _SZ, _SZ], None),

@@ -165,6 +165,16 @@ def test_flow_tracks_a_static_arm(arm):
         f.predict(0.01)
         assert f.update_markers(z_occ) == 5
         assert f.marker_status[1] == lgekf.MarkerStatus.OCCLUDED and np.isnan(f.marker_nis[1])
+        # per-marker weights: 0 ignores a marker; bad weights are refused and change nothing
+        np.testing.assert_array_equal(f.marker_weights, np.ones(6))
+        f.set_marker_weights([1, 1, 1, 0, 2, 1])
+        f.predict(0.01)
+        assert f.update_markers(z) == 5 and f.marker_status[3] == lgekf.MarkerStatus.OCCLUDED
+        with pytest.raises(LgekfError) as e:
+            f.set_marker_weights([1, 1, -1, 1, 1, 1])
+        assert e.value.status == Status.INVALID_ARGUMENT
+        np.testing.assert_array_equal(f.marker_weights, [1, 1, 1, 0, 2, 1])
+        f.set_marker_weights(np.ones(6))
         # IMU update and dropout
         assert f.update_imu([[0.0, 0.0, 0.0]], [[0.0, 0.0, 9.81]]) == 1
         assert f.imu_nis >= 0

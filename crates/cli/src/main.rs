@@ -283,6 +283,11 @@ pub struct TrackArgs {
     /// Chi-square gate on a marker's NIS (3 dof); `inf` disables gating.
     #[arg(long, default_value_t = 16.27)]
     pub gate_chi2: f64,
+    /// Per-marker weights (σᵢ = σ/√wᵢ): an OpenSim IK task set (`.xml`: Tasks_IK.xml or an IK
+    /// setup) or lines `MARKER WEIGHT`; relative to the median listed weight, unlisted markers
+    /// weigh 1 on that scale, 0 ignores a marker.
+    #[arg(long, value_name = "FILE")]
+    pub marker_weights: Option<PathBuf>,
     /// Vertical axis of the recording; the data are rotated so that it becomes +z.
     #[arg(long, value_enum, default_value_t = Up::Auto)]
     pub up: Up,

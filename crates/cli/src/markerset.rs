@@ -71,6 +71,49 @@ pub fn detect(labels: &[String]) -> Option<(&'static Preset, usize, usize)> {
 /// (the first label of a marker that the recording has is used). Either a JSON object
 /// `{"LABEL": "MARKER", …}` or text lines `LABEL MARKER` (also `LABEL,MARKER`, `LABEL = MARKER`;
 /// a label may hold spaces, the marker is the last word; `#` starts a comment).
+/// Marker weights from an OpenSim IK task set (`.xml`) or lines `MARKER WEIGHT` (`,`, `=` or
+/// tabs also separate; `#` starts a comment), as OpenSim task weights.
+pub fn read_marker_weights(path: &Path) -> CliResult<lgekf_io::osim::IkTasks> {
+    let is_xml = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("xml"));
+    if is_xml {
+        return Ok(lgekf_io::osim::read_ik_tasks(path)?);
+    }
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("cannot read marker weights {}: {e}", path.display()))?;
+    let mut tasks = lgekf_io::osim::IkTasks::default();
+    for (n, line) in text.lines().enumerate() {
+        let line = line.split('#').next().unwrap_or("").trim();
+        if line.is_empty() {
+            continue;
+        }
+        let bad = || {
+            format!(
+                "marker weights {} line {}: expected 'MARKER WEIGHT' with a weight >= 0, got \
+                 '{line}'",
+                path.display(),
+                n + 1
+            )
+        };
+        // `MARKER,WEIGHT`, `MARKER = WEIGHT`, `MARKER<tab>WEIGHT`, or else the last word.
+        let (name, w) = line
+            .find([',', '=', '\t'])
+            .map(|at| (line[..at].trim(), line[at + 1..].trim()))
+            .or_else(|| line.rsplit_once(' ').map(|(m, w)| (m.trim(), w.trim())))
+            .ok_or_else(bad)?;
+        let w: f64 = w.parse().map_err(|_| bad())?;
+        if name.is_empty() || !w.is_finite() || w < 0.0 {
+            return Err(bad().into());
+        }
+        tasks.markers.insert(name.to_string(), w);
+    }
+    if tasks.markers.is_empty() {
+        return Err(format!("marker weights {}: no 'MARKER WEIGHT' line", path.display()).into());
+    }
+    Ok(tasks)
+}
+
 pub fn read_marker_map(path: &Path) -> CliResult<Vec<(String, String)>> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| format!("cannot read marker map {}: {e}", path.display()))?;

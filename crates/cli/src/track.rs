@@ -492,6 +492,46 @@ pub fn trial(
         ..FilterConfig::default()
     };
     let mut filter = Filter::new(model.clone(), config)?;
+    if let Some(path) = &a.marker_weights {
+        let tasks = markerset::read_marker_weights(path)?;
+        let names: Vec<&str> = lie.markers.iter().map(|m| m.name.as_str()).collect();
+        let weights = tasks.marker_weights(names.iter().copied());
+        filter.set_marker_weights(&weights)?;
+        let listed = names
+            .iter()
+            .filter(|n| tasks.markers.contains_key(**n))
+            .count();
+        let ignored: Vec<&str> = names
+            .iter()
+            .zip(&weights)
+            .filter(|(_, w)| **w == 0.0)
+            .map(|(n, _)| *n)
+            .collect();
+        logln!(
+            log,
+            "marker weights: {} — {listed} of the model's {} markers listed, weights {:.2}–{:.2} \
+             relative to the median{}",
+            path.display(),
+            names.len(),
+            weights.iter().copied().fold(f64::INFINITY, f64::min),
+            weights.iter().copied().fold(0.0, f64::max),
+            if ignored.is_empty() {
+                String::new()
+            } else {
+                format!("; ignored: {}", ignored.join(" "))
+            }
+        );
+        let mut unknown: Vec<&str> = tasks
+            .markers
+            .keys()
+            .map(String::as_str)
+            .filter(|k| !names.contains(k))
+            .collect();
+        if !unknown.is_empty() {
+            unknown.sort_unstable();
+            logln!(log, "  not markers of the model: {}", unknown.join(" "));
+        }
+    }
     let need = (n_matched * 3).div_ceil(5).max(3);
     let visible = |k: usize| {
         (0..lie.markers.len())

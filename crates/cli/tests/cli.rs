@@ -41,6 +41,15 @@ fn run_ok(args: &[&str]) -> String {
     stdout
 }
 
+/// Runs the binary; returns stderr, asserting exit 1 without a panic.
+fn run_err(args: &[&str]) -> String {
+    let out = Command::new(BIN).args(args).output().expect("run lgekf");
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(1), "{args:?}: {stderr}");
+    assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
+    stderr
+}
+
 /// The number after `key` on the line holding `line_key` (e.g. `mean 19.0`).
 fn number_after(text: &str, line_key: &str, key: &str) -> f64 {
     let line = text
@@ -707,4 +716,66 @@ fn track_with_an_osim_model_writes_mot_and_trc() {
     // The knee markers are in the marker set, not in the trial: filled from the model.
     let k = filled.label_index("R.Knee.Lat").unwrap();
     assert!(filled.is_visible(10, k));
+}
+
+/// `track --marker-weights`: an OpenSim IK setup (its `IKMarkerTask`s) and a `MARKER WEIGHT`
+/// file are taken and reported; a malformed line and a negative weight are clear errors.
+#[test]
+fn track_takes_marker_weights_from_an_ik_setup_or_a_list() {
+    let Some(dir) = common::shared_or_skip("data/opensim_gait2392_walk") else {
+        return;
+    };
+    let out = scratch("weights");
+    let (model, trc) = (
+        dir.join("subject01_simbody.osim"),
+        dir.join("subject01_walk1.trc"),
+    );
+    let list = out.join("weights.txt");
+    let track = |weights: &std::path::Path| {
+        vec![
+            "track".to_string(),
+            "--model".into(),
+            model.to_str().unwrap().into(),
+            "--markers".into(),
+            trc.to_str().unwrap().into(),
+            "--out".into(),
+            out.to_str().unwrap().into(),
+            "--max-frames".into(),
+            "20".into(),
+            "--marker-weights".into(),
+            weights.to_str().unwrap().into(),
+        ]
+    };
+    let setup = dir.join("subject01_Setup_IK.xml");
+    let args = track(&setup);
+    let text = run_ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("marker weights:"))
+        .expect("the weights are reported");
+    println!("{line}");
+    assert!(line.contains("markers listed"), "{line}");
+    std::fs::write(
+        &list,
+        "# bony landmarks first\nR.ASIS 50\nL.ASIS, 50\nV.Sacral\t50\nSternum 0\nNoSuchMarker 3\n",
+    )
+    .unwrap();
+    let args = track(&list);
+    let text = run_ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(text.contains("ignored: Sternum"), "{text}");
+    assert!(
+        text.contains("not markers of the model: NoSuchMarker"),
+        "{text}"
+    );
+    std::fs::write(&list, "R.ASIS fifty\n").unwrap();
+    let args = track(&list);
+    let err = run_err(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(
+        err.contains("line 1") && err.contains("MARKER WEIGHT"),
+        "{err}"
+    );
+    std::fs::write(&list, "R.ASIS -1\n").unwrap();
+    let args = track(&list);
+    let err = run_err(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(err.contains("weight >= 0"), "{err}");
 }

@@ -1143,6 +1143,29 @@ pub struct IkTasks {
     pub coordinates: HashMap<String, (f64, Option<f64>)>,
 }
 
+impl IkTasks {
+    /// Filter marker weights ([`Filter::set_marker_weights`], eq. W1) in the order of `markers`:
+    /// each task's weight over the median weight of the applied marker tasks, so a typical marker
+    /// keeps `marker_std`; a marker without a task gets OpenSim's default weight 1 (relative to
+    /// the same median), one whose task is not applied 0 (ignored).
+    ///
+    /// [`Filter::set_marker_weights`]: lgekf_core::filter::Filter::set_marker_weights
+    pub fn marker_weights<'a>(&self, markers: impl IntoIterator<Item = &'a str>) -> Vec<f64> {
+        let mut applied: Vec<f64> = self
+            .markers
+            .values()
+            .copied()
+            .filter(|w| *w > 0.0)
+            .collect();
+        applied.sort_by(f64::total_cmp);
+        let median = applied.get(applied.len() / 2).copied().unwrap_or(1.0);
+        markers
+            .into_iter()
+            .map(|m| self.markers.get(m).copied().unwrap_or(1.0) / median)
+            .collect()
+    }
+}
+
 /// Reads an OpenSim IK task set (see [`IkTasks`]); a `from_file` coordinate task is an error.
 pub fn read_ik_tasks(path: impl AsRef<Path>) -> Result<IkTasks, IoError> {
     let path = path.as_ref();

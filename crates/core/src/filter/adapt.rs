@@ -27,6 +27,16 @@
 //!   in steps of at least [`SCALE_STEP`], and `P` is scaled with it, so that `R`, `Q` and `P`
 //!   move together and the gain does not jump.
 //!
+//! - `cᵢ ≥ 0` per marker (eq. A3) lets one marker be noisier than the rest: a marker placed a
+//!   few centimetres off on the subject, or one on skin that slides (soft-tissue artefact), has a
+//!   residual no pose removes. With `nᵢ = min(‖rᵢ‖²/σᵢ², gate_chi2)`, `rᵢ = yᵢ − Hᵢν` the
+//!   post-fit residual of a used marker (a lagging limb is explained by the fit, so its `rᵢ` is
+//!   small), `cᵢ ← clamp(cᵢ + Δt·ln(nᵢ/3)/τ_M, 0, ln` [`MARKER_VAR_CAP`]`)` and
+//!   `Rᵢ = σ²·e^(c + cᵢ)/wᵢ·I`. So such a marker is weighed as much as it deserves instead of
+//!   flickering between used and rejected (the gate's verdicts set the pose by turns).
+//!   `E‖rᵢ‖² < 3σᵢ²` (the fit takes up part of the noise), so a consistent marker stays at
+//!   `cᵢ = 0`; rejected markers never feed it, and the cap keeps `σᵢ ≤ 3σ`.
+//!
 //! Only markers the update used and the gate passed feed the statistics (occluded, rejected and
 //! gate-released markers do not, nor does a frame whose gate was suspended); a marker's past
 //! sum restarts after it was left out. The statistics of a frame are staged by the gate and
@@ -59,6 +69,10 @@ const JERK_CAP: f64 = 5.0;
 const SCALE_RANGE: (f64, f64) = (-4.605170185988091, 4.605170185988091);
 /// Smallest change of `c` applied (`P` is rescaled then, O(n²), so not every frame).
 const SCALE_STEP: f64 = 0.02;
+/// Time constant of the per-marker factors `cᵢ` (s, eq. A3).
+const TAU_M: f64 = 2.0;
+/// Largest per-marker variance factor `e^cᵢ` (σᵢ at most 3 times the common σ, eq. A3).
+pub const MARKER_VAR_CAP: f64 = 9.0;
 /// Longest time step credited to one update (s): a gap in the data is not evidence.
 const MAX_STEP: f64 = 0.1;
 
@@ -82,6 +96,9 @@ pub(crate) struct Adapt {
     /// Normalised innovations of the staged update, and whether each feeds the statistics.
     cur: Vec<Vector3<f64>>,
     cur_ok: Vec<bool>,
+    /// Per marker: `cᵢ` (eq. A3), and the staged `ln(nᵢ/3)` (NaN: the marker was not seen).
+    marker_log: Vec<f64>,
+    cur_marker: Vec<f64>,
     /// Staged frame statistics: `Σ ỹ·e`, `Σ |ỹ|²` and the number of markers with a past, then
     /// `Σ NIS` and the number of markers used.
     staged: Option<(f64, f64, usize, f64, usize)>,
@@ -99,6 +116,8 @@ impl Adapt {
             past_ok: vec![false; markers],
             cur: vec![Vector3::zeros(); markers],
             cur_ok: vec![false; markers],
+            marker_log: vec![0.0; markers],
+            cur_marker: vec![f64::NAN; markers],
             staged: None,
         }
     }
@@ -114,6 +133,8 @@ impl Adapt {
         self.past_ok.copy_from_slice(&other.past_ok);
         self.cur.copy_from_slice(&other.cur);
         self.cur_ok.copy_from_slice(&other.cur_ok);
+        self.marker_log.copy_from_slice(&other.marker_log);
+        self.cur_marker.copy_from_slice(&other.cur_marker);
         self.staged = other.staged;
     }
 
@@ -124,6 +145,7 @@ impl Adapt {
         self.applied_scale = 0.0;
         self.elapsed = 0.0;
         self.past_ok.fill(false);
+        self.marker_log.fill(0.0);
         self.staged = None;
     }
 
@@ -137,6 +159,12 @@ impl Adapt {
     #[inline]
     pub fn marker_var_factor(&self) -> f64 {
         self.applied_scale.exp()
+    }
+
+    /// Factor `e^cᵢ` on marker `i`'s variance (eq. A3).
+    #[inline]
+    pub fn marker_factor(&self, i: usize) -> f64 {
+        self.marker_log[i].exp()
     }
 
     /// Credits a prediction of `dt` seconds.
@@ -160,12 +188,23 @@ impl Adapt {
         }
     }
 
+    /// After the correction: marker `i`'s post-fit residual `‖rᵢ‖²/σᵢ²` (eq. A3), clipped at
+    /// `gate`, staged for its factor.
+    #[inline]
+    pub fn stage_marker_fit(&mut self, i: usize, r2: f64, gate: f64) {
+        if self.enabled && r2.is_finite() {
+            self.cur_marker[i] = (r2.min(gate).max(1e-12) / 3.0).ln();
+        }
+    }
+
     /// End of the gate: `ok(i)` says whether marker `i` was used with its NIS inside the gate.
-    /// Stages the frame's statistics (nothing of the state changes until [`Adapt::commit`]).
+    /// Stages the frame's statistics (nothing of the state changes until [`Adapt::commit`]);
+    /// the per-marker factors wait for [`Adapt::stage_marker_fit`].
     pub fn stage(&mut self, nis: &[f64], ok: impl Fn(usize) -> bool) {
         if !self.enabled {
             return;
         }
+        self.cur_marker.fill(f64::NAN);
         let (mut num, mut den, mut pairs, mut nis_sum, mut count) = (0.0, 0.0, 0, 0.0, 0);
         #[allow(clippy::needless_range_loop)] // the index runs over several arrays at once
         for i in 0..self.cur.len() {
@@ -204,6 +243,12 @@ impl Adapt {
             let m = nis_sum / (3.0 * count as f64);
             self.log_scale =
                 (self.log_scale + dt * m.ln() / TAU_C).clamp(SCALE_RANGE.0, SCALE_RANGE.1);
+        }
+        let cap = MARKER_VAR_CAP.ln();
+        for (c, n) in self.marker_log.iter_mut().zip(&self.cur_marker) {
+            if n.is_finite() {
+                *c = (*c + dt * n / TAU_M).clamp(0.0, cap);
+            }
         }
         let lambda = (-dt / T_W).exp();
         for i in 0..self.cur.len() {

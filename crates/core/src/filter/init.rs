@@ -3,7 +3,7 @@
 //! and, when it fails, a branch-by-branch rebuild with several starts per joint.
 //!
 //! Notation: `V` the visible markers, `zᵢ` measured, `hᵢ(q)` predicted, cost
-//! `C(q) = Σ_{i∈V} ‖zᵢ − hᵢ(q)‖²`, σ the noise scale of [`Filter::fit_scale`].
+//! `C(q) = Σ_{i∈V} wᵢ‖zᵢ − hᵢ(q)‖²` (`wᵢ` the marker weights, eq. W1), σ the noise scale of [`Filter::fit_scale`].
 //!
 //! - (I1) acceptance: a fit is as good as the true pose would be iff
 //!   `C ≤ σ²·χ²_ν(0.999)` with `ν = 3|V| − (columns the visible markers touch)` (Wilson–Hilferty
@@ -54,7 +54,7 @@ impl Filter {
     /// 41 markers: 15–18 iterations, about 1.3 ms, at worst 12 ms (optimised build).
     pub fn initialize_from_markers(&mut self, z: &[f64]) -> Result<InitReport, FilterError> {
         self.check_marker_frame(z)?;
-        self.transaction(|f| f.initialize_inner(z, None))
+        self.with_weighted_frame(z, |f, z| f.transaction(|f| f.initialize_inner(z, None)))
     }
 
     /// [`Filter::initialize_from_markers`] without the transaction; with `start`, the solve from
@@ -162,7 +162,14 @@ impl Filter {
         self.set_state_inner(&q, &zeros, &zeros, Some(&P))?;
         self.adapt.reset();
         self.screen.reset();
-        let rms = (cost / visible.len() as f64).sqrt();
+        // The report's RMS is the plain one (`cost` is weighted).
+        forward_kinematics(&model, &mut self.data, &q);
+        marker_positions(&model, &mut self.data);
+        let plain: f64 = visible
+            .iter()
+            .map(|&i| self.residual2(z, i) / self.marker_weight[i])
+            .sum();
+        let rms = (plain / visible.len() as f64).sqrt();
         Ok(InitReport {
             iterations,
             visible: visible.len(),
@@ -205,10 +212,11 @@ impl Filter {
         (median / 2.366).sqrt().clamp(configured, 3.0 * configured)
     }
 
-    /// `‖z_i − h_i‖²` at the pose last passed to `marker_positions`.
+    /// `wᵢ·‖z_i − h_i‖²` (eq. W1) at the pose last passed to `marker_positions`.
     fn residual2(&self, z: &[f64], i: usize) -> f64 {
-        (Vector3::from_column_slice(&z[3 * i..3 * i + 3]) - self.data.marker_world[i])
-            .norm_squared()
+        self.marker_weight[i]
+            * (Vector3::from_column_slice(&z[3 * i..3 * i + 3]) - self.data.marker_world[i])
+                .norm_squared()
     }
 
     /// Branch-by-branch rebuild of `q` (eq. I2): for each joint from the root outward whose
@@ -277,6 +285,70 @@ impl Filter {
             }
         }
         iterations
+    }
+
+    /// Eq. R2: re-fits the limb below joint `j` to the frame `z` alone and resets its part of the
+    /// state: the best of the current pose and the branch starts of [`Filter::rebuild_branches`],
+    /// each refined by Levenberg–Marquardt on the limb's joints over its visible markers; the
+    /// limb's rates become zero and its rows of `P` the initial covariance. Returns whether the
+    /// limb had a visible marker.
+    pub(super) fn refit_branch(&mut self, j: usize, z: &[f64]) -> bool {
+        let model = self.model.clone();
+        let seen: Vec<bool> = z
+            .chunks_exact(3)
+            .map(|c| c.iter().all(|v| v.is_finite()))
+            .collect();
+        let sub: Vec<usize> = model.subtree_markers[j]
+            .iter()
+            .copied()
+            .filter(|&i| seen[i])
+            .collect();
+        if sub.is_empty() {
+            return false;
+        }
+        let cols: Vec<usize> = model
+            .joints
+            .iter()
+            .filter(|k| k.dof() > 0 && model.link_path[k.child].contains(&j))
+            .flat_map(|k| k.offset..k.offset + k.dof())
+            .collect();
+        let mut best = self.q.clone();
+        let (mut cost, _) = self.levenberg_marquardt(&mut best, z, &sub, Some(&cols), 30);
+        let q = self.q.clone();
+        for s in self.branch_starts(j, &q, z, &seen) {
+            let mut qs = q.clone();
+            qs[j] = s;
+            self.align_descendants(Some(j), &mut qs, z, &seen);
+            let (c, _) = self.levenberg_marquardt(&mut qs, z, &sub, Some(&cols), 30);
+            if c < cost {
+                cost = c;
+                best = qs;
+            }
+        }
+        self.q = best;
+        // The new covariance gets the full Cholesky check (`transaction.rs`).
+        self.pd.raise(f64::INFINITY);
+        self.settle_covariance();
+        let p = model.dof;
+        let n = self.P.nrows();
+        let initial = [
+            self.config.initial_position_std.powi(2),
+            self.config.initial_velocity_std.powi(2),
+            self.config.initial_acceleration_std.powi(2),
+        ];
+        for &c in &cols {
+            self.omega[c] = 0.0;
+            self.alpha[c] = 0.0;
+            for (b, v) in initial.iter().enumerate() {
+                let r = b * p + c;
+                for k in 0..n {
+                    self.P[(r, k)] = 0.0;
+                    self.P[(k, r)] = 0.0;
+                }
+                self.P[(r, r)] = *v;
+            }
+        }
+        true
     }
 
     /// Sets every joint below `j` (in model order, parents first) to its aligned rotation
@@ -473,20 +545,14 @@ impl Filter {
         (cost, iterations)
     }
 
-    /// Σ‖z_i − h_i(q)‖² over visible markers.
+    /// Σ wᵢ·‖z_i − h_i(q)‖² over visible markers (eq. W1).
     fn marker_cost(&mut self, q: &[Element], z: &[f64], visible: &[usize]) -> f64 {
         forward_kinematics(&self.model, &mut self.data, q);
         marker_positions(&self.model, &mut self.data);
-        visible
-            .iter()
-            .map(|&i| {
-                (Vector3::from_column_slice(&z[3 * i..3 * i + 3]) - self.data.marker_world[i])
-                    .norm_squared()
-            })
-            .sum()
+        visible.iter().map(|&i| self.residual2(z, i)).sum()
     }
 
-    /// `JᵀJ` and `Jᵀy` of the visible markers at `q`.
+    /// `JᵀWJ` and `JᵀWy` of the visible markers at `q` (`W` the marker weights, eq. W1).
     fn normal_equations(
         &mut self,
         q: &[Element],
@@ -503,13 +569,14 @@ impl Filter {
         jty.fill(0.0);
         let H = &self.data.marker_jac;
         for &i in visible {
+            let w = self.marker_weight[i];
             let y = Vector3::from_column_slice(&z[3 * i..3 * i + 3]) - self.data.marker_world[i];
             let cols = &model.path_columns[model.markers[i].link];
             for &a in cols {
                 let ha = H.fixed_view::<3, 1>(3 * i, a);
-                jty[a] += ha.dot(&y);
+                jty[a] += w * ha.dot(&y);
                 for &c in cols {
-                    jtj[(a, c)] += ha.dot(&H.fixed_view::<3, 1>(3 * i, c));
+                    jtj[(a, c)] += w * ha.dot(&H.fixed_view::<3, 1>(3 * i, c));
                 }
             }
         }

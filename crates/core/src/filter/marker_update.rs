@@ -28,7 +28,7 @@ impl Filter {
     /// re-initialise from the frame instead ([`Filter::reinitialized`]).
     pub fn update_markers(&mut self, z: &[f64]) -> Result<usize, FilterError> {
         self.check_marker_frame(z)?;
-        self.transaction(|f| f.update_markers_inner(z))
+        self.with_weighted_frame(z, |f, z| f.transaction(|f| f.update_markers_inner(z)))
     }
 
     fn update_markers_inner(&mut self, z: &[f64]) -> Result<usize, FilterError> {
@@ -48,6 +48,7 @@ impl Filter {
         if self.recovery_after_gate() {
             return self.reinitialize(z);
         }
+        self.recover_lost_limb(z);
         if let Some(f) = self.adapt.commit() {
             self.scale_motion_covariance(f);
         }
@@ -131,6 +132,18 @@ impl Filter {
         });
     }
 
+    /// Stages each used marker's post-fit residual `‖y_i − H_i·ν‖²/σᵢ²` at the current
+    /// linearisation and `ν` for its noise factor (eq. A3 in `adapt.rs`).
+    fn stage_marker_fits(&mut self) {
+        let gate = self.config.gate_chi2;
+        for i in 0..self.model.markers.len() {
+            if self.stats.status[i] == MarkerStatus::Used {
+                let r2 = self.post_fit_residual2(i) / self.marker_var_of(i);
+                self.adapt.stage_marker_fit(i, r2, gate);
+            }
+        }
+    }
+
     /// Innovation covariance of marker `i` (from [`Filter::marker_innovation_covs`]).
     fn marker_innovation_cov(&self, i: usize) -> Matrix3<f64> {
         self.marker_ws.S[i]
@@ -174,6 +187,7 @@ impl Filter {
     fn marker_innovation_covs(&mut self, z: &[f64]) {
         let model = &self.model;
         let sigma2 = self.marker_var();
+        let (weight, adapt) = (&self.marker_weight, &self.adapt);
         let ws = &mut self.marker_ws;
         let G = &ws.G;
         // Links are in topological order (parents first).
@@ -213,8 +227,9 @@ impl Filter {
                 if z[3 * i..3 * i + 3].iter().any(|v| v.is_nan()) {
                     continue;
                 }
+                // Weight 0 reads as occluded (`weights.rs`), so `weight[i] > 0` here.
                 ws.S[i] = marker_covariance(&ws.C[l], &self.data.marker_world[i])
-                    + Matrix3::identity() * sigma2;
+                    + Matrix3::identity() * (sigma2 * adapt.marker_factor(i) / weight[i]);
             }
         }
     }
@@ -249,6 +264,7 @@ impl Filter {
         self.nu.fill(0.0);
         if iterations == 1 {
             self.information_correction(true)?;
+            self.stage_marker_fits();
         } else {
             let mut cost = self.map_cost(z);
             for it in 0..iterations {
@@ -277,6 +293,7 @@ impl Filter {
                 }
             }
             self.relinearise_markers(z);
+            self.stage_marker_fits();
             self.marker_ws.nu_prev.copy_from(&self.nu);
             self.information_correction(true)?;
             self.nu.copy_from(&self.marker_ws.nu_prev);
@@ -305,7 +322,9 @@ impl Filter {
         for i in 0..model.markers.len() {
             if self.stats.status[i] == MarkerStatus::Used {
                 let h = self.data.marker_world[i];
-                cost += inv_s2 * (0..3).map(|r| (z[3 * i + r] - h[r]).powi(2)).sum::<f64>();
+                cost += inv_s2
+                    * self.marker_info_weight(i)
+                    * (0..3).map(|r| (z[3 * i + r] - h[r]).powi(2)).sum::<f64>();
             }
         }
         // ‖L_θ⁻¹·δ_θ‖².
@@ -376,7 +395,8 @@ impl Filter {
                 }
                 let y = ws.y.fixed_rows::<3>(3 * i).into_owned();
                 let (w, r) = (&mut ws.W_bar[l], &mut ws.r_bar[l]);
-                add_marker_information(w, r, &self.data.marker_world[i], &y);
+                let wi = self.marker_weight[i] / self.adapt.marker_factor(i);
+                add_marker_information(w, r, &self.data.marker_world[i], &y, wi);
             }
         }
         // Children before parents (links are in topological order).
@@ -542,28 +562,29 @@ fn marker_covariance(c: &nalgebra::Matrix6<f64>, p: &Vector3<f64>) -> Matrix3<f6
     c11 + k + k.transpose() + z
 }
 
-/// Adds one marker's `EᵀE` and `Eᵀy` (`E = [I, −[p]×]`) to a link's information:
-/// `EᵀE = [[I, −[p]×], [[p]×, ‖p‖²I − p·pᵀ]]`, `Eᵀy = [y; p × y]`.
+/// Adds one marker's `w·EᵀE` and `w·Eᵀy` (`E = [I, −[p]×]`, `w` its weight, eq. W1) to a link's
+/// information: `EᵀE = [[I, −[p]×], [[p]×, ‖p‖²I − p·pᵀ]]`, `Eᵀy = [y; p × y]`.
 fn add_marker_information(
     w: &mut nalgebra::Matrix6<f64>,
     r: &mut nalgebra::Vector6<f64>,
     p: &Vector3<f64>,
     y: &Vector3<f64>,
+    weight: f64,
 ) {
-    let hat = crate::lie::so3::hat(p);
-    let pp = p.norm_squared();
+    let hat = crate::lie::so3::hat(p) * weight;
+    let pp = p.norm_squared() * weight;
     for i in 0..3 {
-        w[(i, i)] += 1.0;
+        w[(i, i)] += weight;
         for j in 0..3 {
             w[(i, 3 + j)] -= hat[(i, j)];
             w[(3 + i, j)] += hat[(i, j)];
-            w[(3 + i, 3 + j)] -= p[i] * p[j];
+            w[(3 + i, 3 + j)] -= weight * p[i] * p[j];
         }
         w[(3 + i, 3 + i)] += pp;
     }
-    let py = p.cross(y);
+    let py = p.cross(y) * weight;
     for i in 0..3 {
-        r[i] += y[i];
+        r[i] += weight * y[i];
         r[3 + i] += py[i];
     }
 }
@@ -584,9 +605,9 @@ mod tests {
             nalgebra::Matrix6::identity(),
             nalgebra::Vector6::repeat(1.0),
         );
-        add_marker_information(&mut w, &mut r, &p, &y);
-        let w_want = nalgebra::Matrix6::identity() + e.transpose() * e;
-        let r_want = nalgebra::Vector6::repeat(1.0) + e.transpose() * y;
+        add_marker_information(&mut w, &mut r, &p, &y, 2.5);
+        let w_want = nalgebra::Matrix6::identity() + e.transpose() * e * 2.5;
+        let r_want = nalgebra::Vector6::repeat(1.0) + e.transpose() * y * 2.5;
         assert!((w - w_want).amax() < 1e-14);
         assert!((r - r_want).amax() < 1e-14);
     }

@@ -29,6 +29,7 @@ mod singer;
 mod state;
 mod transaction;
 mod ukf;
+mod weights;
 mod workspace;
 
 pub use bias::{
@@ -39,6 +40,7 @@ pub use config::{FilterConfig, MarkerUpdate, CONFIG_RANGES};
 pub use init::InitReport;
 pub use predict::{ROTATION_CEILING, TRANSLATION_CEILING};
 pub use state::MarkerStatus;
+pub use weights::MAX_MARKER_WEIGHT;
 
 use std::sync::Arc;
 
@@ -155,6 +157,12 @@ pub struct Filter {
     nu: DVector<f64>,
     /// White-jerk intensity per dof (length p).
     jerk: Vec<f64>,
+    /// Weight per marker (eq. W1; 1 unless [`Filter::set_marker_weights`]).
+    marker_weight: Vec<f64>,
+    /// Whether a weight is 0 (those markers read as occluded, `weights.rs`).
+    ignores_markers: bool,
+    /// Scratch frame of `weights.rs` (3·markers).
+    masked_frame: Vec<f64>,
     /// Kinematics workspace.
     data: Data,
     /// Scratch of the prediction.
@@ -256,6 +264,9 @@ impl Filter {
             J_reset: vec![Mat6::identity(); model.joints.len()],
             nu: DVector::zeros(n),
             jerk,
+            marker_weight: vec![1.0; m],
+            ignores_markers: false,
+            masked_frame: vec![0.0; 3 * m],
             data: Data::new(&model),
             predict_ws: workspace::PredictStep::new(&model, n),
             marker_ws: workspace::MarkerStep::new(&model, n),
@@ -295,10 +306,29 @@ impl Filter {
         )
     }
 
+    /// Marker `i`'s own adapted σ factor (eq. A3 in `adapt.rs`; 1 to 3, on top of
+    /// [`Filter::noise_factors`]); panics if `i` is not a marker index.
+    pub fn marker_noise_factor(&self, i: usize) -> f64 {
+        self.adapt.marker_factor(i).sqrt()
+    }
+
     /// Marker variance in use: `marker_std²` times the adapted factor.
     #[inline]
     pub(crate) fn marker_var(&self) -> f64 {
         self.config.marker_std.powi(2) * self.adapt.marker_var_factor()
+    }
+
+    /// Variance of marker `i` in use (eqs. W1, A3): [`Filter::marker_var`] times the marker's
+    /// adapted factor over its weight.
+    #[inline]
+    pub(crate) fn marker_var_of(&self, i: usize) -> f64 {
+        self.marker_var() * self.adapt.marker_factor(i) / self.marker_weight[i]
+    }
+
+    /// Marker `i`'s information relative to [`Filter::marker_var`]: `marker_var / marker_var_of(i)`.
+    #[inline]
+    pub(crate) fn marker_info_weight(&self, i: usize) -> f64 {
+        self.marker_weight[i] / self.adapt.marker_factor(i)
     }
 
     /// State dimension `n = 3p + 3k`: `[θ; ω; α]` and, with

@@ -366,7 +366,7 @@ impl Filter {
 
     /// `‖r_i‖²` with `r_i = y_i − E_i·(G·ν)`, the linearised post-fit residual of marker `i` at
     /// the current linearisation.
-    fn post_fit_residual2(&self, i: usize) -> f64 {
+    pub(super) fn post_fit_residual2(&self, i: usize) -> f64 {
         let ws = &self.marker_ws;
         let l = self.model.markers[i].link;
         let mut gn = nalgebra::Vector6::zeros();
@@ -379,7 +379,7 @@ impl Filter {
 
     /// Step 4's verdict on a squared post-fit residual `r2` of marker `i`.
     fn verdict(&self, i: usize, r2: f64, last: bool) -> Verdict {
-        let noise = self.config.gate_chi2 * self.marker_var();
+        let noise = self.config.gate_chi2 * self.marker_var_of(i);
         let y = self.screen.y_norm[i];
         if r2 <= noise + (TIGHT_TOLERANCE * y).powi(2) {
             Verdict::Explained

@@ -16,6 +16,15 @@
 //! `reinit_nis_time` seconds and more than half of those markers are above the gate (a lagging
 //! limb or a few wrong markers never are).
 //!
+//! One limb can be lost while the rest tracks (its markers rejected or occluded for a while, then
+//! the limb caught in a wrong configuration, e.g. the shoulder turned half round, that one EKF
+//! step cannot leave). The same statistic over the markers below each moving joint `j` (eq. R1)
+//! declares limb `j` lost after `reinit_nis_time` seconds; the topmost lost limb is then re-fitted
+//! from the current frame alone (Levenberg–Marquardt on the limb's joints over its visible
+//! markers from the starts of the branch rebuild, eq. I2), its rates set to zero and its rows of
+//! `P` to the initial covariance, uncorrelated with the rest (eq. R2). It counts in
+//! [`Filter::reinit_count`].
+//!
 //! [`FilterConfig::auto_reinit`]: super::FilterConfig::auto_reinit
 //! [`Filter::initialize_from_markers`]: super::Filter::initialize_from_markers
 
@@ -39,6 +48,8 @@ pub(crate) struct Recovery {
     pub last_good: Vec<Element>,
     /// Whether `last_good` holds a pose.
     pub has_good: bool,
+    /// Per joint: time its limb's statistic (eq. R1) has been lost on every frame (s).
+    pub limb_lost_for: Vec<f64>,
 }
 
 impl Recovery {
@@ -51,6 +62,7 @@ impl Recovery {
             last: false,
             last_good: q.to_vec(),
             has_good: false,
+            limb_lost_for: vec![0.0; q.len()],
         }
     }
 
@@ -63,6 +75,7 @@ impl Recovery {
         self.last = other.last;
         self.last_good.copy_from_slice(&other.last_good);
         self.has_good = other.has_good;
+        self.limb_lost_for.copy_from_slice(&other.limb_lost_for);
     }
 }
 
@@ -113,9 +126,69 @@ impl Filter {
         } else {
             self.recovery.lost_for = 0.0;
         }
+        self.limb_clocks(dt);
         self.config.auto_reinit
             && self.recovery.has_good
             && self.recovery.lost_for >= self.config.reinit_nis_time
+    }
+
+    /// Eq. R1: advances each limb's lost clock by `dt` (the whole-body statistic over the
+    /// markers below each moving joint that does not carry every marker).
+    fn limb_clocks(&mut self, dt: f64) {
+        let model = self.model.clone();
+        let m = model.markers.len();
+        for j in 0..model.joints.len() {
+            let below = &model.subtree_markers[j];
+            if model.joints[j].dof() == 0 || below.len() == m {
+                self.recovery.limb_lost_for[j] = 0.0;
+                continue;
+            }
+            let (mut sum, mut visible, mut above) = (0.0, 0usize, 0usize);
+            for &i in below {
+                let (nis, status) = (self.stats.nis[i], self.stats.status[i]);
+                let identified = status == MarkerStatus::Rejected && !self.screen.suspect[i];
+                if status == MarkerStatus::Occluded || (identified && nis.is_finite()) {
+                    continue;
+                }
+                visible += 1;
+                sum += if nis.is_finite() { nis } else { 1e300 };
+                if nis.is_nan() || nis > self.config.gate_chi2 {
+                    above += 1;
+                }
+            }
+            let lost = visible > 0
+                && sum / (3.0 * visible as f64) > self.config.reinit_nis
+                && 2 * above > visible;
+            self.recovery.limb_lost_for[j] = if lost {
+                self.recovery.limb_lost_for[j] + dt
+            } else {
+                0.0
+            };
+        }
+    }
+
+    /// Eq. R2: after a committed correction, re-fits the topmost limb lost for
+    /// `reinit_nis_time` from `z` (see the module docs). Returns whether one was re-fitted.
+    pub(super) fn recover_lost_limb(&mut self, z: &[f64]) -> bool {
+        if !self.config.auto_reinit {
+            return false;
+        }
+        let model = self.model.clone();
+        let Some(j) = (0..model.joints.len())
+            .find(|&j| self.recovery.limb_lost_for[j] >= self.config.reinit_nis_time)
+        else {
+            return false;
+        };
+        for k in 0..model.joints.len() {
+            if model.link_path[model.joints[k].child].contains(&j) {
+                self.recovery.limb_lost_for[k] = 0.0;
+            }
+        }
+        if !self.refit_branch(j, z) {
+            return false;
+        }
+        self.recovery.count += 1;
+        true
     }
 
     /// After a successful marker update that tracked: remember the pose.

@@ -78,7 +78,7 @@ impl Filter {
             self.data.marker_world[i] = *mi;
         }
         let used = self.gate_markers(z, |f, i| {
-            let mut s = Matrix3::identity() * f.marker_var();
+            let mut s = Matrix3::identity() * f.marker_var_of(i);
             for c in 0..cols {
                 let d = f.ukf_ws.Z.fixed_view::<3, 1>(3 * i, c);
                 s += d * d.transpose() * wc(c);
@@ -104,7 +104,7 @@ impl Filter {
             .flat_map(|i| 3 * i..3 * i + 3)
             .collect();
         let r = rows.len();
-        let sigma2 = self.marker_var();
+        let sigma2: Vec<f64> = (0..m).map(|i| self.marker_var_of(i)).collect();
         let (ws, y) = (&mut self.ukf_ws, &self.marker_ws.y);
         for (a, &ra) in rows.iter().enumerate() {
             ws.y[a] = y[ra];
@@ -118,7 +118,7 @@ impl Filter {
                 } else {
                     0.0
                 };
-                ws.S[(a, b)] = acc * w + centre + if a == b { sigma2 } else { 0.0 };
+                ws.S[(a, b)] = acc * w + centre + if a == b { sigma2[ra / 3] } else { 0.0 };
             }
             for x in 0..n {
                 let mut acc = 0.0;
