@@ -132,12 +132,12 @@ impl Filter {
         });
     }
 
-    /// Stages each used marker's post-fit residual `‖y_i − H_i·ν‖²/σᵢ²` at the current
-    /// linearisation and `ν` for its noise factor (eq. A3 in `adapt.rs`).
+    /// Stages the post-fit residual `‖y_i − H_i·ν‖²/σᵢ²` (current linearisation and `ν`) of each
+    /// used marker whose NIS passed the gate, for its noise factor (eq. A3 in `adapt.rs`).
     fn stage_marker_fits(&mut self) {
         let gate = self.config.gate_chi2;
         for i in 0..self.model.markers.len() {
-            if self.stats.status[i] == MarkerStatus::Used {
+            if self.stats.status[i] == MarkerStatus::Used && self.stats.nis[i] <= gate {
                 let r2 = self.post_fit_residual2(i) / self.marker_var_of(i);
                 self.adapt.stage_marker_fit(i, r2, gate);
             }
