@@ -64,8 +64,8 @@ fn a_misplaced_marker_gets_its_own_noise_and_the_others_keep_theirs() {
             f.marker_noise_factor(bad),
             100.0 * used
         );
-        assert!(f.marker_noise_factor(bad) >= 1.8 && used >= 0.9);
-        assert!(f.marker_noise_factor(bad) <= 2.0 + 1e-12);
+        assert!(f.marker_noise_factor(bad) >= 2.0 && used >= 0.9);
+        assert!(f.marker_noise_factor(bad) <= 3.0 + 1e-12);
         assert!(mean_other <= 1.05 && worst_other <= 1.5);
     }
     // Without the adaptation nothing moves.

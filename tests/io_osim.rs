@@ -429,7 +429,7 @@ fn tracking_reproduces_opensim_flexion_angles() {
     );
     let rms = track_against_ik(&t, None);
     println!("Hamner run, placed markers: flexion RMS vs OpenSim IK (deg): {rms:.2?}");
-    // Measured 4.40 / 4.45 (hips), 2.51 / 2.89 (knees), 2.60 / 2.90 (ankles).
+    // Measured 4.55 / 4.59 (hips), 2.47 / 2.94 (knees), 2.59 / 2.89 (ankles).
     for (c, r) in &rms {
         assert!(*r <= 5.0, "Hamner: {c} RMS {r:.2}°");
     }
@@ -437,7 +437,7 @@ fn tracking_reproduces_opensim_flexion_angles() {
     let tasks = read_ik_tasks(h.join("Tasks_IK.xml")).unwrap();
     let rms = track_against_ik(&t, Some(&tasks));
     println!("Hamner run, placed markers, Tasks_IK.xml weights: {rms:.2?}");
-    // Measured 3.20 / 3.27 (hips), 2.43 / 2.57 (knees), 1.92 / 1.68 (ankles).
+    // Measured 3.49 / 3.51 (hips), 2.40 / 2.60 (knees), 2.08 / 1.66 (ankles).
     for (c, r) in &rms {
         assert!(*r <= 4.0, "Hamner weighted: {c} RMS {r:.2}°");
     }

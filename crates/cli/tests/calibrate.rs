@@ -399,3 +399,76 @@ fn generic_hamner_calibrated_from_static_and_run_tracks_like_opensim_ik() {
         assert!(*r <= 5.0, "{c}: {r:.2}° RMS vs OpenSim IK");
     }
 }
+
+/// The Neura Vicon trial also holds Vicon's own Plug-in Gait angles (`LKneeAngles`, … stored as
+/// points, degrees; the y component is flexion / dorsiflexion). Calibrated and tracked from the
+/// nine joint centres alone, lgekf's sagittal angles (`joint_angles_anatomical.csv`) against the
+/// vendor's over the whole 25 s. Measured: right knee 1.1° RMS, right ankle 1.1° without its
+/// constant offset (21.9°, the foot frames differ); the left leg turns half round about the thigh
+/// at about 15 s (with joint centres only a thigh's twist is unobservable at a straight knee), and
+/// hips and pelvis differ by 46–47° (docs/calibration.md). Asserted: the right leg.
+#[test]
+fn neura_vicon_sagittal_angles_against_plug_in_gait() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let c3d = root
+        .join("../shared/data/imu_vicon_neura_sparse_gaittoolbox/vicon/S02-Trial-Walk-1-vicon.c3d");
+    let layout = root.join("docs/examples/neura_vicon_layout.json");
+    let cal_args = ["--model", "builtin", "--layout", layout.to_str().unwrap()];
+    calibrate_then_track("neura_vendor", &cal_args, &c3d, &c3d, &[]);
+    let csv = std::fs::read_to_string(
+        scratch_dir("neura_vendor").join("track/joint_angles_anatomical.csv"),
+    )
+    .unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| {
+            l.split(',')
+                .map(|v| v.parse().unwrap_or(f64::NAN))
+                .collect()
+        })
+        .collect();
+    let vicon = lgekf_io::read_c3d(&c3d).unwrap();
+    // (RMS, RMS about the mean difference) of ours against the vendor's y component.
+    let compare = |ours: &str, theirs: &str| {
+        let c = header.iter().position(|h| *h == ours).unwrap();
+        let v = vicon.label_index(theirs).unwrap();
+        let (mut d, mut d2, mut n) = (0.0, 0.0, 0usize);
+        for r in &rows {
+            let k = ((r[0] - vicon.time(0)) * vicon.rate).round();
+            if k < 0.0 || k as usize >= vicon.frames {
+                continue;
+            }
+            // The reader scales points from mm to m; the angle "points" are degrees.
+            let Some(p) = vicon.point(k as usize, v) else {
+                continue;
+            };
+            let e = r[c] - p[1] * 1000.0;
+            if e.is_finite() {
+                d += e;
+                d2 += e * e;
+                n += 1;
+            }
+        }
+        let (mean, ms) = (d / n as f64, d2 / n as f64);
+        let (rms, dynamic) = (ms.sqrt(), (ms - mean * mean).max(0.0).sqrt());
+        println!(
+            "{ours} vs {theirs}.y over {n} frames: RMS {rms:.1}°, offset {mean:.1}°, RMS about \
+             it {dynamic:.1}°"
+        );
+        (rms, dynamic)
+    };
+    for (ours, theirs) in [
+        ("pelvis_tilt_anterior_deg", "PelvisAngles"),
+        ("hip_l_flexion_deg", "LHipAngles"),
+        ("hip_r_flexion_deg", "RHipAngles"),
+        ("knee_l_flexion_deg", "LKneeAngles"),
+        ("ankle_l_dorsiflexion_deg", "LAnkleAngles"),
+    ] {
+        compare(ours, theirs);
+    }
+    let (knee, _) = compare("knee_r_flexion_deg", "RKneeAngles");
+    let (_, ankle) = compare("ankle_r_dorsiflexion_deg", "RAnkleAngles");
+    assert!(knee <= 3.0, "right knee {knee}° RMS of Plug-in Gait");
+    assert!(ankle <= 3.0, "right ankle {ankle}° RMS about its offset");
+}

@@ -35,7 +35,7 @@
 //!   `Rᵢ = σ²·e^(c + cᵢ)/wᵢ·I`. So such a marker is weighed as much as it deserves instead of
 //!   flickering between used and rejected (the gate's verdicts set the pose by turns).
 //!   `E‖rᵢ‖² < 3σᵢ²` (the fit takes up part of the noise), so a consistent marker stays at
-//!   `cᵢ = 0`; rejected markers never feed it, and the cap keeps `σᵢ ≤ 2σ`.
+//!   `cᵢ = 0`; rejected markers never feed it, and the cap keeps `σᵢ ≤ 3σ`.
 //!
 //! Only markers the update used and the gate passed feed the statistics (occluded, rejected and
 //! gate-released markers do not, nor does a frame whose gate was suspended); a marker's past
@@ -71,8 +71,8 @@ const SCALE_RANGE: (f64, f64) = (-4.605170185988091, 4.605170185988091);
 const SCALE_STEP: f64 = 0.02;
 /// Time constant of the per-marker factors `cᵢ` (s, eq. A3).
 const TAU_M: f64 = 2.0;
-/// Largest per-marker variance factor `e^cᵢ` (σᵢ at most twice the common σ, eq. A3).
-pub const MARKER_VAR_CAP: f64 = 4.0;
+/// Largest per-marker variance factor `e^cᵢ` (σᵢ at most 3 times the common σ, eq. A3).
+pub const MARKER_VAR_CAP: f64 = 9.0;
 /// Longest time step credited to one update (s): a gap in the data is not evidence.
 const MAX_STEP: f64 = 0.1;
 

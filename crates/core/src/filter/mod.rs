@@ -306,7 +306,7 @@ impl Filter {
         )
     }
 
-    /// Marker `i`'s own adapted σ factor (eq. A3 in `adapt.rs`; 1 to 2, on top of
+    /// Marker `i`'s own adapted σ factor (eq. A3 in `adapt.rs`; 1 to 3, on top of
     /// [`Filter::noise_factors`]); panics if `i` is not a marker index.
     pub fn marker_noise_factor(&self, i: usize) -> f64 {
         self.adapt.marker_factor(i).sqrt()
