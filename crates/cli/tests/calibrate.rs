@@ -167,17 +167,24 @@ fn bts_static_and_dynamic_pair_runs_end_to_end_with_a_marker_map() {
     assert!(mean <= 15.0, "sample28 dynamic: mean residual {mean} mm");
 }
 
-/// The Vicon trial of the Neura sparse-IMU set holds Plug-in Gait joint centres (`LFEP`,
-/// `LFEO`, `LTIO`, …), placed by `docs/examples/neura_vicon_layout.json`: calibrated and
-/// tracked, the lower body follows within 5 mm (mean) and the upper body is reported unobserved.
-#[test]
-fn neura_vicon_joint_centres_run_end_to_end_with_a_layout() {
+/// The Neura Vicon trial, calibrated from itself on `builtin` with the joint-centre layout and
+/// tracked (defaults) into the scratch folder `name`: the trial's path and `track`'s output.
+fn calibrate_then_track_neura(name: &str) -> (PathBuf, String) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let c3d = root
         .join("../shared/data/imu_vicon_neura_sparse_gaittoolbox/vicon/S02-Trial-Walk-1-vicon.c3d");
     let layout = root.join("docs/examples/neura_vicon_layout.json");
     let cal_args = ["--model", "builtin", "--layout", layout.to_str().unwrap()];
-    let (_, tracked) = calibrate_then_track("neura", &cal_args, &c3d, &c3d, &[]);
+    let (_, tracked) = calibrate_then_track(name, &cal_args, &c3d, &c3d, &[]);
+    (c3d, tracked)
+}
+
+/// The Vicon trial of the Neura sparse-IMU set holds Plug-in Gait joint centres (`LFEP`,
+/// `LFEO`, `LTIO`, …), placed by `docs/examples/neura_vicon_layout.json`: calibrated and
+/// tracked, the lower body follows within 5 mm (mean) and the upper body is reported unobserved.
+#[test]
+fn neura_vicon_joint_centres_run_end_to_end_with_a_layout() {
+    let (_, tracked) = calibrate_then_track_neura("neura");
     assert!(
         tracked.contains("9 of the model's 9 markers found"),
         "{tracked}"
@@ -409,12 +416,7 @@ fn generic_hamner_calibrated_from_static_and_run_tracks_like_opensim_ik() {
 /// hips and pelvis differ by 46–47° (docs/calibration.md). Asserted: the right leg.
 #[test]
 fn neura_vicon_sagittal_angles_against_plug_in_gait() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let c3d = root
-        .join("../shared/data/imu_vicon_neura_sparse_gaittoolbox/vicon/S02-Trial-Walk-1-vicon.c3d");
-    let layout = root.join("docs/examples/neura_vicon_layout.json");
-    let cal_args = ["--model", "builtin", "--layout", layout.to_str().unwrap()];
-    calibrate_then_track("neura_vendor", &cal_args, &c3d, &c3d, &[]);
+    let (c3d, _) = calibrate_then_track_neura("neura_vendor");
     let csv = std::fs::read_to_string(
         scratch_dir("neura_vendor").join("track/joint_angles_anatomical.csv"),
     )

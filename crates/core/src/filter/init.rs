@@ -256,12 +256,7 @@ impl Filter {
             if confirmed || !sub.iter().any(|&i| outlying[i]) {
                 continue;
             }
-            let cols: Vec<usize> = model
-                .joints
-                .iter()
-                .filter(|k| k.dof() > 0 && model.link_path[k.child].contains(&j))
-                .flat_map(|k| k.offset..k.offset + k.dof())
-                .collect();
+            let cols = branch_columns(&model, j);
             let current = self.marker_cost(q, z, &sub);
             let starts = self.branch_starts(j, q, z, &seen);
             let mut best: Option<(f64, Vec<Element>)> = None;
@@ -306,12 +301,7 @@ impl Filter {
         if sub.is_empty() {
             return false;
         }
-        let cols: Vec<usize> = model
-            .joints
-            .iter()
-            .filter(|k| k.dof() > 0 && model.link_path[k.child].contains(&j))
-            .flat_map(|k| k.offset..k.offset + k.dof())
-            .collect();
+        let cols = branch_columns(&model, j);
         let mut best = self.q.clone();
         let (mut cost, _) = self.levenberg_marquardt(&mut best, z, &sub, Some(&cols), 30);
         let q = self.q.clone();
@@ -672,4 +662,14 @@ fn kabsch(src: &[Vector3<f64>], dst: &[Vector3<f64>]) -> (Matrix3<f64>, Vector3<
     }
     let r = wahba(&h);
     (r, cd - r * cs)
+}
+
+/// The tangent columns of joint `j` and every joint below it (the limb of eq. I2).
+fn branch_columns(model: &Model, j: usize) -> Vec<usize> {
+    model
+        .joints
+        .iter()
+        .filter(|k| k.dof() > 0 && model.link_path[k.child].contains(&j))
+        .flat_map(|k| k.offset..k.offset + k.dof())
+        .collect()
 }

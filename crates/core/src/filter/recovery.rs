@@ -103,25 +103,12 @@ impl Filter {
     /// visible markers; returns whether the filter is lost.
     pub(super) fn recovery_after_gate(&mut self) -> bool {
         let dt = std::mem::take(&mut self.recovery.since_update);
-        let (mut sum, mut visible, mut above) = (0.0, 0usize, 0usize);
-        for (i, (nis, status)) in self.stats.nis.iter().zip(&self.stats.status).enumerate() {
-            // Markers identified as wrong (swaps, stuck) say nothing about the filter.
-            let identified = *status == MarkerStatus::Rejected && !self.screen.suspect[i];
-            if *status == MarkerStatus::Occluded || (identified && nis.is_finite()) {
-                continue;
-            }
-            visible += 1;
-            sum += if nis.is_finite() { *nis } else { 1e300 };
-            if nis.is_nan() || *nis > self.config.gate_chi2 {
-                above += 1;
-            }
-        }
+        let (lost, visible) = self.lost_statistic(0..self.model.markers.len());
         if visible == 0 {
             return false;
         }
         self.recovery.occluded_for = 0.0;
-        let mean = sum / (3.0 * visible as f64);
-        if mean > self.config.reinit_nis && 2 * above > visible {
+        if lost {
             self.recovery.lost_for += dt;
         } else {
             self.recovery.lost_for = 0.0;
@@ -130,6 +117,29 @@ impl Filter {
         self.config.auto_reinit
             && self.recovery.has_good
             && self.recovery.lost_for >= self.config.reinit_nis_time
+    }
+
+    /// The divergence statistic over `markers` (see the module docs): whether it says lost, and
+    /// how many of them count (visible, not identified as wrong).
+    fn lost_statistic(&self, markers: impl Iterator<Item = usize>) -> (bool, usize) {
+        let (mut sum, mut visible, mut above) = (0.0, 0usize, 0usize);
+        for i in markers {
+            let (nis, status) = (self.stats.nis[i], self.stats.status[i]);
+            // Markers identified as wrong (swaps, stuck) say nothing about the filter.
+            let identified = status == MarkerStatus::Rejected && !self.screen.suspect[i];
+            if status == MarkerStatus::Occluded || (identified && nis.is_finite()) {
+                continue;
+            }
+            visible += 1;
+            sum += if nis.is_finite() { nis } else { 1e300 };
+            if nis.is_nan() || nis > self.config.gate_chi2 {
+                above += 1;
+            }
+        }
+        let lost = visible > 0
+            && sum / (3.0 * visible as f64) > self.config.reinit_nis
+            && 2 * above > visible;
+        (lost, visible)
     }
 
     /// Eq. R1: advances each limb's lost clock by `dt` (the whole-body statistic over the
@@ -143,22 +153,7 @@ impl Filter {
                 self.recovery.limb_lost_for[j] = 0.0;
                 continue;
             }
-            let (mut sum, mut visible, mut above) = (0.0, 0usize, 0usize);
-            for &i in below {
-                let (nis, status) = (self.stats.nis[i], self.stats.status[i]);
-                let identified = status == MarkerStatus::Rejected && !self.screen.suspect[i];
-                if status == MarkerStatus::Occluded || (identified && nis.is_finite()) {
-                    continue;
-                }
-                visible += 1;
-                sum += if nis.is_finite() { nis } else { 1e300 };
-                if nis.is_nan() || nis > self.config.gate_chi2 {
-                    above += 1;
-                }
-            }
-            let lost = visible > 0
-                && sum / (3.0 * visible as f64) > self.config.reinit_nis
-                && 2 * above > visible;
+            let (lost, _) = self.lost_statistic(below.iter().copied());
             self.recovery.limb_lost_for[j] = if lost {
                 self.recovery.limb_lost_for[j] + dt
             } else {
