@@ -188,7 +188,7 @@ fn reverting_model(dt: f64) -> (Matrix3<f64>, Matrix3<f64>) {
 /// The textbook prediction (eqs. 6–8) with a dense `F` (identity on the biases) and the
 /// white-jerk `Q` mapped by `Φ = diag(J_r(Ω), I, I)` at jerk 50 (the floating base's
 /// translation with the mean-reverting `F_m`, `Q_m` of [`reverting_model`]), plus the bias
-/// random walk `gyro_bias_walk²·dt·I`: returns `P⁻` and the mean's change `ν = (Ω, α·dt, 0, 0)`
+/// random walk `gyro_bias_walk²·dt·I`, the diagonal loaded by `1 + δ` (eq. V2): returns `P⁻` and the mean's change `ν = (Ω, α·dt, 0, 0)`
 /// (base translation: `(F_m·(ω, α) − (ω, α))`).
 fn dense_predict(
     model: &Model,
@@ -256,7 +256,11 @@ fn dense_predict(
     for i in 3 * p..n {
         Q[(i, i)] = config().gyro_bias_walk.powi(2) * dt;
     }
-    let P1 = &F * P0 * F.transpose() + &Phi * Q * Phi.transpose();
+    let mut P1 = &F * P0 * F.transpose() + &Phi * Q * Phi.transpose();
+    // Eq. V2: the diagonal loading of every prediction.
+    for i in 0..n {
+        P1[(i, i)] *= 1.0 + lgekf_core::filter::DIAGONAL_LOADING;
+    }
     let mut nu = DVector::zeros(n);
     nu.rows_mut(0, p).copy_from(&step.rows(0, p));
     for i in 0..p {

@@ -663,8 +663,19 @@ fn docs_demo_tables_match_a_fresh_run() {
                 .iter()
                 .find(|r| r.first() == fresh.first())
                 .unwrap_or_else(|| panic!("docs/cli.md has no demo row {:?}", fresh[0]));
+            // A lost filter's error is chaotic (debug and release builds differ by mm): in a row
+            // that says "(lost)", the lost filter's MAE only has to be lost in both (≥ 5 mm).
+            let lost = fresh.last().is_some_and(|c| c.contains("(lost)"));
+            let agree = |(c, (a, b)): (usize, (&String, &String))| {
+                if lost && c == 3 {
+                    let mm = |s: &str| s.parse::<f64>().unwrap_or(f64::NAN);
+                    mm(a) >= 5.0 && mm(b) >= 5.0
+                } else {
+                    cells_agree(a, b)
+                }
+            };
             assert!(
-                doc.len() == fresh.len() && doc.iter().zip(&fresh).all(|(a, b)| cells_agree(a, b)),
+                doc.len() == fresh.len() && doc.iter().zip(&fresh).enumerate().all(agree),
                 "docs/cli.md demo row differs from a fresh run:\n docs:  {doc:?}\n fresh: {fresh:?}\n(paste the new demo tables into docs/cli.md)"
             );
             checked += 1;

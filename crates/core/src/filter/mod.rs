@@ -38,7 +38,7 @@ pub use bias::{
 };
 pub use config::{FilterConfig, MarkerUpdate, CONFIG_RANGES};
 pub use init::InitReport;
-pub use predict::{ROTATION_CEILING, TRANSLATION_CEILING};
+pub use predict::{DIAGONAL_LOADING, ROTATION_CEILING, TRANSLATION_CEILING};
 pub use state::MarkerStatus;
 pub use weights::MAX_MARKER_WEIGHT;
 

@@ -18,6 +18,8 @@ use crate::model::JointKind;
 pub const ROTATION_CEILING: [f64; 3] = [1e3, 1e6, 1e10];
 /// Variance ceilings of a translation dof's `(θ, ω, α)` (eq. V1): σ ≈ 30 m, 1000 m/s, 10⁵ m/s².
 pub const TRANSLATION_CEILING: [f64; 3] = [1e3, 1e6, 1e10];
+/// Relative diagonal loading of each prediction (eq. V2).
+pub const DIAGONAL_LOADING: f64 = 1e-7;
 
 impl Filter {
     /// Propagates the state by `dt` seconds (eqs. 6–8): `μ⁻ = μ·Exp(Ω(μ))`,
@@ -73,6 +75,7 @@ impl Filter {
         super::linalg::copy_block_transposed_tiled(&mut self.P, p, 0, n - p, p);
         super::linalg::symmetrize(&mut self.P, p);
         self.add_process_noise(&rates, self.adapt.jerk_factor());
+        self.load_diagonal();
         self.cap_unseen_variances();
         let kappa = self.predict_cancellation(&rates);
         self.pd.raise(kappa);
@@ -203,6 +206,20 @@ impl Filter {
                     }
                 }
             }
+        }
+    }
+
+    /// Eq. (V2), before the ceilings of eq. V1: `P⁻ ← P⁻ + δ·diag(P⁻)`, [`DIAGONAL_LOADING`] `δ`. A dof that no measurement sees
+    /// for long has its `(θ, ω, α)` correlated ever closer to 1 (white jerk drives them together;
+    /// the ceilings of eq. V1 keep the correlations), until `P⁻` is singular to round-off while
+    /// every test the call's conditioning indicator sees still passes (the C-API fuzz found
+    /// predict-only chains that did). The loading keeps the correlation matrix's smallest
+    /// eigenvalue at least `δ/(1 + δ)`, above the round-off `n·ε·κ` of a call the full check
+    /// skips (`κ ≤ 10⁶`, `n ≤ 450`); it is process noise of `δ` of a variance per step. O(n).
+    fn load_diagonal(&mut self) {
+        let n = self.P.nrows();
+        for i in 0..n {
+            self.P[(i, i)] *= 1.0 + DIAGONAL_LOADING;
         }
     }
 
