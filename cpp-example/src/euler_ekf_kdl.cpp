@@ -70,7 +70,8 @@ class EulerEkf {
   Eigen::VectorXd position() const { return x_.head(p_); }
 
   // x ← F x, P ← F P Fᵀ + Q with F = [[I, dt, dt²/2], [0, I, dt], [0, 0, I]] per coordinate (as
-  // block row and column operations) and Q the white-jerk covariance.
+  // block row and column operations) and Q the white-jerk covariance, then lgekf's diagonal
+  // loading.
   void predict(double dt) {
     const Eigen::Index p = static_cast<Eigen::Index>(p_);
     const double h = 0.5 * dt * dt;
@@ -92,6 +93,8 @@ class EulerEkf {
       P_(c, b) += qj * dt2 / 2.0;
       P_(c, c) += qj * dt;
     }
+    // lgekf's diagonal loading of every prediction (eq. V2, DIAGONAL_LOADING): P_ii *= 1 + 1e-7.
+    P_.diagonal() *= 1.0 + 1e-7;
     symmetrize();
     x_.head(p) += dt * x_.segment(p, p) + h * x_.tail(p);
     x_.segment(p, p) += dt * x_.tail(p);
